@@ -1,0 +1,13 @@
+//! The mathematics of starfix: time scales, Earth orientation, tracker corrections, averaging
+//! on SO(3), the astronomical solve and its covariance.
+//!
+//! Pure and deterministic: no I/O, no clock (time is always a parameter), no panics on bad
+//! input — every failure is an [`Error`].
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod time;
+
+pub use error::Error;
+pub use time::Utc;

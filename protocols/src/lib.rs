@@ -1,0 +1,48 @@
+//! Sans-I/O decoders and encoders for what a starfix rig's sensors send.
+//!
+//! ```text
+//!   bytes (serial chunk, or one CAN id + payload)
+//!        │
+//!        ▼
+//!   Decoder::feed / CanDecoder::handle   ──► typed frames  ──► Observation
+//!        │                                      (per protocol)   (common vocabulary)
+//!        └──► DecodeStats (what was dropped, and why)
+//! ```
+//!
+//! This crate does no I/O, reads no clock and never panics on any input: a bad frame is
+//! counted in [`DecodeStats`] and skipped, and stream decoders resynchronise within one frame.
+//! Time is whatever the frame itself carries; receive times belong to the caller.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod observation;
+pub mod stats;
+
+pub use error::Error;
+pub use observation::{Attitude, DeviceTime, Observation, Tilt, TimeMark, TimeScale};
+pub use stats::DecodeStats;
+
+/// A decoder of a byte stream (serial port, raw capture).
+///
+/// Any chunking of the same input yields the same frames; the internal buffer is bounded.
+pub trait Decoder {
+    /// The typed frame this protocol yields.
+    type Frame;
+    /// Buffers `bytes` and returns every frame now complete, in order. Never fails: bad input
+    /// is counted in [`Decoder::stats`].
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Self::Frame>;
+    /// What was decoded and dropped so far.
+    fn stats(&self) -> &DecodeStats;
+}
+
+/// A decoder of CAN frames (SocketCAN, candump log): one identifier and payload at a time.
+pub trait CanDecoder {
+    /// The typed frame this protocol yields.
+    type Frame;
+    /// Decodes one CAN frame. `None` when the frame is not for this decoder (counted as
+    /// `unknown`) or is bad (counted by kind).
+    fn handle(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<Self::Frame>;
+    /// What was decoded and dropped so far.
+    fn stats(&self) -> &DecodeStats;
+}

@@ -1,0 +1,81 @@
+//! The common vocabulary every protocol's frames map into: what the pipeline and
+//! `starfix decode` consume without knowing the protocol.
+
+/// The time scale a device time stamp is expressed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TimeScale {
+    /// UTC; `micros` are POSIX time (leap seconds not counted, see [`DeviceTime::leap`]).
+    Utc,
+    /// TAI, counted from 1970-01-01T00:00:00 TAI.
+    Tai,
+    /// GPS time, counted from 1970-01-01T00:00:00 on the GPS scale (TAI − 19 s).
+    Gps,
+}
+
+/// A time stamp as a device sent it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DeviceTime {
+    /// The scale of `micros`.
+    pub scale: TimeScale,
+    /// Microseconds since 1970-01-01T00:00:00 in `scale`.
+    pub micros: i64,
+    /// UTC only: the instant lies inside a positive leap second (23:59:60), which POSIX time
+    /// cannot name; `micros` then repeats the following second's POSIX value.
+    pub leap: bool,
+}
+
+/// A UTC calendar time as a time source sent it (NMEA, J1939, CANopen TIME).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimeMark {
+    /// Calendar year.
+    pub year: i32,
+    /// Month 1–12.
+    pub month: u8,
+    /// Day of month 1–31.
+    pub day: u8,
+    /// Seconds since the start of the UTC day, 0 ≤ s < 86401 (a leap second reads 86400.x).
+    pub second_of_day: f64,
+    /// Whether the source declares the time valid (NMEA RMC status `A`, for example).
+    pub valid: bool,
+}
+
+/// A star-tracker attitude.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Attitude {
+    /// Exposure time, when the frame carries one.
+    pub time: Option<DeviceTime>,
+    /// Quaternion w, x, y, z (scalar first, Hamilton) as sent: its matrix is `C_s^i`.
+    pub q: [f64; 4],
+    /// The tracker's own validity flag.
+    pub valid: bool,
+    /// Per-axis 1σ (cross x, cross y, roll about boresight) in arcseconds, when sent.
+    pub sigma_arcsec: Option<[f64; 3]>,
+    /// Stars used in the solution, when sent.
+    pub stars: Option<u16>,
+}
+
+/// An inclinometer sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tilt {
+    /// Sample time, when the frame carries one.
+    pub time: Option<DeviceTime>,
+    /// The two angles in degrees, first then second, as sent (after scaling), in the
+    /// convention the source is configured with (`slopes` or `euler`).
+    pub angles_deg: [f64; 2],
+    /// Sensor temperature, when sent.
+    pub temperature_c: Option<f64>,
+    /// The sender flags the sample as degraded (figure of merit, compensation off).
+    pub degraded: bool,
+}
+
+/// One decoded reading, protocol-independent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Observation {
+    /// A tracker attitude.
+    Attitude(Attitude),
+    /// An inclinometer sample.
+    Tilt(Tilt),
+    /// A UTC time mark from a time source.
+    Time(TimeMark),
+}
