@@ -17,6 +17,8 @@
 
 pub mod error;
 pub mod observation;
+pub mod sagitta;
+pub mod slip;
 pub mod stats;
 
 pub use error::Error;

@@ -1,0 +1,95 @@
+//! Stream decoder: SLIP deframing, address, checksum, telemetry id.
+
+use super::frame::{checksum, MessageType, Solution, ADDRESS, SOLUTION_ID, SOLUTION_LEN};
+use crate::slip::{Candidate, Deframer};
+use crate::{DecodeStats, Decoder};
+
+/// Bound on one unescaped frame. The longest Sagitta telemetry (histograms, centroid lists)
+/// stays under 400 bytes (c2a-aobc `SAGITTA_RX_MAX_FRAME_SIZE` = 368); anything longer is
+/// line noise without delimiters and is dropped as `overflow`.
+pub const MAX_FRAME: usize = 1024;
+
+/// Decodes a Sagitta byte stream into [`Solution`] frames.
+///
+/// Counts: `bad_checksum` (XXH32 mismatch), `bad_length` (a solution id with the wrong
+/// length, or a frame too short to hold a hash), `unknown` (a well-formed frame of another
+/// type or telemetry id), `invalid` (a bad SLIP escape), `overflow` (a body over
+/// [`MAX_FRAME`]), `resyncs`/`skipped_bytes` (bytes between delimiters that do not start with
+/// the tracker address — noise, or the tail of a frame whose start was missed).
+#[derive(Debug, Clone)]
+pub struct SagittaDecoder {
+    deframer: Deframer,
+    stats: DecodeStats,
+}
+
+impl Default for SagittaDecoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl SagittaDecoder {
+    /// A decoder for the tracker at [`ADDRESS`]; Sagitta needs no configuration.
+    pub fn new() -> Self {
+        Self {
+            deframer: Deframer::new(MAX_FRAME),
+            stats: DecodeStats::default(),
+        }
+    }
+}
+
+fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
+    let n = b.len();
+    if b[0] != ADDRESS {
+        stats.resyncs += 1;
+        stats.skipped_bytes += n as u64;
+        return None;
+    }
+    if n < 7 {
+        stats.bad_length += 1;
+        return None;
+    }
+    let (body, hash) = b.split_at(n - 4);
+    let sum_ok = checksum(body).to_le_bytes() == hash;
+    let is_solution = MessageType::from_byte(b[1]).is_some() && b[2] == SOLUTION_ID;
+    if !is_solution {
+        if sum_ok {
+            stats.unknown += 1;
+        } else {
+            stats.bad_checksum += 1;
+        }
+        return None;
+    }
+    let Ok(frame) = <&[u8; SOLUTION_LEN]>::try_from(b) else {
+        stats.bad_length += 1;
+        return None;
+    };
+    if !sum_ok {
+        stats.bad_checksum += 1;
+        return None;
+    }
+    let sol = Solution::parse(frame);
+    if sol.is_some() {
+        stats.frames += 1;
+    }
+    sol
+}
+
+impl Decoder for SagittaDecoder {
+    type Frame = Solution;
+
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Solution> {
+        let mut out = Vec::new();
+        let Self { deframer, stats } = self;
+        deframer.push(bytes, |c| match c {
+            Candidate::Frame(b) => out.extend(classify(b, stats)),
+            Candidate::Overflow => stats.overflow += 1,
+            Candidate::BadEscape => stats.invalid += 1,
+        });
+        out
+    }
+
+    fn stats(&self) -> &DecodeStats {
+        &self.stats
+    }
+}
