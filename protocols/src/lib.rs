@@ -15,10 +15,20 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod candump;
+pub mod canopen_time;
+pub mod cia410;
 pub mod error;
+pub mod j1939;
+pub mod jewell;
+pub mod jsonl;
+pub mod native;
+pub mod nivel;
+pub mod nmea;
 pub mod observation;
 pub mod sagitta;
 pub mod slip;
+pub mod stamped;
 pub mod stats;
 
 pub use error::Error;

@@ -1,0 +1,18 @@
+//! NMEA 0183 time sentences: ZDA and RMC, checksum mandatory.
+//!
+//! Hand-written rather than the `nmea` crate: nmea 0.8 parses both sentences, but its time
+//! parser (`sentences/utils.rs` `parse_hms`) rejects seconds ≥ 60, so a receiver's leap second
+//! `235960` would be lost, and it builds the time into chrono types this crate has no other
+//! use for. Only the time fields are read here; the rest of RMC is skipped.
+//!
+//! `$--ZDA,hhmmss.ss,dd,mm,yyyy,zh,zm*hh` and `$--RMC,hhmmss.ss,A,lat,N,lon,E,sog,cog,ddmmyy,
+//! magvar,E[,mode]*hh`; the checksum is the XOR of every character between `$` and `*`. RMC's
+//! two-digit year is read as 1980–2079 (GPS began in 1980).
+
+mod decode;
+mod encode;
+mod frame;
+
+pub use decode::{NmeaDecoder, MAX_LINE};
+pub use encode::encode;
+pub use frame::{checksum, SentenceKind, TimeSentence};
