@@ -1,0 +1,184 @@
+#!/usr/bin/env bash
+# The real SocketCAN stack, tested in a VM: a stock Debian kernel booted by qemu from a
+# small initramfs (build-image.sh), with the repository and the host-built binaries shared
+# over virtio-9p. Inside, vcan0 must carry what cansend and canplayer put on it (stage 1)
+# and, when starfixd and starfix are built, starfixd must read the golden CAN recordings
+# from vcan0 and publish the same fixes as the offline `starfix solve` (stage 2).
+# See docs/vcan.md.
+#
+# Usage: tests/vcan/run.sh [--bzimage] [--stage1]
+#   --bzimage  boot the compressed bzImage (slower) instead of the PVH vmlinux
+#   --stage1   only the can-utils checks, even when starfix binaries exist
+# Environment:
+#   VCAN_CACHE     image cache (default tests/vcan/.cache), keyed by package versions
+#   VCAN_BIN_DIR   where starfixd/starfix are (default: $CARGO_TARGET_DIR or target/,
+#                  release preferred over debug)
+#   VCAN_TIMEOUT   seconds before a boot counts as hung (default 240); one retry
+#   VCAN_NO_INSTALL=1  never call apt-get (fail instead when something is missing)
+# Exit: 0 all checks passed, 1 a check failed or the VM never reported.
+set -euo pipefail
+
+here=$(cd "$(dirname "$0")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+cache=${VCAN_CACHE:-$here/.cache}
+timeout_s=${VCAN_TIMEOUT:-240}
+kernel_kind=vmlinux
+stage1_only=0
+for a in "$@"; do
+	case $a in
+	--bzimage) kernel_kind=bzImage ;;
+	--stage1) stage1_only=1 ;;
+	-h | --help)
+		sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'
+		exit 0
+		;;
+	*)
+		echo "run.sh: unknown argument $a" >&2
+		exit 1
+		;;
+	esac
+done
+
+t_all=$SECONDS
+timings=()
+lap() { timings+=("$(printf '%-48s %4d s' "$1" $((SECONDS - $2)))"); }
+say() { echo "vcan: $*"; }
+
+# --- 1. host tools ---------------------------------------------------------------------
+t=$SECONDS
+need=()
+have_pkg() { [ "$(dpkg-query -W -f '${Status}' "$1" 2>/dev/null)" = "install ok installed" ]; }
+command -v qemu-system-x86_64 >/dev/null || need+=(qemu-system-x86)
+# The static busybox: the dynamic `busybox` package would need its libraries in the VM.
+have_pkg busybox-static || need+=(busybox-static)
+command -v candump >/dev/null || need+=(can-utils)
+command -v cpio >/dev/null || need+=(cpio)
+command -v depmod >/dev/null || need+=(kmod)
+command -v xz >/dev/null || need+=(xz-utils)
+if [ ${#need[@]} -gt 0 ]; then
+	if [ "${VCAN_NO_INSTALL:-0}" = 1 ] || [ "$(id -u)" != 0 ]; then
+		say "missing packages: ${need[*]} (install them, or run as root)"
+		exit 1
+	fi
+	say "installing ${need[*]}"
+	export DEBIAN_FRONTEND=noninteractive
+	apt-get update -q >/dev/null
+	apt-get install -y -q --no-install-recommends "${need[@]}" >/dev/null
+fi
+# apt-get download needs package lists: a fresh container has none.
+if ! apt-cache policy linux-image-amd64 2>/dev/null | grep -q 'Candidate: [0-9]'; then
+	[ "$(id -u)" = 0 ] && [ "${VCAN_NO_INSTALL:-0}" != 1 ] && apt-get update -q >/dev/null
+fi
+lap "host packages" $t
+
+# --- 2. kernel and initramfs (cached) ---------------------------------------------------
+t=$SECONDS
+mkdir -p "$cache"
+# One builder at a time per cache (parallel CI jobs on one machine).
+exec 9>"$cache/.lock"
+flock 9
+img=$("$here/build-image.sh" "$cache")
+flock -u 9
+lap "kernel + initramfs (cached or built)" $t
+
+# --- 3. what the VM gets: stage (read-only) and out (writable) --------------------------
+run=$(mktemp -d "$cache/run.XXXXXX")
+trap 'rm -rf "$run"' EXIT
+stage=$run/stage
+out=$cache/out # kept after the run for inspection
+rm -rf "$out"
+mkdir -p "$stage/data" "$stage/bin" "$stage/lib" "$out"
+cp "$here/guest.sh" "$stage/"
+cp "$here/data/stage1.log" "$stage/data/"
+
+# Host-built binaries for stage 2: shared as they are (dynamically linked against the
+# host's glibc, which is the one in the initramfs), plus any library ldd lists that the
+# image does not carry.
+bin_dir=${VCAN_BIN_DIR:-}
+if [ -z "$bin_dir" ]; then
+	tgt=${CARGO_TARGET_DIR:-$repo/target}
+	for d in "$tgt/release" "$tgt/debug"; do
+		if [ -x "$d/starfixd" ] && [ -x "$d/starfix" ]; then
+			bin_dir=$d
+			break
+		fi
+	done
+fi
+stage2=0
+if [ "$stage1_only" = 0 ] && [ -n "$bin_dir" ] && [ -f "$here/stage2.sh" ]; then
+	stage2=1
+	for b in starfixd starfix; do
+		cp "$bin_dir/$b" "$stage/bin/"
+		ldd "$bin_dir/$b" | awk '/=> \// { print $3 }' | while read -r lib; do
+			cp -Ln "$lib" "$stage/lib/" 2>/dev/null || true
+		done
+	done
+	"$here/stage2-host.sh" prepare "$repo" "$stage" "$stage/bin/starfix"
+	cp "$here/stage2.sh" "$stage/"
+	chmod +x "$stage/stage2.sh"
+	say "stage 2: starfixd and starfix from $bin_dir"
+elif [ "$stage1_only" = 0 ]; then
+	say "stage 2 skipped: no starfixd/starfix built (cargo build -p starfix-daemon), or --stage1"
+fi
+
+# --- 4. boot ---------------------------------------------------------------------------
+# KVM only where it can run a stock kernel: a writable /dev/kvm backed by the hardware
+# modules. (A software KVM such as kvm_pvm exposes /dev/kvm but cannot boot this kernel.)
+accel=(-accel tcg)
+accel_name=tcg
+if [ -w /dev/kvm ] && { [ -d /sys/module/kvm_intel ] || [ -d /sys/module/kvm_amd ]; }; then
+	accel=(-accel kvm -cpu host)
+	accel_name=kvm
+fi
+
+boot() { # kernel file, console log
+	local share=()
+	share+=(-fsdev "local,id=repo,path=$repo,security_model=none,readonly=on")
+	share+=(-device virtio-9p-pci,fsdev=repo,mount_tag=repo)
+	share+=(-fsdev "local,id=stage,path=$stage,security_model=none,readonly=on")
+	share+=(-device virtio-9p-pci,fsdev=stage,mount_tag=stage)
+	share+=(-fsdev "local,id=out,path=$out,security_model=none")
+	share+=(-device virtio-9p-pci,fsdev=out,mount_tag=out)
+	# Console bytes pass through sed: SeaBIOS's terminal escapes and CRs removed.
+	timeout --foreground -k 5 "$timeout_s" \
+		qemu-system-x86_64 -nographic -serial stdio -monitor none -nodefaults -no-reboot \
+		"${accel[@]}" -m 512 -smp 1 \
+		-kernel "$1" -initrd "$img/initramfs.gz" \
+		-append "console=ttyS0 panic=-1 quiet" \
+		"${share[@]}" </dev/null 2>&1 |
+		sed -u 's/\x1b\[[0-9;?]*[a-zA-Z]//g; s/\x1bc//g; s/\r$//' | tee "$2"
+	return "${PIPESTATUS[0]}"
+}
+
+result=""
+for attempt in 1 2; do
+	t=$SECONDS
+	say "boot $attempt: $kernel_kind, $accel_name, timeout ${timeout_s} s"
+	rc=0
+	boot "$img/$kernel_kind" "$out/console.log" || rc=$?
+	lap "VM boot + test (attempt $attempt, $kernel_kind, $accel_name)" $t
+	result=$(grep -a '^VCAN-RESULT:' "$out/console.log" | tail -n1 || true)
+	if [ -n "$result" ]; then break; fi
+	say "no verdict from the VM (qemu/timeout exit $rc)"
+	# Hung (timeout) or died without a verdict: once more, and from the bzImage if the
+	# PVH entry never even reached /init.
+	grep -aq '^VCAN-BOOTED:' "$out/console.log" || kernel_kind=bzImage
+done
+
+status=1
+case $result in
+"VCAN-RESULT: PASS") status=0 ;;
+esac
+
+# --- 5. stage 2, host side: the service's fixes against the offline solve ---------------
+if [ "$stage2" = 1 ] && [ -n "$result" ]; then
+	t=$SECONDS
+	if "$here/stage2-host.sh" compare "$repo" "$stage" "$out"; then :; else status=1; fi
+	lap "stage 2 comparison (host)" $t
+fi
+
+lap "total" $t_all
+echo "vcan: timings"
+printf '  %s\n' "${timings[@]}"
+if [ "$status" = 0 ]; then say "PASS"; else say "FAIL (${result:-no verdict})"; fi
+exit "$status"
