@@ -6,7 +6,16 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod correct;
+pub mod earth;
+pub mod eop;
+pub mod covariance;
 pub mod error;
+pub mod karcher;
+pub mod rotation;
+pub mod solver;
+pub mod starfield;
+pub mod tilt;
 pub mod time;
 
 pub use error::Error;

@@ -1,0 +1,546 @@
+//! Tracker corrections: annual aberration, diurnal aberration and refraction, removed from a
+//! reported attitude the way a tracker sees them.
+//!
+//! A tracker fits the catalogue (ICRS) directions of the stars it identifies to where it sees
+//! them (CONTRACT): the apparent directions, displaced by aberration (observer velocity) and
+//! refraction. The reported `C_s^i` is therefore the true attitude turned by the best-fit
+//! rotation of that displacement field over the field of view. [`Reducer`] rebuilds that
+//! rotation: it pushes a uniform virtual star field (equal-area rings across the field of
+//! view) through the forward model ([`Sky::apparent`]) and refits it with [`wahba`], then
+//! applies its inverse. Aberration is ERFA's `ab` (relativistic, Earth barycentric velocity
+//! from `epv00` plus the site's rotation velocity); refraction is Bennett's formula, the
+//! paper's equation (2), applied along the vertical circle.
+//!
+//! The correction changes slowly (the annual aberration turns with the Earth, ~0.0015″/s), so
+//! it is computed at knots every [`Reducer::knot_seconds`] and linearly interpolated; a knot is
+//! kept while the uncorrected Earth-fixed boresight stays within
+//! [`Reducer::reuse_tolerance_arcsec`] of the one it was computed for (refraction's gradient,
+//! ≲ 1.5″ per degree near 30° from the zenith, makes the reuse error ≲ 0.01″ at 30″).
+
+use std::sync::Mutex;
+
+use nalgebra::{Rotation3, Vector3};
+use sofars::astro::ab;
+use sofars::coords::gd2gc;
+use sofars::eph::epv00;
+
+use crate::earth::Earth;
+use crate::rotation::log;
+pub use crate::starfield::wahba;
+use crate::starfield::{ring_field, valid_rotation};
+use crate::time::Utc;
+use crate::Error;
+
+const AS2R: f64 = std::f64::consts::PI / (180.0 * 3600.0);
+/// Speed of light, au/day (ERFA `DC`).
+const C_AU_PER_DAY: f64 = 86_400.0 / (149_597_870.7e3 / 299_792_458.0);
+/// Earth rotation rate, rad/s: the rate of the Earth rotation angle (ERFA `pvtob`'s `OM`).
+const OMEGA_EARTH: f64 = 1.002_737_811_911_354_5 * std::f64::consts::TAU / 86_400.0;
+
+/// Approximate site position for diurnal aberration and refraction. Astronomical latitude and
+/// longitude (what the solve yields) stand in for geodetic: 50″ of deflection changes the
+/// site velocity by 1e-4 of 0.3″.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Site {
+    /// Latitude, radians, north positive.
+    pub lat_rad: f64,
+    /// Longitude, radians, east positive.
+    pub lon_rad: f64,
+    /// Height above the ellipsoid, m.
+    pub height_m: f64,
+}
+
+impl Site {
+    fn check(&self) -> Result<(), Error> {
+        let ok = self.lat_rad.is_finite()
+            && self.lon_rad.is_finite()
+            && self.height_m.is_finite()
+            && self.lat_rad.abs() <= std::f64::consts::FRAC_PI_2
+            && (-1e4..1e5).contains(&self.height_m);
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::InvalidInput {
+                what: "site",
+                reason: format!("{self:?} is not a place on Earth"),
+            })
+        }
+    }
+
+    /// The local vertical (up) in ITRS from the astronomical latitude and longitude.
+    fn up_itrs(&self) -> Vector3<f64> {
+        let (sl, cl) = self.lat_rad.sin_cos();
+        let (so, co) = self.lon_rad.sin_cos();
+        Vector3::new(cl * co, cl * so, sl)
+    }
+
+    fn key(&self) -> [u64; 3] {
+        [
+            self.lat_rad.to_bits(),
+            self.lon_rad.to_bits(),
+            self.height_m.to_bits(),
+        ]
+    }
+}
+
+/// The refraction model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Refraction {
+    /// No refraction (a tracker above the atmosphere, or a test).
+    None,
+    /// Bennett's formula, paper equation (2), for the given pressure and temperature.
+    Bennett {
+        /// Pressure, kPa.
+        pressure_kpa: f64,
+        /// Temperature, °C.
+        temperature_c: f64,
+    },
+}
+
+impl Refraction {
+    fn check(&self) -> Result<(), Error> {
+        match *self {
+            Refraction::None => Ok(()),
+            Refraction::Bennett {
+                pressure_kpa,
+                temperature_c,
+            } => {
+                if pressure_kpa.is_finite()
+                    && (0.0..=200.0).contains(&pressure_kpa)
+                    && temperature_c.is_finite()
+                    && (-100.0..=100.0).contains(&temperature_c)
+                {
+                    Ok(())
+                } else {
+                    Err(Error::InvalidInput {
+                        what: "refraction",
+                        reason: format!(
+                            "pressure {pressure_kpa} kPa / temperature {temperature_c} °C out of range"
+                        ),
+                    })
+                }
+            }
+        }
+    }
+
+    /// Refraction R (radians) at apparent elevation `el_app` (radians): paper eq. (2),
+    /// `R = (1/60)(P/101)(283/(273+T)) cot(el′ + 7.31/(el′ + 4.4))` degrees (el′ in degrees),
+    /// minus its value at the zenith (−0.08″) so that R is zero there, as the paper states.
+    pub fn r(&self, el_app: f64) -> f64 {
+        match *self {
+            Refraction::None => 0.0,
+            Refraction::Bennett {
+                pressure_kpa,
+                temperature_c,
+            } => {
+                let k = (pressure_kpa / 101.0) * (283.0 / (273.0 + temperature_c)) / 60.0;
+                let cot = |h_deg: f64| 1.0 / (h_deg + 7.31 / (h_deg + 4.4)).to_radians().tan();
+                (k * (cot(el_app.to_degrees()) - cot(90.0))).to_radians()
+            }
+        }
+    }
+}
+
+/// Which effects the forward model applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Effects {
+    /// Annual aberration only (geocentric observer).
+    Annual,
+    /// Annual and diurnal aberration.
+    Aberration,
+    /// Aberration and refraction.
+    All,
+}
+
+/// The sky as seen from one place and instant: everything the forward model needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sky {
+    /// ITRS → GCRS at the instant.
+    pub c_e_i: Rotation3<f64>,
+    /// Earth's barycentric velocity / c, GCRS (≈ BCRS axes).
+    pub v_earth: Vector3<f64>,
+    /// The site's velocity from Earth rotation / c, GCRS (zero without a site).
+    pub v_site: Vector3<f64>,
+    /// Sun–Earth distance, au (for `ab`'s gravitational term).
+    pub sun_au: f64,
+    /// Local vertical in GCRS (without a site: none).
+    pub up: Option<Vector3<f64>>,
+    /// The refraction model.
+    pub refraction: Refraction,
+}
+
+impl Sky {
+    /// Apparent direction of a star whose catalogue (ICRS) direction is the unit vector `u`:
+    /// aberration (`ab`) for the observer velocity, then refraction lifting it along its
+    /// vertical circle. Errors: with refraction, a star below the horizon.
+    pub fn apparent(&self, u: &Vector3<f64>, effects: Effects) -> Result<Vector3<f64>, Error> {
+        let v = match effects {
+            Effects::Annual => self.v_earth,
+            _ => self.v_earth + self.v_site,
+        };
+        let bm1 = (1.0 - v.norm_squared()).sqrt();
+        let p = ab(&[u.x, u.y, u.z], &[v.x, v.y, v.z], self.sun_au, bm1);
+        let a = Vector3::new(p[0], p[1], p[2]);
+        if effects != Effects::All {
+            return Ok(a);
+        }
+        let (Some(up), Refraction::Bennett { .. }) = (self.up, self.refraction) else {
+            return Ok(a);
+        };
+        let sin_el = a.dot(&up).clamp(-1.0, 1.0);
+        let el = sin_el.asin();
+        if el < 0.0 {
+            return Err(Error::InvalidInput {
+                what: "attitude",
+                reason: format!(
+                    "a star in the field of view is {:.2}° below the horizon: refraction undefined",
+                    -el.to_degrees()
+                ),
+            });
+        }
+        // Solve el′ − R(el′) = el by fixed point (|dR/del′| < 0.02 above 1°).
+        let mut el_app = el;
+        for _ in 0..6 {
+            el_app = el + self.refraction.r(el_app);
+        }
+        let dr = el_app - el;
+        let toward_zenith = up - a * sin_el;
+        let n = toward_zenith.norm();
+        if n < 1e-12 {
+            return Ok(a); // at the zenith R = 0
+        }
+        let (s, c) = dr.sin_cos();
+        Ok(a * c + toward_zenith * (s / n))
+    }
+}
+
+/// Magnitudes of the corrections applied to a frame, arcseconds (rotation angles of the
+/// fitted corrections).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Applied {
+    /// Annual aberration.
+    pub annual_arcsec: f64,
+    /// Diurnal aberration (zero without a site).
+    pub diurnal_arcsec: f64,
+    /// Refraction (zero without a site or with `Refraction::None`).
+    pub refraction_arcsec: f64,
+    /// All of them together.
+    pub total_arcsec: f64,
+}
+
+/// A reduced frame: the corrected attitude and what was applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reduction {
+    /// Corrected sensor → ITRS rotation `C_s^e`.
+    pub c_s_e: Rotation3<f64>,
+    /// The corrections removed.
+    pub applied: Applied,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Knot {
+    site: Option<[u64; 3]>,
+    k: i64,
+    boresight_e: Vector3<f64>,
+    /// Rotation vector of the Earth-frame correction `Q_e` (C_s^e = Q_e C_raw^e).
+    q_e: Vector3<f64>,
+    applied: Applied,
+}
+
+/// Rings × stars per ring of the virtual field (48 stars: ample for a rigid fit whose
+/// displacement field is smooth).
+const RINGS: usize = 6;
+const PER_RING: usize = 8;
+const CACHE_KNOTS: usize = 16;
+
+/// Turns reported tracker attitudes into corrected Earth-fixed attitudes `C_s^e`.
+///
+/// `Send + Sync`: the knot cache sits behind a `Mutex`; use through `&self`.
+#[derive(Debug)]
+pub struct Reducer {
+    earth: Earth,
+    refraction: Refraction,
+    fov_rad: f64,
+    knot_s: f64,
+    reuse_tol_rad: f64,
+    field: Vec<Vector3<f64>>,
+    cache: Mutex<Vec<Knot>>,
+}
+
+impl Reducer {
+    /// A reducer with a 20° field of view, knots every 4 s, reuse within 30″.
+    /// Errors: a refraction model with out-of-range pressure or temperature.
+    pub fn new(earth: Earth, refraction: Refraction) -> Result<Reducer, Error> {
+        refraction.check()?;
+        let fov_rad = 20f64.to_radians();
+        Ok(Reducer {
+            earth,
+            refraction,
+            fov_rad,
+            knot_s: 4.0,
+            reuse_tol_rad: 30.0 * AS2R,
+            field: ring_field(fov_rad / 2.0, RINGS, PER_RING, 0.0),
+            cache: Mutex::new(Vec::with_capacity(CACHE_KNOTS)),
+        })
+    }
+
+    /// Sets the full field of view of the tracker (degrees, 1–90).
+    pub fn with_fov_deg(mut self, fov_deg: f64) -> Result<Reducer, Error> {
+        if !(fov_deg.is_finite() && (1.0..=90.0).contains(&fov_deg)) {
+            return Err(Error::InvalidInput {
+                what: "field of view",
+                reason: format!("{fov_deg}° is not in [1, 90]"),
+            });
+        }
+        self.fov_rad = fov_deg.to_radians();
+        self.field = ring_field(self.fov_rad / 2.0, RINGS, PER_RING, 0.0);
+        self.clear_cache();
+        Ok(self)
+    }
+
+    /// Sets the knot spacing (s, 0.1–60) and the reuse tolerance (arcsec, 0.1–3600).
+    pub fn with_knots(mut self, knot_s: f64, reuse_tol_arcsec: f64) -> Result<Reducer, Error> {
+        if !(knot_s.is_finite() && (0.1..=60.0).contains(&knot_s))
+            || !(reuse_tol_arcsec.is_finite() && (0.1..=3600.0).contains(&reuse_tol_arcsec))
+        {
+            return Err(Error::InvalidInput {
+                what: "knot settings",
+                reason: format!("{knot_s} s / {reuse_tol_arcsec}″ out of range"),
+            });
+        }
+        self.knot_s = knot_s;
+        self.reuse_tol_rad = reuse_tol_arcsec * AS2R;
+        self.clear_cache();
+        Ok(self)
+    }
+
+    fn clear_cache(&self) {
+        self.cache.lock().unwrap_or_else(|e| e.into_inner()).clear();
+    }
+
+    /// The Earth orientation model.
+    pub fn earth(&self) -> &Earth {
+        &self.earth
+    }
+    /// The refraction model.
+    pub fn refraction(&self) -> Refraction {
+        self.refraction
+    }
+    /// Full field of view, radians.
+    pub fn fov_rad(&self) -> f64 {
+        self.fov_rad
+    }
+    /// Knot spacing, seconds.
+    pub fn knot_seconds(&self) -> f64 {
+        self.knot_s
+    }
+    /// Reuse tolerance of a knot, arcseconds.
+    pub fn reuse_tolerance_arcsec(&self) -> f64 {
+        self.reuse_tol_rad / AS2R
+    }
+
+    /// The sky at `t` seen from `site` (geocentric without one): `C_e^i`, velocities,
+    /// vertical. Errors: `t` outside the EOP table, invalid time or site.
+    pub fn sky(&self, t: Utc, site: Option<&Site>) -> Result<Sky, Error> {
+        let st = self.earth.state(t)?;
+        // epv00 takes TDB; TT differs by < 2 ms, i.e. 1e-10 of the velocity change.
+        let (pvh, pvb) = epv00(st.tt.0.hi, st.tt.0.lo).ok_or_else(|| Error::InvalidInput {
+            what: "time",
+            reason: "outside the 1900–2100 range of epv00".into(),
+        })?;
+        let v_earth = Vector3::new(pvb[1][0], pvb[1][1], pvb[1][2]) / C_AU_PER_DAY;
+        let sun_au = Vector3::new(pvh[0][0], pvh[0][1], pvh[0][2]).norm();
+        let (v_site, up) = match site {
+            None => (Vector3::zeros(), None),
+            Some(s) => {
+                s.check()?;
+                let r = gd2gc(1, s.lon_rad, s.lat_rad, s.height_m).map_err(|_| {
+                    Error::InvalidInput {
+                        what: "site",
+                        reason: "gd2gc rejected the position".into(),
+                    }
+                })?;
+                let r = Vector3::new(r[0], r[1], r[2]);
+                // v = C_e^i (ω × r): the rotation velocity seen from the GCRS.
+                let v_itrs = Vector3::new(0.0, 0.0, OMEGA_EARTH).cross(&r);
+                (
+                    st.c_e_i * v_itrs / 299_792_458.0,
+                    Some(st.c_e_i * s.up_itrs()),
+                )
+            }
+        };
+        Ok(Sky {
+            c_e_i: st.c_e_i,
+            v_earth,
+            v_site,
+            sun_au,
+            up,
+            refraction: self.refraction,
+        })
+    }
+
+    /// The inertial correction `Q` with `C_s^i(true) = Q C_s^i(reported)`: the virtual field
+    /// fitted around the current estimate, iterated twice (the field's dependence on the
+    /// estimate is second order: 20″ × 1e-4).
+    fn fit(
+        &self,
+        sky: &Sky,
+        c_rep: &Rotation3<f64>,
+        effects: Effects,
+    ) -> Result<Rotation3<f64>, Error> {
+        let mut q = Rotation3::identity();
+        for _ in 0..2 {
+            let c_est = q * c_rep;
+            let mut pairs = Vec::with_capacity(self.field.len());
+            for d in &self.field {
+                let u = c_est * d;
+                pairs.push((u, sky.apparent(&u, effects)?));
+            }
+            q = wahba(&pairs)?;
+        }
+        Ok(q)
+    }
+
+    /// Computes the correction at knot `k` for the uncorrected Earth-fixed attitude `c_raw_e`.
+    fn knot(
+        &self,
+        k: i64,
+        t0: Utc,
+        t_k_offset: f64,
+        c_raw_e: &Rotation3<f64>,
+        site: Option<&Site>,
+    ) -> Result<Knot, Error> {
+        let t_k = self.earth.leaps().add_seconds(t0, t_k_offset)?;
+        let sky = self.sky(t_k, site)?;
+        let c_rep = sky.c_e_i * c_raw_e;
+        let to_e = |q: &Rotation3<f64>| sky.c_e_i.inverse() * q * sky.c_e_i;
+        let (q_e, applied) = match site {
+            None => {
+                let q = self.fit(&sky, &c_rep, Effects::Annual)?;
+                let a = log(&q).norm() / AS2R;
+                (
+                    to_e(&q),
+                    Applied {
+                        annual_arcsec: a,
+                        total_arcsec: a,
+                        ..Applied::default()
+                    },
+                )
+            }
+            Some(_) => {
+                let q_ann = self.fit(&sky, &c_rep, Effects::Annual)?;
+                let q_ab = self.fit(&sky, &c_rep, Effects::Aberration)?;
+                let q_all = self.fit(&sky, &c_rep, Effects::All)?;
+                (
+                    to_e(&q_all),
+                    Applied {
+                        annual_arcsec: log(&q_ann).norm() / AS2R,
+                        diurnal_arcsec: log(&(q_ab * q_ann.inverse())).norm() / AS2R,
+                        refraction_arcsec: log(&(q_all * q_ab.inverse())).norm() / AS2R,
+                        total_arcsec: log(&q_all).norm() / AS2R,
+                    },
+                )
+            }
+        };
+        Ok(Knot {
+            site: site.map(Site::key),
+            k,
+            boresight_e: c_raw_e * Vector3::z(),
+            q_e: log(&q_e),
+            applied,
+        })
+    }
+
+    /// Corrected sensor → ITRS attitude `C_s^e` from the reported `C_s^i` at `t`. With
+    /// `site: None` only annual aberration is removed (the first pass, before the position is
+    /// known); with a site, diurnal aberration and refraction too.
+    ///
+    /// Errors: a non-finite or non-orthonormal matrix, `t` outside the EOP table, a site off
+    /// the Earth, a field of view reaching below the horizon (with refraction).
+    pub fn reduce(
+        &self,
+        t: Utc,
+        c_s_i_reported: &Rotation3<f64>,
+        site: Option<&Site>,
+    ) -> Result<Rotation3<f64>, Error> {
+        Ok(self.reduce_detailed(t, c_s_i_reported, site)?.c_s_e)
+    }
+
+    /// As [`Reducer::reduce`], also reporting the magnitudes of the corrections applied.
+    pub fn reduce_detailed(
+        &self,
+        t: Utc,
+        c_s_i_reported: &Rotation3<f64>,
+        site: Option<&Site>,
+    ) -> Result<Reduction, Error> {
+        valid_rotation(c_s_i_reported, "reported attitude C_s^i")?;
+        let leaps = self.earth.leaps();
+        let c_e_i = self.earth.c_e_i(t)?;
+        let c_raw_e = c_e_i.inverse() * c_s_i_reported;
+        // Knot index on a TAI count: continuous across leap seconds.
+        let tai = leaps.tai(t)?;
+        let tai_s = (tai.0.hi - 2_400_000.5) * 86_400.0 + tai.0.lo * 86_400.0;
+        let kf = (tai_s / self.knot_s).floor();
+        let k0 = kf as i64;
+        let alpha = tai_s / self.knot_s - kf;
+        let boresight = c_raw_e * Vector3::z();
+        let key = site.map(Site::key);
+        let mut found: [Option<Knot>; 2] = [None, None];
+        {
+            let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+            for (slot, k) in found.iter_mut().zip([k0, k0 + 1]) {
+                *slot = cache
+                    .iter()
+                    .find(|n| {
+                        n.k == k
+                            && n.site == key
+                            && n.boresight_e.angle(&boresight) <= self.reuse_tol_rad
+                    })
+                    .copied();
+            }
+        }
+        let mut knots = [Knot {
+            site: key,
+            k: k0,
+            boresight_e: boresight,
+            q_e: Vector3::zeros(),
+            applied: Applied::default(),
+        }; 2];
+        for (i, slot) in found.iter().enumerate() {
+            knots[i] = match slot {
+                Some(n) => *n,
+                None => {
+                    let offset = (i as f64 - alpha) * self.knot_s;
+                    let n = self.knot(k0 + i as i64, t, offset, &c_raw_e, site)?;
+                    let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+                    cache.insert(0, n);
+                    cache.truncate(CACHE_KNOTS);
+                    n
+                }
+            };
+        }
+        let q = knots[0].q_e * (1.0 - alpha) + knots[1].q_e * alpha;
+        let c_s_e = Rotation3::new(q) * c_raw_e;
+        let a0 = knots[0].applied;
+        Ok(Reduction { c_s_e, applied: a0 })
+    }
+
+    /// The same correction without knots or cache (slow: a star-field fit per call). For
+    /// tests of the cached path.
+    pub fn reduce_direct(
+        &self,
+        t: Utc,
+        c_s_i_reported: &Rotation3<f64>,
+        site: Option<&Site>,
+    ) -> Result<Rotation3<f64>, Error> {
+        valid_rotation(c_s_i_reported, "reported attitude C_s^i")?;
+        let sky = self.sky(t, site)?;
+        let effects = if site.is_some() {
+            Effects::All
+        } else {
+            Effects::Annual
+        };
+        let q = self.fit(&sky, c_s_i_reported, effects)?;
+        Ok(sky.c_e_i.inverse() * q * c_s_i_reported)
+    }
+}

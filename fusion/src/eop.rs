@@ -1,0 +1,304 @@
+//! IERS Earth orientation parameters: `finals2000A.all` parsing and interpolation.
+//!
+//! Columns per the IERS `ReadMe.finals2000A` (Bulletin A values: polar motion xp, yp in
+//! arcsec, UT1−UTC in s, the celestial pole offsets dX, dY w.r.t. IAU 2000A in mas). Each
+//! value carries an `I` (IERS, observed) or `P` (prediction) flag; predictions are used and
+//! flagged. The file ends in rows holding only a date: the usable range ends at the last row
+//! with polar motion and UT1. Past the end of the dX/dY predictions those two are taken as
+//! zero (they are below 1 mas) and flagged as predicted.
+//!
+//! Interpolation is 4-point Lagrange (cubic) on the daily rows, as IERS `interp.f` does
+//! (without its sub-daily tidal terms, ≲ 0.1 ms in UT1). UT1 is interpolated as UT1−TAI,
+//! which has no leap-second steps. A date outside the table is [`Error::OutsideEop`]: never
+//! extrapolated.
+//!
+//! No I/O: text in, table out.
+
+use crate::time::{LeapTable, Utc};
+use crate::Error;
+
+const AS2R: f64 = std::f64::consts::PI / (180.0 * 3600.0);
+const MAS2R: f64 = AS2R / 1000.0;
+
+/// One daily row of `finals2000A.all` (0h UTC of `mjd`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EopRow {
+    /// UTC day.
+    pub mjd: i64,
+    /// Polar motion x, arcsec.
+    pub xp_arcsec: f64,
+    /// Polar motion y, arcsec.
+    pub yp_arcsec: f64,
+    /// UT1 − UTC, s.
+    pub ut1_minus_utc_s: f64,
+    /// UT1 − TAI, s (UT1−UTC minus the day's TAI−UTC): continuous across leap seconds.
+    pub ut1_minus_tai_s: f64,
+    /// Celestial pole offset dX w.r.t. IAU 2000A, mas (`None` where the file has none).
+    pub dx_mas: Option<f64>,
+    /// Celestial pole offset dY w.r.t. IAU 2000A, mas.
+    pub dy_mas: Option<f64>,
+    /// Any of polar motion, UT1 or nutation on this row is a prediction (`P`) or missing.
+    pub predicted: bool,
+}
+
+/// Earth orientation at one instant, interpolated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EopSample {
+    /// Polar motion x, radians.
+    pub xp: f64,
+    /// Polar motion y, radians.
+    pub yp: f64,
+    /// Celestial pole offset dX, radians (added to the IAU 2006/2000A X).
+    pub dx: f64,
+    /// Celestial pole offset dY, radians.
+    pub dy: f64,
+    /// UT1 − TAI, s.
+    pub ut1_minus_tai_s: f64,
+    /// The interpolation used a predicted row.
+    pub predicted: bool,
+    /// Days since the last observed (non-predicted) row; negative inside observed data.
+    pub age_days: f64,
+}
+
+/// The parsed table of daily EOP rows plus the leap-second table it was read with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EopTable {
+    rows: Vec<EopRow>,
+    leaps: LeapTable,
+    last_observed_mjd: Option<i64>,
+}
+
+const FILE: &str = "finals2000A.all";
+
+/// Bytes `a..=b` (1-based, as the ReadMe numbers them) of `line`, trimmed; `None` when blank
+/// or past the end of the line.
+fn field(line: &str, a: usize, b: usize) -> Option<&str> {
+    let end = b.min(line.len());
+    if a - 1 >= end {
+        return None;
+    }
+    let s = line.get(a - 1..end)?.trim();
+    (!s.is_empty()).then_some(s)
+}
+
+fn number(line: &str, a: usize, b: usize, no: usize, what: &str) -> Result<Option<f64>, Error> {
+    match field(line, a, b) {
+        None => Ok(None),
+        Some(s) => match s.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(Some(v)),
+            _ => Err(Error::Parse {
+                file: FILE,
+                line: no,
+                reason: format!("{what} {s:?} (bytes {a}-{b}) is not a number"),
+            }),
+        },
+    }
+}
+
+impl EopTable {
+    /// Parses `finals2000A.all` text. `leaps` gives TAI−UTC for UT1−TAI. Errors: a malformed
+    /// number, non-ASCII text, rows that are not consecutive days, or no usable row.
+    pub fn parse(finals_text: &str, leaps: LeapTable) -> Result<EopTable, Error> {
+        let mut rows: Vec<EopRow> = Vec::new();
+        for (i, line) in finals_text.lines().enumerate() {
+            let no = i + 1;
+            if line.trim().is_empty() {
+                continue;
+            }
+            if !line.is_ascii() {
+                return Err(Error::Parse {
+                    file: FILE,
+                    line: no,
+                    reason: "not ASCII".into(),
+                });
+            }
+            let mjd = number(line, 8, 15, no, "MJD")?.ok_or_else(|| Error::Parse {
+                file: FILE,
+                line: no,
+                reason: "no MJD in bytes 8-15".into(),
+            })?;
+            let xp = number(line, 19, 27, no, "PM-x")?;
+            let yp = number(line, 38, 46, no, "PM-y")?;
+            let dut = number(line, 59, 68, no, "UT1-UTC")?;
+            let dx = number(line, 98, 106, no, "dX")?;
+            let dy = number(line, 117, 125, no, "dY")?;
+            let (Some(xp), Some(yp), Some(dut)) = (xp, yp, dut) else {
+                // A date-only row: the usable range has ended (blank trailing rows).
+                break;
+            };
+            if mjd.fract() != 0.0 || !(0.0..1e6).contains(&mjd) {
+                return Err(Error::Parse {
+                    file: FILE,
+                    line: no,
+                    reason: format!("MJD {mjd} is not a whole day"),
+                });
+            }
+            let mjd = mjd as i64;
+            if let Some(prev) = rows.last() {
+                if mjd != prev.mjd + 1 {
+                    return Err(Error::Parse {
+                        file: FILE,
+                        line: no,
+                        reason: format!("MJD {mjd} does not follow {}", prev.mjd),
+                    });
+                }
+            }
+            let flag = |col: usize| line.as_bytes().get(col - 1).copied().unwrap_or(b' ');
+            let predicted =
+                flag(17) != b'I' || flag(58) != b'I' || flag(96) != b'I' || dx.is_none();
+            let dat = leaps.tai_minus_utc(mjd).map_err(|e| Error::Parse {
+                file: FILE,
+                line: no,
+                reason: e.to_string(),
+            })?;
+            rows.push(EopRow {
+                mjd,
+                xp_arcsec: xp,
+                yp_arcsec: yp,
+                ut1_minus_utc_s: dut,
+                ut1_minus_tai_s: dut - dat,
+                dx_mas: dx,
+                dy_mas: dy,
+                predicted,
+            });
+        }
+        if rows.len() < 2 {
+            return Err(Error::Parse {
+                file: FILE,
+                line: 0,
+                reason: "fewer than two usable rows".into(),
+            });
+        }
+        let last_observed_mjd = rows.iter().rev().find(|r| !r.predicted).map(|r| r.mjd);
+        Ok(EopTable {
+            rows,
+            leaps,
+            last_observed_mjd,
+        })
+    }
+
+    /// Builds the table from the text of `finals2000A.all` and, when present, of
+    /// `Leap_Second.dat` (which then overrides the built-in leap-second table).
+    pub fn from_files(finals_text: &str, leap_text: Option<&str>) -> Result<EopTable, Error> {
+        let leaps = match leap_text {
+            Some(t) => LeapTable::parse(t)?,
+            None => LeapTable::builtin(),
+        };
+        Self::parse(finals_text, leaps)
+    }
+
+    /// The rows, oldest first (consecutive days).
+    pub fn rows(&self) -> &[EopRow] {
+        &self.rows
+    }
+
+    /// The leap-second table the EOP were read with.
+    pub fn leaps(&self) -> &LeapTable {
+        &self.leaps
+    }
+
+    /// First and last usable UTC MJD.
+    pub fn range(&self) -> (i64, i64) {
+        // Invariant: parse() keeps at least two rows.
+        (self.rows[0].mjd, self.rows[self.rows.len() - 1].mjd)
+    }
+
+    /// Last day whose values are all observed (not predicted): the age of the data.
+    pub fn last_observed_mjd(&self) -> Option<i64> {
+        self.last_observed_mjd
+    }
+
+    /// Interpolated EOP at UTC `t`. Errors: `t` outside the table, or not a valid UTC time.
+    pub fn at(&self, t: Utc) -> Result<EopSample, Error> {
+        let x = t.mjd_f64(&self.leaps)?;
+        self.at_mjd(x)
+    }
+
+    /// Interpolated EOP at a fractional UTC MJD (see [`Utc::mjd_f64`]).
+    pub fn at_mjd(&self, x: f64) -> Result<EopSample, Error> {
+        let (first, last) = self.range();
+        if !x.is_finite() || x < first as f64 || x > last as f64 {
+            return Err(Error::OutsideEop {
+                mjd: x,
+                first: first as f64,
+                last: last as f64,
+            });
+        }
+        let n = self.rows.len();
+        let rel = x - first as f64;
+        // Interval [i, i+1] containing x (the last point belongs to the last interval).
+        let i = (rel.floor() as usize).min(n - 2);
+        // 4-point stencil i-1..=i+2, shifted inside the table at its ends.
+        let lo = i.saturating_sub(1).min(n.saturating_sub(4));
+        let hi = (lo + 4).min(n);
+        let stencil = &self.rows[lo..hi];
+        let xs: Vec<f64> = stencil.iter().map(|r| (r.mjd - first) as f64).collect();
+        let w = lagrange_weights(&xs, rel);
+        let mut acc = [0.0f64; 5];
+        for (r, wk) in stencil.iter().zip(&w) {
+            let v = [
+                r.xp_arcsec,
+                r.yp_arcsec,
+                r.dx_mas.unwrap_or(0.0),
+                r.dy_mas.unwrap_or(0.0),
+                r.ut1_minus_tai_s,
+            ];
+            for (a, vk) in acc.iter_mut().zip(v) {
+                *a += wk * vk;
+            }
+        }
+        let frac = rel - i as f64;
+        let predicted = self.rows[i].predicted || (frac > 0.0 && self.rows[i + 1].predicted);
+        let age_days = match self.last_observed_mjd {
+            Some(m) => x - m as f64,
+            None => x - first as f64,
+        };
+        Ok(EopSample {
+            xp: acc[0] * AS2R,
+            yp: acc[1] * AS2R,
+            dx: acc[2] * MAS2R,
+            dy: acc[3] * MAS2R,
+            ut1_minus_tai_s: acc[4],
+            predicted,
+            age_days,
+        })
+    }
+}
+
+/// Lagrange basis weights at `x` for nodes `xs` (2 to 4 distinct nodes).
+fn lagrange_weights(xs: &[f64], x: f64) -> [f64; 4] {
+    let mut w = [0.0; 4];
+    for (j, wj) in w.iter_mut().enumerate().take(xs.len()) {
+        let mut p = 1.0;
+        for (k, &xk) in xs.iter().enumerate() {
+            if k != j {
+                p *= (x - xk) / (xs[j] - xk);
+            }
+        }
+        *wj = p;
+    }
+    w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
+
+    #[test]
+    fn reads_rows_by_column() {
+        let t = EopTable::from_files(FINALS, None).unwrap();
+        // First line of the file: "73 1 2 41684.00 I  0.120733 ... I 0.8084178 ... P -0.766 ... -0.720".
+        let r = t.rows()[0];
+        assert_eq!(r.mjd, 41684);
+        assert_eq!(r.xp_arcsec, 0.120733);
+        assert_eq!(r.yp_arcsec, 0.136966);
+        assert_eq!(r.ut1_minus_utc_s, 0.8084178);
+        assert_eq!(r.dx_mas, Some(-0.766));
+        assert_eq!(r.dy_mas, Some(-0.720));
+        assert!(r.predicted, "nutation flag is P on the first row");
+        // TAI-UTC was 12 s in 1973: UT1-TAI = 0.8084178 - 12.
+        assert!((r.ut1_minus_tai_s - (0.8084178 - 12.0)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,156 @@
+//! The forward model of a star tracker, for simulators and tests, and the Wahba solver.
+//!
+//! [`tracker_report`] is what a tracker on the ground reports: from the true attitude it
+//! places a uniform star field in the field of view, moves every star to where it is seen
+//! (annual and diurnal aberration, refraction: [`crate::correct::Sky::apparent`]), measures
+//! the apparent directions in the sensor frame and fits them to the catalogue directions
+//! with [`wahba`] — as the tracker does. Nothing in it adds a correction back: the reported
+//! attitude comes out of the fit.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use crate::correct::{Effects, Reducer, Site};
+use crate::time::Utc;
+use crate::Error;
+
+/// The rotation `R` minimising `Σ |to_k − R from_k|²` over the pairs `(from_k, to_k)` (unit
+/// vectors, equal weights): Wahba's problem by SVD (Markley 1988). Errors: fewer than two
+/// pairs, non-finite vectors, or a degenerate (collinear) set.
+pub fn wahba(pairs: &[(Vector3<f64>, Vector3<f64>)]) -> Result<Rotation3<f64>, Error> {
+    if pairs.len() < 2 {
+        return Err(Error::InvalidInput {
+            what: "vector pairs",
+            reason: format!("{} pairs; Wahba needs at least two", pairs.len()),
+        });
+    }
+    let mut b = Matrix3::zeros();
+    for (from, to) in pairs {
+        if !(from.iter().all(|v| v.is_finite()) && to.iter().all(|v| v.is_finite())) {
+            return Err(Error::InvalidInput {
+                what: "vector pairs",
+                reason: "non-finite component".into(),
+            });
+        }
+        b += to * from.transpose();
+    }
+    let svd = b.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err(Error::NoConvergence("Wahba SVD"));
+    };
+    let mut s = svd.singular_values;
+    // Sort is not guaranteed by nalgebra: the degeneracy test needs the two largest.
+    s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
+    if !(s[1] > 1e-12 * s[0].max(f64::MIN_POSITIVE)) {
+        return Err(Error::InvalidInput {
+            what: "vector pairs",
+            reason: "collinear: the rotation is not determined".into(),
+        });
+    }
+    let d = (u * v_t).determinant().signum();
+    let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * v_t;
+    Ok(Rotation3::from_matrix_unchecked(r))
+}
+
+/// Checks that a rotation matrix is finite and orthonormal to 1e-9.
+pub(crate) fn valid_rotation(r: &Rotation3<f64>, what: &'static str) -> Result<(), Error> {
+    let m = r.matrix();
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(Error::InvalidInput {
+            what,
+            reason: "non-finite element".into(),
+        });
+    }
+    let e = (m.transpose() * m - Matrix3::identity()).amax();
+    if e > 1e-9 || m.determinant() < 0.0 {
+        return Err(Error::InvalidInput {
+            what,
+            reason: format!("not a rotation (|RᵀR − I| = {e:.1e})"),
+        });
+    }
+    Ok(())
+}
+
+/// A uniform star field across a circular field of view of half-angle `half_rad` about +z:
+/// `rings` equal-area rings (cos ρᵢ = 1 − (1 − cos half)(i − ½)/rings) of `per_ring` stars,
+/// each ring turned by the golden angle plus `phase`. Equal counts on equal areas make the
+/// rings' first three moments those of the uniform disc, so the fitted rotation does not
+/// depend on how the field is turned about the boresight.
+pub fn ring_field(half_rad: f64, rings: usize, per_ring: usize, phase: f64) -> Vec<Vector3<f64>> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut v = Vec::with_capacity(rings * per_ring);
+    for i in 0..rings {
+        let c = 1.0 - (1.0 - half_rad.cos()) * (i as f64 + 0.5) / rings as f64;
+        let s = (1.0 - c * c).max(0.0).sqrt();
+        for j in 0..per_ring {
+            let a = phase + golden * i as f64 + std::f64::consts::TAU * j as f64 / per_ring as f64;
+            v.push(Vector3::new(s * a.cos(), s * a.sin(), c));
+        }
+    }
+    v
+}
+
+/// Stars of the simulated tracker: denser than the reducer's virtual field and turned
+/// differently, so the test does not see the reducer's own field.
+const SIM_RINGS: usize = 15;
+const SIM_PER_RING: usize = 13;
+
+/// What a tracker reports (`C_s^i` against catalogue directions) at `t` when its true
+/// sensor → ITRS attitude is `c_s_e_true` at `site`: true attitude → uniform star field in the
+/// field of view → aberration (annual + diurnal) and refraction forward → apparent directions
+/// in the sensor frame → Wahba fit to the catalogue directions.
+///
+/// Errors: `t` outside the EOP table, bad matrix or site, a field of view below the horizon.
+pub fn tracker_report(
+    reducer: &Reducer,
+    t: Utc,
+    c_s_e_true: &Rotation3<f64>,
+    site: &Site,
+) -> Result<Rotation3<f64>, Error> {
+    valid_rotation(c_s_e_true, "true attitude C_s^e")?;
+    let sky = reducer.sky(t, Some(site))?;
+    let c_s_i = sky.c_e_i * c_s_e_true;
+    let field = ring_field(reducer.fov_rad() / 2.0, SIM_RINGS, SIM_PER_RING, 0.3);
+    let mut pairs = Vec::with_capacity(field.len());
+    for d in &field {
+        let u = c_s_i * d; // the star's catalogue direction
+        let a = sky.apparent(&u, Effects::All)?; // where it is seen
+        let measured = c_s_i.inverse() * a; // on the detector
+        pairs.push((measured, u));
+    }
+    // The tracker's attitude: the rotation taking measured (sensor) to catalogue directions.
+    wahba(&pairs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wahba_recovers_a_rotation() {
+        let r = Rotation3::from_euler_angles(0.3, -1.2, 2.0);
+        let pairs: Vec<_> = ring_field(0.2, 3, 5, 0.0)
+            .into_iter()
+            .map(|v| (v, r * v))
+            .collect();
+        let f = wahba(&pairs).unwrap();
+        assert!(crate::rotation::log(&(f.inverse() * r)).norm() < 1e-14);
+    }
+
+    #[test]
+    fn wahba_rejects_degenerate_input() {
+        let z = Vector3::z();
+        assert!(wahba(&[(z, z)]).is_err());
+        assert!(wahba(&[(z, z), (z, z), (-z, -z)]).is_err());
+        let n = Vector3::new(f64::NAN, 0.0, 1.0);
+        assert!(wahba(&[(n, z), (z, z)]).is_err());
+    }
+
+    #[test]
+    fn ring_field_is_in_the_fov() {
+        let f = ring_field(0.1, 4, 6, 0.0);
+        assert_eq!(f.len(), 24);
+        for v in f {
+            assert!((v.norm() - 1.0).abs() < 1e-15 && v.z >= 0.1f64.cos());
+        }
+    }
+}
