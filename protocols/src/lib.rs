@@ -15,7 +15,11 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod candump;
+pub mod canopen_time;
+pub mod cia410;
 pub mod error;
+pub mod j1939;
 pub mod jewell;
 pub mod jsonl;
 pub mod native;

@@ -1,0 +1,392 @@
+//! Reading candump log lines.
+
+use embedded_can::{ExtendedId, Id, StandardId};
+
+use super::frame::{
+    CanFrame, ErrorFrame, Iface, Payload, Precision, Record, Timestamp, CAN_ERR_FLAG, CAN_ERR_MASK,
+};
+use crate::{DecodeStats, Decoder};
+
+/// The longest line accepted, in bytes. The longest real line — 9-decimal time, a 15-byte
+/// interface and a 64-byte FD frame with `.` separators — is about 240 bytes.
+pub const MAX_LINE: usize = 512;
+
+/// Why a line is not a record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LineError {
+    /// The line does not start with `(` (a header, a comment, a blank line): not a record.
+    #[error("not a record")]
+    NotRecord,
+    /// The line is longer than [`MAX_LINE`].
+    #[error("line longer than {MAX_LINE} bytes")]
+    TooLong,
+    /// The `(seconds.fraction)` stamp is malformed (the fraction must have 6 or 9 digits).
+    #[error("bad time stamp")]
+    BadTimestamp,
+    /// The interface name is missing or longer than 15 bytes.
+    #[error("bad interface name")]
+    BadIface,
+    /// The identifier is not 3 or 8 hex digits, or out of range.
+    #[error("bad CAN identifier")]
+    BadId,
+    /// The data is not pairs of hex digits.
+    #[error("bad data bytes")]
+    BadData,
+    /// Too many data bytes (classic > 8, FD > 64) or a remote DLC > 8.
+    #[error("bad data length")]
+    BadLength,
+}
+
+impl LineError {
+    /// Counts this error in `stats`: not-a-record lines as `skipped_bytes` (one per line),
+    /// over-long ones as `overflow`, too many bytes as `bad_length`, the rest as `invalid`.
+    pub fn count(self, stats: &mut DecodeStats) {
+        match self {
+            LineError::NotRecord => stats.skipped_bytes += 1,
+            LineError::TooLong => stats.overflow += 1,
+            LineError::BadLength => stats.bad_length += 1,
+            LineError::BadTimestamp
+            | LineError::BadIface
+            | LineError::BadId
+            | LineError::BadData => stats.invalid += 1,
+        }
+    }
+}
+
+/// Parses one log line (without or with its line ending).
+pub fn parse_line(line: &str) -> Result<Record, LineError> {
+    parse_line_bytes(line.as_bytes())
+}
+
+const HEX_INVALID: u8 = 0xFF;
+const HEX: [u8; 256] = {
+    let mut t = [HEX_INVALID; 256];
+    let mut i = 0;
+    while i < 10 {
+        t[b'0' as usize + i] = i as u8;
+        i += 1;
+    }
+    let mut i = 0;
+    while i < 6 {
+        t[b'a' as usize + i] = 10 + i as u8;
+        t[b'A' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    t
+};
+
+fn hex(b: u8) -> Option<u8> {
+    let v = HEX[usize::from(b)];
+    (v != HEX_INVALID).then_some(v)
+}
+
+fn is_space(b: u8) -> bool {
+    b == b' ' || b == b'\t'
+}
+
+/// Parses one log line given as bytes (it need not be UTF-8 to be rejected cleanly).
+pub fn parse_line_bytes(line: &[u8]) -> Result<Record, LineError> {
+    if line.len() > MAX_LINE {
+        return Err(LineError::TooLong);
+    }
+    let mut line = line;
+    while let [rest @ .., b'\n' | b'\r' | b' ' | b'\t'] = line {
+        line = rest;
+    }
+    let Some((&b'(', rest)) = line.split_first() else {
+        return Err(LineError::NotRecord);
+    };
+    let (time, rest) = parse_time(rest)?;
+    let rest = skip_space(rest);
+    let (iface, rest) = token(rest);
+    let iface = Iface::from_bytes(iface).ok_or(LineError::BadIface)?;
+    let rest = skip_space(rest);
+    let (frame, _trailing) = token(rest);
+    if frame.is_empty() {
+        return Err(LineError::BadId);
+    }
+    let frame = parse_frame(frame)?;
+    Ok(Record { time, iface, frame })
+}
+
+fn skip_space(s: &[u8]) -> &[u8] {
+    let n = s.iter().take_while(|&&b| is_space(b)).count();
+    &s[n..]
+}
+
+fn token(s: &[u8]) -> (&[u8], &[u8]) {
+    let n = s.iter().take_while(|&&b| !is_space(b)).count();
+    s.split_at(n)
+}
+
+/// `SECONDS.FRACTION)`, the opening parenthesis already consumed.
+fn parse_time(s: &[u8]) -> Result<(Timestamp, &[u8]), LineError> {
+    let mut secs: u64 = 0;
+    let mut i = 0;
+    while let Some(&b) = s.get(i) {
+        if !b.is_ascii_digit() {
+            break;
+        }
+        secs = secs
+            .checked_mul(10)
+            .and_then(|v| v.checked_add(u64::from(b - b'0')))
+            .ok_or(LineError::BadTimestamp)?;
+        i += 1;
+    }
+    if i == 0 || s.get(i) != Some(&b'.') || secs > Timestamp::MAX_SECS {
+        return Err(LineError::BadTimestamp);
+    }
+    i += 1;
+    let start = i;
+    let mut frac: u32 = 0;
+    while let Some(&b) = s.get(i) {
+        if !b.is_ascii_digit() || i - start >= 9 {
+            break;
+        }
+        frac = frac * 10 + u32::from(b - b'0');
+        i += 1;
+    }
+    let (precision, nanos) = match i - start {
+        6 => (Precision::Micros, frac * 1000),
+        9 => (Precision::Nanos, frac),
+        _ => return Err(LineError::BadTimestamp),
+    };
+    if s.get(i) != Some(&b')') {
+        return Err(LineError::BadTimestamp);
+    }
+    Ok((
+        Timestamp {
+            secs,
+            nanos,
+            precision,
+        },
+        &s[i + 1..],
+    ))
+}
+
+/// An identifier field: 3 hex digits (standard) or 8 (extended, or an error frame's class).
+enum IdField {
+    Can(Id),
+    Error(u32),
+}
+
+fn parse_id(s: &[u8]) -> Result<IdField, LineError> {
+    let mut v: u32 = 0;
+    for &b in s {
+        v = (v << 4) | u32::from(hex(b).ok_or(LineError::BadId)?);
+    }
+    match s.len() {
+        3 => StandardId::new(v as u16)
+            .map(|id| IdField::Can(Id::Standard(id)))
+            .ok_or(LineError::BadId),
+        8 if v & CAN_ERR_FLAG != 0 => {
+            if v & !(CAN_ERR_FLAG | CAN_ERR_MASK) != 0 {
+                return Err(LineError::BadId);
+            }
+            Ok(IdField::Error(v & CAN_ERR_MASK))
+        }
+        8 => ExtendedId::new(v)
+            .map(|id| IdField::Can(Id::Extended(id)))
+            .ok_or(LineError::BadId),
+        _ => Err(LineError::BadId),
+    }
+}
+
+/// Hex byte pairs, optionally separated by `.`, up to `max` bytes; returns the rest.
+fn parse_data(s: &[u8], max: usize) -> Result<(Payload, &[u8]), LineError> {
+    let mut data = Payload::EMPTY;
+    let mut i = 0;
+    while i < s.len() {
+        if s[i] == b'.' {
+            i += 1;
+            continue;
+        }
+        let Some(hi) = hex(s[i]) else {
+            break;
+        };
+        let lo = s
+            .get(i + 1)
+            .and_then(|&b| hex(b))
+            .ok_or(LineError::BadData)?;
+        if data.as_slice().len() >= max || !data.push(hi << 4 | lo) {
+            return Err(LineError::BadLength);
+        }
+        i += 2;
+    }
+    Ok((data, &s[i..]))
+}
+
+fn parse_frame(s: &[u8]) -> Result<CanFrame, LineError> {
+    let hash = s.iter().position(|&b| b == b'#').ok_or(LineError::BadId)?;
+    let id = parse_id(&s[..hash])?;
+    let body = &s[hash + 1..];
+    match (id, body) {
+        (IdField::Can(id), [b'#', flags, rest @ ..]) => {
+            let flags = hex(*flags).ok_or(LineError::BadData)?;
+            let (data, rest) = parse_data(rest, Payload::MAX)?;
+            if !rest.is_empty() {
+                return Err(LineError::BadData);
+            }
+            Ok(CanFrame::Fd { id, flags, data })
+        }
+        (IdField::Can(_), [b'#']) => Err(LineError::BadData),
+        (IdField::Can(id), [b'R' | b'r', rest @ ..]) => {
+            let len = match rest {
+                [] => 0,
+                [d] if d.is_ascii_digit() => d - b'0',
+                [d] if hex(*d).is_some() => return Err(LineError::BadLength),
+                _ => return Err(LineError::BadData),
+            };
+            if len > 8 {
+                return Err(LineError::BadLength);
+            }
+            Ok(CanFrame::Remote { id, len })
+        }
+        (id, body) => {
+            let (data, rest) = parse_data(body, 8)?;
+            // can-utils' `_X` suffix gives a raw DLC 9–15 for an 8-byte frame: accepted, not kept.
+            match rest {
+                [] => {}
+                [b'_', d] if data.as_slice().len() == 8 && hex(*d).is_some_and(|d| d > 8) => {}
+                _ => return Err(LineError::BadData),
+            }
+            Ok(match id {
+                IdField::Can(id) => CanFrame::Data { id, data },
+                IdField::Error(class) => CanFrame::Error(ErrorFrame { class, data }),
+            })
+        }
+    }
+}
+
+/// The incremental candump log reader: bytes in, [`Record`]s out.
+///
+/// Lines that are not records (headers, comments, blank lines) are skipped and counted in
+/// `skipped_bytes` (one per line); malformed records by [`LineError::count`]. A line longer
+/// than [`MAX_LINE`] is dropped whole and counted as `overflow`, so memory stays bounded.
+/// The last line of a file need not end in a newline: call [`CandumpDecoder::finish`].
+#[derive(Debug, Default)]
+pub struct CandumpDecoder {
+    partial: Vec<u8>,
+    overlong: bool,
+    error_frames: u64,
+    stats: DecodeStats,
+}
+
+impl CandumpDecoder {
+    /// A reader with empty counters.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Error frames read so far (they are also records, counted in `frames`).
+    pub fn error_frames(&self) -> u64 {
+        self.error_frames
+    }
+
+    /// Reads a last line that had no newline (end of file).
+    pub fn finish(&mut self) -> Option<Record> {
+        let overlong = std::mem::take(&mut self.overlong);
+        let line = std::mem::take(&mut self.partial);
+        if overlong {
+            return None;
+        }
+        if line.is_empty() {
+            return None;
+        }
+        self.line(&line)
+    }
+
+    fn line(&mut self, line: &[u8]) -> Option<Record> {
+        match parse_line_bytes(line) {
+            Ok(r) => {
+                self.stats.frames += 1;
+                if matches!(r.frame, CanFrame::Error(_)) {
+                    self.error_frames += 1;
+                }
+                Some(r)
+            }
+            Err(e) => {
+                e.count(&mut self.stats);
+                None
+            }
+        }
+    }
+}
+
+impl Decoder for CandumpDecoder {
+    type Frame = Record;
+
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Record> {
+        let mut out = Vec::new();
+        let mut rest = bytes;
+        if self.overlong || !self.partial.is_empty() {
+            let Some(nl) = rest.iter().position(|&b| b == b'\n') else {
+                if !self.overlong {
+                    if self.partial.len() + rest.len() > MAX_LINE {
+                        self.partial.clear();
+                        self.overlong = true;
+                        self.stats.overflow += 1;
+                    } else {
+                        self.partial.extend_from_slice(rest);
+                    }
+                }
+                return out;
+            };
+            let (head, tail) = rest.split_at(nl);
+            rest = &tail[1..];
+            if std::mem::take(&mut self.overlong) {
+                self.partial.clear();
+            } else if self.partial.len() + head.len() > MAX_LINE {
+                self.partial.clear();
+                self.stats.overflow += 1;
+            } else {
+                let mut line = std::mem::take(&mut self.partial);
+                line.extend_from_slice(head);
+                out.extend(self.line(&line));
+                line.clear();
+                self.partial = line; // keep the allocation
+            }
+        }
+        while let Some(nl) = rest.iter().position(|&b| b == b'\n') {
+            let (line, tail) = rest.split_at(nl);
+            rest = &tail[1..];
+            out.extend(self.line(line));
+        }
+        if rest.len() > MAX_LINE {
+            self.overlong = true;
+            self.stats.overflow += 1;
+        } else {
+            self.partial.extend_from_slice(rest);
+        }
+        out
+    }
+
+    fn stats(&self) -> &DecodeStats {
+        &self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_odd_digits_and_long_classic() {
+        assert_eq!(
+            parse_line("(1.000000) can0 123#123"),
+            Err(LineError::BadData)
+        );
+        assert_eq!(
+            parse_line("(1.000000) can0 123#112233445566778899"),
+            Err(LineError::BadLength)
+        );
+        assert_eq!(
+            parse_line("(1.0000000) can0 123#11"),
+            Err(LineError::BadTimestamp)
+        );
+        assert_eq!(parse_line("(1.000000) can0 1234#11"), Err(LineError::BadId));
+        assert_eq!(parse_line("(1.000000) can0 800#11"), Err(LineError::BadId));
+        assert_eq!(parse_line("# header"), Err(LineError::NotRecord));
+    }
+}
