@@ -3,8 +3,9 @@
 use super::frame::{NivelConfig, Reading, ETX, STX, SYN};
 use crate::{DecodeStats, Decoder};
 
-/// Longest text accepted between STX and ETX (a response is about 32 characters).
-pub const MAX_TEXT: usize = 96;
+/// Longest text accepted between STX and ETX (a response is about 32 characters; the
+/// bound leaves room for longer number forms).
+pub const MAX_TEXT: usize = 128;
 
 /// Decodes Nivel responses into [`Reading`]s.
 ///
