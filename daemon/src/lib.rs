@@ -2,4 +2,5 @@
 //! configuration and the command-line entry points. The only crate that does I/O.
 
 pub mod cmd;
+pub mod config;
 pub mod exit;
