@@ -9,6 +9,7 @@
 pub mod correct;
 pub mod earth;
 pub mod eop;
+pub mod budget;
 pub mod covariance;
 pub mod error;
 pub mod karcher;

@@ -1,0 +1,253 @@
+//! Inclinometer tilt: the two CONTRACT conventions, exact conversion between them, and the
+//! window average.
+//!
+//! With NED-style body axes at rest the specific force is `A^b = −C_n^b g^n`,
+//! `g^n = (0, 0, γ)` (paper eq. 3), so with `C_b^n = Rz(ψb) Ry(θb) Rx(φb)` (eq. 4)
+//!
+//! ```text
+//! A^b / γ = (sin θb, −sin φb cos θb, −cos φb cos θb)
+//! ```
+//!
+//! - `euler`: the paper's roll `φb = atan(Ay/Az)` and pitch `θb = asin(Ax/γ)` (eq. 5);
+//! - `slopes`: first `asin(Ax/|A|) = θb`, second `asin(−Ay/|A|) = asin(sin φb cos θb)`.
+//!
+//! Both describe the same direction of `A`, so the conversion is exact both ways for every
+//! tilt below 90°. The tilt is the angle between body +z and the plumb line,
+//! `acos(cos φb cos θb)`; 90° and beyond (the rig on its side or upside down) is an error.
+
+use nalgebra::Vector3;
+
+use crate::Error;
+
+/// Which pair of angles an inclinometer sends (CONTRACT `angles = "slopes" | "euler"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Convention {
+    /// Per-axis slopes to the horizontal (the CiA 410 and J1939 default).
+    #[default]
+    Slopes,
+    /// The paper's roll φb and pitch θb (equation 5).
+    Euler,
+}
+
+/// Roll φb and pitch θb of the body (paper eq. 5), radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tilt {
+    /// Roll φb about body x, radians.
+    pub roll: f64,
+    /// Pitch θb about body y, radians.
+    pub pitch: f64,
+}
+
+/// Per-axis slopes of body x and y to the horizontal (CONTRACT), radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slopes {
+    /// `asin(Ax/|A|)`, positive when +x points above the horizon.
+    pub first: f64,
+    /// `asin(−Ay/|A|)`, positive when +y points below the horizon.
+    pub second: f64,
+}
+
+fn beyond(reason: String) -> Error {
+    Error::InvalidInput {
+        what: "tilt",
+        reason,
+    }
+}
+
+impl Tilt {
+    /// From degrees.
+    pub fn from_degrees(roll: f64, pitch: f64) -> Self {
+        Self {
+            roll: roll.to_radians(),
+            pitch: pitch.to_radians(),
+        }
+    }
+
+    /// Validates: finite, and both angles strictly inside ±90° (so the tilt is below 90°).
+    pub fn validated(self) -> Result<Self, Error> {
+        if !self.roll.is_finite() || !self.pitch.is_finite() {
+            return Err(beyond(format!("non-finite angles {self:?}")));
+        }
+        let lim = std::f64::consts::FRAC_PI_2;
+        if self.roll.abs() >= lim || self.pitch.abs() >= lim {
+            return Err(beyond(format!(
+                "roll {:.4}°, pitch {:.4}°: tilt at or beyond 90°",
+                self.roll.to_degrees(),
+                self.pitch.to_degrees()
+            )));
+        }
+        Ok(self)
+    }
+
+    /// Angle between body +z and the plumb line, radians.
+    pub fn magnitude(&self) -> f64 {
+        (self.roll.cos() * self.pitch.cos()).clamp(-1.0, 1.0).acos()
+    }
+
+    /// The unit specific-force direction `A^b/|A|` this tilt implies (see the module doc).
+    pub fn specific_force(&self) -> Vector3<f64> {
+        let (sr, cr) = self.roll.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        Vector3::new(sp, -sr * cp, -cr * cp)
+    }
+
+    /// The tilt of a measured specific force (any scale): `θb = asin(Ax/|A|)`,
+    /// `φb = atan2(−Ay, −Az)`. Errors on a zero, non-finite or ≥ 90° tilted vector.
+    pub fn from_specific_force(a: &Vector3<f64>) -> Result<Self, Error> {
+        let n = a.norm();
+        if !n.is_finite() || n == 0.0 {
+            return Err(beyond(format!("unusable specific force {a:?}")));
+        }
+        if a.z >= 0.0 {
+            return Err(beyond(format!(
+                "specific force {a:?} has no upward component: tilt at or beyond 90°"
+            )));
+        }
+        Self {
+            roll: (-a.y).atan2(-a.z),
+            pitch: (a.x / n).clamp(-1.0, 1.0).asin(),
+        }
+        .validated()
+    }
+
+    /// The slopes of this tilt.
+    pub fn to_slopes(&self) -> Result<Slopes, Error> {
+        let t = self.validated()?;
+        Ok(Slopes {
+            first: t.pitch,
+            second: (t.roll.sin() * t.pitch.cos()).clamp(-1.0, 1.0).asin(),
+        })
+    }
+}
+
+impl Slopes {
+    /// From degrees.
+    pub fn from_degrees(first: f64, second: f64) -> Self {
+        Self {
+            first: first.to_radians(),
+            second: second.to_radians(),
+        }
+    }
+
+    /// The exact Euler tilt of these slopes. Slopes whose directions cannot belong to one
+    /// rig tilted below 90° (`sin²s₁ + sin²s₂ ≥ 1`) are an error.
+    pub fn to_tilt(&self) -> Result<Tilt, Error> {
+        if !self.first.is_finite() || !self.second.is_finite() {
+            return Err(beyond(format!("non-finite slopes {self:?}")));
+        }
+        let ax = self.first.sin();
+        let my = self.second.sin(); // −Ay/|A|
+        let z2 = 1.0 - ax * ax - my * my;
+        if z2 <= 0.0 || self.first.abs() >= std::f64::consts::FRAC_PI_2 {
+            return Err(beyond(format!(
+                "slopes {:.4}°, {:.4}°: no tilt below 90° has them",
+                self.first.to_degrees(),
+                self.second.to_degrees()
+            )));
+        }
+        // The unit specific force is (ax, −my, −√z2) for a tilt below 90°.
+        Tilt::from_specific_force(&Vector3::new(ax, -my, -z2.sqrt()))
+    }
+}
+
+/// Converts an inclinometer pair `(first, second)`, radians, in `convention`, to the tilt.
+pub fn to_tilt(convention: Convention, first: f64, second: f64) -> Result<Tilt, Error> {
+    match convention {
+        Convention::Slopes => Slopes { first, second }.to_tilt(),
+        Convention::Euler => Tilt {
+            roll: first,
+            pitch: second,
+        }
+        .validated(),
+    }
+}
+
+/// The average tilt of a window and its scatter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TiltMean {
+    /// The mean tilt.
+    pub tilt: Tilt,
+    /// Samples averaged.
+    pub samples: usize,
+    /// Sample standard deviation of the specific-force direction about the mean, along
+    /// body x and y (radians of tilt; `sqrt(Σr²/(n−1))`, 0 for one sample).
+    pub scatter: [f64; 2],
+    /// `Σ |r|²` of the horizontal residuals (radians²), for the consistency statistic.
+    pub sum_sq: f64,
+}
+
+/// Averages tilt samples: the mean of their unit specific-force directions, renormalised
+/// (exact for any spread; the angles themselves do not average linearly).
+pub fn average(samples: &[Tilt]) -> Result<TiltMean, Error> {
+    if samples.is_empty() {
+        return Err(Error::EmptyWindow("no tilt samples"));
+    }
+    let mut sum = Vector3::zeros();
+    for s in samples {
+        sum += s.validated()?.specific_force();
+    }
+    let mean = Tilt::from_specific_force(&sum)?;
+    let m = mean.specific_force();
+    // Residuals in the body x-y plane of the mean direction (small-angle tilt errors).
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for s in samples {
+        let r = s.specific_force() - m;
+        sx += r.x * r.x;
+        sy += r.y * r.y;
+    }
+    let dof = samples.len().saturating_sub(1).max(1) as f64;
+    let scatter = if samples.len() > 1 {
+        [(sx / dof).sqrt(), (sy / dof).sqrt()]
+    } else {
+        [0.0, 0.0]
+    };
+    Ok(TiltMean {
+        tilt: mean,
+        samples: samples.len(),
+        scatter,
+        sum_sq: sx + sy,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slopes_and_euler_round_trip_exactly() {
+        for (r, p) in [
+            (0.0, 0.0),
+            (10.0, 5.0),
+            (-40.0, 30.0),
+            (60.0, -29.0),
+            (89.0, 0.5),
+        ] {
+            let t = Tilt::from_degrees(r, p);
+            let s = t.to_slopes().unwrap();
+            let back = s.to_tilt().unwrap();
+            assert!((back.roll - t.roll).abs() < 1e-13, "{r} {p}");
+            assert!((back.pitch - t.pitch).abs() < 1e-13, "{r} {p}");
+        }
+    }
+
+    #[test]
+    fn slope_signs_follow_contract() {
+        // Pitch up: +x above the horizon → first slope positive (= θb).
+        let s = Tilt::from_degrees(0.0, 3.0).to_slopes().unwrap();
+        assert!((s.first - 3f64.to_radians()).abs() < 1e-15 && s.second.abs() < 1e-15);
+        // Positive roll turns +y below the horizon (NED, z down) → second slope positive.
+        let t = Tilt::from_degrees(2.0, 0.0);
+        let y_down = crate::rotation::rx(t.roll) * Vector3::y();
+        assert!(y_down.z > 0.0);
+        assert!(t.to_slopes().unwrap().second > 0.0);
+    }
+
+    #[test]
+    fn tilt_beyond_ninety_is_an_error() {
+        assert!(Tilt::from_degrees(91.0, 0.0).validated().is_err());
+        assert!(Tilt::from_degrees(0.0, -90.0).validated().is_err());
+        assert!(Slopes::from_degrees(60.0, 40.0).to_tilt().is_err());
+        assert!(Tilt::from_specific_force(&Vector3::new(0.0, 0.0, 1.0)).is_err());
+        assert!(average(&[]).is_err());
+    }
+}
