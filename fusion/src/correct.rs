@@ -25,9 +25,8 @@ use sofars::coords::gd2gc;
 use sofars::eph::epv00;
 
 use crate::earth::Earth;
-use crate::rotation::log;
 pub use crate::starfield::wahba;
-use crate::starfield::{ring_field, valid_rotation};
+use crate::starfield::{log, ring_field, valid_rotation};
 use crate::time::Utc;
 use crate::Error;
 

@@ -7,7 +7,7 @@
 //! with [`wahba`] — as the tracker does. Nothing in it adds a correction back: the reported
 //! attitude comes out of the fit.
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use crate::correct::{Effects, Reducer, Site};
 use crate::time::Utc;
@@ -49,6 +49,22 @@ pub fn wahba(pairs: &[(Vector3<f64>, Vector3<f64>)]) -> Result<Rotation3<f64>, E
     let d = (u * v_t).determinant().signum();
     let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * v_t;
     Ok(Rotation3::from_matrix_unchecked(r))
+}
+
+/// The rotation vector of `r` (so(3) logarithm), accurate for tiny angles: through the
+/// quaternion, `2 atan2(|v|, w)`, where the matrix trace loses everything below ~1e-8 rad.
+pub(crate) fn log(r: &Rotation3<f64>) -> Vector3<f64> {
+    let q = UnitQuaternion::from_rotation_matrix(r);
+    let (w, v) = if q.w < 0.0 {
+        (-q.w, -q.imag())
+    } else {
+        (q.w, q.imag())
+    };
+    let n = v.norm();
+    if n < 1e-300 {
+        return Vector3::zeros();
+    }
+    v * (2.0 * n.atan2(w) / n)
 }
 
 /// Checks that a rotation matrix is finite and orthonormal to 1e-9.
@@ -133,7 +149,7 @@ mod tests {
             .map(|v| (v, r * v))
             .collect();
         let f = wahba(&pairs).unwrap();
-        assert!(crate::rotation::log(&(f.inverse() * r)).norm() < 1e-14);
+        assert!(log(&(f.inverse() * r)).norm() < 1e-14);
     }
 
     #[test]
