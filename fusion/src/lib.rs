@@ -9,8 +9,14 @@
 pub mod correct;
 pub mod earth;
 pub mod eop;
+pub mod budget;
+pub mod covariance;
 pub mod error;
+pub mod karcher;
+pub mod rotation;
+pub mod solver;
 pub mod starfield;
+pub mod tilt;
 pub mod time;
 
 pub use error::Error;
