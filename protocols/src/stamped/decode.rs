@@ -142,6 +142,24 @@ impl Observe for crate::jewell::Reading {
     }
 }
 
+impl Observe for crate::sagitta::Solution {
+    fn observation(&self) -> Option<Observation> {
+        crate::sagitta::Solution::observation(self)
+    }
+}
+
+impl Observe for crate::native::Solution {
+    fn observation(&self) -> Option<Observation> {
+        crate::native::Solution::observation(self)
+    }
+}
+
+impl Observe for crate::nmea::TimeSentence {
+    fn observation(&self) -> Option<Observation> {
+        crate::nmea::TimeSentence::observation(self)
+    }
+}
+
 impl<F: Observe> Stamped<F> {
     /// The inner observation, with the receive time filled in where the frame has none.
     pub fn observation(&self) -> Option<Observation> {
