@@ -81,6 +81,10 @@ fn nivel_unit_conversions() {
     assert!((Urad.to_deg(1000.0) - Mrad.to_deg(1.0)).abs() < 1e-18);
     assert_eq!(MmPerM.to_deg(1.0), 1e-3f64.atan().to_degrees());
     assert_eq!(Arcsec.to_deg(3600.0), 1.0);
+    for u in [Mrad, Urad, MmPerM, Deg, Arcsec] {
+        let d = 0.0123;
+        assert!((u.to_deg(u.from_deg(d)) - d).abs() < 1e-15, "{u:?}");
+    }
     assert_eq!(nivel::NivelUnit::parse("mm/m"), Some(MmPerM));
     assert_eq!(nivel::NivelUnit::parse("furlong"), None);
 }

@@ -38,6 +38,18 @@ impl NivelUnit {
         }
     }
 
+    /// Converts degrees to a value in this unit (the inverse of [`NivelUnit::to_deg`], for
+    /// simulators).
+    pub fn from_deg(self, deg: f64) -> f64 {
+        match self {
+            NivelUnit::Mrad => deg.to_radians() * 1e3,
+            NivelUnit::Urad => deg.to_radians() * 1e6,
+            NivelUnit::MmPerM => deg.to_radians().tan() * 1e3,
+            NivelUnit::Deg => deg,
+            NivelUnit::Arcsec => deg * 3600.0,
+        }
+    }
+
     /// Reads a configuration value: `mrad`, `urad`, `mm/m`, `deg`, `arcsec`.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {

@@ -40,7 +40,7 @@ impl SagittaDecoder {
 
 fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
     let n = b.len();
-    if b[0] != ADDRESS {
+    if b.first() != Some(&ADDRESS) {
         stats.resyncs += 1;
         stats.skipped_bytes += n as u64;
         return None;
