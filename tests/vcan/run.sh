@@ -15,6 +15,7 @@
 #                  release preferred over debug)
 #   VCAN_TIMEOUT   seconds before a boot counts as hung (default 240); one retry
 #   VCAN_NO_INSTALL=1  never call apt-get (fail instead when something is missing)
+#   VCAN_REQUIRE_STAGE2=1  fail, rather than skip stage 2, when it cannot run
 # Exit: 0 all checks passed, 1 a check failed or the VM never reported.
 set -euo pipefail
 
@@ -55,6 +56,7 @@ command -v candump >/dev/null || need+=(can-utils)
 command -v cpio >/dev/null || need+=(cpio)
 command -v depmod >/dev/null || need+=(kmod)
 command -v xz >/dev/null || need+=(xz-utils)
+command -v jq >/dev/null || need+=(jq) # stage 2's comparison of FIX objects
 if [ ${#need[@]} -gt 0 ]; then
 	if [ "${VCAN_NO_INSTALL:-0}" = 1 ] || [ "$(id -u)" != 0 ]; then
 		say "missing packages: ${need[*]} (install them, or run as root)"
@@ -113,12 +115,21 @@ if [ "$stage1_only" = 0 ] && [ -n "$bin_dir" ] && [ -f "$here/stage2.sh" ]; then
 			cp -Ln "$lib" "$stage/lib/" 2>/dev/null || true
 		done
 	done
+	t=$SECONDS
 	"$here/stage2-host.sh" prepare "$repo" "$stage" "$stage/bin/starfix"
-	cp "$here/stage2.sh" "$stage/"
-	chmod +x "$stage/stage2.sh"
-	say "stage 2: starfixd and starfix from $bin_dir"
+	lap "stage 2 preparation (offline solve)" $t
+	if [ -s "$stage/cases.list" ]; then
+		cp "$here/stage2.sh" "$stage/"
+		chmod +x "$stage/stage2.sh"
+		say "stage 2: starfixd and starfix from $bin_dir; cases: $(tr '\n' ' ' <"$stage/cases.list")"
+	else
+		stage2=0
+		say "stage 2 SKIPPED: no golden CAN recording that \`starfix solve\` solves (tests/replay/**/rig.toml)"
+		[ "${VCAN_REQUIRE_STAGE2:-0}" = 1 ] && exit 1
+	fi
 elif [ "$stage1_only" = 0 ]; then
-	say "stage 2 skipped: no starfixd/starfix built (cargo build -p starfix-daemon), or --stage1"
+	say "stage 2 SKIPPED: no starfixd/starfix built (cargo build -p starfix-daemon --bins)"
+	[ "${VCAN_REQUIRE_STAGE2:-0}" = 1 ] && exit 1
 fi
 
 # --- 4. boot ---------------------------------------------------------------------------
