@@ -140,6 +140,20 @@ impl Refraction {
     }
 }
 
+/// The site's velocity from Earth rotation, m/s, in the GCRS: `C_e^i (ω × r)` with `r` the
+/// WGS84 position (`gd2gc`) and ω the rate of the Earth rotation angle (as ERFA `pvtob`).
+/// Errors: a site off the Earth.
+pub fn site_velocity(c_e_i: &Rotation3<f64>, site: &Site) -> Result<Vector3<f64>, Error> {
+    site.check()?;
+    let r =
+        gd2gc(1, site.lon_rad, site.lat_rad, site.height_m).map_err(|_| Error::InvalidInput {
+            what: "site",
+            reason: "gd2gc rejected the position".into(),
+        })?;
+    let v_itrs = Vector3::new(0.0, 0.0, OMEGA_EARTH).cross(&Vector3::new(r[0], r[1], r[2]));
+    Ok(c_e_i * v_itrs)
+}
+
 /// Which effects the forward model applies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Effects {
@@ -353,17 +367,8 @@ impl Reducer {
             None => (Vector3::zeros(), None),
             Some(s) => {
                 s.check()?;
-                let r = gd2gc(1, s.lon_rad, s.lat_rad, s.height_m).map_err(|_| {
-                    Error::InvalidInput {
-                        what: "site",
-                        reason: "gd2gc rejected the position".into(),
-                    }
-                })?;
-                let r = Vector3::new(r[0], r[1], r[2]);
-                // v = C_e^i (ω × r): the rotation velocity seen from the GCRS.
-                let v_itrs = Vector3::new(0.0, 0.0, OMEGA_EARTH).cross(&r);
                 (
-                    st.c_e_i * v_itrs / 299_792_458.0,
+                    site_velocity(&st.c_e_i, s)? / 299_792_458.0,
                     Some(st.c_e_i * s.up_itrs()),
                 )
             }
