@@ -301,4 +301,119 @@ mod tests {
         // TAI-UTC was 12 s in 1973: UT1-TAI = 0.8084178 - 12.
         assert!((r.ut1_minus_tai_s - (0.8084178 - 12.0)).abs() < 1e-12);
     }
+
+    /// Rows read by hand from `data/eop/finals2000A.all` (lines 16069-16072, MJD 57752-57755):
+    /// (MJD, PM-x ″, PM-y ″, UT1-UTC s, dX mas, dY mas).
+    const HAND: [(i64, f64, f64, f64, f64, f64); 4] = [
+        (57752, 0.082883, 0.263539, -0.4069180, 0.022, -0.155),
+        (57753, 0.081400, 0.263094, -0.4077601, 0.025, -0.169),
+        (57754, 0.080504, 0.263145, 0.5912821, 0.012, -0.168),
+        (57755, 0.080285, 0.263605, 0.5901752, -0.001, -0.156),
+    ];
+    /// TAI−UTC before and after the 2017-01-01 leap second (Bulletin C).
+    fn dat(mjd: i64) -> f64 {
+        if mjd < 57754 {
+            36.0
+        } else {
+            37.0
+        }
+    }
+
+    #[test]
+    fn interpolation_hits_the_rows_and_the_cubic_midpoint() {
+        let t = EopTable::from_files(FINALS, None).unwrap();
+        for &(mjd, xp, yp, dut, dx, dy) in &HAND {
+            let e = t.at_mjd(mjd as f64).unwrap();
+            assert!((e.xp - xp * AS2R).abs() < 1e-15);
+            assert!((e.yp - yp * AS2R).abs() < 1e-15);
+            assert!((e.dx - dx * MAS2R).abs() < 1e-17);
+            assert!((e.dy - dy * MAS2R).abs() < 1e-17);
+            assert!((e.ut1_minus_tai_s - (dut - dat(mjd))).abs() < 1e-12);
+            assert!(!e.predicted);
+        }
+        // Midway between 57753 and 57754 the 4-point Lagrange weights are (−1, 9, 9, −1)/16.
+        let w = [-1.0 / 16.0, 9.0 / 16.0, 9.0 / 16.0, -1.0 / 16.0];
+        let mid = |f: &dyn Fn(&(i64, f64, f64, f64, f64, f64)) -> f64| -> f64 {
+            HAND.iter().zip(w).map(|(r, w)| w * f(r)).sum()
+        };
+        let e = t.at_mjd(57753.5).unwrap();
+        assert!((e.xp - mid(&|r| r.1) * AS2R).abs() < 1e-15);
+        assert!((e.yp - mid(&|r| r.2) * AS2R).abs() < 1e-15);
+        assert!((e.ut1_minus_tai_s - mid(&|r| r.3 - dat(r.0))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn ut1_is_continuous_across_the_2016_leap_second() {
+        let t = EopTable::from_files(FINALS, None).unwrap();
+        let l = t.leaps().clone();
+        let before = Utc::from_calendar(2016, 12, 31, 86399.5).unwrap();
+        let inside = Utc::from_calendar(2016, 12, 31, 86400.5).unwrap();
+        let after = Utc::from_calendar(2017, 1, 1, 0.5).unwrap();
+        let e = [before, inside, after].map(|u| t.at(u).unwrap().ut1_minus_tai_s);
+        // LOD ≈ 1 ms/day: UT1−TAI moves by ~1e-8 s per second; no 1 s step.
+        assert!(
+            (e[1] - e[0]).abs() < 1e-6 && (e[2] - e[1]).abs() < 1e-6,
+            "{e:?}"
+        );
+        // UT1 itself advances like the SI seconds elapsed (one each step).
+        let ut1 = |u: Utc, k: usize| l.tai(u).unwrap().ut1(e[k]);
+        let (a, b, c) = (ut1(before, 0), ut1(inside, 1), ut1(after, 2));
+        let d = |x: crate::time::Ut1, y: crate::time::Ut1| {
+            ((y.0.hi - x.0.hi) + (y.0.lo - x.0.lo)) * 86400.0
+        };
+        assert!((d(a, b) - 1.0).abs() < 1e-6 && (d(b, c) - 1.0).abs() < 1e-6);
+        // while UT1−UTC steps by +1 s (−0.408 s → +0.591 s in the file).
+        let dut = |u: Utc, k: usize| e[k] + l.tai_minus_utc(u.mjd).unwrap();
+        assert!((dut(after, 2) - dut(before, 0) - 1.0).abs() < 2e-3);
+    }
+
+    #[test]
+    fn outside_the_table_is_an_error_not_an_extrapolation() {
+        let t = EopTable::from_files(FINALS, None).unwrap();
+        // First row 41684 (1973-01-02); last usable row 61742 (2027-12-03, line 20059); the
+        // rows after it hold only dates.
+        assert_eq!(t.range(), (41684, 61742));
+        for x in [41683.99, 61742.01, f64::NAN, 1e9] {
+            assert!(matches!(t.at_mjd(x), Err(Error::OutsideEop { .. })), "{x}");
+        }
+        assert!(t.at_mjd(61742.0).is_ok() && t.at_mjd(41684.0).is_ok());
+        let late = Utc::from_calendar(2030, 1, 1, 0.0).unwrap();
+        assert!(matches!(t.at(late), Err(Error::OutsideEop { .. })));
+    }
+
+    #[test]
+    fn predictions_are_flagged_and_the_age_reported() {
+        let t = EopTable::from_files(FINALS, None).unwrap();
+        // Line 19678, MJD 61361, is the last row with I flags for PM, UT1 and nutation.
+        assert_eq!(t.last_observed_mjd(), Some(61361));
+        let e = t.at_mjd(61361.0).unwrap();
+        assert!(!e.predicted && e.age_days == 0.0);
+        let e = t.at_mjd(61500.25).unwrap();
+        assert!(e.predicted && (e.age_days - 139.25).abs() < 1e-9);
+        // Past the dX/dY predictions (NutFlag blank from MJD 61453) they are zero.
+        let e = t.at_mjd(61600.0).unwrap();
+        assert!(e.predicted && e.dx == 0.0 && e.dy == 0.0);
+    }
+
+    #[test]
+    fn malformed_text_is_a_parse_error() {
+        let l = LeapTable::builtin();
+        assert!(matches!(
+            EopTable::parse("", l.clone()),
+            Err(Error::Parse { .. })
+        ));
+        let bad = "73 1 2 41684.00 I  0.12x733 0.009786  0.136966 0.015902  I 0.8084178";
+        assert!(matches!(
+            EopTable::parse(bad, l.clone()),
+            Err(Error::Parse { line: 1, .. })
+        ));
+        // A gap in the days.
+        let rows: Vec<&str> = FINALS.lines().take(3).collect();
+        let gap = format!("{}\n{}\n", rows[0], rows[2]);
+        assert!(matches!(
+            EopTable::parse(&gap, l.clone()),
+            Err(Error::Parse { line: 2, .. })
+        ));
+        assert!(EopTable::parse("\u{e9}\u{e9}\u{e9}", l).is_err());
+    }
 }
