@@ -146,3 +146,18 @@ fn stamped_counters() {
     let mut out = Vec::new();
     assert!(stamped::encode(-1, b"x", &mut out).is_err());
 }
+
+#[test]
+fn stamped_sniffing() {
+    assert!(stamped::looks_stamped(
+        b"# starfix-stamped v1 protocol=nivel\n(1.000000) 00\n"
+    ));
+    assert!(stamped::looks_stamped(b"(1718459130.250000) 680D\n"));
+    // The Jewell worked frame as a raw capture, and a Nivel response.
+    assert!(!stamped::looks_stamped(&[
+        0x68, 0x0D, 0x01, 0x84, 0x10, 0x12
+    ]));
+    assert!(!stamped::looks_stamped(
+        b"\x16\x02C5N7 X:-12.43 Y:587.54 T: 23.3\x03"
+    ));
+}

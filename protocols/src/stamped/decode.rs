@@ -115,6 +115,15 @@ impl Decoder for StampedDecoder {
     }
 }
 
+/// Whether a file that starts with `head` is a stamped recording rather than a raw capture:
+/// its first line is the [`super::HEADER`] or a record `(digits.digits) …`. For tools that
+/// accept either (`starfix decode`, `replay`).
+pub fn looks_stamped(head: &[u8]) -> bool {
+    let first = head.split(|&b| b == b'\n').next().unwrap_or_default();
+    first.starts_with(super::HEADER.as_bytes())
+        || (first.starts_with(b"(") && parse(first.trim_ascii_end()).is_some())
+}
+
 /// A frame with the receive time of the read that completed it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stamped<F> {

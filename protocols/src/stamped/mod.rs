@@ -17,5 +17,7 @@
 mod decode;
 mod encode;
 
-pub use decode::{Chunk, Observe, Restamp, Stamped, StampedDecoder, MAX_CHUNK, MAX_LINE};
+pub use decode::{
+    looks_stamped, Chunk, Observe, Restamp, Stamped, StampedDecoder, MAX_CHUNK, MAX_LINE,
+};
 pub use encode::{encode, HEADER};
