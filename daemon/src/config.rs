@@ -25,9 +25,11 @@ use crate::exit::ConfigError;
 pub const PROTOCOLS: &[(&str, Transport)] = &[
     ("sagitta", Transport::Serial),
     ("native", Transport::Serial),
+    ("jsonl", Transport::Serial),
     ("nmea", Transport::Serial),
     ("nivel", Transport::Serial),
     ("jewell", Transport::Serial),
+    ("native-can", Transport::Can),
     ("cia410", Transport::Can),
     ("j1939-ssi2", Transport::Can),
     ("j1939-ssi", Transport::Can),
@@ -939,7 +941,7 @@ fn parse_source(file: &str, i: usize, t: Table, dir: &Path) -> Result<Source, Co
         ));
     };
     let expected_role_ok = match protocol.as_str() {
-        "sagitta" | "native" => role == Role::Tracker,
+        "sagitta" | "native" | "native-can" => role == Role::Tracker,
         "nmea" | "j1939-time" | "canopen-time" => role == Role::Time,
         "cia410" | "j1939-ssi2" | "j1939-ssi" | "nivel" | "jewell" => role == Role::Inclinometer,
         _ => true,

@@ -1,0 +1,638 @@
+//! The clock model: every frame gets a UTC time and a 1σ uncertainty.
+//!
+//! ```text
+//!   time source marks (NMEA, J1939 Time/Date, CANopen TIME [+ PPS])
+//!        │  UTC − host, fitted (offset + rate) over a sliding span
+//!        ▼
+//!   host clock model ──► frames with a receive time only: UTC = host + offset(host)
+//!        │
+//!        ▼  device time − UTC(receive), fitted (offset + rate) per source
+//!   device clock model ─► frames with a device time stamp: UTC = device − error(device)
+//! ```
+//!
+//! Without a time source nothing measures the host or device clocks: device time stamps
+//! are taken as UTC, receive times as UTC, and σT is `[errors] clock_s`. In a recording the
+//! recording's time stamps stand in for receive times.
+//!
+//! All arithmetic runs on a continuous (TAI-like) count of SI seconds since the first instant
+//! seen, so the fit is unbroken across a leap second, and a device time stamp flagged as
+//! lying inside 23:59:60 ([`protocols::DeviceTime::leap`]) maps to that second, not to the
+//! following one. Receive times are host POSIX time, which cannot name 23:59:60: a receive
+//! time inside a leap second is read as the following second (an error of at most 1 s for
+//! that second only, caught by the fit's outlier gate).
+
+use std::collections::VecDeque;
+
+use fusion::time::LeapTable;
+use fusion::Utc;
+use protocols::{DeviceTime, TimeMark, TimeScale};
+
+use crate::config::{ClockConfig, PpsPairing, Timestamps};
+
+/// Seconds from TAI to GPS time (GPS = TAI − 19 s).
+const GPS_MINUS_TAI_S: f64 = -19.0;
+
+/// How a frame's time was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimeBasis {
+    /// The device's own time stamp, taken as UTC (nothing measures it).
+    Device,
+    /// The device's time stamp, corrected by its fitted drift against UTC.
+    DeviceFitted,
+    /// The receive time, taken as UTC (no time source).
+    Receive,
+    /// The receive time, corrected by the host clock model.
+    ReceiveMeasured,
+}
+
+impl TimeBasis {
+    /// A short name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            TimeBasis::Device => "device",
+            TimeBasis::DeviceFitted => "device-fitted",
+            TimeBasis::Receive => "receive",
+            TimeBasis::ReceiveMeasured => "receive-measured",
+        }
+    }
+}
+
+/// A frame's UTC time and its 1σ uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamp {
+    /// The instant, UTC (an instant inside a leap second has `sod ≥ 86400`).
+    pub utc: Utc,
+    /// Continuous seconds since the clock's epoch (for differences and windows).
+    pub t: f64,
+    /// 1σ of `utc` against true UTC, seconds.
+    pub sigma_s: f64,
+    /// How it was obtained.
+    pub basis: TimeBasis,
+}
+
+/// Why a frame could not be placed in time.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ClockError {
+    /// Neither a device time nor a receive time.
+    #[error("frame has neither a device time stamp nor a receive time")]
+    NoTime,
+    /// The time is outside what the leap-second table or calendar can express.
+    #[error("time cannot be converted: {0}")]
+    Convert(String),
+}
+
+/// The clock-related settings of one source.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SourceClock {
+    /// Which time stamps place its frames.
+    pub timestamps: Timestamps,
+    /// Fixed delay from sample to reception, seconds.
+    pub latency_s: f64,
+    /// For a time source: 1σ of one mark, seconds.
+    pub mark_sigma_s: f64,
+    /// For a time source: delay from the labelled instant to reception, seconds.
+    pub mark_latency_s: f64,
+    /// For a time source with PPS: which pulse a mark labels.
+    pub pps: Option<PpsPairing>,
+}
+
+/// A least-squares line `y = a + b (x − x̄)` over a sliding span of `x`, with running sums
+/// (relative to the first point, against cancellation) so a prediction costs O(1).
+#[derive(Debug, Clone)]
+struct LineFit {
+    span: f64,
+    outlier: f64,
+    /// Floor of the per-point σ (the configured accuracy of a point).
+    sigma0: f64,
+    pts: VecDeque<(f64, f64)>,
+    origin: Option<(f64, f64)>,
+    /// Σ1, Σx, Σy, Σx², Σxy, Σy² of the points relative to `origin`.
+    sums: [f64; 6],
+}
+
+/// A prediction of the line and its 1σ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Predicted {
+    y: f64,
+    sigma: f64,
+}
+
+impl LineFit {
+    fn new(span: f64, outlier: f64, sigma0: f64) -> Self {
+        LineFit {
+            span,
+            outlier,
+            sigma0,
+            pts: VecDeque::new(),
+            origin: None,
+            sums: [0.0; 6],
+        }
+    }
+
+    fn accumulate(&mut self, x: f64, y: f64, sign: f64) {
+        let (x0, y0) = self.origin.unwrap_or((x, y));
+        let (u, v) = (x - x0, y - y0);
+        let s = &mut self.sums;
+        s[0] += sign;
+        s[1] += sign * u;
+        s[2] += sign * v;
+        s[3] += sign * u * u;
+        s[4] += sign * u * v;
+        s[5] += sign * v * v;
+    }
+
+    /// Adds a point unless it is an outlier against the current fit; returns whether it
+    /// was taken. Points older than the span are dropped.
+    fn add(&mut self, x: f64, y: f64) -> bool {
+        if self.pts.len() >= 3 {
+            if let Some(p) = self.predict(x) {
+                if (y - p.y).abs() > self.outlier {
+                    return false;
+                }
+            }
+        }
+        if self.origin.is_none() {
+            self.origin = Some((x, y));
+        }
+        self.pts.push_back((x, y));
+        self.accumulate(x, y, 1.0);
+        while let Some(&(xo, yo)) = self.pts.front() {
+            if x - xo > self.span {
+                self.pts.pop_front();
+                self.accumulate(xo, yo, -1.0);
+            } else {
+                break;
+            }
+        }
+        if self.pts.is_empty() {
+            self.origin = None;
+            self.sums = [0.0; 6];
+        }
+        true
+    }
+
+    fn is_empty(&self) -> bool {
+        self.pts.is_empty()
+    }
+
+    /// Ordinary least squares; with fewer than three points (or all at one x) the offset
+    /// only.
+    fn predict(&self, x: f64) -> Option<Predicted> {
+        let (x0, y0) = self.origin?;
+        let n = self.pts.len();
+        if n == 0 {
+            return None;
+        }
+        let [s1, sx, sy, sxx, sxy, syy] = self.sums;
+        let xm = sx / s1;
+        let ym = sy / s1;
+        let cxx = (sxx - s1 * xm * xm).max(0.0);
+        let cxy = sxy - s1 * xm * ym;
+        let cyy = (syy - s1 * ym * ym).max(0.0);
+        let slope = if n >= 3 && cxx > 1e-6 { cxy / cxx } else { 0.0 };
+        let (dof, rss) = if slope != 0.0 {
+            (n - 2, (cyy - slope * cxy).max(0.0))
+        } else {
+            (n - 1, cyy)
+        };
+        let s2_emp = if dof > 0 { rss / dof as f64 } else { 0.0 };
+        let s2 = s2_emp.max(self.sigma0 * self.sigma0);
+        let u = x - x0;
+        let lever = if slope != 0.0 {
+            (u - xm).powi(2) / cxx
+        } else {
+            0.0
+        };
+        let var = s2 * (1.0 / s1 + lever);
+        Some(Predicted {
+            y: y0 + ym + slope * (u - xm),
+            sigma: var.sqrt(),
+        })
+    }
+}
+
+/// The clock model of a rig: one host clock and one device clock per source.
+#[derive(Debug, Clone)]
+pub struct Clock {
+    leaps: LeapTable,
+    /// σT where nothing measures the clock (`[errors] clock_s`).
+    clock_s: f64,
+    sources: Vec<SourceClock>,
+    /// The epoch of the continuous count.
+    epoch: Option<Utc>,
+    /// UTC − host (s) against host time (continuous s).
+    host: LineFit,
+    /// Per source: device − UTC (s) against device time (continuous s).
+    devices: Vec<LineFit>,
+    /// Per time source: the host time of the latest PPS edge, and the one before.
+    pps_edges: Vec<[Option<f64>; 2]>,
+    marks: u64,
+    marks_rejected: u64,
+}
+
+impl Clock {
+    /// A model for `sources` (in configuration order).
+    pub fn new(
+        leaps: LeapTable,
+        cfg: ClockConfig,
+        clock_s: f64,
+        sources: Vec<SourceClock>,
+    ) -> Self {
+        let n = sources.len();
+        // The host fit's point accuracy is that of the marks; the coarsest one bounds it.
+        let mark_sigma = sources
+            .iter()
+            .map(|s| s.mark_sigma_s)
+            .fold(0.0f64, f64::max)
+            .max(1e-9);
+        Clock {
+            leaps,
+            clock_s,
+            epoch: None,
+            host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
+            devices: (0..n)
+                .map(|_| LineFit::new(cfg.fit_span_s, cfg.outlier_s, 1e-6))
+                .collect(),
+            pps_edges: vec![[None, None]; n],
+            sources,
+            marks: 0,
+            marks_rejected: 0,
+        }
+    }
+
+    /// Whether some time source has measured the host clock.
+    pub fn measured(&self) -> bool {
+        !self.host.is_empty()
+    }
+
+    /// Time marks taken and rejected (as outliers) so far.
+    pub fn mark_counts(&self) -> (u64, u64) {
+        (self.marks, self.marks_rejected)
+    }
+
+    /// The leap-second table in use.
+    pub fn leaps(&self) -> &LeapTable {
+        &self.leaps
+    }
+
+    fn conv<T>(r: Result<T, fusion::Error>) -> Result<T, ClockError> {
+        r.map_err(|e| ClockError::Convert(e.to_string()))
+    }
+
+    /// Continuous seconds of `u` since the epoch (set by the first call).
+    fn cont(&mut self, u: Utc) -> Result<f64, ClockError> {
+        let epoch = *self.epoch.get_or_insert(u);
+        Self::conv(self.leaps.seconds_between(epoch, u))
+    }
+
+    /// The UTC instant `t` continuous seconds after the epoch.
+    fn utc_at(&self, t: f64) -> Result<Utc, ClockError> {
+        let epoch = self.epoch.ok_or(ClockError::NoTime)?;
+        Self::conv(self.leaps.add_seconds(epoch, t))
+    }
+
+    /// Continuous seconds of a host POSIX µs time stamp.
+    fn host_cont(&mut self, posix_us: i64) -> Result<f64, ClockError> {
+        let u = Self::conv(Utc::from_posix_micros(posix_us, false))?;
+        self.cont(u)
+    }
+
+    /// Continuous seconds of a device time stamp.
+    fn device_cont(&mut self, d: &DeviceTime) -> Result<f64, ClockError> {
+        match d.scale {
+            TimeScale::Utc => {
+                let u = Self::conv(Utc::from_posix_micros(d.micros, d.leap))?;
+                self.cont(u)
+            }
+            _ => {
+                // Counted from 1970-01-01 on that scale: find the UTC instant via TAI − UTC.
+                let shift = if d.scale == TimeScale::Gps {
+                    -GPS_MINUS_TAI_S
+                } else {
+                    0.0
+                };
+                let tai_s = d.micros as f64 * 1e-6 + shift;
+                // First guess with the TAI − UTC of the day, then correct once.
+                let guess_posix = tai_s - self.tai_minus_utc_near(tai_s);
+                let us = (guess_posix * 1e6).round() as i64;
+                let u = Self::conv(Utc::from_posix_micros(us, false))?;
+                self.cont(u)
+            }
+        }
+    }
+
+    fn tai_minus_utc_near(&self, tai_posix_s: f64) -> f64 {
+        let mjd = (tai_posix_s / 86_400.0).floor() as i64 + 40_587;
+        self.leaps.tai_minus_utc(mjd).unwrap_or(37.0)
+    }
+
+    /// Records a PPS edge seen by the host at `host_us` (POSIX µs) for time source `src`.
+    pub fn handle_pps(&mut self, src: usize, host_us: i64) -> Result<(), ClockError> {
+        let t = self.host_cont(host_us)?;
+        if let Some(e) = self.pps_edges.get_mut(src) {
+            *e = [Some(t), e[0]];
+        }
+        Ok(())
+    }
+
+    /// A time mark from time source `src`, received at `receive_us` (host POSIX µs; `None`
+    /// in a raw capture, where the mark cannot measure anything). Returns the measured
+    /// UTC − host offset when it was taken.
+    pub fn handle_mark(
+        &mut self,
+        src: usize,
+        receive_us: Option<i64>,
+        mark: &TimeMark,
+    ) -> Result<Option<f64>, ClockError> {
+        if !mark.valid {
+            return Ok(None);
+        }
+        let Some(r) = receive_us else {
+            return Ok(None);
+        };
+        let sc = self.sources.get(src).copied();
+        let u = Self::conv(Utc::from_calendar(
+            mark.year,
+            mark.month,
+            mark.day,
+            mark.second_of_day,
+        ))?;
+        let utc = self.cont(u)?;
+        let host = match sc.and_then(|s| s.pps) {
+            Some(pairing) => {
+                let edges = self.pps_edges.get(src).copied().unwrap_or([None, None]);
+                // Before: the sentence follows the pulse it labels (the latest edge); After:
+                // it labels the next pulse, so the edge it names has not come yet and the
+                // pairing is made when it does — here approximated by the latest edge + 1 s.
+                match (pairing, edges[0]) {
+                    (PpsPairing::Before, Some(e)) => e,
+                    (PpsPairing::After, Some(e)) => e + 1.0,
+                    (_, None) => self.host_cont(r)? - sc.map_or(0.0, |s| s.mark_latency_s),
+                }
+            }
+            None => self.host_cont(r)? - sc.map_or(0.0, |s| s.mark_latency_s),
+        };
+        self.marks += 1;
+        if self.host.add(host, utc - host) {
+            Ok(Some(utc - host))
+        } else {
+            self.marks_rejected += 1;
+            Ok(None)
+        }
+    }
+
+    /// The UTC time of a frame of source `src` with device time `device` and receive time
+    /// `receive_us` (host POSIX µs).
+    pub fn stamp(
+        &mut self,
+        src: usize,
+        receive_us: Option<i64>,
+        device: Option<DeviceTime>,
+    ) -> Result<Stamp, ClockError> {
+        let sc = self.sources.get(src).copied();
+        let latency = sc.map_or(0.0, |s| s.latency_s);
+        let use_device = sc.is_none_or(|s| s.timestamps == Timestamps::Device);
+        let device = if use_device { device } else { None };
+        // UTC of the receive instant, when there is one.
+        let received = match receive_us {
+            Some(r) => {
+                let h = self.host_cont(r)? - latency;
+                Some(match self.host.predict(h) {
+                    Some(p) => (h + p.y, p.sigma, true),
+                    None => (h, self.clock_s, false),
+                })
+            }
+            None => None,
+        };
+        match (device, received) {
+            (Some(d), rec) => {
+                let x = self.device_cont(&d)?;
+                let fit = self.devices.get_mut(src);
+                match (rec, fit) {
+                    (Some((u, su, true)), Some(fit)) => {
+                        fit.add(x, x - u);
+                        // `add` keeps the line current; its prediction at x is the error.
+                        let p = fit.predict(x).unwrap_or(Predicted { y: 0.0, sigma: su });
+                        let t = x - p.y;
+                        Ok(Stamp {
+                            utc: self.utc_at(t)?,
+                            t,
+                            sigma_s: (p.sigma * p.sigma + su * su).sqrt(),
+                            basis: TimeBasis::DeviceFitted,
+                        })
+                    }
+                    _ => Ok(Stamp {
+                        utc: self.utc_at(x)?,
+                        t: x,
+                        sigma_s: self.clock_s,
+                        basis: TimeBasis::Device,
+                    }),
+                }
+            }
+            (None, Some((u, su, measured))) => Ok(Stamp {
+                utc: self.utc_at(u)?,
+                t: u,
+                sigma_s: if measured { su } else { self.clock_s },
+                basis: if measured {
+                    TimeBasis::ReceiveMeasured
+                } else {
+                    TimeBasis::Receive
+                },
+            }),
+            (None, None) => Err(ClockError::NoTime),
+        }
+    }
+
+    /// Continuous seconds of a UTC instant on this clock's count (for windows).
+    pub fn seconds_of(&mut self, u: Utc) -> Result<f64, ClockError> {
+        self.cont(u)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PpsPairing;
+
+    fn src(ts: Timestamps, pps: Option<PpsPairing>) -> SourceClock {
+        SourceClock {
+            timestamps: ts,
+            latency_s: 0.0,
+            mark_sigma_s: 1e-3,
+            mark_latency_s: 0.0,
+            pps,
+        }
+    }
+
+    fn clock(n: usize) -> Clock {
+        Clock::new(
+            LeapTable::builtin(),
+            ClockConfig::default(),
+            0.5,
+            vec![src(Timestamps::Device, None); n],
+        )
+    }
+
+    // 2024-06-15T13:45:30Z = 1718459130 POSIX (the J1939 worked frame of the protocol notes).
+    const T0: i64 = 1_718_459_130;
+
+    fn mark_at(posix_s: f64) -> TimeMark {
+        let day = (posix_s / 86400.0).floor();
+        let sod = posix_s - day * 86400.0;
+        // 1718409600 = 2024-06-15T00:00:00Z.
+        assert_eq!(day as i64 * 86400, 1_718_409_600);
+        TimeMark {
+            year: 2024,
+            month: 6,
+            day: 15,
+            second_of_day: sod,
+            valid: true,
+        }
+    }
+
+    #[test]
+    fn no_time_source_uses_clock_s() {
+        let mut c = clock(1);
+        let d = DeviceTime {
+            scale: TimeScale::Utc,
+            micros: T0 * 1_000_000 + 250_000,
+            leap: false,
+        };
+        let s = c.stamp(0, Some(T0 * 1_000_000), Some(d)).expect("stamp");
+        assert_eq!(s.basis, TimeBasis::Device);
+        assert_eq!(s.sigma_s, 0.5);
+        assert_eq!(s.utc.to_posix_micros(), (T0 * 1_000_000 + 250_000, false));
+        let s = c.stamp(0, Some(T0 * 1_000_000), None).expect("stamp");
+        assert_eq!(s.basis, TimeBasis::Receive);
+        assert!(c.stamp(0, None, None).is_err());
+    }
+
+    #[test]
+    fn host_offset_and_rate_are_fitted() {
+        // Host clock 0.3 s behind UTC and running 50 ppm slow; marks once a second.
+        let mut c = clock(2);
+        let (off, rate) = (0.3, -50e-6);
+        for k in 0..120 {
+            let utc = T0 as f64 + k as f64;
+            let host = utc - off - rate * k as f64;
+            let r = (host * 1e6).round() as i64;
+            c.handle_mark(1, Some(r), &mark_at(utc)).expect("mark");
+        }
+        assert!(c.measured());
+        // A frame received at host time for UTC T0 + 150 (30 s past the last mark).
+        let k = 150.0;
+        let host = T0 as f64 + k - off - rate * k;
+        let s = c
+            .stamp(0, Some((host * 1e6).round() as i64), None)
+            .expect("stamp");
+        assert_eq!(s.basis, TimeBasis::ReceiveMeasured);
+        let (us, _) = s.utc.to_posix_micros();
+        assert!((us - (T0 + 150) * 1_000_000).abs() <= 2, "{us}");
+        // Marks are consistent to 1 µs: the model σ is the configured mark σ over √n-ish.
+        assert!(s.sigma_s < 1e-3 && s.sigma_s > 1e-5, "{}", s.sigma_s);
+    }
+
+    #[test]
+    fn drifting_device_clock_is_fitted_against_receive_times() {
+        // Host = UTC (marks say so); the device clock runs 2 s ahead and gains 100 ppm.
+        let mut c = clock(2);
+        for k in 0..600 {
+            let utc = T0 as f64 + k as f64;
+            c.handle_mark(1, Some((utc * 1e6) as i64), &mark_at(utc))
+                .expect("mark");
+        }
+        let mut last = None;
+        for k in 0..3000 {
+            let utc = T0 as f64 + 0.2 * k as f64;
+            let dev = utc + 2.0 + 100e-6 * (0.2 * k as f64);
+            // Receive jitter ±2 ms, deterministic.
+            let jitter = 0.002 * (((k * 7919) % 1000) as f64 / 500.0 - 1.0);
+            let d = DeviceTime {
+                scale: TimeScale::Utc,
+                micros: (dev * 1e6).round() as i64,
+                leap: false,
+            };
+            let s = c
+                .stamp(0, Some(((utc + jitter) * 1e6).round() as i64), Some(d))
+                .expect("stamp");
+            last = Some((s, utc));
+        }
+        let (s, utc) = last.expect("frames");
+        assert_eq!(s.basis, TimeBasis::DeviceFitted);
+        let err = s.utc.to_posix_micros().0 as f64 * 1e-6 - utc;
+        // 2.0 s offset and 0.06 s of drift removed to within the jitter averaged down.
+        assert!(err.abs() < 1e-3, "{err}");
+        assert!(s.sigma_s < 1e-3, "{}", s.sigma_s);
+    }
+
+    #[test]
+    fn outlier_marks_are_rejected() {
+        let mut c = clock(2);
+        for k in 0..10 {
+            let utc = T0 as f64 + k as f64;
+            c.handle_mark(1, Some((utc * 1e6) as i64), &mark_at(utc))
+                .expect("mark");
+        }
+        // A mark 3 s wrong.
+        let utc = T0 as f64 + 10.0;
+        let taken = c
+            .handle_mark(1, Some((utc * 1e6) as i64), &mark_at(utc + 3.0))
+            .expect("mark");
+        assert_eq!(taken, None);
+        assert_eq!(c.mark_counts(), (11, 1));
+    }
+
+    #[test]
+    fn leap_second_frames_are_not_shifted() {
+        // 2016-12-31T23:59:60.5: POSIX 1483228800.5 with the leap flag (DeviceTime docs).
+        let mut c = clock(1);
+        let before = DeviceTime {
+            scale: TimeScale::Utc,
+            micros: 1_483_228_799_500_000,
+            leap: false,
+        };
+        let inside = DeviceTime {
+            scale: TimeScale::Utc,
+            micros: 1_483_228_800_500_000,
+            leap: true,
+        };
+        let after = DeviceTime {
+            scale: TimeScale::Utc,
+            micros: 1_483_228_800_500_000,
+            leap: false,
+        };
+        let a = c.stamp(0, None, Some(before)).expect("a");
+        let b = c.stamp(0, None, Some(inside)).expect("b");
+        let d = c.stamp(0, None, Some(after)).expect("d");
+        // Inside the leap second: one SI second after 23:59:59.5, named 23:59:60.5.
+        assert!((b.t - a.t - 1.0).abs() < 1e-9);
+        assert!((b.utc.sod - 86_400.5).abs() < 1e-9, "{:?}", b.utc);
+        // 00:00:00.5 is two SI seconds after 23:59:59.5.
+        assert!((d.t - a.t - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn pps_marks_use_the_edge() {
+        let mut c = Clock::new(
+            LeapTable::builtin(),
+            ClockConfig::default(),
+            0.5,
+            vec![
+                src(Timestamps::Device, None),
+                src(Timestamps::Device, Some(PpsPairing::Before)),
+            ],
+        );
+        // Host 0.1 s behind UTC; the sentence arrives 0.4 s after the pulse it labels.
+        for k in 0..5 {
+            let utc = T0 as f64 + k as f64;
+            let edge = utc - 0.1;
+            c.handle_pps(1, (edge * 1e6).round() as i64).expect("pps");
+            let off = c
+                .handle_mark(1, Some(((edge + 0.4) * 1e6).round() as i64), &mark_at(utc))
+                .expect("mark")
+                .expect("taken");
+            assert!((off - 0.1).abs() < 1e-6, "{off}");
+        }
+    }
+}
