@@ -1,7 +1,11 @@
 //! starfix's service and tools: sources, the clock model, the fusion task, publishers,
 //! configuration and the command-line entry points. The only crate that does I/O.
 
-pub mod clock;
 pub mod cmd;
 pub mod config;
 pub mod exit;
+pub mod logging;
+pub mod publish;
+pub mod service;
+pub mod sources;
+pub mod systemd;

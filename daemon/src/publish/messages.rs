@@ -1,0 +1,184 @@
+//! The non-FIX objects of the gpsd-style stream: `VERSION`, `DEVICES`, `SOURCE`, `STATUS`,
+//! `WATCH`, `POLL` and `ERROR`.
+//!
+//! Every object is built with `serde_json`, so what goes on the wire is always valid JSON:
+//! a non-finite number becomes `null` and strings are escaped. One object per line; the
+//! newline is added by the writer.
+
+use std::sync::Arc;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use serde_json::{json, Value};
+
+/// Protocol version of the request/response language (gpsd's `proto_major/minor`).
+pub const PROTO_MAJOR: u32 = 1;
+/// Minor protocol version: bumped when objects gain fields.
+pub const PROTO_MINOR: u32 = 0;
+
+/// One published object, serialised once and shared by every publisher.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    /// The object's `class` (`FIX`, `SOURCE`, `STATUS`, …).
+    pub class: &'static str,
+    /// The object as one line of JSON, without the trailing newline.
+    pub line: Arc<str>,
+}
+
+impl Event {
+    /// Serialises `value` (whose `class` is `class`) into an event.
+    pub fn new(class: &'static str, value: &Value) -> Self {
+        // Serialising a `Value` cannot fail: its map keys are strings.
+        let line = serde_json::to_string(value).unwrap_or_else(|_| String::from("{}"));
+        Event {
+            class,
+            line: Arc::from(line),
+        }
+    }
+
+    /// An event from an already serialised line (the pipeline's FIX), checked to be one
+    /// JSON object on one line; `None` otherwise (never publish invalid JSON).
+    pub fn from_line(class: &'static str, line: String) -> Option<Self> {
+        if line.contains('\n') {
+            return None;
+        }
+        match serde_json::from_str::<Value>(&line) {
+            Ok(Value::Object(_)) => Some(Event {
+                class,
+                line: Arc::from(line),
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// ISO-8601 UTC with microseconds and `Z` (CONTRACT's time format) of a system time.
+pub fn iso_utc(t: SystemTime) -> String {
+    let micros: i64 = match t.duration_since(UNIX_EPOCH) {
+        Ok(d) => i64::try_from(d.as_micros()).unwrap_or(i64::MAX),
+        Err(e) => -i64::try_from(e.duration().as_micros()).unwrap_or(i64::MAX),
+    };
+    iso_from_micros(micros)
+}
+
+/// ISO-8601 UTC of POSIX microseconds.
+pub fn iso_from_micros(micros: i64) -> String {
+    let secs = micros.div_euclid(1_000_000);
+    let us = micros.rem_euclid(1_000_000);
+    let days = secs.div_euclid(86_400);
+    let sod = secs.rem_euclid(86_400);
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{us:06}Z",
+        sod / 3600,
+        (sod / 60) % 60,
+        sod % 60
+    )
+}
+
+/// Proleptic Gregorian date of a day count since 1970-01-01 (H. Hinnant's `civil_from_days`).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+/// The `VERSION` object sent to every client on connect.
+pub fn version() -> Event {
+    Event::new(
+        "VERSION",
+        &json!({
+            "class": "VERSION",
+            "release": env!("CARGO_PKG_VERSION"),
+            "rev": env!("CARGO_PKG_VERSION"),
+            "proto_major": PROTO_MAJOR,
+            "proto_minor": PROTO_MINOR,
+        }),
+    )
+}
+
+/// An `ERROR` object for a bad request.
+pub fn error(message: &str) -> Event {
+    Event::new("ERROR", &json!({"class": "ERROR", "message": message}))
+}
+
+/// The `WATCH` object that answers `?WATCH`: the client's watch policy.
+pub fn watch(enable: bool) -> Event {
+    Event::new(
+        "WATCH",
+        &json!({"class": "WATCH", "enable": enable, "json": true}),
+    )
+}
+
+/// The `DEVICES` object: every source's `SOURCE` object.
+pub fn devices(sources: Vec<Value>) -> Event {
+    Event::new("DEVICES", &json!({"class": "DEVICES", "devices": sources}))
+}
+
+/// The `POLL` object answering `?POLL;`: the time, the number of sources open, and the
+/// latest FIX (`null` before the first).
+pub fn poll(now: SystemTime, active: usize, latest: Option<&Event>) -> Event {
+    let fix = latest
+        .and_then(|e| serde_json::from_str::<Value>(&e.line).ok())
+        .unwrap_or(Value::Null);
+    Event::new(
+        "POLL",
+        &json!({"class": "POLL", "time": iso_utc(now), "active": active, "fix": fix}),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn iso_matches_known_instants() {
+        // 2000-01-01T12:00:00Z is POSIX 946728000 (J2000.0 in UTC, by definition of the epoch).
+        assert_eq!(
+            iso_from_micros(946_728_000_000_000),
+            "2000-01-01T12:00:00.000000Z"
+        );
+        // 2016-12-31T23:59:59.5Z: POSIX 1483228799 (the day before the last leap second).
+        assert_eq!(
+            iso_from_micros(1_483_228_799_500_000),
+            "2016-12-31T23:59:59.500000Z"
+        );
+        // 1969-12-31T23:59:59.999999Z, one microsecond before the epoch.
+        assert_eq!(iso_from_micros(-1), "1969-12-31T23:59:59.999999Z");
+        // 2024-02-29 (a leap day): POSIX 1709164800.
+        assert_eq!(
+            iso_utc(UNIX_EPOCH + Duration::from_secs(1_709_164_800)),
+            "2024-02-29T00:00:00.000000Z"
+        );
+    }
+
+    #[test]
+    fn non_finite_numbers_stay_valid_json() {
+        let e = Event::new("X", &json!({"class": "X", "v": f64::NAN}));
+        let v: Value = serde_json::from_str(&e.line).expect("valid JSON");
+        assert!(v["v"].is_null());
+    }
+
+    #[test]
+    fn from_line_rejects_what_is_not_one_object() {
+        assert!(Event::from_line("FIX", "{\"class\":\"FIX\"}".into()).is_some());
+        assert!(Event::from_line("FIX", "{\"a\":1}\n{\"b\":2}".into()).is_none());
+        assert!(Event::from_line("FIX", "{\"a\":".into()).is_none());
+        assert!(Event::from_line("FIX", "[1]".into()).is_none());
+    }
+
+    #[test]
+    fn error_escapes_the_message() {
+        let e = error("bad \"request\"\n\u{0}");
+        let v: Value = serde_json::from_str(&e.line).expect("valid JSON");
+        assert_eq!(v["message"], "bad \"request\"\n\u{0}");
+        assert!(!e.line.contains('\n'));
+    }
+}

@@ -1,0 +1,211 @@
+//! The fusion task: the only owner of the pipeline state.
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use protocols::Observation;
+use serde_json::Value;
+use tokio::sync::{broadcast, mpsc, watch};
+
+use super::health::HealthBoard;
+use crate::publish::Event;
+use crate::sources::Input;
+use crate::systemd::Notifier;
+
+/// The sans-I/O pipeline as the service drives it: observations in, outputs polled.
+pub trait Core: Send + 'static {
+    /// One observation from source `source` received at `received_us` (POSIX µs).
+    fn handle_observation(&mut self, source: usize, received_us: i64, obs: Observation);
+    /// The next output, if any; call until `None` after every input.
+    fn poll_output(&mut self) -> Option<Output>;
+    /// No more input: close the open window (outputs follow from `poll_output`).
+    fn finish(&mut self);
+    /// The clock state of source `source`, for its `SOURCE` object.
+    fn clock_state(&self, _source: usize) -> Option<Value> {
+        None
+    }
+}
+
+/// What the pipeline yields.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// A FIX object and a one-line summary for `systemctl status`.
+    Fix {
+        /// The FIX object (CONTRACT fields).
+        json: Value,
+        /// e.g. `fix 12: 52.1234567 N 13.1234567 E az 123.4567°`.
+        summary: String,
+    },
+    /// Any other object (a `class` field is required; `WARNING` for a rejected window, …).
+    Other(Value),
+}
+
+/// Everything the fusion task is wired to.
+pub struct Wiring {
+    /// The pipeline.
+    pub core: Box<dyn Core>,
+    /// From the sources.
+    pub inputs: mpsc::Receiver<Input>,
+    /// To network clients.
+    pub events: broadcast::Sender<Event>,
+    /// The latest FIX.
+    pub latest: watch::Sender<Option<Event>>,
+    /// stdout, file log.
+    pub sinks: Vec<mpsc::Sender<Event>>,
+    /// Health board.
+    pub health: Arc<HealthBoard>,
+    /// Shutdown.
+    pub shutdown: watch::Receiver<bool>,
+    /// systemd.
+    pub notifier: Notifier,
+    /// How often watchers get `STATUS`.
+    pub status_interval: Duration,
+}
+
+impl std::fmt::Debug for Wiring {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Wiring").finish_non_exhaustive()
+    }
+}
+
+struct Fusion {
+    core: Box<dyn Core>,
+    events: broadcast::Sender<Event>,
+    latest: watch::Sender<Option<Event>>,
+    sinks: Vec<mpsc::Sender<Event>>,
+    health: Arc<HealthBoard>,
+    notifier: Notifier,
+}
+
+impl Fusion {
+    fn publish(&self, e: Event, to_sinks: bool) {
+        if to_sinks {
+            for s in &self.sinks {
+                if s.try_send(e.clone()).is_err() {
+                    self.health
+                        .counters
+                        .sink_dropped
+                        .fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        // No receivers is not an error: nobody is watching.
+        let _ = self.events.send(e);
+    }
+
+    fn drain(&mut self) {
+        while let Some(out) = self.core.poll_output() {
+            match out {
+                Output::Fix { json, summary } => {
+                    if json.get("class").and_then(Value::as_str) != Some("FIX") {
+                        tracing::error!("pipeline yielded a FIX without class FIX; dropped");
+                        continue;
+                    }
+                    let e = Event::new("FIX", &json);
+                    self.latest.send_replace(Some(e.clone()));
+                    self.publish(e, true);
+                    self.notifier.status(&summary);
+                    self.health.record_fix(summary);
+                }
+                Output::Other(v) => {
+                    let class = match v.get("class").and_then(Value::as_str) {
+                        Some("WARNING") => "WARNING",
+                        Some(_) => "OTHER",
+                        None => {
+                            tracing::error!("pipeline yielded an object without class; dropped");
+                            continue;
+                        }
+                    };
+                    self.publish(Event::new(class, &v), true);
+                }
+            }
+        }
+    }
+
+    fn handle(&mut self, input: Input) {
+        match input {
+            Input::Observation {
+                source,
+                received_us,
+                obs,
+            } => {
+                self.core.handle_observation(source, received_us, obs);
+                self.drain();
+            }
+            Input::State { source } => {
+                let clock = self.core.clock_state(source);
+                if let Some(h) = self.health.sources.get(source) {
+                    self.publish(Event::new("SOURCE", &h.to_json(clock)), true);
+                }
+            }
+        }
+    }
+}
+
+/// Runs the fusion loop until shutdown; then drains, finishes and publishes the rest.
+pub async fn run(w: Wiring) {
+    let Wiring {
+        core,
+        mut inputs,
+        events,
+        latest,
+        sinks,
+        health,
+        mut shutdown,
+        notifier,
+        status_interval,
+    } = w;
+    let mut f = Fusion {
+        core,
+        events,
+        latest,
+        sinks,
+        health,
+        notifier,
+    };
+    // Tick at 1 Hz, or faster if the watchdog needs it (ping at least twice per timeout).
+    let period = f
+        .notifier
+        .watchdog()
+        .map_or(Duration::from_secs(1), |w| {
+            (w / 3).min(Duration::from_secs(1))
+        })
+        .max(Duration::from_millis(10));
+    let mut tick = tokio::time::interval(period);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut last_status = Instant::now();
+    let mut inputs_open = true;
+    loop {
+        tokio::select! {
+            biased;
+            _ = shutdown.changed() => break,
+            msg = inputs.recv(), if inputs_open => match msg {
+                Some(input) => f.handle(input),
+                None => {
+                    // Every source has ended (recordings played out): close the window.
+                    inputs_open = false;
+                    f.core.finish();
+                    f.drain();
+                }
+            },
+            _ = tick.tick() => {
+                f.notifier.ping();
+                let now = Instant::now();
+                f.health.tick(now);
+                if now.duration_since(last_status) >= status_interval {
+                    last_status = now;
+                    f.publish(f.health.status(), false);
+                }
+            }
+        }
+    }
+    // Shutdown: what the sources already queued is still published.
+    while let Ok(input) = inputs.try_recv() {
+        f.handle(input);
+    }
+    if inputs_open {
+        f.core.finish();
+        f.drain();
+    }
+}

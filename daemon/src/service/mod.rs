@@ -1,0 +1,244 @@
+//! The starfixd runtime: source tasks → fusion task → publishers, with signals and systemd.
+//!
+//! ```text
+//!  source task ─┐  bounded mpsc<Input>        ┌─► broadcast<Event> ─► TCP / Unix sessions
+//!  source task ─┼──────────────────────► fusion task ─► watch<latest FIX>  (each: bounded queue)
+//!  source task ─┘   (try_send: live,       (owns the  ─► mpsc<Event> ─► stdout
+//!                    send: recordings)      Core)     ─► mpsc<Event> ─► file log
+//! ```
+//!
+//! The fusion task owns the pipeline ([`Core`]) and all its state; it `select!`s over its
+//! input channel, a one-second tick (rates, `STATUS`, the systemd watchdog) and shutdown.
+//! Nothing it sends to can make it wait: broadcast never blocks, sinks are `try_send`.
+//!
+//! Shutdown (SIGTERM, SIGINT): sources stop, the fusion task drains what is queued, calls
+//! [`Core::finish`] and publishes what that yields, then drops its senders; the file log
+//! drains and syncs; the process exits 0 — well inside a second.
+
+pub mod fusion;
+pub mod health;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use tokio::sync::{broadcast, mpsc, watch};
+
+pub use fusion::{Core, Output};
+
+use crate::config::{Config, Input as SourceInput, Transport};
+use crate::publish::{self, filelog, stdout, Event, Hub};
+use crate::sources::{self, Decode, SourceCtx};
+use crate::systemd::Notifier;
+use health::{HealthBoard, SourceInfo, SourceState};
+
+/// Capacity of each local sink's queue (stdout, file log), in objects.
+pub const SINK_CAPACITY: usize = 4096;
+/// How long shutdown may take before the process exits anyway.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_millis(800);
+
+/// What `starfixd` runs: the configuration plus what the binary adds.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Write FIX lines to stdout (also `[publish] stdout = true`).
+    pub stdout: bool,
+    /// File log fsync policy.
+    pub fsync: filelog::Fsync,
+    /// How often watchers get a `STATUS` object.
+    pub status_interval: Duration,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            stdout: false,
+            fsync: filelog::Fsync::EveryFix,
+            status_interval: Duration::from_secs(10),
+        }
+    }
+}
+
+/// The `SourceInfo` of each configured source.
+pub fn source_infos(cfg: &Config) -> Vec<SourceInfo> {
+    cfg.sources
+        .iter()
+        .map(|s| {
+            let (transport, path) = match &s.input {
+                SourceInput::Serial(p) => ("serial", p.device.display().to_string()),
+                SourceInput::Can { iface } => ("can", iface.clone()),
+                SourceInput::Replay { path, .. } => ("replay", path.display().to_string()),
+            };
+            SourceInfo {
+                name: s.name.clone(),
+                role: format!("{:?}", s.role).to_lowercase(),
+                protocol: s.protocol.clone(),
+                transport,
+                path,
+            }
+        })
+        .collect()
+}
+
+/// Runs the service until SIGTERM/SIGINT. `decoders` has one entry per `[[source]]`.
+pub async fn run(
+    cfg: Config,
+    core: Box<dyn Core>,
+    decoders: Vec<Box<dyn Decode>>,
+    opts: Options,
+    notifier: Notifier,
+) -> anyhow::Result<()> {
+    let (shutdown_tx, shutdown_rx) = watch::channel(false);
+    let (hup_tx, hup_rx) = watch::channel(0u64);
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("installing the SIGTERM handler")?;
+    let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
+        .context("installing the SIGHUP handler")?;
+
+    let health = Arc::new(HealthBoard::new(source_infos(&cfg)));
+    let (events_tx, _) = broadcast::channel::<Event>(publish::BROADCAST_CAPACITY);
+    let (latest_tx, latest_rx) = watch::channel::<Option<Event>>(None);
+    let hub = Hub {
+        events: events_tx.clone(),
+        latest_fix: latest_rx,
+        health: health.clone(),
+        shutdown: shutdown_rx.clone(),
+    };
+
+    // Publishers first, so a bad address fails before any device is touched.
+    let publish_cfg = cfg.publish.clone();
+    let mut sinks: Vec<mpsc::Sender<Event>> = Vec::new();
+    let mut sink_tasks = Vec::new();
+    if let Some(p) = &publish_cfg {
+        if let Some(addr) = p.tcp {
+            let l = publish::tcp::bind(&addr.to_string()).await?;
+            tracing::info!("serving gpsd-style JSON on tcp {}", l.local_addr()?);
+            tokio::spawn(publish::tcp::serve(l, hub.clone()));
+        }
+        if let Some(path) = &p.unix {
+            let l = publish::unix::bind(path)?;
+            tracing::info!("serving gpsd-style JSON on unix {}", path.display());
+            tokio::spawn(publish::unix::serve(l, path.clone(), hub.clone()));
+        }
+        if let Some(path) = &p.file {
+            let f = filelog::open(path).await?;
+            let (tx, rx) = mpsc::channel(SINK_CAPACITY);
+            sinks.push(tx);
+            sink_tasks.push(tokio::spawn(filelog::run(
+                f,
+                path.clone(),
+                rx,
+                opts.fsync,
+                hup_rx.clone(),
+            )));
+        }
+    }
+    if opts.stdout || publish_cfg.as_ref().is_some_and(|p| p.stdout) {
+        let (tx, rx) = mpsc::channel(SINK_CAPACITY);
+        sinks.push(tx);
+        sink_tasks.push(tokio::spawn(stdout::run(rx, stdout::Select::Fixes)));
+    }
+
+    // Sources.
+    let (input_tx, input_rx) = mpsc::channel(sources::INPUT_CAPACITY);
+    let mut source_tasks = Vec::new();
+    for (i, (src, decoder)) in cfg.sources.iter().zip(decoders).enumerate() {
+        let Some(h) = health.sources.get(i).cloned() else {
+            break;
+        };
+        let ctx = SourceCtx {
+            index: i,
+            health: h,
+            decoder,
+            tx: input_tx.clone(),
+            shutdown: shutdown_rx.clone(),
+        };
+        let task = match &src.input {
+            SourceInput::Serial(port) => tokio::spawn(sources::serial::run(port.clone(), ctx)),
+            SourceInput::Can { iface } => {
+                tokio::spawn(sources::can::run(iface.clone(), src.filters.clone(), ctx))
+            }
+            SourceInput::Replay { path, format, pace } => tokio::spawn(sources::replay::run(
+                path.clone(),
+                *format,
+                *pace,
+                src.transport() == Transport::Can,
+                ctx,
+            )),
+        };
+        source_tasks.push(task);
+    }
+    drop(input_tx);
+
+    let fusion = tokio::spawn(fusion::run(fusion::Wiring {
+        core,
+        inputs: input_rx,
+        events: events_tx,
+        latest: latest_tx,
+        sinks,
+        health: health.clone(),
+        shutdown: shutdown_rx.clone(),
+        notifier: notifier.clone(),
+        status_interval: opts.status_interval,
+    }));
+
+    // READY once every source has made its first attempt (open or down), at most 2 s.
+    let ready_by = tokio::time::Instant::now() + Duration::from_secs(2);
+    while tokio::time::Instant::now() < ready_by
+        && health
+            .sources
+            .iter()
+            .any(|s| s.state() == SourceState::Opening)
+    {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let open = health.active();
+    let status = format!(
+        "{open} of {} sources open; no fix yet",
+        health.sources.len()
+    );
+    notifier.ready(&status);
+    tracing::info!("ready: {status}");
+
+    loop {
+        tokio::select! {
+            _ = term.recv() => { tracing::info!("SIGTERM: shutting down"); break }
+            r = tokio::signal::ctrl_c() => {
+                if r.is_ok() { tracing::info!("SIGINT: shutting down"); }
+                break
+            }
+            _ = hup.recv() => {
+                tracing::info!("SIGHUP: reopening log files");
+                hup_tx.send_modify(|g| *g += 1);
+            }
+        }
+    }
+    notifier.stopping();
+    let _ = shutdown_tx.send(true);
+    let drain = async {
+        for t in source_tasks {
+            let _ = t.await;
+        }
+        let _ = fusion.await;
+        for t in sink_tasks {
+            let _ = t.await;
+        }
+    };
+    if tokio::time::timeout(SHUTDOWN_GRACE, drain).await.is_err() {
+        tracing::warn!("shutdown took longer than {SHUTDOWN_GRACE:?}; exiting anyway");
+    }
+    Ok(())
+}
+
+/// Resolves the file-log fsync policy; kept here so the binary and tests agree.
+pub fn fsync_policy(cfg: &Config) -> filelog::Fsync {
+    match cfg.publish.as_ref().map(|p| p.fsync) {
+        Some(crate::config::Fsync::Never) => filelog::Fsync::Never,
+        _ => filelog::Fsync::EveryFix,
+    }
+}
+
+/// The path of the file log, if configured (for `--check-config` reports).
+pub fn file_log(cfg: &Config) -> Option<PathBuf> {
+    cfg.publish.as_ref().and_then(|p| p.file.clone())
+}

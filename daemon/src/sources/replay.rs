@@ -1,0 +1,213 @@
+//! Recordings played as live sources: `replay = "FILE"` with `pace = "realtime" | "fast"`.
+//!
+//! - candump logs (CAN protocols) are paced by their own receive time stamps, which are also
+//!   the receive times handed to the pipeline;
+//! - raw serial captures carry no receive times: they are paced by the time stamps of the
+//!   decoded frames themselves (Sagitta exposure time, NMEA time), and a frame without one
+//!   takes the last time seen.
+//!
+//! `realtime` keeps the recorded spacing from the first record on; `fast` plays as fast as
+//! the fusion task consumes (the source waits for room in the channel, so nothing is dropped).
+//! At the end of the file the source reports `finished`; it is not replayed again.
+
+use std::path::PathBuf;
+use std::time::{Duration, SystemTime};
+
+use protocols::candump::CandumpDecoder;
+use protocols::{Decoder, Observation, TimeScale};
+use tokio::io::AsyncReadExt;
+
+use super::{posix_us, SourceCtx};
+use crate::config::{Pace, ReplayFormat};
+use crate::service::health::SourceState;
+
+/// The pacing clock: recording time → wall time, anchored at the first record.
+#[derive(Debug)]
+struct Pacer {
+    pace: Pace,
+    origin: Option<(i64, tokio::time::Instant)>,
+}
+
+impl Pacer {
+    fn new(pace: Pace) -> Self {
+        Pacer { pace, origin: None }
+    }
+
+    /// Waits until recording time `t_us` is due; `false` on shutdown.
+    async fn wait(&mut self, t_us: i64, ctx: &mut SourceCtx) -> bool {
+        if self.pace == Pace::Fast {
+            return !ctx.stopping();
+        }
+        let (t0, w0) = *self
+            .origin
+            .get_or_insert((t_us, tokio::time::Instant::now()));
+        // A time stamp that goes backwards plays at once.
+        let ahead = u64::try_from(t_us.saturating_sub(t0)).unwrap_or(0);
+        let due = w0 + Duration::from_micros(ahead);
+        let now = tokio::time::Instant::now();
+        if due <= now {
+            return !ctx.stopping();
+        }
+        ctx.sleep(due - now).await
+    }
+}
+
+/// The POSIX microseconds an observation carries, if any (for pacing).
+fn obs_time_us(obs: &Observation) -> Option<i64> {
+    let dt = match obs {
+        Observation::Attitude(a) => a.time,
+        Observation::Tilt(t) => t.time,
+        Observation::Time(m) => {
+            let days = days_from_civil(i64::from(m.year), m.month.into(), m.day.into());
+            return Some(days * 86_400_000_000 + (m.second_of_day * 1e6) as i64);
+        }
+    }?;
+    // Only the spacing matters for pacing; TAI and GPS are brought near UTC by their
+    // offsets at the time of writing (37 s, 18 s) so mixed sources stay close.
+    Some(match dt.scale {
+        TimeScale::Utc => dt.micros,
+        TimeScale::Tai => dt.micros - 37_000_000,
+        TimeScale::Gps => dt.micros - 18_000_000,
+        _ => dt.micros,
+    })
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's `days_from_civil`).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y.rem_euclid(400);
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// Plays a recording once, then reports `finished`.
+pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut ctx: SourceCtx) {
+    ctx.health.set_timestamps("recording");
+    let mut file = match tokio::fs::File::open(&path).await {
+        Ok(f) => f,
+        Err(e) => {
+            ctx.set_state(
+                SourceState::Down,
+                Some(format!("cannot open {}: {e}", path.display())),
+            );
+            return;
+        }
+    };
+    ctx.set_state(SourceState::Open, None);
+    let candump = match format {
+        ReplayFormat::Candump => true,
+        ReplayFormat::Raw => false,
+        ReplayFormat::Auto => can,
+        ReplayFormat::Stamped => {
+            ctx.set_state(
+                SourceState::Down,
+                Some("stamped serial recordings are played by `starfix solve`, not yet by the service".into()),
+            );
+            return;
+        }
+    };
+    let mut pacer = Pacer::new(pace);
+    let mut lines = CandumpDecoder::new();
+    let mut last_t: Option<i64> = None;
+    let mut buf = vec![0u8; 8192];
+    loop {
+        let n = tokio::select! {
+            r = file.read(&mut buf) => match r {
+                Ok(n) => n,
+                Err(e) => {
+                    ctx.set_state(SourceState::Down, Some(format!("read failed: {e}")));
+                    return;
+                }
+            },
+            _ = ctx.shutdown.changed() => return,
+        };
+        if n == 0 {
+            break;
+        }
+        let chunk = buf.get(..n).unwrap_or_default();
+        if candump {
+            let records = lines.feed(chunk);
+            for rec in records {
+                let t = rec.time.device_time().micros;
+                if !pacer.wait(t, &mut ctx).await {
+                    return;
+                }
+                if let protocols::candump::CanFrame::Error(e) = rec.frame {
+                    ctx.health.record_can_error(|c| {
+                        if e.bus_off() {
+                            c.bus_off += 1;
+                        }
+                        if e.controller() {
+                            c.controller += 1;
+                        }
+                        if e.class & protocols::candump::ErrorFrame::PROTOCOL != 0 {
+                            c.protocol += 1;
+                        }
+                    });
+                    continue;
+                }
+                let Some((id, data)) = rec.frame.data() else {
+                    continue;
+                };
+                let obs = ctx.decoder.handle_can(id, data);
+                ctx.health.record_read(
+                    data.len(),
+                    usize::from(obs.is_some()),
+                    SystemTime::now(),
+                    &ctx.decoder.stats(),
+                );
+                if let Some(o) = obs {
+                    if !ctx.deliver_wait(o, t).await {
+                        return;
+                    }
+                }
+            }
+        } else {
+            let obs = ctx.decoder.feed(chunk);
+            ctx.health
+                .record_read(n, obs.len(), SystemTime::now(), &ctx.decoder.stats());
+            for o in obs {
+                let t = obs_time_us(&o)
+                    .or(last_t)
+                    .unwrap_or_else(|| posix_us(SystemTime::now()));
+                last_t = Some(t);
+                if !pacer.wait(t, &mut ctx).await {
+                    return;
+                }
+                if !ctx.deliver_wait(o, t).await {
+                    return;
+                }
+            }
+        }
+    }
+    if candump {
+        if let Some(rec) = lines.finish() {
+            if let Some((id, data)) = rec.frame.data() {
+                if let Some(o) = ctx.decoder.handle_can(id, data) {
+                    let t = rec.time.device_time().micros;
+                    if pacer.wait(t, &mut ctx).await {
+                        let _ = ctx.deliver_wait(o, t).await;
+                    }
+                }
+            }
+        }
+    }
+    ctx.set_state(SourceState::Finished, None);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn days_from_civil_known_dates() {
+        assert_eq!(days_from_civil(1970, 1, 1), 0);
+        // 2000-01-01 is MJD 51544, and 1970-01-01 is MJD 40587.
+        assert_eq!(days_from_civil(2000, 1, 1), 51_544 - 40_587);
+        // 2024-02-29: POSIX 1709164800 / 86400.
+        assert_eq!(days_from_civil(2024, 2, 29), 1_709_164_800 / 86_400);
+    }
+}
