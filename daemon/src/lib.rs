@@ -1,6 +1,7 @@
 //! starfix's service and tools: sources, the clock model, the fusion task, publishers,
 //! configuration and the command-line entry points. The only crate that does I/O.
 
+pub mod clock;
 pub mod cmd;
 pub mod config;
 pub mod exit;
