@@ -313,9 +313,9 @@ impl Reducer {
 
     /// Sets the knot spacing (s, 0.1–60) and the reuse tolerance (arcsec, 0.1–3600).
     pub fn with_knots(mut self, knot_s: f64, reuse_tol_arcsec: f64) -> Result<Reducer, Error> {
-        if !(knot_s.is_finite() && (0.1..=60.0).contains(&knot_s))
-            || !(reuse_tol_arcsec.is_finite() && (0.1..=3600.0).contains(&reuse_tol_arcsec))
-        {
+        // `contains` is false for NaN, so this also rejects non-finite values.
+        let ok = (0.1..=60.0).contains(&knot_s) && (0.1..=3600.0).contains(&reuse_tol_arcsec);
+        if !ok {
             return Err(Error::InvalidInput {
                 what: "knot settings",
                 reason: format!("{knot_s} s / {reuse_tol_arcsec}″ out of range"),

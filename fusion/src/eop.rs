@@ -74,7 +74,7 @@ const FILE: &str = "finals2000A.all";
 /// or past the end of the line.
 fn field(line: &str, a: usize, b: usize) -> Option<&str> {
     let end = b.min(line.len());
-    if a - 1 >= end {
+    if a > end {
         return None;
     }
     let s = line.get(a - 1..end)?.trim();
@@ -304,7 +304,8 @@ mod tests {
 
     /// Rows read by hand from `data/eop/finals2000A.all` (lines 16069-16072, MJD 57752-57755):
     /// (MJD, PM-x ″, PM-y ″, UT1-UTC s, dX mas, dY mas).
-    const HAND: [(i64, f64, f64, f64, f64, f64); 4] = [
+    type Row = (i64, f64, f64, f64, f64, f64);
+    const HAND: [Row; 4] = [
         (57752, 0.082883, 0.263539, -0.4069180, 0.022, -0.155),
         (57753, 0.081400, 0.263094, -0.4077601, 0.025, -0.169),
         (57754, 0.080504, 0.263145, 0.5912821, 0.012, -0.168),
@@ -333,9 +334,8 @@ mod tests {
         }
         // Midway between 57753 and 57754 the 4-point Lagrange weights are (−1, 9, 9, −1)/16.
         let w = [-1.0 / 16.0, 9.0 / 16.0, 9.0 / 16.0, -1.0 / 16.0];
-        let mid = |f: &dyn Fn(&(i64, f64, f64, f64, f64, f64)) -> f64| -> f64 {
-            HAND.iter().zip(w).map(|(r, w)| w * f(r)).sum()
-        };
+        let mid =
+            |f: &dyn Fn(&Row) -> f64| -> f64 { HAND.iter().zip(w).map(|(r, w)| w * f(r)).sum() };
         let e = t.at_mjd(57753.5).unwrap();
         assert!((e.xp - mid(&|r| r.1) * AS2R).abs() < 1e-15);
         assert!((e.yp - mid(&|r| r.2) * AS2R).abs() < 1e-15);

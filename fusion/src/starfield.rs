@@ -40,7 +40,9 @@ pub fn wahba(pairs: &[(Vector3<f64>, Vector3<f64>)]) -> Result<Rotation3<f64>, E
     let mut s = svd.singular_values;
     // Sort is not guaranteed by nalgebra: the degeneracy test needs the two largest.
     s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
-    if !(s[1] > 1e-12 * s[0].max(f64::MIN_POSITIVE)) {
+    // Written so that NaN singular values also fail the test.
+    if s[1].partial_cmp(&(1e-12 * s[0].max(f64::MIN_POSITIVE))) != Some(std::cmp::Ordering::Greater)
+    {
         return Err(Error::InvalidInput {
             what: "vector pairs",
             reason: "collinear: the rotation is not determined".into(),

@@ -2,6 +2,9 @@
 //! `scripts/erfa_vectors.py` into `tests/data/erfa_vectors.rs`), within 1 mas — in practice
 //! far closer. The EOP inputs are fixed in the script, not read from a file.
 
+// The generated vectors hold ERFA's numbers as printed (one happens to be 1/√2).
+#![allow(clippy::approx_constant)]
+
 use fusion::correct::{Effects, Refraction, Sky};
 use fusion::earth::{c_e_i_direct, xys_direct, Earth};
 use fusion::eop::{EopSample, EopTable};
@@ -119,8 +122,8 @@ fn utc_to_tai_tt_ut1_match_erfa_incl_leap_seconds() {
 fn xys_era_sp_match_erfa() {
     for c in EARTH_CASES {
         let xys = xys_direct(Tt(jd(c.tt)));
-        for k in 0..3 {
-            assert!((xys[k] - c.xys[k]).abs() < 1e-3 * MAS, "xys[{k}] {}", c.y);
+        for (k, (got, want)) in xys.iter().zip(c.xys).enumerate() {
+            assert!((got - want).abs() < 1e-3 * MAS, "xys[{k}] {}", c.y);
         }
         let era = sofars::erst::era00(c.ut1.0, c.ut1.1);
         assert!((era - c.era).abs() < 1e-3 * MAS);
