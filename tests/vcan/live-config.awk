@@ -7,6 +7,8 @@
 #  - relative paths that exist beside the rig file are made absolute under the guest's
 #    /repo mount, since the live config lives elsewhere;
 #  - `[publish]` is replaced by stdout + a file log in /out + TCP on loopback.
+# With livedir set, the same rig instead reads what vcanK carried in the VM, from
+# LIVEDIR/live-vcanK.log (for `starfix solve` of the frames as received), keeping [publish].
 # Variables: casedir (host dir of the rig file), guestdir (the same dir in the guest),
 #   outdir (guest dir for the service's output), map (file to write "vcanK log" lines to),
 #   can_protocols (space-separated protocol keys on CAN).
@@ -24,10 +26,11 @@ function flush_source(   i, line, iface, n) {
 	for (i = 1; i <= nlines; i++) {
 		line = lines[i]
 		if (iface != "" && line ~ /^[ \t]*replay[ \t]*=/) {
-			print "can = \"" iface "\""
+			if (livedir != "") print "replay = \"" livedir "/live-" iface ".log\""
+			else print "can = \"" iface "\""
 			continue
 		}
-		if (iface != "" && line ~ /^[ \t]*(pace|replay_format)[ \t]*=/) continue
+		if (iface != "" && livedir == "" && line ~ /^[ \t]*(pace|replay_format)[ \t]*=/) continue
 		print absolutise(line)
 	}
 	in_source = 0; nlines = 0; proto = ""; replay = ""
@@ -71,7 +74,7 @@ BEGIN {
 	flush_source()
 	skipping = 0
 	if ($0 ~ /^[ \t]*\[\[source\]\]/) { in_source = 1; nlines = 1; lines[1] = $0; next }
-	if ($0 ~ /^[ \t]*\[publish\]/) { skipping = 1; next }
+	if ($0 ~ /^[ \t]*\[publish\]/ && livedir == "") { skipping = 1; next }
 	print; next
 }
 
@@ -88,6 +91,7 @@ in_source {
 
 END {
 	flush_source()
+	if (livedir != "") exit
 	print ""
 	print "[publish]"
 	print "stdout = true"

@@ -111,7 +111,7 @@ if [ "$stage1_only" = 0 ] && [ -n "$bin_dir" ] && [ -f "$here/stage2.sh" ]; then
 	stage2=1
 	for b in starfixd starfix; do
 		cp "$bin_dir/$b" "$stage/bin/"
-		ldd "$bin_dir/$b" | awk '/=> \// { print $3 }' | while read -r lib; do
+		{ ldd "$bin_dir/$b" || true; } | awk '/=> \// { print $3 }' | while read -r lib; do
 			cp -Ln "$lib" "$stage/lib/" 2>/dev/null || true
 		done
 	done
@@ -184,7 +184,10 @@ esac
 # --- 5. stage 2, host side: the service's fixes against the offline solve ---------------
 if [ "$stage2" = 1 ] && [ -n "$result" ]; then
 	t=$SECONDS
-	if "$here/stage2-host.sh" compare "$repo" "$stage" "$out"; then :; else status=1; fi
+	if ! "$here/stage2-host.sh" compare "$repo" "$stage" "$out"; then
+		status=1
+		result="$result; stage 2 comparison failed"
+	fi
 	lap "stage 2 comparison (host)" $t
 fi
 

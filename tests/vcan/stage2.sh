@@ -27,11 +27,14 @@ for name in $(cat $S/cases.list); do
 		ip link show "$i" >/dev/null 2>&1 || ip link add dev "$i" type vcan
 		ip link set up "$i"
 	done
-	# Kernel receive times should be the recording's: start the guest clock one second
-	# before the first frame, so that the live service sees the times the offline solve
-	# reads from the log.
+	ip link show vcansync >/dev/null 2>&1 || ip link add dev vcansync type vcan
+	ip link set up vcansync
+	# Kernel receive times should be the recording's, as the offline solve reads them from
+	# the log: the clock goes to the recording's first second now (so that the service
+	# starts near it), and again just before canplayer, whose first line is a marker frame
+	# at exactly that second (stage2-host.sh).
 	first=$(head -n 1 "$C/replay.log" | sed 's/^(\([0-9]*\)\..*/\1/')
-	date -u -s "@$((first - 1))" >/dev/null
+	date -u -s "@$first" >/dev/null
 	echo "guest clock set to $(date -u -Iseconds)"
 
 	$S/bin/starfixd --config "$C/live.toml" >"$R/stdout.ndjson" 2>"$R/stderr.log" &
@@ -41,15 +44,26 @@ for name in $(cat $S/cases.list); do
 	check "$name: starfixd bound to $(cat "$C/ifaces" | tr '\n' ' ')" $ok
 	cat /proc/net/can/rcvlist_* | grep vcan | sed 's/^/  rcvlist: /' | head -n 8
 
+	# What the bus carried, with kernel receive times (the host compares them with the
+	# recording's). Not subscribed to errors: the injected error frames come later anyway.
+	candump -L any >"$R/live-dump.log" 2>&1 &
+	dump=$!
+	wait_receiver any # candump on "any" is listed under device "any"
 	t0=$(cut -d' ' -f1 /proc/uptime)
-	canplayer -I "$C/replay.log"
-	check "$name: canplayer replayed $(wc -l <"$C/replay.log") frames" $?
+	date -u -s "@$first" >/dev/null && canplayer -I "$C/replay.log"
+	check "$name: canplayer replayed $(wc -l <"$C/frames.log") frames" $?
 	t1=$(cut -d' ' -f1 /proc/uptime)
 	echo "replay took $(awk "BEGIN { print $t1 - $t0 }") s"
 	for i in $(cat "$C/ifaces"); do
 		echo "  $i: rx_packets $(cat /sys/class/net/$i/statistics/rx_packets)" \
 			"tx_packets $(cat /sys/class/net/$i/statistics/tx_packets)"
 	done
+
+	usleep 100000
+	kill $dump
+	wait $dump 2>/dev/null
+	echo "candump saw $(grep -c ' vcan[0-9]' "$R/live-dump.log") frames on the vcanK (first and last):"
+	grep ' vcan[0-9]' "$R/live-dump.log" | sed -n '1p;$p' | sed 's/^/  /'
 
 	# vcan cannot make real error frames; a raw socket may send them and vcan loops them
 	# back to every socket subscribed to errors: a controller problem, then a bus-off.
