@@ -8,5 +8,6 @@ pub mod exit;
 pub mod logging;
 pub mod publish;
 pub mod service;
+pub mod sim;
 pub mod sources;
 pub mod systemd;
