@@ -287,7 +287,7 @@ impl Clock {
     }
 
     /// The UTC instant `t` continuous seconds after the epoch.
-    fn utc_at(&self, t: f64) -> Result<Utc, ClockError> {
+    pub fn utc_at(&self, t: f64) -> Result<Utc, ClockError> {
         let epoch = self.epoch.ok_or(ClockError::NoTime)?;
         Self::conv(self.leaps.add_seconds(epoch, t))
     }

@@ -1,0 +1,386 @@
+//! What the pipeline publishes: the `FIX` and `WINDOW` (discarded window) JSON objects, and
+//! writers for NDJSON, CSV and GeoJSON.
+//!
+//! The CONTRACT fields of a FIX come first and keep their names and meaning; everything
+//! after them is added for the surveyor (per-source counts, rejections and why, empirical
+//! against model scatter, corrections applied, EOP age, clock, flags). Units are in the
+//! field names; every σ is 1σ.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+
+use serde::Serialize;
+
+/// Frames or samples one source contributed to a window.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SourceCount {
+    /// Source name.
+    pub name: String,
+    /// `tracker`, `inclinometer` or `time`.
+    pub role: &'static str,
+    /// Frames (tracker) or samples (inclinometer) in the window.
+    pub count: usize,
+    /// Of those, left out of the fix.
+    pub rejected: usize,
+}
+
+/// White-noise scatter: what the window showed against what `[errors]` predicts.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Scatter {
+    /// Tracker residual standard deviation per sensor axis (cross x, cross y, roll), arcsec.
+    pub tracker_arcsec: [f64; 3],
+    /// Tilt residual standard deviation (body x, y), arcsec.
+    pub tilt_arcsec: [f64; 2],
+    /// North 1σ of the white-noise part from the configured specs, m.
+    pub model_sigma_n_m: f64,
+    /// East 1σ of the white-noise part from the configured specs, m.
+    pub model_sigma_e_m: f64,
+    /// North 1σ the window's own scatter implies, m.
+    pub empirical_sigma_n_m: f64,
+    /// East 1σ the window's own scatter implies, m.
+    pub empirical_sigma_e_m: f64,
+    /// χ² of the residuals against the configured white noise.
+    pub chi2: Option<f64>,
+    /// Its degrees of freedom.
+    pub dof: Option<usize>,
+    /// Probability of a χ² at least this large if the noise is as configured.
+    pub p_upper: Option<f64>,
+}
+
+/// The corrections removed from the tracker attitude (magnitudes, mid-window), arcsec.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Corrections {
+    /// Annual aberration.
+    pub annual_aberration_arcsec: f64,
+    /// Diurnal aberration.
+    pub diurnal_aberration_arcsec: f64,
+    /// Refraction.
+    pub refraction_arcsec: f64,
+    /// All together.
+    pub total_arcsec: f64,
+    /// The refraction model.
+    pub refraction_model: &'static str,
+}
+
+/// The Earth orientation data used.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EopInfo {
+    /// Days from the last observed row to the window (negative: inside observed data).
+    pub age_days: f64,
+    /// Predicted rows were used.
+    pub predicted: bool,
+}
+
+/// The time of the window.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClockInfo {
+    /// σT of the tracker frames, s (what entered the covariance).
+    pub sigma_s: f64,
+    /// How the frames were timed (`device`, `device-fitted`, `receive`, `receive-measured`).
+    pub basis: &'static str,
+}
+
+/// A published fix (CONTRACT fields first).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Fix {
+    /// `"FIX"`.
+    pub class: &'static str,
+    /// Fix counter, from 1.
+    pub seq: u64,
+    /// Mid-time of the window, ISO-8601 UTC with microseconds and `Z`.
+    pub time: String,
+    /// Astronomical latitude, degrees.
+    pub lat: f64,
+    /// Astronomical longitude, degrees, east positive.
+    pub lon: f64,
+    /// Azimuth of body +x, degrees clockwise from north, [0, 360).
+    pub azimuth: f64,
+    /// 1σ north, m.
+    pub sigma_n_m: f64,
+    /// 1σ east, m.
+    pub sigma_e_m: f64,
+    /// 1σ azimuth, arcsec.
+    pub sigma_azimuth_arcsec: f64,
+    /// Row-major covariance of (north m, east m, azimuth rad).
+    pub cov: [f64; 9],
+    /// Tracker frames used.
+    pub frames: usize,
+    /// Tracker frames rejected.
+    pub rejected: usize,
+    /// Geodetic latitude, degrees (only with `[site]` deflection).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lat_geodetic: Option<f64>,
+    /// Geodetic longitude, degrees (only with `[site]` deflection).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lon_geodetic: Option<f64>,
+    /// Inclinometer samples used.
+    pub samples: usize,
+    /// First tracker frame of the window, ISO-8601 UTC.
+    pub start: String,
+    /// Last tracker frame of the window, ISO-8601 UTC.
+    pub end: String,
+    /// Per source.
+    pub sources: Vec<SourceCount>,
+    /// Rejected tracker frames by reason (`outlier`, `invalid`, `bad-quaternion`).
+    pub rejected_by: BTreeMap<String, usize>,
+    /// Mean body roll φb and pitch θb, degrees.
+    pub tilt_deg: [f64; 2],
+    /// Empirical against model scatter.
+    pub scatter: Scatter,
+    /// Corrections applied.
+    pub corrections: Corrections,
+    /// EOP age.
+    pub eop: EopInfo,
+    /// Clock.
+    pub clock: ClockInfo,
+    /// `partial` (end of recording, shorter than configured), `eop-predicted`,
+    /// `scatter-too-large`, `scatter-too-small`, `tilt-degraded`.
+    pub flags: Vec<&'static str>,
+}
+
+/// A window that was not published as a fix, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Discarded {
+    /// `"WINDOW"`.
+    pub class: &'static str,
+    /// Window counter (fixes and discarded windows together), from 1.
+    pub window: u64,
+    /// Mid-time of the window, when known.
+    pub time: Option<String>,
+    /// First tracker frame, when known.
+    pub start: Option<String>,
+    /// Last tracker frame, when known.
+    pub end: Option<String>,
+    /// Tracker frames in the window.
+    pub frames: usize,
+    /// Inclinometer samples matched to it.
+    pub samples: usize,
+    /// `motion`, `too-few-frames`, `too-few-tilt-samples`, `solve-failed`.
+    pub reason: &'static str,
+    /// A human-readable detail.
+    pub detail: String,
+    /// As for a fix (`partial`).
+    pub flags: Vec<&'static str>,
+}
+
+/// One pipeline output.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// A fix.
+    Fix(Box<Fix>),
+    /// A discarded window.
+    Discarded(Box<Discarded>),
+}
+
+impl Output {
+    /// The object as one JSON line (no newline).
+    pub fn to_json(&self) -> String {
+        // Serialising plain structs of numbers and strings cannot fail; a non-finite float
+        // becomes `null` in serde_json.
+        match self {
+            Output::Fix(f) => serde_json::to_string(f),
+            Output::Discarded(d) => serde_json::to_string(d),
+        }
+        .unwrap_or_else(|e| format!("{{\"class\":\"ERROR\",\"message\":\"{e}\"}}"))
+    }
+}
+
+/// Output formats of `starfix solve`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// One JSON object per line (FIX and WINDOW).
+    Ndjson,
+    /// One row per fix, with a header.
+    Csv,
+    /// A GeoJSON FeatureCollection of the fixes (points at lon, lat).
+    Geojson,
+}
+
+/// CSV columns of a fix.
+pub const CSV_HEADER: &str = "seq,time,lat,lon,azimuth,sigma_n_m,sigma_e_m,sigma_azimuth_arcsec,frames,rejected,samples,lat_geodetic,lon_geodetic,flags";
+
+/// Writes outputs in one format.
+#[derive(Debug)]
+pub struct Writer<W: Write> {
+    out: W,
+    format: Format,
+    started: bool,
+    features: Vec<serde_json::Value>,
+}
+
+impl<W: Write> Writer<W> {
+    /// A writer of `format` into `out`.
+    pub fn new(out: W, format: Format) -> Self {
+        Writer {
+            out,
+            format,
+            started: false,
+            features: Vec::new(),
+        }
+    }
+
+    /// Writes one output (CSV and GeoJSON carry fixes only).
+    pub fn write(&mut self, o: &Output) -> std::io::Result<()> {
+        match self.format {
+            Format::Ndjson => writeln!(self.out, "{}", o.to_json()),
+            Format::Csv => {
+                if !self.started {
+                    writeln!(self.out, "{CSV_HEADER}")?;
+                    self.started = true;
+                }
+                if let Output::Fix(f) = o {
+                    let opt = |v: Option<f64>| v.map(|x| format!("{x:.9}")).unwrap_or_default();
+                    writeln!(
+                        self.out,
+                        "{},{},{:.9},{:.9},{:.7},{:.4},{:.4},{:.3},{},{},{},{},{},{}",
+                        f.seq,
+                        f.time,
+                        f.lat,
+                        f.lon,
+                        f.azimuth,
+                        f.sigma_n_m,
+                        f.sigma_e_m,
+                        f.sigma_azimuth_arcsec,
+                        f.frames,
+                        f.rejected,
+                        f.samples,
+                        opt(f.lat_geodetic),
+                        opt(f.lon_geodetic),
+                        f.flags.join(";")
+                    )?;
+                }
+                Ok(())
+            }
+            Format::Geojson => {
+                if let Output::Fix(f) = o {
+                    let props = serde_json::to_value(f).unwrap_or(serde_json::Value::Null);
+                    self.features.push(serde_json::json!({
+                        "type": "Feature",
+                        "geometry": {"type": "Point", "coordinates": [f.lon, f.lat]},
+                        "properties": props,
+                    }));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Ends the document (GeoJSON is written here) and flushes.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        match self.format {
+            Format::Geojson => {
+                let doc = serde_json::json!({
+                    "type": "FeatureCollection",
+                    "features": std::mem::take(&mut self.features),
+                });
+                writeln!(self.out, "{doc}")?;
+            }
+            Format::Csv if !self.started => writeln!(self.out, "{CSV_HEADER}")?,
+            _ => {}
+        }
+        self.out.flush()?;
+        Ok(self.out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn sample_fix() -> Fix {
+        Fix {
+            class: "FIX",
+            seq: 1,
+            time: "2024-06-15T13:45:30.000000Z".into(),
+            lat: 35.0,
+            lon: 50.0,
+            azimuth: 0.0,
+            sigma_n_m: 1.0,
+            sigma_e_m: 2.0,
+            sigma_azimuth_arcsec: 3.0,
+            cov: [1.0, 0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 2.1e-10],
+            frames: 297,
+            rejected: 3,
+            lat_geodetic: None,
+            lon_geodetic: None,
+            samples: 1200,
+            start: "2024-06-15T13:45:00.000000Z".into(),
+            end: "2024-06-15T13:46:00.000000Z".into(),
+            sources: vec![],
+            rejected_by: BTreeMap::new(),
+            tilt_deg: [0.0, 0.0],
+            scatter: Scatter {
+                tracker_arcsec: [0.0; 3],
+                tilt_arcsec: [0.0; 2],
+                model_sigma_n_m: 0.0,
+                model_sigma_e_m: 0.0,
+                empirical_sigma_n_m: 0.0,
+                empirical_sigma_e_m: 0.0,
+                chi2: None,
+                dof: None,
+                p_upper: None,
+            },
+            corrections: Corrections {
+                annual_aberration_arcsec: 0.0,
+                diurnal_aberration_arcsec: 0.0,
+                refraction_arcsec: 0.0,
+                total_arcsec: 0.0,
+                refraction_model: "none",
+            },
+            eop: EopInfo {
+                age_days: -3.0,
+                predicted: false,
+            },
+            clock: ClockInfo {
+                sigma_s: 0.5,
+                basis: "device",
+            },
+            flags: vec![],
+        }
+    }
+
+    #[test]
+    fn fix_json_has_contract_fields_and_no_geodetic_without_site() {
+        let j: serde_json::Value =
+            serde_json::from_str(&Output::Fix(Box::new(sample_fix())).to_json()).expect("json");
+        for k in [
+            "class",
+            "seq",
+            "time",
+            "lat",
+            "lon",
+            "azimuth",
+            "sigma_n_m",
+            "sigma_e_m",
+            "sigma_azimuth_arcsec",
+            "cov",
+            "frames",
+            "rejected",
+        ] {
+            assert!(j.get(k).is_some(), "{k}");
+        }
+        assert_eq!(j["class"], "FIX");
+        assert_eq!(j["cov"].as_array().map(Vec::len), Some(9));
+        assert!(j.get("lat_geodetic").is_none());
+    }
+
+    #[test]
+    fn csv_and_geojson() {
+        let o = Output::Fix(Box::new(sample_fix()));
+        let mut w = Writer::new(Vec::new(), Format::Csv);
+        w.write(&o).expect("write");
+        let text = String::from_utf8(w.finish().expect("finish")).expect("utf8");
+        let lines: Vec<_> = text.lines().collect();
+        assert_eq!(lines.len(), 2);
+        assert_eq!(
+            lines[0].split(',').count(),
+            lines[1].split(',').count(),
+            "{text}"
+        );
+        let mut w = Writer::new(Vec::new(), Format::Geojson);
+        w.write(&o).expect("write");
+        let doc: serde_json::Value =
+            serde_json::from_slice(&w.finish().expect("finish")).expect("json");
+        assert_eq!(doc["features"][0]["geometry"]["coordinates"][1], 35.0);
+    }
+}

@@ -1,0 +1,667 @@
+//! The pipeline core: observations in, fixes and discarded windows out.
+//!
+//! Sans-I/O in the quinn style: it reads no clock and does no I/O. The caller — the service
+//! (live sources) or `starfix solve` (recordings) — passes each decoded observation with the
+//! index of its source and its receive time, then polls for output; the same code path
+//! serves both, only where the bytes come from differs.
+//!
+//! ```text
+//!   handle_observation(source, receive_us, Observation)   (in time order)
+//!        │   Time  → clock model          Tilt → timed tilt buffer
+//!        │   Attitude → timed frame → current window ── full (frames | seconds) ──┐
+//!        ▼                                                                         ▼
+//!   poll_output() ◄── FIX | WINDOW (discarded: motion, too few frames/samples) ◄── solve
+//!   finish()      — end of recording: the partial window, published only if it meets
+//!                   the minimum, flagged `partial`
+//! ```
+//!
+//! Order of calls: any number of `handle_observation`, `poll_output` until `None` whenever
+//! convenient, `finish` once at the end, then `poll_output` until `None`.
+
+pub mod solve;
+pub mod window;
+
+use std::collections::{BTreeMap, VecDeque};
+
+use fusion::correct::Reducer;
+use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas};
+use fusion::solver::{Deflection, Mount};
+use fusion::tilt::{self, Convention};
+use protocols::Observation;
+
+use crate::clock::{Clock, SourceClock, Stamp};
+use crate::config::{self, Config, RefractionModel, Role, WindowLength};
+use crate::fixout::{
+    ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
+};
+use window::{is_motion, Closed, Dropped, Frame, Sample};
+
+/// A pending window is solved once tilt has been seen past its end, or tracker frames this
+/// many seconds past it (the inclinometer may have stopped).
+const TILT_WAIT_S: f64 = 2.0;
+
+/// One source as the pipeline sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceSpec {
+    /// Name, for reports.
+    pub name: String,
+    /// Role.
+    pub role: Role,
+    /// For inclinometers: the meaning of the two angles.
+    pub convention: Convention,
+    /// Clock settings.
+    pub clock: SourceClock,
+}
+
+impl SourceSpec {
+    /// From a configured source (`angles = "euler"` among its protocol keys selects Euler).
+    pub fn from_config(s: &config::Source) -> Self {
+        let convention = match s.protocol_keys.get("angles").and_then(|v| v.as_str()) {
+            Some("euler") => Convention::Euler,
+            _ => Convention::Slopes,
+        };
+        SourceSpec {
+            name: s.name.clone(),
+            role: s.role,
+            convention,
+            clock: SourceClock {
+                timestamps: s.timestamps,
+                latency_s: s.latency_s,
+                mark_sigma_s: s.time.sigma_s,
+                mark_latency_s: s.time.latency_s,
+                pps: s.time.pps.as_ref().map(|_| s.time.pps_pairing),
+            },
+        }
+    }
+}
+
+/// Settings of the pipeline (from `[window]`, `[errors]`, `[mount]`, `[site]`, `[clock]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// The window.
+    pub window: config::Window,
+    /// The error specs (σT replaced per window by the clock model's).
+    pub errors: config::Errors,
+    /// `[mount]` angles, degrees.
+    pub mount_deg: [f64; 3],
+    /// `[site]`, for geodetic output.
+    pub site: Option<config::Site>,
+    /// `[clock]`.
+    pub clock: config::ClockConfig,
+    /// The refraction model's name, for reports.
+    pub refraction: RefractionModel,
+    /// Sources, in configuration order.
+    pub sources: Vec<SourceSpec>,
+}
+
+impl Settings {
+    /// From a configuration (which has `[mount]`: see [`Config::for_solve`]).
+    pub fn from_config(c: &Config) -> Self {
+        let m = c.mount.unwrap_or(config::Mount {
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            yaw_deg: 0.0,
+        });
+        Settings {
+            window: c.window,
+            errors: c.errors,
+            mount_deg: [m.roll_deg, m.pitch_deg, m.yaw_deg],
+            site: c.site,
+            clock: c.clock,
+            refraction: c.refraction.model,
+            sources: c.sources.iter().map(SourceSpec::from_config).collect(),
+        }
+    }
+}
+
+/// Builds the reducer `[eop]` and `[refraction]` describe (reads the EOP files). An
+/// unreadable or malformed EOP file is a configuration error naming `eop.file`.
+pub fn reducer_from_config(c: &Config) -> Result<Reducer, crate::exit::ConfigError> {
+    let eop = c.need_eop()?;
+    let err = |key: &str, reason: String| crate::exit::ConfigError {
+        file: c.file.display().to_string(),
+        key: key.to_string(),
+        reason,
+    };
+    let finals = std::fs::read_to_string(&eop.file).map_err(|e| {
+        err(
+            "eop.file",
+            format!("cannot read {}: {e}", eop.file.display()),
+        )
+    })?;
+    let leap = match &eop.leap_seconds {
+        Some(p) => Some(std::fs::read_to_string(p).map_err(|e| {
+            err(
+                "eop.leap_seconds",
+                format!("cannot read {}: {e}", p.display()),
+            )
+        })?),
+        None => None,
+    };
+    let table = fusion::eop::EopTable::from_files(&finals, leap.as_deref())
+        .map_err(|e| err("eop.file", format!("{}: {e}", eop.file.display())))?;
+    let earth = fusion::earth::Earth::new(table);
+    let refraction = match c.refraction.model {
+        RefractionModel::None => fusion::correct::Refraction::None,
+        RefractionModel::Bennett => fusion::correct::Refraction::Bennett {
+            pressure_kpa: c.refraction.pressure_kpa,
+            temperature_c: c.refraction.temperature_c,
+        },
+    };
+    Reducer::new(earth, refraction).map_err(|e| err("refraction", e.to_string()))
+}
+
+/// Counters of what the pipeline took in.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Observations handled, per source.
+    pub observations: Vec<u64>,
+    /// Observations that could not be timed, per source.
+    pub untimed: Vec<u64>,
+    /// Observations of a kind their source's role does not use, per source.
+    pub ignored: Vec<u64>,
+    /// Fixes published.
+    pub fixes: u64,
+    /// Windows discarded.
+    pub discarded: u64,
+}
+
+/// The pipeline state. See the module doc for the order of calls.
+#[derive(Debug)]
+pub struct Pipeline {
+    reducer: Reducer,
+    clock: Clock,
+    settings: Settings,
+    mount: Mount,
+    deflection: Option<Deflection>,
+    current: Closed,
+    pending: VecDeque<Closed>,
+    tilts: VecDeque<Sample>,
+    latest_tilt: f64,
+    latest_frame: f64,
+    out: VecDeque<Output>,
+    fix_seq: u64,
+    window_seq: u64,
+    counters: Counters,
+    finished: bool,
+}
+
+impl Pipeline {
+    /// A pipeline over `reducer` (Earth orientation and refraction) with `settings`.
+    pub fn new(reducer: Reducer, settings: Settings) -> Self {
+        let leaps = reducer.earth().leaps().clone();
+        let clock = Clock::new(
+            leaps,
+            settings.clock,
+            settings.errors.clock_s,
+            settings.sources.iter().map(|s| s.clock).collect(),
+        );
+        let [r, p, y] = settings.mount_deg;
+        let n = settings.sources.len();
+        Pipeline {
+            reducer,
+            clock,
+            mount: Mount::from_degrees(r, p, y),
+            deflection: settings
+                .site
+                .map(|s| Deflection::from_arcsec(s.deflection_xi_arcsec, s.deflection_eta_arcsec)),
+            settings,
+            current: Closed::default(),
+            pending: VecDeque::new(),
+            tilts: VecDeque::new(),
+            latest_tilt: f64::NEG_INFINITY,
+            latest_frame: f64::NEG_INFINITY,
+            out: VecDeque::new(),
+            fix_seq: 0,
+            window_seq: 0,
+            counters: Counters {
+                observations: vec![0; n],
+                untimed: vec![0; n],
+                ignored: vec![0; n],
+                ..Counters::default()
+            },
+            finished: false,
+        }
+    }
+
+    /// What was taken in so far.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The clock model.
+    pub fn clock(&self) -> &Clock {
+        &self.clock
+    }
+
+    /// Records a PPS edge of time source `source` at host time `host_us` (POSIX µs).
+    pub fn handle_pps(&mut self, source: usize, host_us: i64) {
+        // A PPS edge outside the leap table's range cannot be used; nothing else to do.
+        let _ = self.clock.handle_pps(source, host_us);
+    }
+
+    /// Takes one decoded observation of `source`, received at `receive_us` (host POSIX µs;
+    /// in a recording the recording's time stamp; `None` in a raw capture).
+    pub fn handle_observation(&mut self, source: usize, receive_us: Option<i64>, obs: Observation) {
+        let Some(spec) = self.settings.sources.get(source) else {
+            return;
+        };
+        let (role, convention) = (spec.role, spec.convention);
+        if let Some(c) = self.counters.observations.get_mut(source) {
+            *c += 1;
+        }
+        match (role, obs) {
+            (Role::Time, Observation::Time(mark)) => {
+                if self.clock.handle_mark(source, receive_us, &mark).is_err() {
+                    self.count_untimed(source);
+                }
+            }
+            (Role::Tracker, Observation::Attitude(a)) => {
+                let stamp = match self.clock.stamp(source, receive_us, a.time) {
+                    Ok(s) => s,
+                    Err(_) => return self.count_untimed(source),
+                };
+                self.frame(source, stamp, a.q, a.valid);
+            }
+            (Role::Inclinometer, Observation::Tilt(t)) => {
+                let stamp = match self.clock.stamp(source, receive_us, t.time) {
+                    Ok(s) => s,
+                    Err(_) => return self.count_untimed(source),
+                };
+                let [a, b] = t.angles_deg;
+                match tilt::to_tilt(convention, a.to_radians(), b.to_radians()) {
+                    Ok(tilt) => {
+                        self.tilts.push_back(Sample {
+                            source,
+                            t: stamp.t,
+                            tilt,
+                            degraded: t.degraded,
+                        });
+                        self.latest_tilt = self.latest_tilt.max(stamp.t);
+                    }
+                    Err(_) => self.count_ignored(source),
+                }
+            }
+            _ => self.count_ignored(source),
+        }
+        self.drain(false);
+    }
+
+    /// End of input: closes the current window (published only if it meets the minimum,
+    /// flagged `partial`) and solves everything pending.
+    pub fn finish(&mut self) {
+        if self.finished {
+            return;
+        }
+        self.finished = true;
+        if !self.current.frames.is_empty() || !self.current.dropped.is_empty() {
+            let mut w = std::mem::take(&mut self.current);
+            w.partial = true;
+            self.pending.push_back(w);
+        }
+        self.drain(true);
+    }
+
+    /// The next output, if any.
+    pub fn poll_output(&mut self) -> Option<Output> {
+        self.out.pop_front()
+    }
+
+    fn count_untimed(&mut self, source: usize) {
+        if let Some(c) = self.counters.untimed.get_mut(source) {
+            *c += 1;
+        }
+    }
+
+    fn count_ignored(&mut self, source: usize) {
+        if let Some(c) = self.counters.ignored.get_mut(source) {
+            *c += 1;
+        }
+    }
+
+    fn frame(&mut self, source: usize, stamp: Stamp, q: [f64; 4], valid: bool) {
+        self.latest_frame = self.latest_frame.max(stamp.t);
+        if let WindowLength::Seconds(len) = self.settings.window.length {
+            if let Some(&first) = self.current.frames.first() {
+                if stamp.t - first.t >= len {
+                    self.close();
+                }
+            }
+        }
+        let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+        if !valid {
+            self.current.dropped.push(Dropped {
+                source,
+                reason: "invalid",
+            });
+        } else if !norm.is_finite() || (norm - 1.0).abs() > 1e-3 {
+            self.current.dropped.push(Dropped {
+                source,
+                reason: "bad-quaternion",
+            });
+        } else {
+            self.current.frames.push(Frame {
+                source,
+                t: stamp.t,
+                utc: stamp.utc,
+                sigma_t: stamp.sigma_s,
+                basis: stamp.basis,
+                q,
+            });
+        }
+        if let WindowLength::Frames(n) = self.settings.window.length {
+            if self.current.frames.len() + self.current.dropped.len() >= n as usize {
+                self.close();
+            }
+        }
+    }
+
+    fn close(&mut self) {
+        let w = std::mem::take(&mut self.current);
+        self.pending.push_back(w);
+    }
+
+    /// Solves pending windows whose tilt has (or cannot any more) come in.
+    fn drain(&mut self, all: bool) {
+        while let Some(w) = self.pending.front() {
+            let ready = match w.span() {
+                None => true,
+                Some((_, end)) => {
+                    all || self.latest_tilt >= end || self.latest_frame >= end + TILT_WAIT_S
+                }
+            };
+            if !ready {
+                break;
+            }
+            if let Some(w) = self.pending.pop_front() {
+                let o = self.evaluate(w);
+                self.out.push_back(o);
+            }
+        }
+    }
+
+    fn evaluate(&mut self, w: Closed) -> Output {
+        self.window_seq += 1;
+        let cfg = self.settings.window;
+        let Some((start, end)) = w.span() else {
+            return self.discard(&w, &[], "too-few-frames", "no usable tracker frame".into());
+        };
+        // Tilt samples within the window, widened by half the mean frame interval.
+        let half = if w.frames.len() > 1 {
+            0.5 * (end - start) / (w.frames.len() - 1) as f64
+        } else {
+            0.5
+        };
+        while self.tilts.front().is_some_and(|s| s.t < start - half) {
+            self.tilts.pop_front();
+        }
+        let samples: Vec<Sample> = self
+            .tilts
+            .iter()
+            .filter(|s| s.t <= end + half)
+            .copied()
+            .collect();
+        // Samples up to the end are this window's; later windows start after it.
+        while self.tilts.front().is_some_and(|s| s.t <= end) {
+            self.tilts.pop_front();
+        }
+        if w.frames.len() < cfg.min_frames as usize {
+            let detail = format!(
+                "{} usable tracker frames, minimum {}",
+                w.frames.len(),
+                cfg.min_frames
+            );
+            return self.discard(&w, &samples, "too-few-frames", detail);
+        }
+        if samples.len() < cfg.min_tilt_samples as usize {
+            let detail = format!(
+                "{} tilt samples, minimum {}",
+                samples.len(),
+                cfg.min_tilt_samples
+            );
+            return self.discard(&w, &samples, "too-few-tilt-samples", detail);
+        }
+        let sigma_t = w.frames.iter().map(|f| f.sigma_t).sum::<f64>() / w.frames.len() as f64;
+        let e = self.settings.errors;
+        let spec = ErrorSpec {
+            tracker_cross_arcsec: e.tracker_cross_arcsec,
+            tracker_roll_arcsec: e.tracker_roll_arcsec,
+            accel_ug: e.accel_ug,
+            alignment_deg: e.alignment_deg,
+            gravity_ug: e.gravity_ug,
+            clock_s: sigma_t,
+        };
+        let solved = match solve::solve(
+            &self.reducer,
+            &spec,
+            &self.mount,
+            self.deflection.as_ref(),
+            &w.frames,
+            &samples,
+        ) {
+            Ok(s) => s,
+            Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
+        };
+        if solved.mean.used < cfg.min_frames as usize {
+            let detail = format!(
+                "{} frames left after rejecting {} outliers, minimum {}",
+                solved.mean.used,
+                solved.mean.rejected.len(),
+                cfg.min_frames
+            );
+            return self.discard(&w, &samples, "too-few-frames", detail);
+        }
+        // Motion: any axis trending beyond the noise.
+        let floor = cfg.motion_floor_arcsec * std::f64::consts::PI / 648_000.0;
+        let names = ["tracker cross x", "tracker cross y", "tracker roll"];
+        for (t, name) in solved.tracker_trend.iter().zip(names) {
+            if let Some(t) = t {
+                if is_motion(t, cfg.motion_sigma, floor) {
+                    let detail = format!(
+                        "{name} changed {:.2}\" across the window (σ {:.2}\")",
+                        solve::arcsec(t.change),
+                        solve::arcsec(t.sigma)
+                    );
+                    return self.discard(&w, &samples, "motion", detail);
+                }
+            }
+        }
+        for (t, name) in solved.tilt_trend.iter().zip(["tilt roll", "tilt pitch"]) {
+            if let Some(t) = t {
+                if is_motion(t, cfg.motion_sigma, floor) {
+                    let detail = format!(
+                        "{name} changed {:.2}\" across the window (σ {:.2}\")",
+                        solve::arcsec(t.change),
+                        solve::arcsec(t.sigma)
+                    );
+                    return self.discard(&w, &samples, "motion", detail);
+                }
+            }
+        }
+        self.publish(&w, &samples, solved, start, end, sigma_t)
+    }
+
+    fn iso(&self, t: f64) -> Option<String> {
+        self.clock
+            .utc_at(t)
+            .ok()
+            .map(|u| u.to_calendar().to_string())
+    }
+
+    fn discard(
+        &mut self,
+        w: &Closed,
+        samples: &[Sample],
+        reason: &'static str,
+        detail: String,
+    ) -> Output {
+        self.counters.discarded += 1;
+        let span = w.span();
+        Output::Discarded(Box::new(Discarded {
+            class: "WINDOW",
+            window: self.window_seq,
+            time: span.and_then(|(a, b)| self.iso(0.5 * (a + b))),
+            start: span.and_then(|(a, _)| self.iso(a)),
+            end: span.and_then(|(_, b)| self.iso(b)),
+            frames: w.frames.len() + w.dropped.len(),
+            samples: samples.len(),
+            reason,
+            detail,
+            flags: if w.partial { vec!["partial"] } else { vec![] },
+        }))
+    }
+
+    fn publish(
+        &mut self,
+        w: &Closed,
+        samples: &[Sample],
+        s: solve::Solved,
+        start: f64,
+        end: f64,
+        sigma_t: f64,
+    ) -> Output {
+        self.fix_seq += 1;
+        self.counters.fixes += 1;
+        let mid = 0.5 * (start + end);
+        let sig = Sigmas::of(&s.cov);
+        let mut cov = [0.0; 9];
+        for (i, c) in cov.iter_mut().enumerate() {
+            *c = s.cov[(i / 3, i % 3)];
+        }
+        // Per-source counts and rejections.
+        let mut rejected_by: BTreeMap<String, usize> = BTreeMap::new();
+        let mut rej_per_source = vec![0usize; self.settings.sources.len()];
+        for d in &w.dropped {
+            *rejected_by.entry(d.reason.to_string()).or_default() += 1;
+            if let Some(c) = rej_per_source.get_mut(d.source) {
+                *c += 1;
+            }
+        }
+        for r in &s.mean.rejected {
+            *rejected_by.entry("outlier".to_string()).or_default() += 1;
+            if let Some(f) = w.frames.get(r.index) {
+                if let Some(c) = rej_per_source.get_mut(f.source) {
+                    *c += 1;
+                }
+            }
+        }
+        let mut sources = Vec::new();
+        for (i, spec) in self.settings.sources.iter().enumerate() {
+            let (role, count) = match spec.role {
+                Role::Tracker => (
+                    "tracker",
+                    w.frames.iter().filter(|f| f.source == i).count()
+                        + w.dropped.iter().filter(|d| d.source == i).count(),
+                ),
+                Role::Inclinometer => (
+                    "inclinometer",
+                    samples.iter().filter(|x| x.source == i).count(),
+                ),
+                Role::Time => ("time", 0),
+            };
+            if role != "time" {
+                sources.push(SourceCount {
+                    name: spec.name.clone(),
+                    role,
+                    count,
+                    rejected: rej_per_source.get(i).copied().unwrap_or(0),
+                });
+            }
+        }
+        let mw = Sigmas::of(&s.model_white);
+        let ew = Sigmas::of(&s.empirical_white);
+        let eop = self
+            .clock
+            .utc_at(mid)
+            .ok()
+            .and_then(|u| self.reducer.earth().eop().at(u).ok());
+        let mut flags = Vec::new();
+        if w.partial {
+            flags.push("partial");
+        }
+        if eop.is_some_and(|e| e.predicted) {
+            flags.push("eop-predicted");
+        }
+        match s.consistency.and_then(|c| c.flag) {
+            Some(Inconsistency::ScatterTooLarge) => flags.push("scatter-too-large"),
+            Some(Inconsistency::ScatterTooSmall) => flags.push("scatter-too-small"),
+            None => {}
+        }
+        if samples.iter().any(|x| x.degraded) {
+            flags.push("tilt-degraded");
+        }
+        let basis = w
+            .frames
+            .get(w.frames.len() / 2)
+            .map_or("device", |f| f.basis.name());
+        let deg = f64::to_degrees;
+        let fix = Fix {
+            class: "FIX",
+            seq: self.fix_seq,
+            time: self.iso(mid).unwrap_or_default(),
+            lat: deg(s.solution.lat),
+            lon: deg(s.solution.lon),
+            azimuth: {
+                let a = deg(s.solution.azimuth).rem_euclid(360.0);
+                // rem_euclid can round up to exactly 360.0 for tiny negative inputs.
+                if a >= 360.0 {
+                    0.0
+                } else {
+                    a
+                }
+            },
+            sigma_n_m: sig.north_m,
+            sigma_e_m: sig.east_m,
+            sigma_azimuth_arcsec: solve::arcsec(sig.azimuth_rad),
+            cov,
+            frames: s.mean.used,
+            rejected: s.mean.rejected.len() + w.dropped.len(),
+            lat_geodetic: s.geodetic.map(|g| deg(g.lat)),
+            lon_geodetic: s.geodetic.map(|g| deg(g.lon)),
+            samples: samples.len(),
+            start: self.iso(start).unwrap_or_default(),
+            end: self.iso(end).unwrap_or_default(),
+            sources,
+            rejected_by,
+            tilt_deg: [deg(s.tilt.tilt.roll), deg(s.tilt.tilt.pitch)],
+            scatter: Scatter {
+                tracker_arcsec: [
+                    solve::arcsec(s.mean.scatter[0]),
+                    solve::arcsec(s.mean.scatter[1]),
+                    solve::arcsec(s.mean.scatter[2]),
+                ],
+                tilt_arcsec: [
+                    solve::arcsec(s.tilt.scatter[0]),
+                    solve::arcsec(s.tilt.scatter[1]),
+                ],
+                model_sigma_n_m: mw.north_m,
+                model_sigma_e_m: mw.east_m,
+                empirical_sigma_n_m: ew.north_m,
+                empirical_sigma_e_m: ew.east_m,
+                chi2: s.consistency.map(|c| c.chi2),
+                dof: s.consistency.map(|c| c.dof),
+                p_upper: s.consistency.map(|c| c.p_upper),
+            },
+            corrections: Corrections {
+                annual_aberration_arcsec: s.applied.annual_arcsec,
+                diurnal_aberration_arcsec: s.applied.diurnal_arcsec,
+                refraction_arcsec: s.applied.refraction_arcsec,
+                total_arcsec: s.applied.total_arcsec,
+                refraction_model: match self.settings.refraction {
+                    RefractionModel::Bennett => "bennett",
+                    RefractionModel::None => "none",
+                },
+            },
+            eop: EopInfo {
+                age_days: eop.map_or(f64::NAN, |e| e.age_days),
+                predicted: eop.is_some_and(|e| e.predicted),
+            },
+            clock: ClockInfo {
+                sigma_s: sigma_t,
+                basis,
+            },
+            flags,
+        };
+        Output::Fix(Box::new(fix))
+    }
+}

@@ -1,0 +1,325 @@
+//! Reading `replay` recordings into time-ordered observations.
+//!
+//! Three kinds of file (CONTRACT; `protocols::stamped`, `protocols::candump`):
+//! - a **raw serial capture** (the bytes as `cat /dev/ttyUSB0` keeps them): no receive
+//!   times, frames are placed by their own time stamps;
+//! - a **stamped serial recording** (`# starfix-stamped v1 …`, one `(secs.micros) HEX` read
+//!   per line): each frame gets the time of the read that completed it as receive time;
+//! - a **candump -l log** for CAN: the log time is the receive time.
+//!
+//! Every source is read through its own decoder; [`merge`] orders the observations of all
+//! sources by time (receive time where the recording has one, else the frame's own time).
+
+use std::path::Path;
+
+use embedded_can::Id;
+use protocols::candump::CandumpDecoder;
+use protocols::stamped::{looks_stamped, StampedDecoder};
+use protocols::{DecodeStats, Decoder, Observation};
+
+use crate::config::{CanFilter, ReplayFormat, Transport};
+
+/// What the reader needs of a protocol decoder (implemented by the daemon's
+/// `decoders::SourceDecoder`).
+pub trait Decode {
+    /// Serial bytes in, observations out.
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
+    /// One CAN frame in.
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation>;
+}
+
+/// One decoded observation of one source.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    /// Index of the source in the configuration.
+    pub source: usize,
+    /// Receive time (POSIX µs) where the recording has one.
+    pub receive_us: Option<i64>,
+    /// The observation.
+    pub obs: Observation,
+    /// The merge key, POSIX µs: the receive time, else the frame's own time.
+    pub key_us: i64,
+}
+
+/// Counts of a read that are not the decoder's.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadStats {
+    /// Bytes read from the file.
+    pub bytes: u64,
+    /// Which format was read.
+    pub format: Option<&'static str>,
+    /// Observations with no time at all (raw capture of a protocol without time stamps).
+    pub untimed: u64,
+    /// CAN frames the filters dropped.
+    pub filtered: u64,
+    /// Remote and error frames of a candump log.
+    pub not_data: u64,
+    /// The container's own counters (stamped lines or candump lines).
+    pub container: DecodeStats,
+}
+
+/// POSIX µs of an observation's own time, if it carries one.
+pub fn own_time_us(obs: &Observation) -> Option<i64> {
+    match obs {
+        Observation::Attitude(a) => a.time.map(|t| t.micros),
+        Observation::Tilt(t) => t.time.map(|t| t.micros),
+        Observation::Time(m) => {
+            let u = fusion::Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
+            Some(u.to_posix_micros().0)
+        }
+    }
+}
+
+/// Size of the chunks a raw capture is fed in (any chunking yields the same frames).
+const CHUNK: usize = 64 * 1024;
+
+/// Reads the recording `bytes` of source `source` (protocol transport `transport`) through
+/// `decoder`. `progress` is called with the bytes consumed so far.
+pub fn read_bytes(
+    bytes: &[u8],
+    source: usize,
+    format: ReplayFormat,
+    transport: Transport,
+    filters: &[CanFilter],
+    decoder: &mut dyn Decode,
+    progress: &mut dyn FnMut(u64),
+) -> (Vec<Event>, ReadStats) {
+    let mut stats = ReadStats {
+        bytes: bytes.len() as u64,
+        ..ReadStats::default()
+    };
+    let format = match (format, transport) {
+        (ReplayFormat::Auto, Transport::Can) => ReplayFormat::Candump,
+        (ReplayFormat::Auto, Transport::Serial) => {
+            if looks_stamped(&bytes[..bytes.len().min(4096)]) {
+                ReplayFormat::Stamped
+            } else {
+                ReplayFormat::Raw
+            }
+        }
+        (f, _) => f,
+    };
+    let mut out = Vec::new();
+    let mut push =
+        |obs: Observation, receive_us: Option<i64>, stats: &mut ReadStats| match receive_us
+            .or_else(|| own_time_us(&obs))
+        {
+            Some(key_us) => out.push(Event {
+                source,
+                receive_us,
+                obs,
+                key_us,
+            }),
+            None => stats.untimed += 1,
+        };
+    let mut done = 0u64;
+    match format {
+        ReplayFormat::Raw | ReplayFormat::Auto => {
+            stats.format = Some("raw");
+            for chunk in bytes.chunks(CHUNK) {
+                for obs in decoder.feed(chunk) {
+                    push(obs, None, &mut stats);
+                }
+                done += chunk.len() as u64;
+                progress(done);
+            }
+        }
+        ReplayFormat::Stamped => {
+            stats.format = Some("stamped");
+            let mut lines = StampedDecoder::new();
+            for chunk in bytes.chunks(CHUNK) {
+                for c in lines.feed(chunk) {
+                    for obs in decoder.feed(&c.bytes) {
+                        push(obs, Some(c.time_us), &mut stats);
+                    }
+                }
+                done += chunk.len() as u64;
+                progress(done);
+            }
+            // A last line without its newline.
+            for c in lines.feed(b"\n") {
+                for obs in decoder.feed(&c.bytes) {
+                    push(obs, Some(c.time_us), &mut stats);
+                }
+            }
+            stats.container = lines.stats().clone();
+        }
+        ReplayFormat::Candump => {
+            stats.format = Some("candump");
+            let mut log = CandumpDecoder::new();
+            let mut handle = |r: protocols::candump::Record, stats: &mut ReadStats| {
+                let Some((id, data)) = r.frame.data() else {
+                    stats.not_data += 1;
+                    return;
+                };
+                let raw = match id {
+                    Id::Standard(s) => u32::from(s.as_raw()),
+                    Id::Extended(e) => e.as_raw(),
+                };
+                if !filters.is_empty() && !filters.iter().any(|f| f.matches(raw)) {
+                    stats.filtered += 1;
+                    return;
+                }
+                let t = r.time.device_time().micros;
+                if let Some(obs) = decoder.handle_can(id, data) {
+                    push(obs, Some(t), stats);
+                }
+            };
+            for chunk in bytes.chunks(CHUNK) {
+                for r in log.feed(chunk) {
+                    handle(r, &mut stats);
+                }
+                done += chunk.len() as u64;
+                progress(done);
+            }
+            if let Some(r) = log.finish() {
+                handle(r, &mut stats);
+            }
+            stats.container = log.stats().clone();
+        }
+    }
+    (out, stats)
+}
+
+/// Reads a recording file; see [`read_bytes`].
+pub fn read_file(
+    path: &Path,
+    source: usize,
+    format: ReplayFormat,
+    transport: Transport,
+    filters: &[CanFilter],
+    decoder: &mut dyn Decode,
+    progress: &mut dyn FnMut(u64),
+) -> std::io::Result<(Vec<Event>, ReadStats)> {
+    let bytes = std::fs::read(path)?;
+    Ok(read_bytes(
+        &bytes, source, format, transport, filters, decoder, progress,
+    ))
+}
+
+/// Merges per-source event lists into one, ordered by time (ties: source order, then the
+/// order within the source).
+pub fn merge(per_source: Vec<Vec<Event>>) -> Vec<Event> {
+    let mut all: Vec<Event> = per_source.into_iter().flatten().collect();
+    // Stable: equal keys keep their source's order.
+    all.sort_by_key(|e| (e.key_us, e.source));
+    all
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocols::{DeviceTime, Tilt, TimeScale};
+
+    /// A decoder that turns each byte into a tilt with that many seconds, and each CAN
+    /// frame into a tilt without time.
+    struct Fake;
+    impl Decode for Fake {
+        fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+            bytes
+                .iter()
+                .map(|&b| {
+                    Observation::Tilt(Tilt {
+                        time: (b != 0).then_some(DeviceTime {
+                            scale: TimeScale::Utc,
+                            micros: i64::from(b) * 1_000_000,
+                            leap: false,
+                        }),
+                        angles_deg: [0.0, 0.0],
+                        temperature_c: None,
+                        degraded: false,
+                    })
+                })
+                .collect()
+        }
+        fn handle_can(&mut self, _id: Id, data: &[u8]) -> Option<Observation> {
+            let mut o = self.feed(data).pop()?;
+            if let Observation::Tilt(t) = &mut o {
+                t.time = None;
+            }
+            Some(o)
+        }
+    }
+
+    #[test]
+    fn raw_capture_is_placed_by_own_time() {
+        let (ev, st) = read_bytes(
+            &[3, 0, 1],
+            0,
+            ReplayFormat::Auto,
+            Transport::Serial,
+            &[],
+            &mut Fake,
+            &mut |_| {},
+        );
+        assert_eq!(st.format, Some("raw"));
+        assert_eq!(st.untimed, 1);
+        assert_eq!(
+            ev.iter().map(|e| e.key_us).collect::<Vec<_>>(),
+            [3_000_000, 1_000_000]
+        );
+    }
+
+    #[test]
+    fn stamped_recording_gives_receive_times() {
+        let text = b"# starfix-stamped v1 protocol=x\n(1.500000) 0102\n(2.000000) 00\n";
+        let (ev, st) = read_bytes(
+            text,
+            1,
+            ReplayFormat::Auto,
+            Transport::Serial,
+            &[],
+            &mut Fake,
+            &mut |_| {},
+        );
+        assert_eq!(st.format, Some("stamped"));
+        assert_eq!(
+            ev.iter().map(|e| e.receive_us).collect::<Vec<_>>(),
+            [Some(1_500_000), Some(1_500_000), Some(2_000_000)]
+        );
+        assert!(ev.iter().all(|e| e.source == 1));
+    }
+
+    #[test]
+    fn candump_log_is_filtered_and_stamped() {
+        let text = b"(0000000010.250000) can0 190#05\n(0000000011.000000) can0 191#06\n(0000000012.000000) can0 190#R\n(0000000013.000000) can0 190#07";
+        let filters = [CanFilter {
+            id: 0x190,
+            mask: 0x7FF,
+        }];
+        let (ev, st) = read_bytes(
+            text,
+            0,
+            ReplayFormat::Auto,
+            Transport::Can,
+            &filters,
+            &mut Fake,
+            &mut |_| {},
+        );
+        assert_eq!(st.format, Some("candump"));
+        assert_eq!(st.filtered, 1);
+        assert_eq!(st.not_data, 1);
+        assert_eq!(
+            ev.iter().map(|e| e.key_us).collect::<Vec<_>>(),
+            [10_250_000, 13_000_000]
+        );
+    }
+
+    #[test]
+    fn merge_orders_by_time_then_source() {
+        let e = |source, key_us| Event {
+            source,
+            receive_us: None,
+            obs: Observation::Tilt(Tilt {
+                time: None,
+                angles_deg: [0.0, 0.0],
+                temperature_c: None,
+                degraded: false,
+            }),
+            key_us,
+        };
+        let m = merge(vec![vec![e(0, 5), e(0, 9)], vec![e(1, 5), e(1, 1)]]);
+        let got: Vec<_> = m.iter().map(|e| (e.source, e.key_us)).collect();
+        assert_eq!(got, [(1, 1), (0, 5), (1, 5), (0, 9)]);
+    }
+}
