@@ -4,6 +4,7 @@
 pub mod clock;
 pub mod cmd;
 pub mod config;
+pub mod decoders;
 pub mod exit;
 pub mod fixout;
 pub mod logging;
@@ -14,3 +15,4 @@ pub mod service;
 pub mod sim;
 pub mod sources;
 pub mod systemd;
+pub mod timefmt;
