@@ -1095,6 +1095,10 @@ fn parse_source(file: &str, i: usize, t: Table, dir: &Path) -> Result<Source, Co
     let time_latency_s = time_latency.unwrap_or(0.0);
     let time_latency_s = r.check_range("time_latency_s", time_latency_s, -10.0, 10.0)?;
 
+    // What is left is the protocol's own: its decoder says whether it can use it.
+    if let Err(e) = crate::decoders::SourceDecoder::new(&protocol, &r.table) {
+        return Err(e.into_config_error(file, &r.prefix));
+    }
     Ok(Source {
         name,
         role,

@@ -1,12 +1,135 @@
-//! `starfix solve`.
+//! `starfix solve`: every source read from its `replay` recording, merged in time order,
+//! through the same decoders and pipeline as the service; fixes on stdout.
 
+use std::io::IsTerminal;
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+use crate::config::{Config, Input};
+use crate::decoders::SourceDecoder;
+use crate::exit::ConfigError;
+use crate::fixout::{Format, Writer};
+use crate::pipeline::{self, Pipeline, Settings};
+use crate::recording::{self, ReadStats};
 
 /// Arguments of `starfix solve`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Rig configuration (TOML): `[eop]`, `[mount]`, and every `[[source]]` with `replay`.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Output format: NDJSON (FIX and WINDOW objects), CSV or GeoJSON (fixes only).
+    #[arg(long, value_enum, default_value_t = Format::Ndjson)]
+    pub format: Format,
+    /// No progress bar and no summary on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+impl recording::Decode for SourceDecoder {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<protocols::Observation> {
+        SourceDecoder::feed(self, bytes)
+    }
+    fn handle_can(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<protocols::Observation> {
+        SourceDecoder::handle_can(self, id, data)
+    }
+}
 
 /// Runs `starfix solve`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("starfix solve: not built yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let cfg = Config::load(&args.config)?;
+    cfg.for_solve()?;
+    let file = cfg.file.display().to_string();
+    let mut decoders = Vec::with_capacity(cfg.sources.len());
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let d = SourceDecoder::new(&s.protocol, &s.protocol_keys)
+            .map_err(|e| e.into_config_error(&file, &format!("source[{i}]")))?;
+        decoders.push(d);
+    }
+    let reducer = pipeline::reducer_from_config(&cfg)?;
+
+    // Read every recording (the progress bar counts bytes over all of them).
+    let mut files = Vec::with_capacity(cfg.sources.len());
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let Input::Replay { path, format, .. } = &s.input else {
+            // for_solve() checked that every source is a recording.
+            continue;
+        };
+        let bytes = std::fs::read(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: format!("source[{i}].replay"),
+            reason: format!("cannot read {}: {e}", path.display()),
+        })?;
+        files.push((i, *format, bytes));
+    }
+    let total: u64 = files.iter().map(|f| f.2.len() as u64).sum();
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} reading {bytes}/{total_bytes} [{bar:30}] {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut per_source = Vec::with_capacity(files.len());
+    let mut read_stats: Vec<(usize, ReadStats)> = Vec::new();
+    let mut done = 0u64;
+    for (i, format, bytes) in &files {
+        let s = &cfg.sources[*i];
+        let base = done;
+        let (events, st) = recording::read_bytes(
+            bytes,
+            *i,
+            *format,
+            s.transport(),
+            &s.filters,
+            &mut decoders[*i],
+            &mut |n| bar.set_position(base + n),
+        );
+        done += bytes.len() as u64;
+        per_source.push(events);
+        read_stats.push((*i, st));
+    }
+    bar.finish_and_clear();
+    let events = recording::merge(per_source);
+
+    let mut p = Pipeline::new(reducer, Settings::from_config(&cfg));
+    let stdout = std::io::stdout().lock();
+    let mut w = Writer::new(std::io::BufWriter::new(stdout), args.format);
+    for e in events {
+        p.handle_observation(e.source, e.receive_us, e.obs);
+        while let Some(o) = p.poll_output() {
+            w.write(&o)?;
+        }
+    }
+    p.finish();
+    while let Some(o) = p.poll_output() {
+        w.write(&o)?;
+    }
+    w.finish()?;
+
+    if !args.quiet {
+        let c = p.counters();
+        eprintln!(
+            "starfix solve: {} fixes, {} windows discarded",
+            c.fixes, c.discarded
+        );
+        for (i, st) in &read_stats {
+            let s = &cfg.sources[*i];
+            let d = decoders[*i].stats();
+            eprintln!(
+                "  {}: {} ({}), {} frames decoded, {} dropped by the decoder, {} untimed",
+                s.name,
+                s.protocol,
+                st.format.unwrap_or("?"),
+                d.frames,
+                d.errors(),
+                st.untimed + c.untimed.get(*i).copied().unwrap_or(0)
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }

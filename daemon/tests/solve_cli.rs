@@ -1,0 +1,107 @@
+//! End to end: the real `starfix` binary solves a rig's recordings (NDJSON on stdout,
+//! exit 0), writes CSV and GeoJSON on request, and exits 78 naming the file and key on a
+//! configuration error (CONTRACT).
+
+#[path = "solve_support.rs"]
+mod support;
+
+use std::process::Command;
+
+use fusion::correct::Refraction;
+use support::*;
+
+fn starfix() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_starfix"))
+}
+
+#[test]
+fn binary_solves_recordings_and_reports_config_errors() {
+    let mut rig = Rig::zenith();
+    rig.frames = 450; // one full window of 300 and a partial one of 150 (the minimum)
+    rig.faults.misidentified = vec![(20, 1.5)];
+    let red = reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    });
+    let rec = record(&rig, &red);
+    let dir = scratch("cli");
+    let cfg = write(&dir, &rig, &rec, "[window]\nframes = 300\n");
+
+    let out = starfix()
+        .args(["solve", "--config"])
+        .arg(&cfg)
+        .output()
+        .expect("run starfix");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("utf8");
+    let objs: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    let fixes: Vec<_> = objs.iter().filter(|o| o["class"] == "FIX").collect();
+    assert_eq!(fixes.len(), 2, "{text}");
+    assert_eq!(fixes[0]["seq"], 1);
+    assert_eq!(fixes[1]["seq"], 2);
+    assert_eq!(fixes[0]["rejected"], 1);
+    assert_eq!(fixes[1]["frames"], 150);
+    assert_eq!(fixes[1]["flags"][0], "partial");
+    for f in &fixes {
+        let e = errors_arcsec(f, &rig);
+        assert!(e.iter().all(|v| v.abs() <= 0.05), "{e:?}");
+        let az = f["azimuth"].as_f64().expect("azimuth");
+        assert!((0.0..360.0).contains(&az));
+        assert!(f["time"].as_str().expect("time").ends_with('Z'));
+        assert!(f.get("lat_geodetic").is_none());
+    }
+
+    let csv = starfix()
+        .args(["solve", "--format", "csv", "--config"])
+        .arg(&cfg)
+        .output()
+        .expect("run starfix");
+    assert_eq!(csv.status.code(), Some(0));
+    let csv = String::from_utf8(csv.stdout).expect("utf8");
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.starts_with("seq,time,lat,lon"));
+
+    let gj = starfix()
+        .args(["solve", "--format", "geojson", "--config"])
+        .arg(&cfg)
+        .output()
+        .expect("run starfix");
+    let doc: serde_json::Value = serde_json::from_slice(&gj.stdout).expect("geojson");
+    assert_eq!(doc["features"].as_array().map(Vec::len), Some(2));
+
+    // A typo in a key: exit 78, the message names the file and the key.
+    let bad = dir.join("bad.toml");
+    let text = std::fs::read_to_string(&cfg).expect("read") + "\n[window2]\nframes = 3\n";
+    std::fs::write(&bad, text).expect("write");
+    let out = starfix()
+        .args(["solve", "--config"])
+        .arg(&bad)
+        .output()
+        .expect("run starfix");
+    assert_eq!(out.status.code(), Some(78));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml") && err.contains("window2"), "{err}");
+
+    // A protocol key its decoder does not know: also 78, named under its source.
+    let bad = dir.join("bad2.toml");
+    let text = std::fs::read_to_string(&cfg)
+        .expect("read")
+        .replace("source_address = 0xE2", "source_adress = 0xE2");
+    std::fs::write(&bad, text).expect("write");
+    let out = starfix()
+        .args(["solve", "--config"])
+        .arg(&bad)
+        .output()
+        .expect("run starfix");
+    assert_eq!(out.status.code(), Some(78));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("source[1].source_adress"), "{err}");
+}

@@ -1,0 +1,401 @@
+//! Shared by the `solve_*` tests (included with `#[path]`): writes the recordings of a
+//! static rig — Sagitta raw serial capture, J1939 SSI2 candump log, NMEA ZDA stamped serial
+//! recording — with the tracker attitudes from the star-level forward model
+//! (`fusion::starfield::tracker_report`), and the rig.toml that reads them.
+#![allow(dead_code)]
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use fusion::correct::{Reducer, Refraction, Site};
+use fusion::earth::Earth;
+use fusion::eop::EopTable;
+use fusion::rotation;
+use fusion::solver::{self, Mount};
+use fusion::tilt::{Slopes, Tilt};
+use fusion::Utc;
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use protocols::j1939::{encode_ssi2, Compensation, FigureOfMerit, Ssi2};
+use protocols::nmea::{SentenceKind, TimeSentence};
+use protocols::sagitta::{self, Solution};
+use protocols::TimeMark;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+pub const EOP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/eop");
+
+pub fn eop_file() -> PathBuf {
+    let p = PathBuf::from(EOP_DIR).join("finals2000A.all");
+    if p.is_file() {
+        p
+    } else {
+        PathBuf::from("/work/shared/data/eop/finals2000A.all")
+    }
+}
+
+pub fn reducer(refraction: Refraction) -> Reducer {
+    let f = eop_file();
+    let finals = std::fs::read_to_string(&f).expect("finals2000A.all");
+    let leap = std::fs::read_to_string(f.with_file_name("Leap_Second.dat")).ok();
+    let table = EopTable::from_files(&finals, leap.as_deref()).expect("eop table");
+    Reducer::new(Earth::new(table), refraction).expect("reducer")
+}
+
+pub const AS: f64 = std::f64::consts::PI / 648_000.0;
+
+/// 1/32768°: the SSI2 resolution; slopes on this grid are sent exactly.
+pub const SSI2_LSB_DEG: f64 = 1.0 / 32768.0;
+
+/// What is simulated.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    /// Astronomical latitude, longitude (degrees) and azimuth of body +x (degrees).
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub azimuth_deg: f64,
+    /// Slopes of body x and y (CONTRACT convention), degrees — keep them on the SSI2 grid.
+    pub slopes_deg: [f64; 2],
+    /// `[mount]` roll, pitch, yaw, degrees.
+    pub mount_deg: [f64; 3],
+    /// POSIX µs of the first tracker frame.
+    pub start_us: i64,
+    /// Tracker frames and their period.
+    pub frames: usize,
+    pub tracker_period_us: i64,
+    /// Inclinometer period.
+    pub tilt_period_us: i64,
+    /// White noise: tracker cross, roll (arcsec), accelerometer (µg); 0 = noise-free.
+    pub sigma_cross_arcsec: f64,
+    pub sigma_roll_arcsec: f64,
+    pub sigma_accel_ug: f64,
+    pub seed: u64,
+    /// Faults in the tracker stream.
+    pub faults: Faults,
+}
+
+/// Faults injected into the Sagitta stream.
+#[derive(Debug, Clone, Default)]
+pub struct Faults {
+    /// Frame indices after which garbage bytes are inserted.
+    pub garbage_after: Vec<usize>,
+    /// Frame indices sent with a corrupted checksum.
+    pub corrupt: Vec<usize>,
+    /// Frame indices sent truncated.
+    pub truncate: Vec<usize>,
+    /// First frame of a dropout and its length.
+    pub dropout: Option<(usize, usize)>,
+    /// Frame indices whose quaternion is sent negated.
+    pub sign_flip: Vec<usize>,
+    /// Frame indices whose star field is misidentified: (index, angle degrees).
+    pub misidentified: Vec<(usize, f64)>,
+}
+
+impl Rig {
+    pub fn zenith() -> Rig {
+        Rig {
+            lat_deg: 35.0,
+            lon_deg: 50.0,
+            azimuth_deg: 30.0,
+            slopes_deg: [0.5, -0.25],
+            mount_deg: [180.0, 0.0, 0.0],
+            // 2024-06-15T20:00:00Z: inside the observed part of the EOP table.
+            start_us: 1_718_481_600_000_000,
+            frames: 300,
+            tracker_period_us: 200_000,
+            tilt_period_us: 50_000,
+            sigma_cross_arcsec: 0.0,
+            sigma_roll_arcsec: 0.0,
+            sigma_accel_ug: 0.0,
+            seed: 1,
+            faults: Faults::default(),
+        }
+    }
+
+    pub fn tilt(&self) -> Tilt {
+        Slopes::from_degrees(self.slopes_deg[0], self.slopes_deg[1])
+            .to_tilt()
+            .expect("tilt")
+    }
+
+    pub fn mount(&self) -> Mount {
+        Mount::from_degrees(self.mount_deg[0], self.mount_deg[1], self.mount_deg[2])
+    }
+
+    pub fn end_us(&self) -> i64 {
+        self.start_us + self.frames as i64 * self.tracker_period_us
+    }
+}
+
+/// The three recordings' bytes.
+pub struct Recordings {
+    pub sagitta: Vec<u8>,
+    pub candump: String,
+    pub nmea: String,
+}
+
+fn sod(posix_us: i64) -> (i32, u8, u8, f64) {
+    let u = Utc::from_posix_micros(posix_us, false).expect("utc");
+    let c = u.to_calendar();
+    (c.year, c.month, c.day, u.sod)
+}
+
+/// Simulates the rig.
+pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
+    let mut rng = StdRng::seed_from_u64(rig.seed);
+    let lat = rig.lat_deg.to_radians();
+    let lon = rig.lon_deg.to_radians();
+    let tilt = rig.tilt();
+    let c_s_e = solver::forward(lat, lon, &tilt, rig.azimuth_deg.to_radians(), &rig.mount());
+    let site = Site {
+        lat_rad: lat,
+        lon_rad: lon,
+        height_m: 0.0,
+    };
+    let f = &rig.faults;
+
+    // Tracker: Sagitta SLIP frames, raw capture.
+    let mut sag = Vec::new();
+    for k in 0..rig.frames {
+        if let Some((a, n)) = f.dropout {
+            if (a..a + n).contains(&k) {
+                continue;
+            }
+        }
+        let t_us = rig.start_us + k as i64 * rig.tracker_period_us;
+        let t = Utc::from_posix_micros(t_us, false).expect("utc");
+        let mut c_s_i: Rotation3<f64> =
+            fusion::starfield::tracker_report(reducer, t, &c_s_e, &site).expect("report");
+        if rig.sigma_cross_arcsec > 0.0 || rig.sigma_roll_arcsec > 0.0 {
+            // Paper eq. (1): Ĉ = C (I + [δθ×]), per sensor axis.
+            let n = |s: f64, rng: &mut StdRng| s * AS * rng.sample::<f64, _>(StandardNormal);
+            let d = Vector3::new(
+                n(rig.sigma_cross_arcsec, &mut rng),
+                n(rig.sigma_cross_arcsec, &mut rng),
+                n(rig.sigma_roll_arcsec, &mut rng),
+            );
+            c_s_i *= rotation::exp(&d);
+        }
+        if let Some(&(_, deg)) = f.misidentified.iter().find(|(i, _)| *i == k) {
+            // A wrong star field: the whole attitude off by `deg` about a tilted axis.
+            let axis = Vector3::new(0.6, -0.48, 0.64).normalize();
+            c_s_i = Rotation3::new(axis * deg.to_radians()) * c_s_i;
+        }
+        let q = UnitQuaternion::from_rotation_matrix(&c_s_i);
+        let mut qv = [q.w, q.i, q.j, q.k];
+        if f.sign_flip.contains(&k) {
+            qv = qv.map(|c| -c);
+        }
+        let sol = Solution {
+            counter: k as u32,
+            time_us: t_us as u64,
+            quaternion: qv.map(|c| c as f32),
+            stars_matched: 20,
+            ..Solution::default()
+        };
+        let mut frame = Vec::new();
+        sagitta::encode(&sol, &mut frame);
+        if f.corrupt.contains(&k) {
+            // Flip a bit in the quaternion: the XXH32 no longer matches.
+            let i = frame.len() / 2;
+            frame[i] ^= if frame[i] == 0xC0 || frame[i] == 0xDB {
+                0
+            } else {
+                0x10
+            };
+        }
+        if f.truncate.contains(&k) {
+            frame.truncate(frame.len() / 2);
+        }
+        sag.extend_from_slice(&frame);
+        if f.garbage_after.contains(&k) {
+            sag.extend_from_slice(&[0x00, 0x55, 0xC0, 0x13, 0x37, 0xDB, 0x01, 0xC0, 0xFF]);
+        }
+    }
+
+    // Inclinometer: SSI2 on CAN, candump -l log.
+    let mut can = String::new();
+    let g_ug = 1e6;
+    let a_true = tilt.specific_force();
+    let mut t_us = rig.start_us - 2 * rig.tilt_period_us;
+    while t_us <= rig.end_us() + 2 * rig.tilt_period_us {
+        let mut a = a_true * g_ug / a_true.norm();
+        if rig.sigma_accel_ug > 0.0 {
+            for i in 0..3 {
+                a[i] += rig.sigma_accel_ug * rng.sample::<f64, _>(StandardNormal);
+            }
+        }
+        let m = Tilt::from_specific_force(&a)
+            .expect("tilt")
+            .to_slopes()
+            .expect("slopes");
+        let snap = |r: f64| (r.to_degrees() / SSI2_LSB_DEG).round() * SSI2_LSB_DEG;
+        let f = Ssi2 {
+            pitch_deg: snap(m.first),
+            roll_deg: snap(m.second),
+            pitch_compensation: Compensation::On,
+            pitch_merit: FigureOfMerit::Normal,
+            roll_compensation: Compensation::On,
+            roll_merit: FigureOfMerit::Normal,
+            latency_ms: Some(1.0),
+        };
+        let (id, data) = encode_ssi2(&f, 0xE2).expect("ssi2");
+        let raw = match id {
+            embedded_can::Id::Extended(e) => format!("{:08X}", e.as_raw()),
+            embedded_can::Id::Standard(s) => format!("{:03X}", s.as_raw()),
+        };
+        let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
+        // Received 1 ms after the sample (the latency byte).
+        let r = t_us + 1_000;
+        let _ = writeln!(
+            can,
+            "({}.{:06}) can0 {raw}#{hex}",
+            r.div_euclid(1_000_000),
+            r.rem_euclid(1_000_000)
+        );
+        t_us += rig.tilt_period_us;
+    }
+
+    // Time: NMEA ZDA at 1 Hz, stamped, received 50 ms after the second it labels.
+    let mut nmea = String::from("# starfix-stamped v1 protocol=nmea device=/dev/ttyS1\n");
+    let mut s_us = (rig.start_us / 1_000_000 - 1) * 1_000_000;
+    while s_us <= rig.end_us() + 1_000_000 {
+        let (year, month, day, second_of_day) = sod(s_us);
+        let ts = TimeSentence {
+            kind: SentenceKind::Zda,
+            talker: *b"GP",
+            mark: TimeMark {
+                year,
+                month,
+                day,
+                second_of_day,
+                valid: true,
+            },
+            local_offset_min: Some(0),
+        };
+        let mut line = Vec::new();
+        protocols::nmea::encode(&ts, 2, &mut line).expect("zda");
+        let mut out = Vec::new();
+        protocols::stamped::encode(s_us + 50_000, &line, &mut out).expect("stamped");
+        nmea.push_str(std::str::from_utf8(&out).expect("ascii"));
+        s_us += 1_000_000;
+    }
+    Recordings {
+        sagitta: sag,
+        candump: can,
+        nmea,
+    }
+}
+
+/// Writes the recordings and a rig.toml into `dir`; returns the config path.
+pub fn write(dir: &Path, rig: &Rig, rec: &Recordings, extra: &str) -> PathBuf {
+    std::fs::create_dir_all(dir.join("rec")).expect("mkdir");
+    std::fs::write(dir.join("rec/tracker.bin"), &rec.sagitta).expect("write");
+    std::fs::write(dir.join("rec/tilt.log"), &rec.candump).expect("write");
+    std::fs::write(dir.join("rec/gps.stamped"), &rec.nmea).expect("write");
+    let [r, p, y] = rig.mount_deg;
+    let toml = format!(
+        r#"[eop]
+file = "{eop}"
+
+[mount]
+roll_deg = {r:?}
+pitch_deg = {p:?}
+yaw_deg = {y:?}
+
+{extra}
+
+[[source]]
+name = "tracker"
+role = "tracker"
+protocol = "sagitta"
+replay = "rec/tracker.bin"
+
+[[source]]
+name = "tilt"
+role = "inclinometer"
+protocol = "j1939-ssi2"
+replay = "rec/tilt.log"
+source_address = 0xE2
+
+[[source]]
+name = "gps"
+role = "time"
+protocol = "nmea"
+replay = "rec/gps.stamped"
+time_latency_s = 0.05
+"#,
+        eop = eop_file().display()
+    );
+    let path = dir.join("rig.toml");
+    std::fs::write(&path, toml).expect("write");
+    path
+}
+
+/// A fresh scratch directory under the target dir.
+pub fn scratch(name: &str) -> PathBuf {
+    let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&base);
+    std::fs::create_dir_all(&base).expect("mkdir");
+    base
+}
+
+/// Runs the in-process solve (config → recordings → pipeline) and returns the outputs.
+pub fn solve(config: &Path) -> Vec<serde_json::Value> {
+    use daemon::config::{Config, Input};
+    let cfg = Config::load(config).expect("config");
+    cfg.for_solve().expect("for solve");
+    let reducer = daemon::pipeline::reducer_from_config(&cfg).expect("reducer");
+    let mut per = Vec::new();
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let mut d =
+            daemon::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
+        let Input::Replay { path, format, .. } = &s.input else {
+            panic!("not a replay source")
+        };
+        let (ev, _) = daemon::recording::read_file(
+            path,
+            i,
+            *format,
+            s.transport(),
+            &s.filters,
+            &mut d,
+            &mut |_| {},
+        )
+        .expect("read");
+        per.push(ev);
+    }
+    let mut p =
+        daemon::pipeline::Pipeline::new(reducer, daemon::pipeline::Settings::from_config(&cfg));
+    let mut out = Vec::new();
+    for e in daemon::recording::merge(per) {
+        p.handle_observation(e.source, e.receive_us, e.obs);
+        while let Some(o) = p.poll_output() {
+            out.push(serde_json::from_str(&o.to_json()).expect("json"));
+        }
+    }
+    p.finish();
+    while let Some(o) = p.poll_output() {
+        out.push(serde_json::from_str(&o.to_json()).expect("json"));
+    }
+    out
+}
+
+pub fn fixes(out: &[serde_json::Value]) -> Vec<&serde_json::Value> {
+    out.iter().filter(|o| o["class"] == "FIX").collect()
+}
+
+/// Angular differences of a fix from the truth, arcsec: (north, east on the sphere,
+/// azimuth).
+pub fn errors_arcsec(fix: &serde_json::Value, rig: &Rig) -> [f64; 3] {
+    let lat = fix["lat"].as_f64().expect("lat");
+    let lon = fix["lon"].as_f64().expect("lon");
+    let az = fix["azimuth"].as_f64().expect("azimuth");
+    let mut daz = az - rig.azimuth_deg;
+    daz -= 360.0 * (daz / 360.0).round();
+    [
+        (lat - rig.lat_deg) * 3600.0,
+        (lon - rig.lon_deg) * 3600.0 * rig.lat_deg.to_radians().cos(),
+        daz * 3600.0,
+    ]
+}
