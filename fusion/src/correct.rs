@@ -12,14 +12,16 @@
 //! paper's equation (2), applied along the vertical circle.
 //!
 //! The correction changes slowly (the annual aberration turns with the Earth, ~0.0015″/s), so
-//! it is computed at knots every [`Reducer::knot_seconds`] and linearly interpolated; a knot is
-//! kept while the uncorrected Earth-fixed boresight stays within
-//! [`Reducer::reuse_tolerance_arcsec`] of the one it was computed for (refraction's gradient,
-//! ≲ 1.5″ per degree near 30° from the zenith, makes the reuse error ≲ 0.01″ at 30″).
+//! it is computed at knots every [`Reducer::knot_seconds`] and linearly interpolated. A knot
+//! holds the correction for one uncorrected Earth-fixed attitude and its first-order change
+//! with the attitude (refraction's gradient is ~1.3″ per degree at 30° from the zenith); it
+//! serves frames within [`Reducer::reuse_tolerance_arcsec`] of that attitude, where the
+//! neglected second order is below 0.001″.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use sofars::astro::ab;
 use sofars::coords::gd2gc;
 use sofars::eph::epv00;
@@ -254,9 +256,13 @@ pub struct Reduction {
 struct Knot {
     site: Option<[u64; 3]>,
     k: i64,
-    boresight_e: Vector3<f64>,
-    /// Rotation vector of the Earth-frame correction `Q_e` (C_s^e = Q_e C_raw^e).
+    /// The uncorrected Earth-fixed attitude the knot was computed for.
+    r_ref: Rotation3<f64>,
+    /// Rotation vector of the Earth-frame correction `Q_e` (C_s^e = Q_e C_raw^e) at `r_ref`.
     q_e: Vector3<f64>,
+    /// ∂q_e/∂δ for an attitude exp(δ) r_ref: the first-order change of the correction with
+    /// the attitude (refraction's gradient, aberration's field dependence).
+    jac: Matrix3<f64>,
     applied: Applied,
 }
 
@@ -264,7 +270,8 @@ struct Knot {
 /// displacement field is smooth).
 const RINGS: usize = 6;
 const PER_RING: usize = 8;
-const CACHE_KNOTS: usize = 16;
+/// Knots kept: a 60 s window has 16; a fix makes three passes over it (no site, two sites).
+const CACHE_KNOTS: usize = 64;
 
 /// Turns reported tracker attitudes into corrected Earth-fixed attitudes `C_s^e`.
 ///
@@ -278,10 +285,11 @@ pub struct Reducer {
     reuse_tol_rad: f64,
     field: Vec<Vector3<f64>>,
     cache: Mutex<Vec<Knot>>,
+    knots_computed: AtomicU64,
 }
 
 impl Reducer {
-    /// A reducer with a 20° field of view, knots every 4 s, reuse within 30″.
+    /// A reducer with a 20° field of view, knots every 4 s, reuse within 600″.
     /// Errors: a refraction model with out-of-range pressure or temperature.
     pub fn new(earth: Earth, refraction: Refraction) -> Result<Reducer, Error> {
         refraction.check()?;
@@ -291,9 +299,10 @@ impl Reducer {
             refraction,
             fov_rad,
             knot_s: 4.0,
-            reuse_tol_rad: 30.0 * AS2R,
+            reuse_tol_rad: 600.0 * AS2R,
             field: ring_field(fov_rad / 2.0, RINGS, PER_RING, 0.0),
             cache: Mutex::new(Vec::with_capacity(CACHE_KNOTS)),
+            knots_computed: AtomicU64::new(0),
         })
     }
 
@@ -346,6 +355,11 @@ impl Reducer {
     /// Knot spacing, seconds.
     pub fn knot_seconds(&self) -> f64 {
         self.knot_s
+    }
+    /// Star-field fits made for knots so far (a diagnostic: frames served from the cache
+    /// cost none).
+    pub fn knots_computed(&self) -> u64 {
+        self.knots_computed.load(Ordering::Relaxed)
     }
     /// Reuse tolerance of a knot, arcseconds.
     pub fn reuse_tolerance_arcsec(&self) -> f64 {
@@ -405,7 +419,8 @@ impl Reducer {
         Ok(q)
     }
 
-    /// Computes the correction at knot `k` for the uncorrected Earth-fixed attitude `c_raw_e`.
+    /// Computes the correction at knot `k` (at `t0 + t_k_offset`) for the uncorrected
+    /// Earth-fixed attitude `c_raw_e`, with its first-order dependence on the attitude.
     fn knot(
         &self,
         k: i64,
@@ -414,43 +429,54 @@ impl Reducer {
         c_raw_e: &Rotation3<f64>,
         site: Option<&Site>,
     ) -> Result<Knot, Error> {
+        self.knots_computed.fetch_add(1, Ordering::Relaxed);
         let t_k = self.earth.leaps().add_seconds(t0, t_k_offset)?;
         let sky = self.sky(t_k, site)?;
-        let c_rep = sky.c_e_i * c_raw_e;
-        let to_e = |q: &Rotation3<f64>| sky.c_e_i.inverse() * q * sky.c_e_i;
-        let (q_e, applied) = match site {
+        let q_e_at = |c_raw: &Rotation3<f64>, effects: Effects| -> Result<Vector3<f64>, Error> {
+            let q = self.fit(&sky, &(sky.c_e_i * c_raw), effects)?;
+            Ok(log(&(sky.c_e_i.inverse() * q * sky.c_e_i)))
+        };
+        let main = if site.is_some() {
+            Effects::All
+        } else {
+            Effects::Annual
+        };
+        let q_e = q_e_at(c_raw_e, main)?;
+        // Forward differences over 1e-4 rad (20″): the second derivative (≲ 90″/rad² for
+        // refraction at 30° from the zenith) makes the slope good to 1e-8.
+        const EPS: f64 = 1e-4;
+        let mut jac = Matrix3::zeros();
+        for i in 0..3 {
+            let d = Rotation3::new(Vector3::ith(i, EPS));
+            jac.set_column(i, &((q_e_at(&(d * c_raw_e), main)? - q_e) / EPS));
+        }
+        let applied = match site {
             None => {
-                let q = self.fit(&sky, &c_rep, Effects::Annual)?;
-                let a = log(&q).norm() / AS2R;
-                (
-                    to_e(&q),
-                    Applied {
-                        annual_arcsec: a,
-                        total_arcsec: a,
-                        ..Applied::default()
-                    },
-                )
+                let a = q_e.norm() / AS2R;
+                Applied {
+                    annual_arcsec: a,
+                    total_arcsec: a,
+                    ..Applied::default()
+                }
             }
             Some(_) => {
-                let q_ann = self.fit(&sky, &c_rep, Effects::Annual)?;
-                let q_ab = self.fit(&sky, &c_rep, Effects::Aberration)?;
-                let q_all = self.fit(&sky, &c_rep, Effects::All)?;
-                (
-                    to_e(&q_all),
-                    Applied {
-                        annual_arcsec: log(&q_ann).norm() / AS2R,
-                        diurnal_arcsec: log(&(q_ab * q_ann.inverse())).norm() / AS2R,
-                        refraction_arcsec: log(&(q_all * q_ab.inverse())).norm() / AS2R,
-                        total_arcsec: log(&q_all).norm() / AS2R,
-                    },
-                )
+                let ann = Rotation3::new(q_e_at(c_raw_e, Effects::Annual)?);
+                let ab = Rotation3::new(q_e_at(c_raw_e, Effects::Aberration)?);
+                let all = Rotation3::new(q_e);
+                Applied {
+                    annual_arcsec: log(&ann).norm() / AS2R,
+                    diurnal_arcsec: log(&(ab * ann.inverse())).norm() / AS2R,
+                    refraction_arcsec: log(&(all * ab.inverse())).norm() / AS2R,
+                    total_arcsec: q_e.norm() / AS2R,
+                }
             }
         };
         Ok(Knot {
             site: site.map(Site::key),
             k,
-            boresight_e: c_raw_e * Vector3::z(),
-            q_e: log(&q_e),
+            r_ref: *c_raw_e,
+            q_e,
+            jac,
             applied,
         })
     }
@@ -478,55 +504,60 @@ impl Reducer {
         site: Option<&Site>,
     ) -> Result<Reduction, Error> {
         valid_rotation(c_s_i_reported, "reported attitude C_s^i")?;
-        let leaps = self.earth.leaps();
-        let c_e_i = self.earth.c_e_i(t)?;
-        let c_raw_e = c_e_i.inverse() * c_s_i_reported;
-        // Knot index on a TAI count: continuous across leap seconds.
-        let tai = leaps.tai(t)?;
-        let tai_s = (tai.0.hi - 2_400_000.5) * 86_400.0 + tai.0.lo * 86_400.0;
+        let st = self.earth.state(t)?;
+        let c_raw_e = st.c_e_i.inverse() * c_s_i_reported;
+        // Knot index on a TAI second count (from TT): continuous across leap seconds.
+        let tai_s = (st.tt.0.hi - 2_400_000.5) * 86_400.0 + st.tt.0.lo * 86_400.0
+            - crate::time::TT_MINUS_TAI_S;
         let kf = (tai_s / self.knot_s).floor();
         let k0 = kf as i64;
         let alpha = tai_s / self.knot_s - kf;
-        let boresight = c_raw_e * Vector3::z();
         let key = site.map(Site::key);
-        let mut found: [Option<Knot>; 2] = [None, None];
+        // Attitude offset from a knot's reference, as a rotation vector. First order (the vee
+        // of the skew part) is exact to |δ|³/6: 4e-9 of 600″, far below what `jac` needs.
+        let delta = |n: &Knot| {
+            let m = (c_raw_e * n.r_ref.inverse()).into_inner();
+            Vector3::new(
+                m[(2, 1)] - m[(1, 2)],
+                m[(0, 2)] - m[(2, 0)],
+                m[(1, 0)] - m[(0, 1)],
+            ) * 0.5
+        };
+        let mut found: [Option<(Knot, Vector3<f64>)>; 2] = [None, None];
         {
             let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
             for (slot, k) in found.iter_mut().zip([k0, k0 + 1]) {
                 *slot = cache
                     .iter()
-                    .find(|n| {
-                        n.k == k
-                            && n.site == key
-                            && n.boresight_e.angle(&boresight) <= self.reuse_tol_rad
-                    })
-                    .copied();
+                    .filter(|n| n.k == k && n.site == key)
+                    .map(|n| (*n, delta(n)))
+                    .find(|(_, d)| d.norm() <= self.reuse_tol_rad);
             }
         }
-        let mut knots = [Knot {
-            site: key,
-            k: k0,
-            boresight_e: boresight,
-            q_e: Vector3::zeros(),
-            applied: Applied::default(),
-        }; 2];
-        for (i, slot) in found.iter().enumerate() {
-            knots[i] = match slot {
-                Some(n) => *n,
+        let mut q = Vector3::zeros();
+        let mut applied = Applied::default();
+        for (i, slot) in found.into_iter().enumerate() {
+            let (n, d) = match slot {
+                Some(nd) => nd,
                 None => {
                     let offset = (i as f64 - alpha) * self.knot_s;
                     let n = self.knot(k0 + i as i64, t, offset, &c_raw_e, site)?;
                     let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
                     cache.insert(0, n);
                     cache.truncate(CACHE_KNOTS);
-                    n
+                    (n, Vector3::zeros())
                 }
             };
+            let w = if i == 0 { 1.0 - alpha } else { alpha };
+            q += (n.q_e + n.jac * d) * w;
+            if i == 0 {
+                applied = n.applied;
+            }
         }
-        let q = knots[0].q_e * (1.0 - alpha) + knots[1].q_e * alpha;
-        let c_s_e = Rotation3::new(q) * c_raw_e;
-        let a0 = knots[0].applied;
-        Ok(Reduction { c_s_e, applied: a0 })
+        Ok(Reduction {
+            c_s_e: Rotation3::new(q) * c_raw_e,
+            applied,
+        })
     }
 
     /// The same correction without knots or cache (slow: a star-field fit per call). For

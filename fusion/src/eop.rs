@@ -232,8 +232,11 @@ impl EopTable {
         let lo = i.saturating_sub(1).min(n.saturating_sub(4));
         let hi = (lo + 4).min(n);
         let stencil = &self.rows[lo..hi];
-        let xs: Vec<f64> = stencil.iter().map(|r| (r.mjd - first) as f64).collect();
-        let w = lagrange_weights(&xs, rel);
+        let mut xs = [0.0f64; 4];
+        for (x, r) in xs.iter_mut().zip(stencil) {
+            *x = (r.mjd - first) as f64;
+        }
+        let w = lagrange_weights(&xs[..stencil.len()], rel);
         let mut acc = [0.0f64; 5];
         for (r, wk) in stencil.iter().zip(&w) {
             let v = [

@@ -240,11 +240,19 @@ fn knot_reuse_ignores_roll_and_matches_the_direct_fit() {
     };
     let site = rig.site();
     let t = noon_2024();
-    // Same boresight, 0.5° apart in roll: the second frame reuses the first one's knots.
-    let roll = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.5f64.to_radians());
-    for truth in [rig.c_s_e(), rig.c_s_e() * roll] {
+    // Frames 0.1° apart in roll and 300″ across the boresight (tracker noise is 15–100″)
+    // reuse the first frame's knots through their first-order attitude term.
+    let roll = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.1f64.to_radians());
+    let cross = Rotation3::new(Vector3::new(200.0, -220.0, 0.0) * AS);
+    for (i, truth) in [rig.c_s_e(), rig.c_s_e() * roll, rig.c_s_e() * cross]
+        .into_iter()
+        .enumerate()
+    {
         let rep = tracker_report(&red, t, &truth, &site).unwrap();
+        let before = red.knots_computed();
         let cached = red.reduce(t, &rep, Some(&site)).unwrap();
+        // The first frame computes the two knots around t; the others reuse them.
+        assert_eq!(red.knots_computed() - before, if i == 0 { 2 } else { 0 });
         let direct = red.reduce_direct(t, &rep, Some(&site)).unwrap();
         let e = |r: &Rotation3<f64>| {
             let q = UnitQuaternion::from_rotation_matrix(&(truth.inverse() * r));
