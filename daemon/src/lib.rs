@@ -9,6 +9,7 @@ pub mod exit;
 pub mod fixout;
 pub mod logging;
 pub mod pipeline;
+pub mod plot;
 pub mod publish;
 pub mod recording;
 pub mod service;

@@ -72,7 +72,7 @@ fn analytic_total_is_equations_21_and_22() {
         + (50e-6f64).powi(2);
     let sigma_n = re * var_phi.sqrt();
     // ωe: one sidereal rotation per 86164.0905 s (a textbook value, not the code's constant).
-    let omega = std::f64::consts::TAU / 86_164.0905;
+    let omega = std::f64::consts::TAU / 86_164.090_5;
     let sigma_e = (sigma_n.powi(2) + (re * 35f64.to_radians().cos() * omega * 0.5).powi(2)).sqrt();
     let all = rows().pop().unwrap();
     assert!(

@@ -1,12 +1,251 @@
-//! `starfix budget`.
+//! `starfix budget`: the error budget of a rig per source and in all (the paper's Table 2),
+//! analytic and by Monte Carlo through the same averaging and solve code, and the Fig. 5
+//! curves.
+//!
+//! Reads only `[mount]`, `[errors]` and `[budget]` of the configuration. The inclinometer is
+//! taken to deliver one sample per tracker frame (`[budget] frames` for both).
 
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+use fusion::budget::{self, Axis, Row};
+use fusion::covariance::{Averaging, ErrorSpec, Rig};
+use fusion::solver::Mount;
+use fusion::tilt::Tilt;
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::exit::ConfigError;
+use crate::plot::{self, Panel};
 
 /// Arguments of `starfix budget`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Rig configuration (TOML); needs `[mount]`, `[errors]` and `[budget]`.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Print one JSON object `{"rows":[…]}` instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Also run N Monte Carlo windows per row through the solve.
+    #[arg(long, value_name = "N")]
+    pub monte_carlo: Option<usize>,
+    /// Seed of the Monte Carlo generator (the same seed gives the same numbers).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Draw the Fig. 5 curves (σN, σE against roll, pitch and azimuth) to FILE.svg or FILE.png.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+}
+
+/// A row as printed (CONTRACT: `source`, `sigma_n_m`, `sigma_e_m`, and the `mc_` pair only
+/// with `--monte-carlo`).
+#[derive(Debug, Serialize)]
+struct RowDto {
+    source: &'static str,
+    sigma_n_m: f64,
+    sigma_e_m: f64,
+    sigma_azimuth_arcsec: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mc_sigma_n_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mc_sigma_e_m: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct Output {
+    rows: Vec<RowDto>,
+}
+
+impl From<&Row> for RowDto {
+    fn from(r: &Row) -> Self {
+        Self {
+            source: r.name(),
+            sigma_n_m: r.sigma_n_m,
+            sigma_e_m: r.sigma_e_m,
+            sigma_azimuth_arcsec: r.sigma_azimuth_rad.to_degrees() * 3600.0,
+            mc_sigma_n_m: r.mc.map(|m| m.0),
+            mc_sigma_e_m: r.mc.map(|m| m.1),
+        }
+    }
+}
+
+/// The rig, specs and window a configuration describes.
+struct Setup {
+    rig: Rig,
+    spec: ErrorSpec,
+    avg: Averaging,
+}
+
+fn setup(config: &Config) -> Result<Setup, ConfigError> {
+    config.for_budget()?;
+    let file = config.file.display().to_string();
+    let m = config.need_mount()?;
+    let e = config.need_errors()?;
+    let b = config.need_budget()?;
+    let bad = |key: &str, reason: String| ConfigError {
+        file: file.clone(),
+        key: key.into(),
+        reason,
+    };
+    for (key, v) in [
+        ("budget.roll_deg", b.roll_deg),
+        ("budget.pitch_deg", b.pitch_deg),
+    ] {
+        if v.is_nan() || v.abs() >= 90.0 {
+            return Err(bad(
+                key,
+                format!("{v}: the rig must be tilted less than 90°"),
+            ));
+        }
+    }
+    let spec = ErrorSpec {
+        tracker_cross_arcsec: e.tracker_cross_arcsec,
+        tracker_roll_arcsec: e.tracker_roll_arcsec,
+        accel_ug: e.accel_ug,
+        alignment_deg: e.alignment_deg,
+        gravity_ug: e.gravity_ug,
+        clock_s: e.clock_s,
+    }
+    .validated()
+    .map_err(|err| bad("errors", err.to_string()))?;
+    let frames = b.frames as usize;
+    Ok(Setup {
+        rig: Rig {
+            lat: b.latitude_deg.to_radians(),
+            lon: b.longitude_deg.to_radians(),
+            azimuth: b.yaw_deg.to_radians(),
+            tilt: Tilt::from_degrees(b.roll_deg, b.pitch_deg),
+            mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
+        },
+        spec,
+        avg: Averaging {
+            frames,
+            samples: frames,
+        },
+    })
+}
 
 /// Runs `starfix budget`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("starfix budget: not built yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let config = Config::load(&args.config)?;
+    let s = setup(&config)?;
+    let file = config.file.display().to_string();
+    // Every input is from the configuration, so a rig the solve cannot handle (a pole) is a
+    // configuration error.
+    let as_config = |e: fusion::Error| ConfigError {
+        file: file.clone(),
+        key: "budget".into(),
+        reason: e.to_string(),
+    };
+    let rows = match args.monte_carlo {
+        Some(0) => {
+            return Err(ConfigError {
+                file: "--monte-carlo".into(),
+                key: "monte-carlo".into(),
+                reason: "needs at least 1 run".into(),
+            }
+            .into())
+        }
+        Some(n) => budget::with_monte_carlo(&s.rig, &s.spec, s.avg, n, args.seed),
+        None => budget::analytic(&s.rig, &s.spec, s.avg),
+    }
+    .map_err(as_config)?;
+
+    if args.json {
+        let out = Output {
+            rows: rows.iter().map(RowDto::from).collect(),
+        };
+        println!("{}", serde_json::to_string(&out)?);
+    } else {
+        print_table(&s, &rows, args.monte_carlo);
+    }
+
+    if let Some(path) = &args.plot {
+        let panels = fig5_panels(&s).map_err(as_config)?;
+        plot::fig5(path, &panels)?;
+        if !args.json {
+            println!("plot: {}", path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_table(s: &Setup, rows: &[Row], mc: Option<usize>) {
+    println!(
+        "error budget at φ {:.4}°, λ {:.4}°; roll {:.2}°, pitch {:.2}°, azimuth {:.2}°; {} frame(s)",
+        s.rig.lat.to_degrees(),
+        s.rig.lon.to_degrees(),
+        s.rig.tilt.roll.to_degrees(),
+        s.rig.tilt.pitch.to_degrees(),
+        s.rig.azimuth.to_degrees(),
+        s.avg.frames
+    );
+    print!(
+        "{:<14} {:>10} {:>10} {:>10}",
+        "source", "σN m", "σE m", "σaz ″"
+    );
+    if let Some(n) = mc {
+        print!(
+            " {:>10} {:>10}   (Monte Carlo, {n} runs)",
+            "MC σN m", "MC σE m"
+        );
+    }
+    println!();
+    for r in rows {
+        print!(
+            "{:<14} {:>10.1} {:>10.1} {:>10.2}",
+            r.name(),
+            r.sigma_n_m,
+            r.sigma_e_m,
+            r.sigma_azimuth_rad.to_degrees() * 3600.0
+        );
+        if let Some((n, e)) = r.mc {
+            print!(" {n:>10.1} {e:>10.1}");
+        }
+        println!();
+    }
+}
+
+/// The paper's three panels: roll at pitch 0 and azimuth 0; pitch at roll 0 and azimuth 0;
+/// azimuth at roll 10° and pitch 15° (Fig. 5, lower panel). Position, mount, errors and frames
+/// from the configuration.
+fn fig5_panels(s: &Setup) -> Result<Vec<Panel>, fusion::Error> {
+    let tilt_axis: Vec<f64> = (-60..=60).map(f64::from).collect();
+    let az_axis: Vec<f64> = (-90..=90).map(|a| f64::from(a) * 2.0).collect();
+    let mut level = s.rig;
+    level.tilt = Tilt::from_degrees(0.0, 0.0);
+    level.azimuth = 0.0;
+    let mut tilted = s.rig;
+    tilted.tilt = Tilt::from_degrees(10.0, 15.0);
+    let panel = |title: &str, x: &str, rig: &Rig, axis, angles: &[f64]| {
+        Ok(Panel {
+            title: title.into(),
+            x_label: x.into(),
+            points: budget::sweep(rig, &s.spec, s.avg, axis, angles)?,
+        })
+    };
+    Ok(vec![
+        panel(
+            "roll (pitch 0°, azimuth 0°)",
+            "roll φb, degrees",
+            &level,
+            Axis::Roll,
+            &tilt_axis,
+        )?,
+        panel(
+            "pitch (roll 0°, azimuth 0°)",
+            "pitch θb, degrees",
+            &level,
+            Axis::Pitch,
+            &tilt_axis,
+        )?,
+        panel(
+            "azimuth (roll 10°, pitch 15°)",
+            "azimuth ψb, degrees",
+            &tilted,
+            Axis::Azimuth,
+            &az_axis,
+        )?,
+    ])
 }

@@ -1,0 +1,168 @@
+//! `starfix budget` end to end: the real binary on the paper's Table 1 rig must print the
+//! rows of Table 2 (CONTRACT JSON shape), and configuration errors must exit 78.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+const RIG: &str = r#"
+[mount]
+roll_deg = 180.0
+pitch_deg = 0.0
+yaw_deg = 0.0
+
+[errors]
+tracker_cross_arcsec = 15.0
+tracker_roll_arcsec = 100.0
+accel_ug = 100.0
+alignment_deg = 0.01
+gravity_ug = 50.0
+clock_s = 0.5
+
+[budget]
+latitude_deg = 35.0
+longitude_deg = 50.0
+roll_deg = 0.0
+pitch_deg = 0.0
+yaw_deg = 0.0
+frames = 1
+"#;
+
+/// Table 2 of the paper, analytical σN, σE (m).
+const TABLE2: [(&str, f64, f64); 7] = [
+    ("accelerometer", 637.0, 637.0),
+    ("alignment", 1112.0, 1112.0),
+    ("tracker_cross", 463.0, 463.0),
+    ("tracker_roll", 0.0, 0.0),
+    ("gravity", 319.0, 319.0),
+    ("clock", 0.0, 190.0),
+    ("all", 1399.0, 1412.0),
+];
+
+fn write(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("starfix-budget-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn budget(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_starfix"))
+        .arg("budget")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn check(got: f64, want: f64, rel: f64, what: &str) {
+    if want == 0.0 {
+        assert!(got.abs() < 1e-3, "{what}: {got}");
+    } else {
+        assert!((got - want).abs() <= rel * want, "{what}: {got} vs {want}");
+    }
+}
+
+#[test]
+fn json_rows_are_table_2() {
+    // Other sections may be present: budget needs only [mount], [errors], [budget].
+    let cfg = write(
+        "rig.toml",
+        &format!(
+            "{RIG}\n[refraction]\nmodel = \"none\"\npressure_kpa = 101.0\ntemperature_c = 10.0\n"
+        ),
+    );
+    let out = budget(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+        "--monte-carlo",
+        "10000",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.lines().count(), 1, "one JSON object: {text}");
+    let v: Value = serde_json::from_str(&text).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 7);
+    for (row, (name, n, e)) in rows.iter().zip(TABLE2) {
+        assert_eq!(row["source"], name);
+        let f = |k: &str| row[k].as_f64().unwrap_or_else(|| panic!("{name}: no {k}"));
+        check(f("sigma_n_m"), n, 0.01, &format!("{name} N"));
+        check(f("sigma_e_m"), e, 0.01, &format!("{name} E"));
+        check(
+            f("mc_sigma_n_m"),
+            f("sigma_n_m"),
+            0.03,
+            &format!("{name} MC N"),
+        );
+        check(
+            f("mc_sigma_e_m"),
+            f("sigma_e_m"),
+            0.03,
+            &format!("{name} MC E"),
+        );
+    }
+}
+
+#[test]
+fn without_monte_carlo_there_are_no_mc_fields_and_plots_are_written() {
+    let cfg = write("rig2.toml", RIG);
+    let svg = cfg.with_file_name("fig5.svg");
+    let png = cfg.with_file_name("fig5.png");
+    for plot in [&svg, &png] {
+        let out = budget(&[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--json",
+            "--plot",
+            plot.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        for row in v["rows"].as_array().unwrap() {
+            assert!(row.get("mc_sigma_n_m").is_none() && row.get("mc_sigma_e_m").is_none());
+        }
+        assert!(std::fs::metadata(plot).unwrap().len() > 1000);
+    }
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    // The readable table names every row.
+    let out = budget(&["--config", cfg.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    for (name, _, _) in TABLE2 {
+        assert!(text.contains(name), "{text}");
+    }
+}
+
+#[test]
+fn configuration_errors_exit_78_naming_file_and_key() {
+    let no_budget = write("nobudget.toml", RIG.split("[budget]").next().unwrap());
+    let out = budget(&["--config", no_budget.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(78));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("nobudget.toml") && err.contains("budget"),
+        "{err}"
+    );
+
+    let tilted = write(
+        "tilted.toml",
+        &RIG.replace("roll_deg = 0.0", "roll_deg = 120.0"),
+    );
+    let out = budget(&["--config", tilted.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(78));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("budget.roll_deg"));
+
+    let typo = write("typo.toml", &RIG.replace("accel_ug", "acel_ug"));
+    let out = budget(&["--config", typo.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(78));
+}

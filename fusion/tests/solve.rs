@@ -1,0 +1,168 @@
+//! The solve (eq. 12) at any attitude and mount, rotations (proptest), tilt conventions and
+//! bad input.
+
+use std::f64::consts::{PI, TAU};
+
+use fusion::rotation::{self, EulerZyx};
+use fusion::solver::{self, Deflection, Mount};
+use fusion::tilt::{self, Convention, Slopes, Tilt};
+use fusion::Error;
+use nalgebra::{Matrix3, Vector3};
+use proptest::prelude::*;
+
+fn ang_diff(a: f64, b: f64) -> f64 {
+    solver::wrap_pi(a - b).abs()
+}
+
+proptest! {
+    #[test]
+    fn rotations_stay_orthonormal(
+        x in -3.0f64..3.0, y in -3.0f64..3.0, z in -3.0f64..3.0,
+        r in -PI..PI, p in -1.5f64..1.5, w in -PI..PI,
+    ) {
+        let v = Vector3::new(x, y, z);
+        let e = EulerZyx { roll: r, pitch: p, yaw: w }.to_rotation();
+        for m in [rotation::exp(&v), e, rotation::exp(&v) * e, rotation::rx(x) * rotation::ry(y) * rotation::rz(z)] {
+            let m = m.matrix();
+            prop_assert!((m.transpose() * m - Matrix3::identity()).amax() < 1e-14);
+            prop_assert!((m.determinant() - 1.0).abs() < 1e-14);
+        }
+        // Quaternion round trip through the validated reader.
+        let q = rotation::to_quaternion(&e);
+        let back = rotation::from_quaternion(q).unwrap();
+        prop_assert!((back.matrix() - e.matrix()).amax() < 1e-14);
+        // Euler round trip away from gimbal lock.
+        let ee = EulerZyx::from_rotation(&e);
+        prop_assert!((ee.roll - r).abs() < 1e-9 && (ee.pitch - p).abs() < 1e-9 && ang_diff(ee.yaw, w) < 1e-9);
+    }
+
+    #[test]
+    fn forward_then_solve_is_identity_at_any_attitude(
+        lat in -85.0f64..85.0, lon in -180.0f64..180.0, az in 0.0f64..360.0,
+        roll in -75.0f64..75.0, pitch in -75.0f64..75.0,
+        m_roll in -180.0f64..180.0, m_pitch in -60.0f64..60.0, m_yaw in -180.0f64..180.0,
+    ) {
+        let mount = Mount::from_degrees(m_roll, m_pitch, m_yaw);
+        let tilt = Tilt::from_degrees(roll, pitch);
+        let (lat, lon, az) = (lat.to_radians(), lon.to_radians(), az.to_radians());
+        let c = solver::forward(lat, lon, &tilt, az, &mount);
+        let s = solver::solve(&c, &tilt, &mount).unwrap();
+        // 1e-12 rad = 0.2 µas.
+        prop_assert!((s.lat - lat).abs() < 1e-12);
+        prop_assert!(ang_diff(s.lon, lon) < 1e-12 / lat.cos());
+        prop_assert!(ang_diff(s.azimuth, az) < 1e-12 / lat.cos());
+        prop_assert!((0.0..TAU).contains(&s.azimuth));
+        prop_assert!(s.lon > -PI && s.lon <= PI);
+    }
+
+    #[test]
+    fn slopes_euler_conversions_are_exact(roll in -85.0f64..85.0, pitch in -85.0f64..85.0) {
+        let t = Tilt::from_degrees(roll, pitch);
+        let s = t.to_slopes().unwrap();
+        let back = tilt::to_tilt(Convention::Slopes, s.first, s.second).unwrap();
+        prop_assert!((back.roll - t.roll).abs() < 1e-12 && (back.pitch - t.pitch).abs() < 1e-12);
+        // Both conventions describe the same specific-force direction.
+        let a = t.specific_force();
+        prop_assert!((s.first - a.x.asin()).abs() < 1e-14);
+        prop_assert!((s.second - (-a.y).asin()).abs() < 1e-14);
+    }
+}
+
+#[test]
+fn body_x_azimuth_is_clockwise_from_north() {
+    // Level rig, body +x pointing east: azimuth 90°.
+    let (lat, lon) = (0.6, -2.0);
+    let mount = Mount::zenith();
+    let level = Tilt::from_degrees(0.0, 0.0);
+    let c = solver::forward(lat, lon, &level, PI / 2.0, &mount);
+    // Body +x in ECEF is the local east (−sin λ, cos λ, 0).
+    let x_e = c * mount.c_s_b.inverse() * Vector3::x();
+    assert!((x_e - Vector3::new(-lon.sin(), lon.cos(), 0.0)).norm() < 1e-15);
+    let s = solver::solve(&c, &level, &mount).unwrap();
+    assert!((s.azimuth - PI / 2.0).abs() < 1e-15);
+}
+
+#[test]
+fn mount_and_tilt_that_are_wrong_move_the_answer() {
+    // The solve uses what it is told: a 1″ pitch error of the inclinometer moves latitude by
+    // 1″ at azimuth 0 (body +x north: pitching up tilts the sensed zenith south).
+    let lat = 0.7;
+    let mount = Mount::from_degrees(180.0, 30.0, 0.0);
+    let t = Tilt::from_degrees(3.0, -2.0);
+    let c = solver::forward(lat, 0.3, &t, 0.0, &mount);
+    let arcsec = (1.0f64 / 3600.0).to_radians();
+    let wrong = Tilt {
+        roll: t.roll,
+        pitch: t.pitch + arcsec,
+    };
+    let s = solver::solve(&c, &wrong, &mount).unwrap();
+    assert!(
+        ((s.lat - lat).abs() / arcsec - 1.0).abs() < 0.01,
+        "{}",
+        (s.lat - lat) / arcsec
+    );
+}
+
+#[test]
+fn geodetic_from_deflection() {
+    let lat = 35f64.to_radians();
+    let c = solver::forward(
+        lat,
+        0.5,
+        &Tilt::from_degrees(0.0, 0.0),
+        1.0,
+        &Mount::zenith(),
+    );
+    let s = solver::solve(&c, &Tilt::from_degrees(0.0, 0.0), &Mount::zenith()).unwrap();
+    let d = Deflection::from_arcsec(10.0, -20.0);
+    let g = d.geodetic(&s);
+    let arcsec = (1.0f64 / 3600.0).to_radians();
+    assert!(((s.lat - g.lat) / arcsec - 10.0).abs() < 1e-9);
+    assert!(((s.lon - g.lon) * lat.cos() / arcsec + 20.0).abs() < 1e-9);
+    assert!(((s.azimuth - g.azimuth) / arcsec + 20.0 * lat.tan()).abs() < 1e-9);
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let mount = Mount::zenith();
+    let c = solver::forward(0.5, 0.5, &Tilt::from_degrees(0.0, 0.0), 0.0, &mount);
+    for t in [
+        Tilt::from_degrees(95.0, 0.0),
+        Tilt::from_degrees(0.0, 90.0),
+        Tilt {
+            roll: f64::NAN,
+            pitch: 0.0,
+        },
+    ] {
+        assert!(matches!(
+            solver::solve(&c, &t, &mount),
+            Err(Error::InvalidInput { what: "tilt", .. })
+        ));
+    }
+    let nan = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_element(f64::NAN));
+    assert!(solver::solve(&nan, &Tilt::from_degrees(0.0, 0.0), &mount).is_err());
+    // At a pole longitude is undefined: an error, not a number.
+    let pole = solver::forward(PI / 2.0, 0.0, &Tilt::from_degrees(0.0, 0.0), 0.0, &mount);
+    assert!(solver::solve(&pole, &Tilt::from_degrees(0.0, 0.0), &mount).is_err());
+    assert!(Slopes::from_degrees(70.0, 30.0).to_tilt().is_err());
+    assert!(rotation::from_quaternion([0.9, 0.0, 0.0, 0.0]).is_err());
+    assert!(rotation::from_quaternion([f64::INFINITY, 0.0, 0.0, 0.0]).is_err());
+    assert!(tilt::average(&[Tilt::from_degrees(0.0, 100.0)]).is_err());
+}
+
+#[test]
+fn tilt_average_of_a_symmetric_pair_is_the_middle() {
+    let m = tilt::average(&[Tilt::from_degrees(10.0, 5.0), Tilt::from_degrees(12.0, 5.0)]).unwrap();
+    assert_eq!(m.samples, 2);
+    // The mean of the unit specific forces (sin θ, −sin φ cos θ, −cos φ cos θ) of φ = 10°, 12°
+    // and θ = 5° lies at φ = 11° exactly; its y-z part shrinks by cos 1°, so
+    // θ = asin(sin 5° / √(sin²5° + cos²5° cos²1°)).
+    assert!((m.tilt.roll - 11f64.to_radians()).abs() < 1e-12);
+    let (s5, c5, c1) = (
+        5f64.to_radians().sin(),
+        5f64.to_radians().cos(),
+        1f64.to_radians().cos(),
+    );
+    let pitch = (s5 / (s5 * s5 + c5 * c5 * c1 * c1).sqrt()).asin();
+    assert!((m.tilt.pitch - pitch).abs() < 1e-12);
+}
