@@ -12,6 +12,7 @@ pub mod eop;
 pub mod budget;
 pub mod covariance;
 pub mod error;
+pub mod fix;
 pub mod karcher;
 pub mod rotation;
 pub mod solver;

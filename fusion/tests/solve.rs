@@ -166,3 +166,153 @@ fn tilt_average_of_a_symmetric_pair_is_the_middle() {
     let pitch = (s5 / (s5 * s5 + c5 * c5 * c1 * c1).sqrt()).asin();
     assert!((m.tilt.pitch - pitch).abs() < 1e-12);
 }
+
+mod window {
+    //! `fix::solve_window` on a noise-free rig simulated at star level (h2's
+    //! `starfield::tracker_report`), with faults, and its typed errors.
+
+    use fusion::correct::{Reducer, Refraction, Site};
+    use fusion::covariance::ErrorSpec;
+    use fusion::earth::Earth;
+    use fusion::eop::EopTable;
+    use fusion::fix::{self, FixConfig, Frame};
+    use fusion::solver::{forward, wrap_pi, Deflection, Mount};
+    use fusion::starfield::tracker_report;
+    use fusion::tilt::Tilt;
+    use fusion::{Error, Utc};
+    use nalgebra::{Rotation3, Vector3};
+
+    const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
+    const LEAPS: &str = include_str!("../../data/eop/Leap_Second.dat");
+    const AS: f64 = std::f64::consts::PI / (180.0 * 3600.0);
+
+    fn reducer() -> Reducer {
+        Reducer::new(
+            Earth::new(EopTable::from_files(FINALS, Some(LEAPS)).unwrap()),
+            Refraction::Bennett {
+                pressure_kpa: 101.0,
+                temperature_c: 10.0,
+            },
+        )
+        .unwrap()
+    }
+
+    struct Truth {
+        lat: f64,
+        lon: f64,
+        az: f64,
+        tilt: Tilt,
+        mount: Mount,
+    }
+
+    fn window(red: &Reducer, t: &Truth, n: usize) -> Vec<Frame> {
+        let start = Utc::from_calendar(2024, 6, 15, 43_200.0).unwrap();
+        let c = forward(t.lat, t.lon, &t.tilt, t.az, &t.mount);
+        let site = Site {
+            lat_rad: t.lat,
+            lon_rad: t.lon,
+            height_m: 0.0,
+        };
+        (0..n)
+            .map(|k| {
+                let time = red
+                    .earth()
+                    .leaps()
+                    .add_seconds(start, 0.2 * k as f64)
+                    .unwrap();
+                Frame {
+                    time,
+                    c_s_i: tracker_report(red, time, &c, &site).unwrap(),
+                }
+            })
+            .collect()
+    }
+
+    fn truth() -> Truth {
+        Truth {
+            lat: 35f64.to_radians(),
+            lon: 50f64.to_radians(),
+            az: 1.0,
+            tilt: Tilt::from_degrees(12.0, -5.0),
+            mount: Mount::from_degrees(180.0, 30.0, 0.0),
+        }
+    }
+
+    #[test]
+    fn noise_free_tilted_off_zenith_rig_within_a_hundredth_of_an_arcsecond() {
+        let red = reducer();
+        let t = truth();
+        let frames = window(&red, &t, 60);
+        let mut cfg = FixConfig::new(t.mount, ErrorSpec::paper_table1());
+        cfg.deflection = Some(Deflection::from_arcsec(10.0, -20.0));
+        let tilts = vec![t.tilt; 30];
+        let f = fix::solve_window(&red, &cfg, &frames, &tilts).unwrap();
+        let e = [
+            (f.solution.lat - t.lat) / AS,
+            wrap_pi(f.solution.lon - t.lon) / AS,
+            wrap_pi(f.solution.azimuth - t.az) / AS,
+        ];
+        assert!(e.iter().all(|x| x.abs() < 0.01), "{e:?}″");
+        assert_eq!((f.frames, f.tilt.samples), (60, 30));
+        assert!(f.rejected.is_empty());
+        // The corrections were applied (annual aberration alone is up to 20″).
+        assert!(f.applied.total_arcsec > 1.0, "{:?}", f.applied);
+        let g = f.geodetic.unwrap();
+        assert!(((f.solution.lat - g.lat) / AS - 10.0).abs() < 1e-9);
+        // Noise-free: far less scatter than specified.
+        assert!(f.scatter.tracker_rad.norm() < 1e-3 * AS);
+        assert!(f.sigmas.north_m > 0.0 && f.cov == f.cov.transpose());
+    }
+
+    #[test]
+    fn misidentified_fields_and_sign_flips_are_handled() {
+        let red = reducer();
+        let t = truth();
+        let mut frames = window(&red, &t, 100);
+        for (i, deg) in [(10usize, 1.0f64), (50, 2.0), (80, 1.5)] {
+            frames[i].c_s_i *= Rotation3::new(Vector3::new(0.6, -0.8, 0.0) * deg.to_radians());
+        }
+        let cfg = FixConfig::new(t.mount, ErrorSpec::paper_table1());
+        let f = fix::solve_window(&red, &cfg, &frames, &[t.tilt]).unwrap();
+        let idx: Vec<usize> = f.rejected.iter().map(|r| r.index).collect();
+        assert_eq!(idx, [10, 50, 80]);
+        assert_eq!(f.frames, 97);
+        assert!(((f.solution.lat - t.lat) / AS).abs() < 0.01);
+        // A quaternion and its negation are the same frame.
+        let q = fusion::rotation::to_quaternion(&frames[0].c_s_i);
+        let neg = Frame::from_quaternion(frames[0].time, q.map(|c| -c)).unwrap();
+        assert!((neg.c_s_i.matrix() - frames[0].c_s_i.matrix()).amax() < 1e-15);
+    }
+
+    #[test]
+    fn bad_windows_are_typed_errors() {
+        let red = reducer();
+        let t = truth();
+        let frames = window(&red, &t, 5);
+        let cfg = FixConfig::new(t.mount, ErrorSpec::paper_table1());
+        let ok = [t.tilt];
+        assert!(matches!(
+            fix::solve_window(&red, &cfg, &[], &ok),
+            Err(Error::EmptyWindow(_))
+        ));
+        assert!(matches!(
+            fix::solve_window(&red, &cfg, &frames, &[]),
+            Err(Error::EmptyWindow(_))
+        ));
+        assert!(matches!(
+            fix::solve_window(&red, &cfg, &frames, &[Tilt::from_degrees(0.0, 95.0)]),
+            Err(Error::InvalidInput { what: "tilt", .. })
+        ));
+        assert!(Frame::from_quaternion(frames[0].time, [f64::NAN, 0.0, 0.0, 1.0]).is_err());
+        assert!(Frame::from_quaternion(frames[0].time, [0.7, 0.0, 0.0, 0.0]).is_err());
+        let mut nan = frames.clone();
+        nan[2].c_s_i = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_element(f64::NAN));
+        assert!(fix::solve_window(&red, &cfg, &nan, &ok).is_err());
+        let mut late = frames.clone();
+        late[0].time = Utc::from_calendar(2199, 1, 1, 0.0).unwrap();
+        assert!(matches!(
+            fix::solve_window(&red, &cfg, &late, &ok),
+            Err(Error::OutsideEop { .. })
+        ));
+    }
+}

@@ -1,0 +1,220 @@
+//! One window → one fix: the composition of the reduction, the Karcher mean, the tilt
+//! average, the solve and the covariance.
+//!
+//! ```text
+//! reduce(site: None) ─► Karcher mean ─► solve ─► reduce(site) ─► mean ─► solve ─► … ─► covariance
+//! ```
+//!
+//! The first pass removes only annual aberration (the position is not known yet); every
+//! later pass removes diurnal aberration and refraction at the previous solution
+//! ([`FixConfig::position_passes`], default 2: one pass leaves up to 0.025″ with a 30°
+//! off-zenith mount, two converge below 0.0001″ — `fusion/tests/real_sky.rs`).
+//!
+//! Tilt samples come in as the paper's Euler roll and pitch ([`Tilt`]): a caller with slopes
+//! converts them first with [`tilt::to_tilt`] (exact).
+
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+
+use crate::correct::{Applied, Reducer, Site};
+use crate::covariance::{self, Averaging, Consistency, ErrorSpec, Propagated, Rig, Sigmas, Source};
+use crate::karcher::{self, Gate, Rejection};
+use crate::solver::{self, Deflection, Geodetic, Mount, Solution};
+use crate::tilt::{self, Tilt, TiltMean};
+use crate::{rotation, Error, Utc};
+
+/// How to turn a window into a fix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixConfig {
+    /// The nominal tracker mount.
+    pub mount: Mount,
+    /// 1σ sensor specifications (white terms are divided by the window).
+    pub errors: ErrorSpec,
+    /// Deflection of the vertical, for geodetic output.
+    pub deflection: Option<Deflection>,
+    /// Outlier gate of the Karcher mean (`None`: keep every frame).
+    pub gate: Option<Gate>,
+    /// Site height above the ellipsoid, m (diurnal aberration; refraction does not use it).
+    pub height_m: f64,
+    /// Reductions at the solved position after the first, site-less one (≥ 1).
+    pub position_passes: usize,
+}
+
+impl FixConfig {
+    /// A configuration with the default gate, height 0, two position passes, no deflection.
+    pub fn new(mount: Mount, errors: ErrorSpec) -> Self {
+        Self {
+            mount,
+            errors,
+            deflection: None,
+            gate: Some(Gate::default()),
+            height_m: 0.0,
+            position_passes: 2,
+        }
+    }
+}
+
+/// A time-stamped tracker attitude as reported: `C_s^i` against catalogue directions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// UTC of the exposure.
+    pub time: Utc,
+    /// Reported sensor → ICRS rotation.
+    pub c_s_i: Rotation3<f64>,
+}
+
+impl Frame {
+    /// From a scalar-first Hamilton quaternion, validated ([`rotation::from_quaternion`]).
+    pub fn from_quaternion(time: Utc, q: [f64; 4]) -> Result<Self, Error> {
+        Ok(Self {
+            time,
+            c_s_i: rotation::from_quaternion(q)?,
+        })
+    }
+}
+
+/// The window's scatter against the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scatter {
+    /// Sample sd of the tracker residuals per sensor axis (x, y, boresight), radians.
+    pub tracker_rad: Vector3<f64>,
+    /// Sample sd of the tilt residuals along body x and y, radians.
+    pub tilt_rad: [f64; 2],
+    /// The white-noise covariance the specification implies for this window.
+    pub model_white: Matrix3<f64>,
+    /// The white-noise covariance the measured scatter implies (same Jacobian).
+    pub empirical_white: Matrix3<f64>,
+}
+
+/// A fix and everything needed to trust it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fix {
+    /// Astronomical latitude, longitude (radians) and azimuth of body +x (radians, [0, 2π)).
+    pub solution: Solution,
+    /// Geodetic position and azimuth, when a deflection is configured.
+    pub geodetic: Option<Geodetic>,
+    /// Covariance of (north m, east m, azimuth rad), 1σ².
+    pub cov: Matrix3<f64>,
+    /// Its square-rooted diagonal.
+    pub sigmas: Sigmas,
+    /// The covariance per error source.
+    pub per_source: [(Source, Matrix3<f64>); 6],
+    /// Tracker frames in the mean.
+    pub frames: usize,
+    /// Frames rejected, with index into the input and reason.
+    pub rejected: Vec<Rejection>,
+    /// The tilt average (samples used, scatter).
+    pub tilt: TiltMean,
+    /// Scatter of the window.
+    pub scatter: Scatter,
+    /// χ² of tracker and tilt residuals against the specified white noise (None without
+    /// degrees of freedom or with a zero specification).
+    pub consistency: Option<Consistency>,
+    /// Corrections applied to the middle frame in the last pass.
+    pub applied: Applied,
+}
+
+fn reduce_all(
+    reducer: &Reducer,
+    frames: &[Frame],
+    site: Option<&Site>,
+    out: &mut Vec<UnitQuaternion<f64>>,
+) -> Result<Applied, Error> {
+    out.clear();
+    let mid = frames.len() / 2;
+    let mut applied = Applied::default();
+    for (i, f) in frames.iter().enumerate() {
+        let r = reducer.reduce_detailed(f.time, &f.c_s_i, site)?;
+        if i == mid {
+            applied = r.applied;
+        }
+        out.push(UnitQuaternion::from_rotation_matrix(&r.c_s_e));
+    }
+    Ok(applied)
+}
+
+/// Solves one window (see the module doc).
+///
+/// Errors, never a number: an empty window (no frames or no tilt samples), a non-finite or
+/// non-orthonormal attitude, a tilt at or beyond 90°, a time outside the EOP table, a
+/// solution at a pole, every frame rejected.
+pub fn solve_window(
+    reducer: &Reducer,
+    cfg: &FixConfig,
+    frames: &[Frame],
+    tilts: &[Tilt],
+) -> Result<Fix, Error> {
+    if frames.is_empty() {
+        return Err(Error::EmptyWindow("no tracker frames"));
+    }
+    let spec = cfg.errors.validated()?;
+    let tm = tilt::average(tilts)?;
+    let kcfg = karcher::Config {
+        sigma: Some(spec.tracker_sigma_rad()).filter(|s| s.min() > 0.0),
+        gate: cfg.gate,
+        ..karcher::Config::default()
+    };
+    let mut qs = Vec::with_capacity(frames.len());
+    let mut applied = reduce_all(reducer, frames, None, &mut qs)?;
+    let mut mean = karcher::mean(&qs, &kcfg)?;
+    let mut solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
+    for _ in 0..cfg.position_passes.max(1) {
+        let site = Site {
+            lat_rad: solution.lat,
+            lon_rad: solution.lon,
+            height_m: cfg.height_m,
+        };
+        applied = reduce_all(reducer, frames, Some(&site), &mut qs)?;
+        mean = karcher::mean(&qs, &kcfg)?;
+        solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
+    }
+
+    let avg = Averaging {
+        frames: mean.used,
+        samples: tm.samples,
+    };
+    let rig = Rig::at(&solution, tm.tilt, cfg.mount);
+    let Propagated {
+        per_source,
+        total,
+        jacobian,
+    } = covariance::propagate(&rig, &spec, avg)?;
+    let white = |s: Source| {
+        per_source
+            .iter()
+            .find(|(x, _)| *x == s)
+            .map_or_else(Matrix3::zeros, |(_, m)| *m)
+    };
+    let model_white =
+        white(Source::TrackerCross) + white(Source::TrackerRoll) + white(Source::Accelerometer);
+    let empirical_white = covariance::empirical_white(&jacobian, &mean.scatter, tm.scatter, avg);
+
+    // One χ² over both sensors: tracker residuals in W⁻¹ units (3 dof per frame after the
+    // mean), tilt residuals against σa (2 per sample after the mean).
+    let sa = spec.accel_rad();
+    let consistency = match mean.chi2 {
+        Some(c) if sa > 0.0 => Consistency::test(
+            c + tm.sum_sq / (sa * sa),
+            3 * (mean.used - 1) + 2 * (tm.samples - 1),
+        ),
+        _ => None,
+    };
+
+    Ok(Fix {
+        geodetic: cfg.deflection.map(|d| d.geodetic(&solution)),
+        solution,
+        cov: total,
+        sigmas: Sigmas::of(&total),
+        per_source,
+        frames: mean.used,
+        rejected: mean.rejected,
+        scatter: Scatter {
+            tracker_rad: mean.scatter,
+            tilt_rad: tm.scatter,
+            model_white,
+            empirical_white,
+        },
+        consistency,
+        applied,
+        tilt: tm,
+    })
+}
