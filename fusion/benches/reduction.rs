@@ -135,6 +135,18 @@ fn cpu_rate(_c: &mut Criterion) {
             (t, red.earth().c_e_i(t).expect("inside EOP") * c_s_e)
         })
         .collect();
+    if let Some(c0) = cpu_ns() {
+        let passes = 2000;
+        for _ in 0..passes {
+            for (t, _) in &frames {
+                black_box(red.earth().c_e_i(black_box(*t)).expect("inside EOP"));
+            }
+        }
+        if let Some(c1) = cpu_ns() {
+            let ns = (c1 - c0) as f64 / (passes * frames.len()) as f64;
+            println!("reduction/c_e_i (CPU time): {ns:.0} ns/frame");
+        }
+    }
     for (name, site) in [("annual_only", None), ("with_site", Some(&site))] {
         for (t, r) in &frames {
             red.reduce(*t, r, site).expect("reduces");
