@@ -176,11 +176,13 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
             }
         }
         "eop/finals2000A.all".to_string()
-    } else {
+    } else if sc.rig.eop == "repo" {
         std::fs::canonicalize(eop_file)
             .unwrap_or_else(|_| eop_file.to_path_buf())
             .display()
             .to_string()
+    } else {
+        sc.rig.eop.clone()
     };
     for (s, body) in truth_sensors.iter().zip(bodies) {
         files.push((s.file.clone(), body));

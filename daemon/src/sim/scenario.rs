@@ -191,8 +191,9 @@ pub struct RigSpec {
     /// Tracker frames per fix window (`[window] frames`).
     #[serde(default = "default_frames")]
     pub window_frames: u32,
-    /// `"copy"`: copy `data/eop/` into the output (self-contained); `"repo"`: point at the
-    /// repository's file by absolute path.
+    /// `"copy"`: copy the EOP files into the output (self-contained); `"repo"`: point at
+    /// the EOP file by absolute path; anything else is written as the `[eop] file` path as
+    /// given (relative to `rig.toml`), e.g. `"../../../data/eop/finals2000A.all"`.
     #[serde(default = "default_eop")]
     pub eop: String,
     /// Write the simulated deflection of the vertical into `rig.toml` `[site]` (only when it
@@ -420,8 +421,11 @@ impl Scenario {
                 "must be \"bennett\" or \"none\"".into(),
             ));
         }
-        if !matches!(self.rig.eop.as_str(), "copy" | "repo") {
-            return Err(bad("rig.eop", "must be \"copy\" or \"repo\"".into()));
+        if self.rig.eop.is_empty() {
+            return Err(bad(
+                "rig.eop",
+                "must be \"copy\", \"repo\" or a path".into(),
+            ));
         }
         if self.rig.window_frames == 0 {
             return Err(bad("rig.window_frames", "must be ≥ 1".into()));
