@@ -541,7 +541,14 @@ impl Reducer {
                 Some(nd) => nd,
                 None => {
                     let offset = (i as f64 - alpha) * self.knot_s;
-                    let n = self.knot(k0 + i as i64, t, offset, &c_raw_e, site)?;
+                    let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site) {
+                        // A knot just past the end of the EOP table: use the frame's own time
+                        // (t itself is inside, or `state` above would have failed).
+                        Err(Error::OutsideEop { .. }) => {
+                            self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site)?
+                        }
+                        r => r?,
+                    };
                     let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
                     cache.insert(0, n);
                     cache.truncate(CACHE_KNOTS);
@@ -577,5 +584,50 @@ impl Reducer {
         };
         let q = self.fit(&sky, c_s_i_reported, effects)?;
         Ok(sky.c_e_i.inverse() * q * c_s_i_reported)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eop::EopTable;
+    use proptest::prelude::*;
+
+    fn reducer() -> Reducer {
+        let eop = EopTable::from_files(include_str!("../../data/eop/finals2000A.all"), None);
+        Reducer::new(Earth::new(eop.unwrap()), Refraction::None).unwrap()
+    }
+
+    #[test]
+    fn reducer_is_send_sync() {
+        fn assert_send_sync<T: Send + Sync>() {}
+        assert_send_sync::<Reducer>();
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        #[test]
+        fn output_is_a_rotation(q in prop::array::uniform4(-1.0f64..1.0), sod in 0.0f64..86400.0) {
+            let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            prop_assume!(n > 0.1);
+            let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+                .to_rotation_matrix();
+            let t = Utc { mjd: 60000, sod };
+            let c = reducer().reduce(t, &r, None).unwrap();
+            let m = c.matrix();
+            prop_assert!((m.transpose() * m - nalgebra::Matrix3::identity()).amax() < 1e-12);
+            prop_assert!((m.determinant() - 1.0).abs() < 1e-12);
+        }
+
+        #[test]
+        fn any_matrix_is_a_result_not_a_panic(v in prop::array::uniform9(prop_oneof![any::<f64>(), -1.0f64..1.0])) {
+            let r = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_row_slice(&v));
+            let t = Utc { mjd: 60000, sod: 100.0 };
+            let site = Site { lat_rad: 0.5, lon_rad: 1.0, height_m: 10.0 };
+            let red = reducer();
+            let _ = red.reduce(t, &r, None);
+            let _ = red.reduce(t, &r, Some(&site));
+        }
     }
 }

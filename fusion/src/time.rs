@@ -141,10 +141,14 @@ impl Utc {
     /// Back to POSIX microseconds and the leap flag (the inverse of
     /// [`Utc::from_posix_micros`]; rounded to the nearest microsecond).
     pub fn to_posix_micros(&self) -> (i64, bool) {
+        // `as` saturates and the arithmetic saturates: absurd inputs give absurd, not a panic.
         let us = (self.sod * 1e6).round() as i64;
-        let day = (self.mjd - MJD_POSIX) * 86_400_000_000;
+        let day = self
+            .mjd
+            .saturating_sub(MJD_POSIX)
+            .saturating_mul(86_400_000_000);
         // Inside 23:59:60 the POSIX value is the next day's first second, flagged.
-        (day + us, us >= 86_400_000_000)
+        (day.saturating_add(us), us >= 86_400_000_000)
     }
 
     /// From a Gregorian calendar date and the seconds of the UTC day (`0 ≤ s < 86401`; a
@@ -172,7 +176,9 @@ impl Utc {
     /// The calendar date and time of day, truncated to whole microseconds (so it never rounds
     /// up into the next day). A leap second shows as second 60.
     pub fn to_calendar(&self) -> Calendar {
-        let (y, month, day) = civil_from_days(self.mjd - MJD_POSIX);
+        // Clamped to ±1e9 days (±2.7 million years) so the calendar arithmetic cannot overflow.
+        let (y, month, day) =
+            civil_from_days(self.mjd.clamp(-1_000_000_000, 1_000_000_000) - MJD_POSIX);
         // Truncation; the +0.05 µs guards against 12.000001 stored as 12.00000099999.
         let us_total = ((self.sod.max(0.0) * 1e6) + 0.05).floor() as i64;
         let us_total = us_total.min(86_400_999_999);
@@ -413,11 +419,18 @@ impl LeapTable {
 
     /// Length of UTC day `mjd` in SI seconds: 86400, 86401 before a positive leap second.
     pub fn day_length(&self, mjd: i64) -> Result<f64, Error> {
-        Ok(DAY_S + self.tai_minus_utc(mjd + 1)? - self.tai_minus_utc(mjd)?)
+        Ok(DAY_S + self.tai_minus_utc(mjd.saturating_add(1))? - self.tai_minus_utc(mjd)?)
     }
 
     /// Checks that `t` exists: `0 ≤ sod < day length`, finite.
     pub fn check(&self, t: Utc) -> Result<(), Error> {
+        // Years 1858 ± 27 000: beyond any table, and keeps the day arithmetic far from overflow.
+        if !(-10_000_000..=10_000_000).contains(&t.mjd) {
+            return Err(Error::InvalidInput {
+                what: "UTC date",
+                reason: format!("MJD {} is out of range", t.mjd),
+            });
+        }
         let len = self.day_length(t.mjd)?;
         if !t.sod.is_finite() || t.sod < 0.0 || t.sod >= len {
             return Err(Error::InvalidInput {
@@ -597,5 +610,37 @@ mod tests {
         assert!(LeapTable::parse("# nothing\n").is_err());
         assert!(LeapTable::parse("41317.0 1 1 1972 x\n").is_err());
         assert!(l.tai_minus_utc(41316).is_err());
+    }
+
+    mod props {
+        use super::super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            #[test]
+            fn posix_round_trip(us in -4_000_000_000_000_000i64..4_000_000_000_000_000) {
+                let t = Utc::from_posix_micros(us, false).unwrap();
+                prop_assert_eq!(t.to_posix_micros(), (us, false));
+                prop_assert!((0.0..DAY_S).contains(&t.sod));
+            }
+
+            #[test]
+            fn no_panic_on_any_instant(mjd in any::<i64>(), sod in any::<f64>(), dt in any::<f64>()) {
+                let l = LeapTable::builtin();
+                let t = Utc { mjd, sod };
+                let _ = (l.check(t), l.tai(t), l.tt(t), l.ut1(t, dt), t.to_calendar(), t.to_posix_micros());
+                let _ = (l.add_seconds(t, dt), l.seconds_between(t, t), t.quasi_jd(&l), t.mjd_f64(&l));
+                let _ = Utc::from_posix_micros(mjd, true);
+            }
+
+            #[test]
+            fn add_then_measure(day in 43000i64..62000, sod in 0.0f64..86400.0, dt in -1e8f64..1e8) {
+                let l = LeapTable::builtin();
+                let t = Utc { mjd: day, sod };
+                let u = l.add_seconds(t, dt).unwrap();
+                prop_assert!(l.check(u).is_ok());
+                prop_assert!((l.seconds_between(t, u).unwrap() - dt).abs() < 1e-6);
+            }
+        }
     }
 }
