@@ -9,7 +9,7 @@ use super::rig::{exp_so3, normal, stream, Epoch, Rig, ARCSEC, GAMMA};
 use super::scenario::{Role, Scenario, SensorSpec};
 
 /// The sky as a star tracker sees it: the star-level forward model.
-pub trait Sky {
+pub trait Sky: Send + Sync {
     /// The attitude C_s^i a tracker reports at UTC `t_us` (POSIX µs) for a true sensor
     /// attitude C_s^e: stars in the field of view, aberration and refraction forward, Wahba
     /// fit against catalogue directions (CONTRACT: the report is uncorrected).
