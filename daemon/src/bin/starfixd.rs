@@ -1,6 +1,83 @@
-//! `starfixd`: the service.
+//! `starfixd`: the service. Live sources → fusion → published fixes (see `docs/operations.md`).
 
-fn main() -> std::process::ExitCode {
-    eprintln!("starfixd: not built yet");
-    std::process::ExitCode::from(1)
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Parser;
+use daemon::config::Config;
+use daemon::service;
+
+/// starfixd: astronomical latitude, longitude and azimuth from a star tracker and an
+/// inclinometer, served as gpsd-style JSON.
+#[derive(Debug, Parser)]
+#[command(name = "starfixd", version)]
+struct Cli {
+    /// The rig configuration (TOML).
+    #[arg(
+        long,
+        short = 'c',
+        value_name = "FILE",
+        required_unless_present = "demo"
+    )]
+    config: Option<PathBuf>,
+    /// Check the configuration (keys, values, protocol options, EOP file) and exit:
+    /// 0 when good, 78 with file, key and reason when not.
+    #[arg(long)]
+    check_config: bool,
+    /// Run on the built-in simulated rig: no hardware, no files. Prints fixes on stdout and
+    /// serves TCP on 127.0.0.1:2949.
+    #[arg(long, conflicts_with_all = ["config", "check_config"])]
+    demo: bool,
+    /// Also print FIX lines on stdout (as `[publish] stdout = true`).
+    #[arg(long)]
+    stdout: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => daemon::exit::report("starfixd", &e),
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    if cli.demo {
+        return service::demo::run();
+    }
+    let Some(path) = cli.config else {
+        anyhow::bail!("--config FILE is required");
+    };
+    let cfg = Config::load(&path)?;
+    let (core, decoders) = service::core::build(&cfg)?;
+    if cli.check_config {
+        println!(
+            "{}: configuration OK ({} sources)",
+            path.display(),
+            cfg.sources.len()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    daemon::logging::init();
+    let opts = service::Options {
+        stdout: cli.stdout,
+        fsync: service::fsync_policy(&cfg),
+        ..service::Options::default()
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the runtime")?;
+    rt.block_on(service::run(
+        cfg,
+        core,
+        decoders,
+        opts,
+        daemon::systemd::Notifier::from_env(),
+    ))?;
+    // Tasks still blocked (a client that never reads) must not hold the exit.
+    rt.shutdown_timeout(std::time::Duration::from_millis(50));
+    Ok(ExitCode::SUCCESS)
 }

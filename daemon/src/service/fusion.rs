@@ -15,8 +15,9 @@ use crate::systemd::Notifier;
 
 /// The sans-I/O pipeline as the service drives it: observations in, outputs polled.
 pub trait Core: Send + 'static {
-    /// One observation from source `source` received at `received_us` (POSIX µs).
-    fn handle_observation(&mut self, source: usize, received_us: i64, obs: Observation);
+    /// One observation from source `source` received at `received_us` (POSIX µs; `None`
+    /// when the input records no receive time, a raw serial capture).
+    fn handle_observation(&mut self, source: usize, received_us: Option<i64>, obs: Observation);
     /// The next output, if any; call until `None` after every input.
     fn poll_output(&mut self) -> Option<Output>;
     /// No more input: close the open window (outputs follow from `poll_output`).
@@ -32,13 +33,13 @@ pub trait Core: Send + 'static {
 pub enum Output {
     /// A FIX object and a one-line summary for `systemctl status`.
     Fix {
-        /// The FIX object (CONTRACT fields).
-        json: Value,
+        /// The FIX object as one JSON line (CONTRACT fields first, in the pipeline's order).
+        line: String,
         /// e.g. `fix 12: 52.1234567 N 13.1234567 E az 123.4567°`.
         summary: String,
     },
-    /// Any other object (a `class` field is required; `WARNING` for a rejected window, …).
-    Other(Value),
+    /// Any other object as one JSON line (`WINDOW` for a discarded window, …).
+    Other(String),
 }
 
 /// Everything the fusion task is wired to.
@@ -97,27 +98,29 @@ impl Fusion {
     fn drain(&mut self) {
         while let Some(out) = self.core.poll_output() {
             match out {
-                Output::Fix { json, summary } => {
-                    if json.get("class").and_then(Value::as_str) != Some("FIX") {
-                        tracing::error!("pipeline yielded a FIX without class FIX; dropped");
+                Output::Fix { line, summary } => {
+                    // Checked to be one JSON object on one line: never publish invalid JSON.
+                    let Some(e) = Event::from_line("FIX", line) else {
+                        tracing::error!(
+                            "pipeline yielded a FIX that is not one JSON object; dropped"
+                        );
                         continue;
-                    }
-                    let e = Event::new("FIX", &json);
+                    };
                     self.latest.send_replace(Some(e.clone()));
                     self.publish(e, true);
                     self.notifier.status(&summary);
                     self.health.record_fix(summary);
                 }
-                Output::Other(v) => {
-                    let class = match v.get("class").and_then(Value::as_str) {
-                        Some("WARNING") => "WARNING",
-                        Some(_) => "OTHER",
-                        None => {
-                            tracing::error!("pipeline yielded an object without class; dropped");
-                            continue;
-                        }
+                Output::Other(line) => {
+                    let class = if line.starts_with("{\"class\":\"WINDOW\"") {
+                        "WINDOW"
+                    } else {
+                        "OTHER"
                     };
-                    self.publish(Event::new(class, &v), true);
+                    match Event::from_line(class, line) {
+                        Some(e) => self.publish(e, true),
+                        None => tracing::error!("pipeline yielded invalid JSON; dropped"),
+                    }
                 }
             }
         }

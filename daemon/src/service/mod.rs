@@ -15,6 +15,8 @@
 //! [`Core::finish`] and publishes what that yields, then drops its senders; the file log
 //! drains and syncs; the process exits 0 — well inside a second.
 
+pub mod core;
+pub mod demo;
 pub mod fusion;
 pub mod health;
 
@@ -47,6 +49,8 @@ pub struct Options {
     pub fsync: filelog::Fsync,
     /// How often watchers get a `STATUS` object.
     pub status_interval: Duration,
+    /// Drive every source from the simulated rig instead of its configured input (`--demo`).
+    pub sim: Option<sources::sim::SimRig>,
 }
 
 impl Default for Options {
@@ -55,6 +59,7 @@ impl Default for Options {
             stdout: false,
             fsync: filelog::Fsync::EveryFix,
             status_interval: Duration::from_secs(10),
+            sim: None,
         }
     }
 }
@@ -142,6 +147,7 @@ pub async fn run(
     // Sources.
     let (input_tx, input_rx) = mpsc::channel(sources::INPUT_CAPACITY);
     let mut source_tasks = Vec::new();
+    let mut sim_ctxs = Vec::new();
     for (i, (src, decoder)) in cfg.sources.iter().zip(decoders).enumerate() {
         let Some(h) = health.sources.get(i).cloned() else {
             break;
@@ -153,6 +159,10 @@ pub async fn run(
             tx: input_tx.clone(),
             shutdown: shutdown_rx.clone(),
         };
+        if opts.sim.is_some() {
+            sim_ctxs.push(ctx);
+            continue;
+        }
         let task = match &src.input {
             SourceInput::Serial(port) => tokio::spawn(sources::serial::run(port.clone(), ctx)),
             SourceInput::Can { iface } => {
@@ -167,6 +177,9 @@ pub async fn run(
             )),
         };
         source_tasks.push(task);
+    }
+    if let Some(rig) = opts.sim.clone() {
+        source_tasks.push(tokio::spawn(sources::sim::run(rig, sim_ctxs)));
     }
     drop(input_tx);
 

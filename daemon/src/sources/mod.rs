@@ -10,6 +10,7 @@
 pub mod can;
 pub mod replay;
 pub mod serial;
+pub mod sim;
 
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -37,8 +38,9 @@ pub enum Input {
     Observation {
         /// Source index (configuration order).
         source: usize,
-        /// Receive time, POSIX microseconds (kernel, host, or recording time).
-        received_us: i64,
+        /// Receive time, POSIX microseconds (kernel, host, or a candump log's time stamp);
+        /// `None` for a raw serial capture, which records none.
+        received_us: Option<i64>,
         /// What was decoded.
         obs: Observation,
     },
@@ -162,7 +164,7 @@ impl SourceCtx {
         for obs in obs {
             let msg = Input::Observation {
                 source: self.index,
-                received_us,
+                received_us: Some(received_us),
                 obs,
             };
             if self.tx.try_send(msg).is_err() {
@@ -172,7 +174,7 @@ impl SourceCtx {
     }
 
     /// Recording delivery: waits for room (backpressure); `false` once fusion is gone.
-    pub async fn deliver_wait(&mut self, obs: Observation, received_us: i64) -> bool {
+    pub async fn deliver_wait(&mut self, obs: Observation, received_us: Option<i64>) -> bool {
         let msg = Input::Observation {
             source: self.index,
             received_us,

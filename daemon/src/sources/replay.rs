@@ -160,7 +160,7 @@ pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut
                     &ctx.decoder.stats(),
                 );
                 if let Some(o) = obs {
-                    if !ctx.deliver_wait(o, t).await {
+                    if !ctx.deliver_wait(o, Some(t)).await {
                         return;
                     }
                 }
@@ -177,7 +177,7 @@ pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut
                 if !pacer.wait(t, &mut ctx).await {
                     return;
                 }
-                if !ctx.deliver_wait(o, t).await {
+                if !ctx.deliver_wait(o, None).await {
                     return;
                 }
             }
@@ -189,7 +189,7 @@ pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut
                 if let Some(o) = ctx.decoder.handle_can(id, data) {
                     let t = rec.time.device_time().micros;
                     if pacer.wait(t, &mut ctx).await {
-                        let _ = ctx.deliver_wait(o, t).await;
+                        let _ = ctx.deliver_wait(o, Some(t)).await;
                     }
                 }
             }

@@ -1,0 +1,145 @@
+//! `starfixd --demo`: the whole service on a built-in simulated rig, with no hardware and no
+//! files: a level rig in Berlin (Sagitta at 10 Hz, a Jewell inclinometer at 20 Hz, NMEA
+//! time), 100-frame windows (a FIX every 10 s), the bundled IERS file compiled in. Fixes go
+//! to stdout and to gpsd-style TCP on 127.0.0.1:2949.
+
+use std::process::ExitCode;
+
+use anyhow::Context;
+
+use crate::config::Config;
+use crate::pipeline::{Pipeline, Settings};
+use crate::sim::{Generator, Scenario, StarSky};
+use crate::sources::sim::SimRig;
+use crate::sources::Decode;
+
+/// The bundled IERS Bulletin A file (data/eop/), so the demo needs no files.
+const FINALS: &str = include_str!("../../../data/eop/finals2000A.all");
+/// The bundled leap-second table.
+const LEAP: &str = include_str!("../../../data/eop/Leap_Second.dat");
+/// The demo's TCP address.
+pub const ADDR: &str = "127.0.0.1:2949";
+
+fn scenario(start_us: i64) -> anyhow::Result<Scenario> {
+    let text = format!(
+        r#"
+seed = 2949
+start = "{}"
+duration_s = 86400.0
+[site]
+latitude_deg = 52.516
+longitude_deg = 13.378
+[attitude]
+roll_deg = 0.4
+pitch_deg = -0.3
+azimuth_deg = 37.0
+[[sensor]]
+name = "tracker"
+role = "tracker"
+protocol = "sagitta"
+rate_hz = 10.0
+[[sensor]]
+name = "inclinometer"
+role = "inclinometer"
+protocol = "jewell"
+rate_hz = 20.0
+[[sensor]]
+name = "gnss"
+role = "time"
+protocol = "nmea"
+rate_hz = 1.0
+"#,
+        crate::publish::messages::iso_from_micros(start_us)
+    );
+    Scenario::from_toml(&text, "<built-in demo scenario>")
+}
+
+/// The demo's rig configuration, with the sources' protocol keys as the simulator writes them.
+fn config(sc: &Scenario, keys: &[toml::Table]) -> anyhow::Result<Config> {
+    let mut t = format!(
+        "[eop]\nfile = \"<built-in>\"\n\n[mount]\nroll_deg = 180.0\npitch_deg = 0.0\nyaw_deg = 0.0\n\n\
+         [window]\nframes = 100\n\n[refraction]\nmodel = \"bennett\"\npressure_kpa = {:?}\ntemperature_c = {:?}\n",
+        sc.atmosphere.pressure_kpa, sc.atmosphere.temperature_c
+    );
+    for (s, k) in sc.sensors.iter().zip(keys) {
+        let role = match s.role {
+            crate::sim::scenario::Role::Tracker => "tracker",
+            crate::sim::scenario::Role::Inclinometer => "inclinometer",
+            crate::sim::scenario::Role::Time => "time",
+        };
+        t.push_str(&format!(
+            "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = \"sim:{}\"\n",
+            s.name, s.protocol, s.name
+        ));
+        for (key, v) in k {
+            t.push_str(&format!("{key} = {v}\n"));
+        }
+    }
+    t.push_str(&format!("\n[publish]\ntcp = \"{ADDR}\"\nstdout = true\n"));
+    Ok(Config::parse(
+        &t,
+        "<built-in demo>",
+        std::path::Path::new("."),
+    )?)
+}
+
+/// Runs the demo until SIGTERM/SIGINT.
+pub fn run() -> anyhow::Result<ExitCode> {
+    crate::logging::init();
+    // Start on the next whole second: simulated time is host time.
+    let now = crate::sources::posix_us(std::time::SystemTime::now());
+    let sc = scenario((now / 1_000_000 + 1) * 1_000_000)?;
+    let keys = {
+        let sky = StarSky::from_text(&sc, FINALS, Some(LEAP))?;
+        Generator::new(&sc, &sky)?.source_keys()
+    };
+    let cfg = config(&sc, &keys)?;
+    let mut decoders: Vec<Box<dyn Decode>> = Vec::new();
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let d = crate::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
+            .map_err(|e| e.into_config_error("<built-in demo>", &format!("source[{i}]")))?;
+        decoders.push(Box::new(d));
+    }
+    let table =
+        fusion::eop::EopTable::from_files(FINALS, Some(LEAP)).context("the bundled EOP file")?;
+    let reducer = fusion::correct::Reducer::new(
+        fusion::earth::Earth::new(table),
+        fusion::correct::Refraction::Bennett {
+            pressure_kpa: cfg.refraction.pressure_kpa,
+            temperature_c: cfg.refraction.temperature_c,
+        },
+    )?;
+    let core = Box::new(super::core::PipelineCore::new(Pipeline::new(
+        reducer,
+        Settings::from_config(&cfg),
+    )));
+    tracing::info!(
+        "demo: simulated rig at {:.3} N {:.3} E, azimuth {:.1}°; a FIX every 10 s on stdout and tcp {ADDR}",
+        sc.site.latitude_deg,
+        sc.site.longitude_deg,
+        sc.attitude.azimuth_deg
+    );
+    let opts = super::Options {
+        stdout: true,
+        sim: Some(SimRig {
+            scenario: sc,
+            finals: FINALS,
+            leap: Some(LEAP),
+        }),
+        ..super::Options::default()
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the runtime")?;
+    rt.block_on(super::run(
+        cfg,
+        core,
+        decoders,
+        opts,
+        crate::systemd::Notifier::from_env(),
+    ))?;
+    rt.shutdown_timeout(std::time::Duration::from_millis(50));
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,144 @@
+//! Misbehaving clients never hurt the others: one that floods requests and never reads,
+//! 100 connecting at once, a 1 MB request line. A watching client keeps getting every FIX
+//! on time, the bad ones are answered or dropped and counted, and memory stays flat.
+
+mod service_common;
+
+use std::io::Write;
+use std::net::TcpStream;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use service_common::*;
+
+const DURATION_S: f64 = 45.0;
+/// 10 frames at 10 Hz: a FIX a second.
+const FRAMES: u32 = 10;
+
+#[test]
+fn bad_clients_do_not_hurt_good_ones() {
+    let dir = scratch("clients");
+    let start_us = (now_us() / 1_000_000 + 3) * 1_000_000;
+    let sc = scenario(start_us, DURATION_S, 100.0);
+    let links: Vec<_> = ["tracker", "inclinometer", "gnss"]
+        .iter()
+        .map(|n| dir.join(format!("usb-{n}")))
+        .collect();
+    let tcp = free_port();
+    let cfg = config(&dir, &sc, &links, tcp, FRAMES);
+    let mut daemon = start(&cfg, &dir);
+    let pid = daemon.child.id();
+    let ports: Vec<Port> = links.into_iter().map(Port::new).collect();
+    let mut good = Client::connect(tcp);
+    good.send("?WATCH={\"enable\":true};\n");
+    let (writer, stop, _log) = spawn_writer(
+        sc,
+        ports,
+        Plan {
+            unplug_at_s: None,
+            outage_s: 0.0,
+        },
+    );
+    // Warm up: two fixes, then the baseline memory.
+    good.next_class("FIX", Duration::from_secs(15));
+    good.next_class("FIX", Duration::from_secs(5));
+    let rss0 = rss_kb(pid);
+
+    // 1. A client that floods `?DEVICES;` and never reads: its answers pile up until its
+    // queue is full, then it is dropped.
+    let slow = std::thread::spawn(move || {
+        let mut s = TcpStream::connect(("127.0.0.1", tcp)).expect("connect");
+        let req = "?DEVICES;".repeat(1000) + "\n";
+        let t0 = Instant::now();
+        let mut sent = 0usize;
+        while t0.elapsed() < Duration::from_secs(10) {
+            if s.write_all(req.as_bytes()).is_err() {
+                return (sent, true);
+            }
+            sent += req.len();
+        }
+        (sent, false)
+    });
+
+    // 2. 100 clients at once, each watching; each must get a FIX.
+    let crowd: Vec<_> = (0..100)
+        .map(|_| {
+            std::thread::spawn(move || {
+                let mut c = Client::connect(tcp);
+                c.send("?WATCH={\"enable\":true};\n");
+                c.next_class("FIX", Duration::from_secs(5)).1["seq"].as_u64()
+            })
+        })
+        .collect();
+
+    // 3. A 1 MB request line, then a good request on the same connection.
+    let mut big = Client::connect(tcp);
+    let mut line = vec![b'x'; 1 << 20];
+    line.extend_from_slice(b"\n?POLL;\n");
+    big.stream.write_all(&line).expect("send 1 MB");
+    let (_, err) = big.next_class("ERROR", Duration::from_secs(5));
+    assert!(
+        err["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("longer than"),
+        "{err}"
+    );
+    let (_, poll) = big.next_class("POLL", Duration::from_secs(5));
+    assert_eq!(poll["fix"]["class"], "FIX", "{poll}");
+
+    let served = crowd
+        .into_iter()
+        .map(|h| h.join().ok().flatten())
+        .filter(Option::is_some)
+        .count();
+    assert_eq!(served, 100, "clients of the crowd that got a FIX");
+    let (sent, cut_off) = slow.join().expect("slow client");
+    eprintln!("flooding client: sent {sent} bytes, cut off by the server: {cut_off}");
+    assert!(cut_off, "the non-reading client was never dropped");
+
+    // The good client: every FIX, none late, through all of it.
+    let t_watch = Instant::now();
+    let mut seqs = Vec::new();
+    let mut last = Instant::now();
+    let mut worst_gap = Duration::ZERO;
+    while t_watch.elapsed() < Duration::from_secs(8) {
+        if let Ok((at, v)) = good.lines.recv_timeout(Duration::from_millis(100)) {
+            if v["class"] == "FIX" {
+                worst_gap = worst_gap.max(at.duration_since(last));
+                last = at;
+                seqs.push(v["seq"].as_u64().unwrap_or(0));
+            }
+        }
+    }
+    eprintln!("good client: fixes {seqs:?}, worst gap {worst_gap:?}");
+    assert!(seqs.len() >= 5);
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "good client missed a FIX: {seqs:?}"
+    );
+    assert!(
+        worst_gap < Duration::from_millis(2500),
+        "FIX late by {worst_gap:?}"
+    );
+
+    // The counters say what happened.
+    good.send("?STATUS;\n");
+    let (_, status) = good.next_class("STATUS", Duration::from_secs(2));
+    eprintln!("{status}");
+    assert!(status["clients_dropped"].as_u64() >= Some(1), "{status}");
+    assert!(status["bad_requests"].as_u64() >= Some(1), "{status}");
+
+    // Memory stays flat: every dropped and closed client is gone.
+    drop(big);
+    std::thread::sleep(Duration::from_millis(500));
+    let rss1 = rss_kb(pid);
+    eprintln!("VmRSS before {rss0} kB, after {rss1} kB");
+    assert!(rss1 < rss0 + 4096, "RSS grew from {rss0} kB to {rss1} kB");
+
+    stop.store(true, Ordering::Relaxed);
+    let _ = writer.join();
+    sigterm(pid);
+    let (st, _) = wait_exit(&mut daemon.child, Duration::from_secs(3)).expect("exit");
+    assert!(st.success());
+}
