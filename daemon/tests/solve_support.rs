@@ -70,6 +70,8 @@ pub struct Rig {
     pub sigma_roll_arcsec: f64,
     pub sigma_accel_ug: f64,
     pub seed: u64,
+    /// The rig turning in azimuth (motion), arcsec per second; 0 = static.
+    pub azimuth_rate_arcsec_s: f64,
     /// Faults in the tracker stream.
     pub faults: Faults,
 }
@@ -108,6 +110,7 @@ impl Rig {
             sigma_roll_arcsec: 0.0,
             sigma_accel_ug: 0.0,
             seed: 1,
+            azimuth_rate_arcsec_s: 0.0,
             faults: Faults::default(),
         }
     }
@@ -164,6 +167,13 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
         }
         let t_us = rig.start_us + k as i64 * rig.tracker_period_us;
         let t = Utc::from_posix_micros(t_us, false).expect("utc");
+        let c_s_e = if rig.azimuth_rate_arcsec_s != 0.0 {
+            let az = rig.azimuth_deg.to_radians()
+                + rig.azimuth_rate_arcsec_s * AS * (t_us - rig.start_us) as f64 * 1e-6;
+            solver::forward(lat, lon, &tilt, az, &rig.mount())
+        } else {
+            c_s_e
+        };
         let mut c_s_i: Rotation3<f64> =
             fusion::starfield::tracker_report(reducer, t, &c_s_e, &site).expect("report");
         if rig.sigma_cross_arcsec > 0.0 || rig.sigma_roll_arcsec > 0.0 {

@@ -2,9 +2,11 @@
 //!
 //! A static rig's Earth-fixed tracker attitude and its tilt are constant; motion shows as a
 //! trend across the window. Per axis, the least-squares slope of the residuals against time
-//! gives the change over the window and its σ from the noise (the larger of the configured
-//! spec and the detrended scatter); a change beyond `motion_sigma` σ (and above the floor)
-//! is motion.
+//! gives the change over the window and its σ from the noise the window itself shows (the
+//! detrended scatter: a t-test of the slope). The configured spec is not used as the noise:
+//! about the boresight it is several times the real scatter (σb ≫ σc), and a slow turn in
+//! azimuth at the zenith would hide under it. A change beyond `motion_sigma` σ and above the
+//! floor is motion; the floor keeps noise-free data (σ → 0) from tripping on rounding.
 
 use fusion::Utc;
 
@@ -78,9 +80,9 @@ pub struct Trend {
     pub scatter: f64,
 }
 
-/// Least-squares trend of `(t, y)` over its span, the noise being the larger of
-/// `sigma_spec` and the detrended scatter. `None` with fewer than 3 points or no spread.
-pub fn trend(pts: &[(f64, f64)], sigma_spec: f64) -> Option<Trend> {
+/// Least-squares trend of `(t, y)` over its span, the noise being the detrended scatter
+/// (`fallback` where that is not finite). `None` with fewer than 3 points or no spread.
+pub fn trend(pts: &[(f64, f64)], fallback: f64) -> Option<Trend> {
     let n = pts.len();
     if n < 3 {
         return None;
@@ -108,7 +110,11 @@ pub fn trend(pts: &[(f64, f64)], sigma_spec: f64) -> Option<Trend> {
             (a.min(p.0), b.max(p.0))
         });
     let span = t1 - t0;
-    let noise = scatter.max(sigma_spec);
+    let noise = if scatter.is_finite() {
+        scatter
+    } else {
+        fallback
+    };
     Some(Trend {
         change: slope * span,
         sigma: noise * span / sxx.sqrt(),
@@ -131,7 +137,7 @@ mod tests {
         let flat: Vec<_> = (0..100)
             .map(|i| (i as f64, if i % 2 == 0 { 1.0 } else { -1.0 }))
             .collect();
-        let t = trend(&flat, 0.5).expect("trend");
+        let t = trend(&flat, f64::NAN).expect("trend");
         assert!(!is_motion(&t, 6.0, 0.0), "{t:?}");
         // The same noise plus a drift of 10 over the span: σ of the change is
         // 1 · 99 / √(Σ(t−t̄)²) = 99 / √83325 ≈ 0.34, so 10 is ~29σ.
@@ -139,7 +145,7 @@ mod tests {
             .iter()
             .map(|&(t, y)| (t, y + 10.0 * t / 99.0))
             .collect();
-        let d = trend(&drift, 0.5).expect("trend");
+        let d = trend(&drift, f64::NAN).expect("trend");
         assert!((d.change - 10.0).abs() < 0.5, "{d:?}");
         assert!(is_motion(&d, 6.0, 0.0));
         // A floor above the change suppresses it.
