@@ -1,14 +1,17 @@
 //! A noise-free rig simulated at star level against the real sky: true attitude → star field
 //! in the field of view → aberration and refraction forward → Wahba fit → reported attitude
-//! (`starfield::tracker_report`), then back through the reduction (`correct::Reducer`), the
-//! Karcher mean and the equation-12 solve, as a fix does: reduce without a site → mean →
-//! solve → reduce at that site → mean → solve, and once more at the improved site (one pass
-//! is not enough off the zenith: printed). Latitude, longitude and azimuth must come back
-//! within 0.01″.
+//! (`starfield::tracker_report`), then back through `fix::solve_window` (reduce without a
+//! site → Karcher mean → solve → reduce at that site → mean → solve, `position_passes`
+//! times). Latitude, longitude and azimuth must come back within 0.01″ with the default two
+//! position passes; one pass is printed (it is not enough off the zenith). The same window
+//! is also solved through the lowest-level pieces (`Reducer::reduce`, `karcher::mean`,
+//! `solver::solve`) as a cross-check of the composition.
 
 use fusion::correct::{Reducer, Refraction, Site};
+use fusion::covariance::ErrorSpec;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
+use fusion::fix::{self, FixConfig, Frame};
 use fusion::karcher;
 use fusion::solver::{forward, solve, Mount, Solution};
 use fusion::starfield::tracker_report;
@@ -126,14 +129,31 @@ fn check(name: &str, rig: &Rig, start: Utc) {
     let raw_err = errors(rig, &raw);
     let one = errors(rig, &fix(&red, rig, &f, 1));
     let two = errors(rig, &fix(&red, rig, &f, 2));
-    println!("{name}: uncorrected {raw_err:.3?}″, one position pass {one:.5?}″, two {two:.6?}″");
+    // The library's composition, with its default of two position passes.
+    let cfg = FixConfig {
+        height_m: rig.height_m,
+        ..FixConfig::new(rig.mount, ErrorSpec::paper_table1())
+    };
+    assert_eq!(cfg.position_passes, 2);
+    let window: Vec<Frame> = f
+        .iter()
+        .map(|&(time, c_s_i)| Frame { time, c_s_i })
+        .collect();
+    let lib = fix::solve_window(&red, &cfg, &window, &[rig.tilt; 10]).unwrap();
+    assert!(lib.rejected.is_empty());
+    let lib = errors(rig, &lib.solution);
+    println!(
+        "{name}: uncorrected {raw_err:.3?}″, one position pass {one:.5?}″, two {two:.6?}″, fix::solve_window {lib:.6?}″"
+    );
     assert!(
         raw_err.iter().any(|e| e.abs() > 1.0),
         "{name}: corrections too small to test"
     );
-    // One pass leaves the refraction of a site tens of arcseconds off (up to 0.025″ with a
-    // 30° mount); the second pass starts within 0.03″ and converges.
-    for (e, what) in two.iter().zip(["latitude", "longitude", "azimuth"]) {
+    for (e, what) in lib
+        .iter()
+        .chain(&two)
+        .zip(["latitude", "longitude", "azimuth"].iter().cycle())
+    {
         assert!(e.abs() <= BOUND_AS, "{name}: {what} off by {e}″");
     }
 }
