@@ -170,6 +170,28 @@ impl CanTally {
     }
 }
 
+/// Writes `v` as one line, `"class"` first (as gpsd does; serde_json's map sorts keys).
+fn write_line(out: &mut impl Write, v: &Value) -> anyhow::Result<()> {
+    let Value::Object(m) = v else {
+        serde_json::to_writer(&mut *out, v)?;
+        out.write_all(b"\n")?;
+        return Ok(());
+    };
+    let class = m.get_key_value("class");
+    let rest = m.iter().filter(|(k, _)| k.as_str() != "class");
+    out.write_all(b"{")?;
+    for (i, (k, v)) in class.into_iter().chain(rest).enumerate() {
+        if i > 0 {
+            out.write_all(b",")?;
+        }
+        serde_json::to_writer(&mut *out, k)?;
+        out.write_all(b":")?;
+        serde_json::to_writer(&mut *out, v)?;
+    }
+    out.write_all(b"}\n")?;
+    Ok(())
+}
+
 const CHUNK: usize = 64 * 1024;
 
 /// Reads `input` in chunks, calling `f` on each.
@@ -207,11 +229,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let file = std::fs::File::open(&path).with_context(|| format!("opening {}", path.display()))?;
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());
-    let mut emit = |v: &Value| -> anyhow::Result<()> {
-        serde_json::to_writer(&mut out, v)?;
-        out.write_all(b"\n")?;
-        Ok(())
-    };
+    let mut emit = |v: &Value| write_line(&mut out, v);
     let mut summary = Map::new();
     summary.insert("class".into(), "SUMMARY".into());
     summary.insert("protocol".into(), dec.protocol().into());
@@ -319,5 +337,16 @@ mod tests {
         assert_eq!(t["swap_axes"].as_str(), Some("true"));
         assert!(split_rest(&words("--node-id 3")).is_err());
         assert!(split_rest(&words("a b")).is_err());
+    }
+
+    #[test]
+    fn class_comes_first_and_the_line_is_json() {
+        let v = json!({"angles_deg": [1.0, 2.0], "class": "TILT", "degraded": false});
+        let mut out = Vec::new();
+        write_line(&mut out, &v).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.starts_with("{\"class\":\"TILT\","), "{text}");
+        assert!(text.ends_with('\n'));
+        assert_eq!(serde_json::from_str::<Value>(&text).unwrap(), v);
     }
 }
