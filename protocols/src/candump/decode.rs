@@ -318,7 +318,8 @@ impl Decoder for CandumpDecoder {
     type Frame = Record;
 
     fn feed(&mut self, bytes: &[u8]) -> Vec<Record> {
-        let mut out = Vec::new();
+        // About one record per 48 bytes (a short classic line): one allocation per feed.
+        let mut out = Vec::with_capacity(bytes.len() / 48 + 1);
         let mut rest = bytes;
         if self.overlong || !self.partial.is_empty() {
             let Some(nl) = rest.iter().position(|&b| b == b'\n') else {
