@@ -626,6 +626,15 @@ mod tests {
     }
 
     #[test]
+    fn same_protocols_as_the_configuration() {
+        let mut mine = PROTOCOLS.to_vec();
+        let mut config = crate::config::PROTOCOLS.to_vec();
+        mine.sort_by_key(|(p, _)| *p);
+        config.sort_by_key(|(p, _)| *p);
+        assert_eq!(mine, config);
+    }
+
+    #[test]
     fn parse_int_forms() {
         assert_eq!(parse_int("0x10"), Some(16));
         assert_eq!(parse_int(" 16 "), Some(16));
