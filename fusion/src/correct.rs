@@ -604,6 +604,42 @@ mod tests {
         assert_send_sync::<Reducer>();
     }
 
+    #[test]
+    fn refraction_lifts_a_star_toward_the_zenith_by_eq_2() {
+        let up = Vector3::z();
+        let sky = Sky {
+            c_e_i: Rotation3::identity(),
+            v_earth: Vector3::zeros(),
+            v_site: Vector3::zeros(),
+            sun_au: 1.0,
+            up: Some(up),
+            refraction: Refraction::Bennett {
+                pressure_kpa: 101.0,
+                temperature_c: 10.0,
+            },
+        };
+        let el = 30f64.to_radians();
+        let u = Vector3::new(el.cos(), 0.0, el.sin());
+        let a = sky.apparent(&u, Effects::All).unwrap();
+        let el_app = a.z.asin();
+        // Eq. (2) at the apparent elevation, with P/101 = 283/(273+T) = 1, in arcmin, minus
+        // its zenith value.
+        let cot = |h: f64| 1.0 / (h + 7.31 / (h + 4.4)).to_radians().tan();
+        let r = (cot(el_app.to_degrees()) - cot(90.0)) / 60.0;
+        assert!(((el_app - el).to_degrees() - r).abs() < 1e-12);
+        assert!(
+            el_app > el && a.y.abs() < 1e-15,
+            "lifted in its vertical plane"
+        );
+        // By hand: el′ ≈ 30.03°, 30.03 + 7.31/34.43 = 30.24°, cot 30.24° = 1.7157′, plus the
+        // zenith term 0.0014′: 1.717′ (Bennett 1982 tabulates 1.7′ at 30°).
+        assert!((r * 60.0 - 1.717).abs() < 0.002, "{}", r * 60.0);
+        // A star below the horizon is refused.
+        assert!(sky
+            .apparent(&Vector3::new(1.0, 0.0, -0.01).normalize(), Effects::All)
+            .is_err());
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]
 
