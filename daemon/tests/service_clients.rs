@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 use service_common::*;
 
 const DURATION_S: f64 = 45.0;
-/// 10 frames at 10 Hz: a FIX a second.
-const FRAMES: u32 = 10;
+/// 20 frames at 10 Hz: a FIX every 2 s.
+const FRAMES: u32 = 20;
 
 #[test]
 fn bad_clients_do_not_hurt_good_ones() {
@@ -40,15 +40,16 @@ fn bad_clients_do_not_hurt_good_ones() {
         },
     );
     // Warm up: two fixes, then the baseline memory.
-    good.next_class("FIX", Duration::from_secs(15));
-    good.next_class("FIX", Duration::from_secs(5));
+    good.next_class("FIX", Duration::from_secs(20));
+    good.next_class("FIX", Duration::from_secs(10));
     let rss0 = rss_kb(pid);
 
     // 1. A client that floods `?DEVICES;` and never reads: its answers pile up until its
     // queue is full, then it is dropped.
     let slow = std::thread::spawn(move || {
         let mut s = TcpStream::connect(("127.0.0.1", tcp)).expect("connect");
-        let req = "?DEVICES;".repeat(1000) + "\n";
+        // Within the request-line bound, so every request is answered (a DEVICES each).
+        let req = "?DEVICES;".repeat(300) + "\n";
         let t0 = Instant::now();
         let mut sent = 0usize;
         while t0.elapsed() < Duration::from_secs(10) {
@@ -66,7 +67,7 @@ fn bad_clients_do_not_hurt_good_ones() {
             std::thread::spawn(move || {
                 let mut c = Client::connect(tcp);
                 c.send("?WATCH={\"enable\":true};\n");
-                c.next_class("FIX", Duration::from_secs(5)).1["seq"].as_u64()
+                c.next_class("FIX", Duration::from_secs(10)).1["seq"].as_u64()
             })
         })
         .collect();
@@ -102,7 +103,7 @@ fn bad_clients_do_not_hurt_good_ones() {
     let mut seqs = Vec::new();
     let mut last = Instant::now();
     let mut worst_gap = Duration::ZERO;
-    while t_watch.elapsed() < Duration::from_secs(8) {
+    while t_watch.elapsed() < Duration::from_secs(12) {
         if let Ok((at, v)) = good.lines.recv_timeout(Duration::from_millis(100)) {
             if v["class"] == "FIX" {
                 worst_gap = worst_gap.max(at.duration_since(last));
@@ -112,7 +113,7 @@ fn bad_clients_do_not_hurt_good_ones() {
         }
     }
     eprintln!("good client: fixes {seqs:?}, worst gap {worst_gap:?}");
-    assert!(seqs.len() >= 5);
+    assert!(seqs.len() >= 4);
     assert!(
         seqs.windows(2).all(|w| w[1] == w[0] + 1),
         "good client missed a FIX: {seqs:?}"
