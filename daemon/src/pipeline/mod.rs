@@ -40,6 +40,12 @@ use window::{is_motion, Closed, Dropped, Frame, Sample};
 /// many seconds past it (the inclinometer may have stopped).
 const TILT_WAIT_S: f64 = 2.0;
 
+/// Tilt kept before the earliest open window, seconds (more than any frame interval).
+const TILT_KEEP_S: f64 = 10.0;
+
+/// Most tilt samples buffered (a day-long window at 1 kHz would need more; none is that long).
+const TILT_MAX: usize = 4_000_000;
+
 /// One source as the pipeline sees it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SourceSpec {
@@ -278,6 +284,7 @@ impl Pipeline {
                             degraded: t.degraded,
                         });
                         self.latest_tilt = self.latest_tilt.max(stamp.t);
+                        self.prune_tilts();
                     }
                     Err(_) => self.count_ignored(source),
                 }
@@ -305,6 +312,29 @@ impl Pipeline {
     /// The next output, if any.
     pub fn poll_output(&mut self) -> Option<Output> {
         self.out.pop_front()
+    }
+
+    /// Bounds the tilt buffer: samples before the earliest open window (less a margin)
+    /// can match nothing; without any window (the tracker silent) only the last
+    /// [`TILT_KEEP_S`] are kept, and never more than [`TILT_MAX`].
+    fn prune_tilts(&mut self) {
+        let first_open = self
+            .pending
+            .front()
+            .and_then(|w| w.frames.first())
+            .or_else(|| self.current.frames.first())
+            .map(|f| f.t);
+        let keep_from = match first_open {
+            Some(t) => t - TILT_KEEP_S,
+            None => self.latest_tilt - TILT_KEEP_S,
+        };
+        while self
+            .tilts
+            .front()
+            .is_some_and(|s| s.t < keep_from || self.tilts.len() > TILT_MAX)
+        {
+            self.tilts.pop_front();
+        }
     }
 
     fn count_untimed(&mut self, source: usize) {
