@@ -127,14 +127,47 @@ pub struct Mean {
 }
 
 /// The chordal mean: the unit eigenvector of `Σ q qᵀ` with the largest eigenvalue.
+///
+/// Power iteration from the first frame (the eigenvalue gap is ~1/σ² for a window of one
+/// attitude, so two or three products converge); a full symmetric eigen-decomposition when it
+/// does not converge (spreads of tens of degrees, or a start orthogonal to the answer).
 pub fn chordal(frames: &[UnitQuaternion<f64>]) -> Result<UnitQuaternion<f64>, Error> {
-    if frames.is_empty() {
+    let Some(first) = frames.first() else {
         return Err(Error::EmptyWindow("no attitudes to average"));
-    }
-    let mut m = Matrix4::<f64>::zeros();
+    };
+    // Upper triangle of Σ q qᵀ, components (i, j, k, w).
+    let mut u = [0.0f64; 10];
     for q in frames {
-        let v = q.coords; // (i, j, k, w): the order does not matter for the eigenvector
-        m += v * v.transpose();
+        let c = &q.coords;
+        let (a, b, d, e) = (c[0], c[1], c[2], c[3]);
+        u[0] += a * a;
+        u[1] += a * b;
+        u[2] += a * d;
+        u[3] += a * e;
+        u[4] += b * b;
+        u[5] += b * d;
+        u[6] += b * e;
+        u[7] += d * d;
+        u[8] += d * e;
+        u[9] += e * e;
+    }
+    let m = Matrix4::new(
+        u[0], u[1], u[2], u[3], u[1], u[4], u[5], u[6], u[2], u[5], u[7], u[8], u[3], u[6], u[8],
+        u[9],
+    );
+    let mut v: Vector4<f64> = first.coords;
+    for _ in 0..64 {
+        let w = m * v;
+        let n = w.norm();
+        if !(n.is_finite() && n > 0.0) {
+            break;
+        }
+        let w = w / n;
+        let done = (w - v).norm() < 1e-15;
+        v = w;
+        if done {
+            return Ok(UnitQuaternion::new_normalize(nalgebra::Quaternion::from(v)));
+        }
     }
     let eig = SymmetricEigen::new(m);
     let best = eig.eigenvalues.imax();
@@ -145,12 +178,33 @@ pub fn chordal(frames: &[UnitQuaternion<f64>]) -> Result<UnitQuaternion<f64>, Er
     Ok(UnitQuaternion::new_normalize(nalgebra::Quaternion::from(v)))
 }
 
-/// Karcher iteration from `start` over the frames selected by `keep`.
+/// `log(q̄⁻¹ q)` for a residual quaternion `(w, v)`: the series of `2 atan(|v|/w)/|v|` when the
+/// residual is small (the usual case, exact to f64 below 0.01 rad), `log_quat` otherwise.
+#[inline]
+fn residual(inv: &UnitQuaternion<f64>, q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let r = inv * q;
+    let (w, v) = if r.w < 0.0 {
+        (-r.w, -r.imag())
+    } else {
+        (r.w, r.imag())
+    };
+    let t = v.norm_squared() / (w * w);
+    if t < 1e-4 {
+        // 2 atan(x)/x, x² = t: 2 (1 − t/3 + t²/5 − t³/7 + t⁴/9); the next term is < 1e-20.
+        v * ((2.0 / w) * (1.0 - t * (1.0 / 3.0 - t * (0.2 - t * (1.0 / 7.0 - t / 9.0)))))
+    } else {
+        log_quat(&r)
+    }
+}
+
+/// Karcher iteration from `start` over the frames selected by `keep`. Leaves in `res` the
+/// residual of every frame (kept or not) against the returned mean.
 fn karcher(
     frames: &[UnitQuaternion<f64>],
     keep: &[bool],
     start: UnitQuaternion<f64>,
     cfg: &Config,
+    res: &mut [Vector3<f64>],
 ) -> Result<(UnitQuaternion<f64>, usize), Error> {
     let n = keep.iter().filter(|k| **k).count();
     if n == 0 {
@@ -160,9 +214,10 @@ fn karcher(
     for it in 1..=cfg.max_iterations {
         let inv = mean.inverse();
         let mut sum = Vector3::zeros();
-        for (q, k) in frames.iter().zip(keep) {
+        for ((q, k), r) in frames.iter().zip(keep).zip(res.iter_mut()) {
+            *r = residual(&inv, q);
             if *k {
-                sum += log_quat(&(inv * q));
+                sum += *r;
             }
         }
         let step = sum / n as f64;
@@ -170,6 +225,10 @@ fn karcher(
             (mean * UnitQuaternion::from_scaled_axis(step)).into_inner(),
         );
         if step.norm() <= cfg.tolerance_rad {
+            // The residuals against the stepped mean, to first order in a step ≤ 1e-13 rad.
+            for r in res.iter_mut() {
+                *r -= step;
+            }
             return Ok((mean, it));
         }
     }
@@ -189,42 +248,36 @@ pub fn mean(frames: &[UnitQuaternion<f64>], cfg: &Config) -> Result<Mean, Error>
     }
     let start = chordal(frames)?;
     let mut keep = vec![true; frames.len()];
-    let (mut m, mut iterations) = karcher(frames, &keep, start, cfg)?;
-    let mut dist = vec![0.0; frames.len()];
-    let mut scratch = Vec::with_capacity(frames.len());
+    let mut res = vec![Vector3::zeros(); frames.len()];
+    let (mut m, mut iterations) = karcher(frames, &keep, start, cfg, &mut res)?;
     let mut threshold = f64::INFINITY;
     if let Some(gate) = cfg.gate {
+        let mut dist = Vec::with_capacity(frames.len());
         for _ in 0..gate.max_passes {
-            let inv = m.inverse();
-            for (d, q) in dist.iter_mut().zip(frames) {
-                *d = (inv * q).angle();
-            }
-            scratch.clear();
-            scratch.extend_from_slice(&dist);
-            let mid = scratch.len() / 2;
-            let (_, median, _) = scratch.select_nth_unstable_by(mid, f64::total_cmp);
+            dist.clear();
+            dist.extend(res.iter().map(|r| r.norm()));
+            let mid = dist.len() / 2;
+            let (_, median, _) = dist.select_nth_unstable_by(mid, f64::total_cmp);
             threshold = (gate.k * *median).max(gate.floor_rad);
             let mut changed = false;
-            for (k, d) in keep.iter_mut().zip(&dist) {
-                let in_gate = *d <= threshold;
+            for (k, r) in keep.iter_mut().zip(&res) {
+                let in_gate = r.norm() <= threshold;
                 changed |= in_gate != *k;
                 *k = in_gate;
             }
             if !changed {
                 break;
             }
-            (m, iterations) = karcher(frames, &keep, m, cfg)?;
+            (m, iterations) = karcher(frames, &keep, m, cfg, &mut res)?;
         }
     }
     // Residual statistics of the frames kept, against the final mean.
-    let inv = m.inverse();
     let mut sq = Vector3::zeros();
     let mut chi2 = 0.0;
     let mut rejected = Vec::new();
-    for (i, (q, k)) in frames.iter().zip(&keep).enumerate() {
-        let r = log_quat(&(inv * q));
+    for (i, (r, k)) in res.iter().zip(&keep).enumerate() {
         if *k {
-            sq += r.component_mul(&r);
+            sq += r.component_mul(r);
             if let Some(s) = cfg.sigma {
                 chi2 += (r.x / s.x).powi(2) + (r.y / s.y).powi(2) + (r.z / s.z).powi(2);
             }
@@ -252,4 +305,22 @@ pub fn mean(frames: &[UnitQuaternion<f64>], cfg: &Config) -> Result<Mean, Error>
         scatter,
         chi2: cfg.sigma.map(|_| chi2),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn residual_series_matches_the_logarithm() {
+        let inv = UnitQuaternion::identity();
+        for a in [1e-9, 1e-5, 1e-3, 9e-3, 0.011, 0.5] {
+            let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.4, 0.5).normalize() * a);
+            let exact = log_quat(&q);
+            assert!(
+                (residual(&inv, &q) - exact).norm() <= 1e-16 * a.max(1e-3),
+                "{a}"
+            );
+        }
+    }
 }
