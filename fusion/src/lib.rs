@@ -6,11 +6,11 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod budget;
 pub mod correct;
+pub mod covariance;
 pub mod earth;
 pub mod eop;
-pub mod budget;
-pub mod covariance;
 pub mod error;
 pub mod fix;
 pub mod karcher;
