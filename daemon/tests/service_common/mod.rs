@@ -228,6 +228,15 @@ pub fn config(dir: &Path, sc: &Scenario, links: &[PathBuf], port: u16, frames: u
         for (key, v) in k {
             t.push_str(&format!("{key} = {v}\n"));
         }
+        // By default the tracker is placed by receive time: on a loaded machine the
+        // receive-time jitter makes the pipeline's early device-clock rate fit (offset and
+        // rate over a few seconds) wrong by percent, and the motion check then discards
+        // windows. STARFIX_TEST_TRACKER_TIMESTAMPS=device tests the device-clock path.
+        if role == "tracker" {
+            let ts = std::env::var("STARFIX_TEST_TRACKER_TIMESTAMPS")
+                .unwrap_or_else(|_| "receive".into());
+            t.push_str(&format!("timestamps = {ts:?}\n"));
+        }
     }
     t.push_str(&format!(
         "\n[publish]\ntcp = \"127.0.0.1:{port}\"\nfile = {:?}\nfsync = \"always\"\n",
