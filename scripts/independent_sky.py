@@ -31,6 +31,13 @@ switched off (astrom.em set to 1e12 au before atciqz/atioq; `ab`'s use of em cha
 2e-8 x 1e-4 rad): starfix does not model deflection, so that quaternion isolates everything
 else.
 
+A third, `q_matrix`, is ERFA's matrix route: C_e^i = c2tcio^T, `ab` with the observer's
+barycentric velocity (epv00 + pvtob), with the star field spread evenly in catalogue
+directions (as starfix's own virtual fields are) instead of on the detector. The two routes
+differ by ~1 mas (printed per case on stderr): moving a field by 20" of aberration moves its
+best-fit rotation by ~20" x 1e-4; spreading the matrix route's field evenly in apparent
+directions instead closes the gap to < 0.001 mas (checked while writing this script).
+
 EOP: either read from data/eop/finals2000A.all (Bulletin A columns per ReadMe.finals2000A,
 4-point Lagrange interpolation of xp, yp, dX, dY and UT1-TAI, as IERS interp.f without its
 tidal terms), or an explicit constant table whose finals2000A-format text is written into the
@@ -181,6 +188,8 @@ CASES = [
          tilt=(-14.0, 8.0), azimuth=250.0, mount=(150.0, 0.0, 45.0), eop="finals"),
     dict(name="synthetic_eop_2026", date=(2026, 5, 4), sod=19 * 3600.0 + 123.0, site=MID,
          tilt=(5.0, 11.0), azimuth=300.0, mount=(180.0, 0.0, 0.0), eop="synthetic"),
+    dict(name="across_the_2016_leap_second", date=(2016, 12, 31), sod=86370.0, site=SOUTH,
+         tilt=(10.0, 4.0), azimuth=45.0, mount=(180.0, 0.0, 0.0), eop="finals"),
     dict(name="refraction_on", date=(2026, 12, 13), sod=15 * 3600.0, site=MID,
          tilt=(0.0, 0.0), azimuth=137.0, mount=(180.0, 30.0, 0.0), eop="finals",
          refraction=dict(pressure_hpa=1010.0, temperature_c=10.0, humidity=0.0, wl_um=0.55)),
@@ -245,6 +254,15 @@ def quat(r):
     return q
 
 
+def rotation_angle(qa, qb):
+    """Angle between two unit quaternions, 2 atan2(|vec(qa* qb)|, |scalar|): exact near 0."""
+    wa, va = qa[0], -np.asarray(qa[1:])
+    wb, vb = qb[0], np.asarray(qb[1:])
+    w = wa * wb - va @ vb
+    v = wa * vb + wb * va + np.cross(va, vb)
+    return 2.0 * math.atan2(float(np.linalg.norm(v)), abs(float(w)))
+
+
 def ned(az, zd):
     """Unit NED vector of azimuth (from N through E) and zenith distance."""
     s = np.sin(zd)
@@ -255,17 +273,34 @@ def az_zd(n):
     return np.arctan2(n[:, 1], n[:, 0]) % (2 * math.pi), np.arccos(np.clip(-n[:, 2], -1, 1))
 
 
-def frame(case, rows, k, grid, c_s_n):
+def day_length(y, m, d):
+    """Seconds in a UTC day: 86401 when TAI-UTC steps at its end (ERFA's dat)."""
+    jd1, jd2 = erfa.cal2jd(y, m, d)
+    ny, nm, nd, _ = erfa.jd2cal(jd1, jd2 + 1.0)
+    return 86400.0 + erfa.dat(int(ny), int(nm), int(nd), 0.0) - erfa.dat(y, m, d, 0.0)
+
+
+def frame_time(case, k):
+    """UTC date and second of day of frame k (a leap second reads 86400.x)."""
     y, m, d = case["date"]
     sod = case["sod"] + STEP_S * k
-    assert sod < 86400.0, "a window must not cross midnight"
-    hh = int(sod // 3600)
-    mi = int((sod - 3600 * hh) // 60)
-    sec = sod - 3600 * hh - 60 * mi
+    n = day_length(y, m, d)
+    if sod >= n:
+        jd1, jd2 = erfa.cal2jd(y, m, d)
+        y, m, d, _ = (int(v) for v in erfa.jd2cal(jd1, jd2 + 1.0))
+        sod -= n
+    return y, m, d, sod
+
+
+def frame(case, rows, k, grid, c_s_n):
+    y, m, d, sod = frame_time(case, k)
+    hh = min(int(sod // 3600), 23)
+    mi = min(int((sod - 3600 * hh) // 60), 59)
+    sec = sod - 3600 * hh - 60 * mi  # 60.x inside a leap second
     utc1, utc2 = erfa.dtf2d("UTC", y, m, d, hh, mi, sec)
     mjd_utc = (utc1 - 2400000.5) + utc2
     if case["eop"] == "finals":
-        xp, yp, dut1, dx, dy = eop_from_finals(rows, mjd_utc, erfa.dat(y, m, d, sod / 86400.0))
+        xp, yp, dut1, dx, dy = eop_from_finals(rows, mjd_utc, erfa.dat(y, m, d, 0.0))
     else:
         xp, yp = SYNTH["xp"] * AS2R, SYNTH["yp"] * AS2R
         dut1, dx, dy = SYNTH["dut1"], SYNTH["dx_mas"] * MAS2R, SYNTH["dy_mas"] * MAS2R
@@ -327,8 +362,24 @@ def frame(case, rows, k, grid, c_s_n):
         e = math.acos(float(np.clip(bore @ sun, -1, 1)))
         out["sun_elongation_deg"] = math.degrees(e)
         out["deflection_rad"] = erfa.SRS / float(np.linalg.norm(ehp)) / math.tan(e / 2)
+    # The same sky by ERFA's matrix route: C_e^i = c2tcio^T (X + dX, Y + dY, s, ERA, polar
+    # motion with s'), then `ab` with the observer's barycentric velocity (epv00 + pvtob, whose
+    # velocity is in CIRS). It differs from the observed-place route above by <= 1 mas (the
+    # script's stderr), and is what starfix's model should match most closely.
+    c2i = erfa.c2ixys(cx, cy, s)
+    c_e_i = erfa.c2tcio(c2i, theta, erfa.pom00(xp, yp, sp)).T
+    lat_r, lon_r = phi, elong
+    c_n_e = rz(lon_r) @ ry(-lat_r - math.pi / 2)
+    c_s_i = c_e_i @ c_n_e @ c_s_n
+    pv = erfa.pvtob(elong, phi, h, xp, yp, sp, theta)
+    vel = (np.asarray(pvb["v"]) * (erfa.DAU / erfa.DAYSEC) + c2i.T @ pv["v"]) / erfa.CMPS
+    bm1 = math.sqrt(1.0 - vel @ vel)
+    cat = grid @ c_s_i.T
+    app = erfa.ab(cat, vel, float(np.linalg.norm(ehp)), bm1)
+    out["q_matrix"] = quat(wahba(app @ c_s_i, cat))
+    out["matrix_vs_observed_rad"] = rotation_angle(out["q_matrix"], out["q_nodefl"])
     out["eop"] = dict(xp_rad=xp, yp_rad=yp, dut1_s=dut1, dx_rad=dx, dy_rad=dy)
-    out["sod"] = sod
+    out["time"] = [y, m, d, sod]
     return out
 
 
@@ -367,8 +418,11 @@ def main():
             atco13_vs_apco_rad=frames[0]["atco13_vs_apco_rad"],
             sun_elongation_deg=frames[0]["sun_elongation_deg"],
             deflection_rad=frames[0]["deflection_rad"],
+            matrix_vs_observed_max_rad=max(f["matrix_vs_observed_rad"] for f in frames),
+            times=[f["time"] for f in frames],
             q=[[float(v) for v in f["q"]] for f in frames],
             q_nodefl=[[float(v) for v in f["q_nodefl"]] for f in frames],
+            q_matrix=[[float(v) for v in f["q_matrix"]] for f in frames],
         )
         if case["eop"] == "synthetic":
             mjd = int(erfa.cal2jd(y, m, d)[1])
@@ -377,10 +431,11 @@ def main():
                             SYNTH["dy_mas"]) for j in range(mjd - 5, mjd + 6)) + "\n"
         out_cases.append(entry)
         print("%s: boresight zd %.2f°, %d stars, round trip %.2e rad, atco13-apco %.2e rad, "
-              "Sun %.1f° away, deflection %.2f mas"
+              "Sun %.1f° away, deflection %.2f mas, matrix vs observed-place route %.2f mas"
               % (case["name"], boresight_zd, len(grid), entry["roundtrip_max_rad"],
                  entry["atco13_vs_apco_rad"], entry["sun_elongation_deg"],
-                 entry["deflection_rad"] / MAS2R), file=sys.stderr)
+                 entry["deflection_rad"] / MAS2R, entry["matrix_vs_observed_max_rad"] / MAS2R),
+              file=sys.stderr)
     doc = dict(
         generator="scripts/independent_sky.py",
         pyerfa=erfa.__version__,

@@ -8,14 +8,27 @@
 //! Each case is a 60 s window at 5 Hz of what a real tracker reports for a rig at a known
 //! astronomical position and attitude; it goes through starfix's public API exactly as the
 //! daemon uses it (`fix::solve_window`: reduce, Karcher, solve, two position passes) and the
-//! recovered latitude, longitude and azimuth must equal the truth within 0.05″.
+//! recovered latitude, longitude and azimuth must equal the truth within 0.05″. Cases: level
+//! and tilted rigs at 35° N, 69.65° N and 30.24° S, zenith, 30° off-zenith and yawed mounts,
+//! EOP from `data/eop/finals2000A.all` (2019, 2024, 2026) or from an explicit table with
+//! exaggerated values, and one window straddling the 2016 leap second (ERFA's `dtf2d` reads
+//! 23:59:60 itself).
 //!
 //! Why 0.05″: ERFA's truth includes the Sun's light deflection, which starfix does not model
 //! (and which a tracker does not correct either): 4.07 mas · cot(E/2) at elongation E, under
-//! 10 mas for E > 45° — the script records it per case; everything else differs only at the
-//! sub-mas level (the Wahba fit's dependence on the star distribution, ~θ⁴/8 of 20″ aberration
-//! over a 10° field ≈ 0.7 mas; knot interpolation ≤ 1 mas by `Reducer`'s doc). With deflection
-//! switched off in ERFA (`q_nodefl`) the bound is 0.005″.
+//! 10 mas for E > 45° — the script records it per case. Without deflection (`q_nodefl`, bound
+//! 0.005″) what is left is a second-order effect of where the star field sits: a real
+//! tracker's stars are spread evenly on its detector (apparent directions), starfix's virtual
+//! fields evenly in catalogue directions; moving a field by 20″ of aberration moves its
+//! best-fit rotation by ~20″ × 1e-4 ≈ 1 mas (the script prints this per case as "matrix vs
+//! observed-place route", and confirms that placing the matrix route's field evenly in
+//! apparent directions closes it to < 0.001 mas).
+//!
+//! The third set, `q_matrix`, is ERFA's matrix route with the field placed as starfix places
+//! it (`c2tcio` transposed, then `ab` with `epv00` + `pvtob` velocity): against it starfix's
+//! fix must agree within 0.001″ (the `Reducer`'s documented knot-reuse error) and its
+//! `tracker_report` within 0.0002″ (the only difference left is the star pattern, rings
+//! against the script's grid: 0.04 mas between a 3° and a 1° grid in the script, ×5).
 
 use fusion::correct::{Reducer, Refraction, Site};
 use fusion::covariance::ErrorSpec;
@@ -39,6 +52,10 @@ const AS: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 const BOUND_AS: f64 = 0.05;
 /// Against ERFA without the Sun's light deflection.
 const BOUND_NODEFL_AS: f64 = 0.005;
+/// Against ERFA's matrix route (field placed as starfix places it): the knot-reuse error.
+const BOUND_MATRIX_AS: f64 = 0.001;
+/// `tracker_report` against ERFA's matrix route: the star-pattern dependence.
+const BOUND_PATTERN_AS: f64 = 0.0002;
 /// Bennett's formula is good to 0.07′ = 4.2″ at every altitude (Meeus, *Astronomical
 /// Algorithms*, 2nd ed., ch. 16, eq. 16.4): the refraction-on case may not differ by more.
 const BOUND_BENNETT_AS: f64 = 4.2;
@@ -63,6 +80,7 @@ struct Case {
     deflection_rad: f64,
     frames: Vec<Frame>,
     frames_nodefl: Vec<Frame>,
+    frames_matrix: Vec<Frame>,
 }
 
 fn cases() -> Vec<Case> {
@@ -72,13 +90,18 @@ fn cases() -> Vec<Case> {
         .unwrap()
         .iter()
         .map(|c| {
-            let date = c["date"].as_array().unwrap();
-            let (y, m, d) = (
-                date[0].as_i64().unwrap() as i32,
-                date[1].as_i64().unwrap() as u8,
-                date[2].as_i64().unwrap() as u8,
-            );
-            let (start, step) = (f(c, "start_sod"), f(c, "step_s"));
+            // Every frame's UTC date and second of day, as the script used them (a leap
+            // second reads 86400.x).
+            let times: Vec<Utc> = c["times"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|t| {
+                    let t = t.as_array().unwrap();
+                    let n = |i: usize| t[i].as_f64().unwrap();
+                    Utc::from_calendar(n(0) as i32, n(1) as u8, n(2) as u8, n(3)).unwrap()
+                })
+                .collect();
             let frames = |key: &str| -> Vec<Frame> {
                 c[key]
                     .as_array()
@@ -92,9 +115,7 @@ fn cases() -> Vec<Case> {
                             .iter()
                             .map(|v| v.as_f64().unwrap())
                             .collect();
-                        // The same double operation as the script's `sod + STEP_S * k`.
-                        let t = Utc::from_calendar(y, m, d, start + step * k as f64).unwrap();
-                        Frame::from_quaternion(t, [q[0], q[1], q[2], q[3]]).unwrap()
+                        Frame::from_quaternion(times[k], [q[0], q[1], q[2], q[3]]).unwrap()
                     })
                     .collect()
             };
@@ -121,6 +142,7 @@ fn cases() -> Vec<Case> {
                 deflection_rad: f(c, "deflection_rad"),
                 frames: frames("q"),
                 frames_nodefl: frames("q_nodefl"),
+                frames_matrix: frames("q_matrix"),
             }
         })
         .collect()
@@ -194,6 +216,12 @@ fn starfix_recovers_the_erfa_sky() {
         let e0 = c.fix_errors(&red, &c.frames_nodefl);
         let gap = c.forward_model_gap(&red, &c.frames);
         let gap0 = c.forward_model_gap(&red, &c.frames_nodefl);
+        let em = c.fix_errors(&red, &c.frames_matrix);
+        let gapm = c.forward_model_gap(&red, &c.frames_matrix);
+        println!(
+            "{}: ERFA matrix route: fix − truth {em:.6?}″, tracker_report vs it {gapm:.6}″",
+            c.name
+        );
         println!(
             "{}: fix − truth (lat, lon, az) {e:.5?}″; without deflection {e0:.5?}″; \
              tracker_report vs ERFA {gap:.5}″ ({gap0:.5}″ without deflection; ERFA's \
@@ -212,8 +240,20 @@ fn starfix_recovers_the_erfa_sky() {
                 c.name
             );
         }
-        // The forward model differs from ERFA by the deflection it leaves out, plus the
-        // sub-mas terms of the module doc.
+        for (what, v) in ["latitude", "longitude", "azimuth"].iter().zip(&em) {
+            assert!(
+                v.abs() <= BOUND_MATRIX_AS,
+                "{}: {what} off by {v}″ against ERFA's matrix route",
+                c.name
+            );
+        }
+        assert!(
+            gapm <= BOUND_PATTERN_AS,
+            "{}: tracker_report {gapm}″ from ERFA's matrix route",
+            c.name
+        );
+        // The forward model differs from ERFA's observed places by the deflection it leaves
+        // out, plus the ~1 mas field-placement term of the module doc.
         assert!(
             gap <= c.deflection_rad / AS + 0.002,
             "{}: tracker_report {gap}″ from ERFA",
