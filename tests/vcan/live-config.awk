@@ -1,8 +1,9 @@
 # Turns a golden rig.toml (every source read from a `replay` recording, as `starfix solve`
 # wants it) into the live configuration starfixd runs with in the VM:
 #  - each CAN source's (a CAN protocol, or any whose recording is a candump log)
-#    `replay = "X.log"` becomes `can = "vcanK"`, one interface per
-#    distinct recording (sources sharing a log share a bus), `pace`/`replay_format` go;
+#    `replay = "X.log"` becomes `can = "vcan0"` — all on one bus, as on a rig (with
+#    separate_buses=1: `can = "vcanK"`, one interface per distinct recording) — and its
+#    `pace`/`replay_format` go;
 #  - sources on other transports are kept (their recordings replayed by the service);
 #  - relative paths that exist beside the rig file are made absolute under the guest's
 #    /repo mount, since the live config lives elsewhere;
@@ -11,18 +12,22 @@
 # LIVEDIR/live-vcanK.log (for `starfix solve` of the frames as received), keeping [publish].
 # Variables: casedir (host dir of the rig file), guestdir (the same dir in the guest),
 #   outdir (guest dir for the service's output), map (file to write "vcanK log" lines to),
-#   can_protocols (space-separated protocol keys on CAN).
+#   can_protocols (space-separated protocol keys on CAN), noncan (optional: file to list
+#   the sources that are not on CAN in, "protocol recording" per line).
 # Only the flat `key = value` lines this project's configs use are understood.
 
 function flush_source(   i, line, iface, n) {
 	if (!in_source) return
 	if (replay != "" && (is_can[proto] || is_candump(replay))) {
 		if (!(replay in iface_of)) {
-			iface_of[replay] = "vcan" nifaces++
+			# One bus, as on a rig (every CAN source on vcan0, each decoder seeing the
+			# others' frames), unless separate_buses is set: one vcanK per recording.
+			iface_of[replay] = separate_buses ? "vcan" nifaces++ : "vcan0"
 			print iface_of[replay], replay > map
 		}
 		iface = iface_of[replay]
 	}
+	if (iface == "" && noncan != "") print proto, replay > noncan
 	for (i = 1; i <= nlines; i++) {
 		line = lines[i]
 		if (iface != "" && line ~ /^[ \t]*replay[ \t]*=/) {

@@ -12,8 +12,10 @@
 # Environment:
 #   VCAN_CACHE     image cache (default tests/vcan/.cache), keyed by package versions
 #   VCAN_BIN_DIR   where starfixd/starfix are (default: $CARGO_TARGET_DIR or target/,
-#                  release preferred over debug)
-#   VCAN_TIMEOUT   seconds before a boot counts as hung (default 240); one retry
+#                  the newer of release/ and debug/)
+#   VCAN_TIMEOUT   seconds the VM may run (default: 90 + 90 per stage-2 case + the waits);
+#                  a VM that has not reached /init after 90 s counts as hung; one retry
+#   VCAN_FIX_WAIT  seconds the guest waits for the service's last fixes (default 120)
 #   VCAN_NO_INSTALL=1  never call apt-get (fail instead when something is missing)
 #   VCAN_REQUIRE_STAGE2=1  fail, rather than skip stage 2, when it cannot run
 # Exit: 0 all checks passed, 1 a check failed or the VM never reported.
@@ -22,7 +24,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
 cache=${VCAN_CACHE:-$here/.cache}
-timeout_s=${VCAN_TIMEOUT:-240}
+fix_wait=${VCAN_FIX_WAIT:-120}
 kernel_kind=vmlinux
 stage1_only=0
 for a in "$@"; do
@@ -85,7 +87,8 @@ lap "kernel + initramfs (cached or built)" $t
 
 # --- 3. what the VM gets: stage (read-only) and out (writable) --------------------------
 run=$(mktemp -d "$cache/run.XXXXXX")
-trap 'rm -rf "$run"' EXIT
+# On exit (also when interrupted) our qemu, if it still runs, goes with the run dir.
+trap '[ -s "$run/qemu.pid" ] && kill "$(cat "$run/qemu.pid")" 2>/dev/null; rm -rf "$run"' EXIT
 stage=$run/stage
 out=$cache/out # kept after the run for inspection
 rm -rf "$out"
@@ -99,24 +102,28 @@ cp "$here/data/stage1.log" "$stage/data/"
 bin_dir=${VCAN_BIN_DIR:-}
 if [ -z "$bin_dir" ]; then
 	tgt=${CARGO_TARGET_DIR:-$repo/target}
+	# The newer of the release and debug builds (a stale one must not be tested).
 	for d in "$tgt/release" "$tgt/debug"; do
 		if [ -x "$d/starfixd" ] && [ -x "$d/starfix" ]; then
-			bin_dir=$d
-			break
+			if [ -z "$bin_dir" ] || [ "$d/starfixd" -nt "$bin_dir/starfixd" ]; then bin_dir=$d; fi
 		fi
 	done
 fi
 stage2=0
+echo "$fix_wait" >"$stage/fix-wait"
 if [ "$stage1_only" = 0 ] && [ -n "$bin_dir" ] && [ -f "$here/stage2.sh" ]; then
 	stage2=1
+	mkdir -p "$stage/sim" "$stage/cases"
 	for b in starfixd starfix; do
-		cp "$bin_dir/$b" "$stage/bin/"
+		# Stripped: a debug build is ~100 MB, mostly DWARF, slow to page in over 9p under
+		# emulation (strip comes with binutils, which cargo's linker needs anyway).
+		strip -o "$stage/bin/$b" "$bin_dir/$b" 2>/dev/null || cp "$bin_dir/$b" "$stage/bin/"
 		{ ldd "$bin_dir/$b" || true; } | awk '/=> \// { print $3 }' | while read -r lib; do
 			cp -Ln "$lib" "$stage/lib/" 2>/dev/null || true
 		done
 	done
 	t=$SECONDS
-	"$here/stage2-host.sh" prepare "$repo" "$stage" "$stage/bin/starfix"
+	"$here/stage2-host.sh" prepare "$repo" "$stage"
 	lap "stage 2 preparation (offline solve)" $t
 	if [ -s "$stage/cases.list" ]; then
 		cp "$here/stage2.sh" "$stage/"
@@ -124,13 +131,18 @@ if [ "$stage1_only" = 0 ] && [ -n "$bin_dir" ] && [ -f "$here/stage2.sh" ]; then
 		say "stage 2: starfixd and starfix from $bin_dir; cases: $(tr '\n' ' ' <"$stage/cases.list")"
 	else
 		stage2=0
-		say "stage 2 SKIPPED: no golden CAN recording that \`starfix solve\` solves (tests/replay/**/rig.toml)"
+		say "stage 2 SKIPPED: no case that \`starfix solve\` solves (golden CAN recordings in tests/replay/, scenarios in tests/vcan/scenarios/)"
 		[ "${VCAN_REQUIRE_STAGE2:-0}" = 1 ] && exit 1
 	fi
 elif [ "$stage1_only" = 0 ]; then
 	say "stage 2 SKIPPED: no starfixd/starfix built (cargo build -p starfix-daemon --bins)"
 	[ "${VCAN_REQUIRE_STAGE2:-0}" = 1 ] && exit 1
 fi
+
+ncases=0
+[ "$stage2" = 1 ] && ncases=$(wc -l <"$stage/cases.list")
+timeout_s=${VCAN_TIMEOUT:-$((90 + ncases * (90 + fix_wait)))}
+boot_s=90
 
 # --- 4. boot ---------------------------------------------------------------------------
 # KVM only where it can run a stock kernel: a writable /dev/kvm backed by the hardware
@@ -143,37 +155,49 @@ if [ -w /dev/kvm ] && { [ -d /sys/module/kvm_intel ] || [ -d /sys/module/kvm_amd
 fi
 
 boot() { # kernel file, console log
-	local share=()
+	local share=() qemu t=0
 	share+=(-fsdev "local,id=repo,path=$repo,security_model=none,readonly=on")
 	share+=(-device virtio-9p-pci,fsdev=repo,mount_tag=repo)
 	share+=(-fsdev "local,id=stage,path=$stage,security_model=none,readonly=on")
 	share+=(-device virtio-9p-pci,fsdev=stage,mount_tag=stage)
 	share+=(-fsdev "local,id=out,path=$out,security_model=none")
 	share+=(-device virtio-9p-pci,fsdev=out,mount_tag=out)
-	# Console bytes pass through sed: SeaBIOS's terminal escapes and CRs removed.
-	timeout --foreground -k 5 "$timeout_s" \
-		qemu-system-x86_64 -nographic -serial stdio -monitor none -nodefaults -no-reboot \
-		"${accel[@]}" -m 512 -smp 1 \
+	# Console bytes pass through sed (SeaBIOS's terminal escapes and CRs removed) to the
+	# log and to our stdout.
+	rm -f "$run/qemu.pid"
+	qemu-system-x86_64 -nographic -serial stdio -monitor none -nodefaults -no-reboot \
+		-pidfile "$run/qemu.pid" "${accel[@]}" -m 512 -smp 1 \
 		-kernel "$1" -initrd "$img/initramfs.gz" \
 		-append "console=ttyS0 panic=-1 quiet" \
 		"${share[@]}" </dev/null 2>&1 |
-		sed -u 's/\x1b\[[0-9;?]*[a-zA-Z]//g; s/\x1bc//g; s/\r$//' | tee "$2"
-	return "${PIPESTATUS[0]}"
+		sed -u 's/\x1b\[[0-9;?]*[a-zA-Z]//g; s/\x1bc//g; s/\r$//' | tee "$2" &
+	qemu=$!
+	# Watchdog: no /init within boot_s seconds, or no verdict within timeout_s: hung.
+	while kill -0 $qemu 2>/dev/null; do
+		sleep 1
+		t=$((t + 1))
+		if { [ $t -ge $boot_s ] && ! grep -aq 'VCAN-BOOTED:' "$2"; } || [ $t -ge "$timeout_s" ]; then
+			say "VM hung after $t s: killing it"
+			[ -s "$run/qemu.pid" ] && kill "$(cat "$run/qemu.pid")" 2>/dev/null || true
+			break
+		fi
+	done
+	wait $qemu 2>/dev/null || true
 }
 
 result=""
 for attempt in 1 2; do
 	t=$SECONDS
-	say "boot $attempt: $kernel_kind, $accel_name, timeout ${timeout_s} s"
-	rc=0
-	boot "$img/$kernel_kind" "$out/console.log" || rc=$?
+	say "boot $attempt: $kernel_kind, $accel_name, timeout ${timeout_s} s (${boot_s} s to reach /init)"
+	boot "$img/$kernel_kind" "$out/console.log"
 	lap "VM boot + test (attempt $attempt, $kernel_kind, $accel_name)" $t
 	result=$(grep -a '^VCAN-RESULT:' "$out/console.log" | tail -n1 || true)
 	if [ -n "$result" ]; then break; fi
-	say "no verdict from the VM (qemu/timeout exit $rc)"
+	say "no verdict from the VM"
 	# Hung (timeout) or died without a verdict: once more, and from the bzImage if the
 	# PVH entry never even reached /init.
-	grep -aq '^VCAN-BOOTED:' "$out/console.log" || kernel_kind=bzImage
+	# (SeaBIOS leaves no newline before it: not anchored.)
+	grep -aq 'VCAN-BOOTED:' "$out/console.log" || kernel_kind=bzImage
 done
 
 status=1
