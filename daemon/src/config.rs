@@ -128,6 +128,9 @@ pub struct Window {
     pub motion_sigma: f64,
     /// Motion threshold floor, arcseconds: changes below it never count as motion.
     pub motion_floor_arcsec: f64,
+    /// A window whose tracker or tilt scatter exceeds this many times the `[errors]` spec
+    /// is unsteady (vibration, an oscillation no trend shows) and discarded as motion.
+    pub max_scatter_ratio: f64,
 }
 
 impl Default for Window {
@@ -138,6 +141,7 @@ impl Default for Window {
             min_tilt_samples: 1,
             motion_sigma: 6.0,
             motion_floor_arcsec: 0.5,
+            max_scatter_ratio: 3.0,
         }
     }
 }
@@ -912,6 +916,7 @@ fn parse_window(file: &str, t: Table) -> Result<Window, ConfigError> {
     }
     let motion_sigma = r.f64_in("motion_sigma", d.motion_sigma, 1.0, 1e6)?;
     let motion_floor_arcsec = r.f64_in("motion_floor_arcsec", d.motion_floor_arcsec, 0.0, 1e7)?;
+    let max_scatter_ratio = r.f64_in("max_scatter_ratio", d.max_scatter_ratio, 1.0, 1e9)?;
     r.finish()?;
     Ok(Window {
         length,
@@ -919,6 +924,7 @@ fn parse_window(file: &str, t: Table) -> Result<Window, ConfigError> {
         min_tilt_samples,
         motion_sigma,
         motion_floor_arcsec,
+        max_scatter_ratio,
     })
 }
 

@@ -72,6 +72,8 @@ pub struct Rig {
     pub seed: u64,
     /// The rig turning in azimuth (motion), arcsec per second; 0 = static.
     pub azimuth_rate_arcsec_s: f64,
+    /// The rig wobbling in azimuth with a 2 s period, amplitude arcsec; 0 = none.
+    pub azimuth_wobble_arcsec: f64,
     /// Faults in the tracker stream.
     pub faults: Faults,
 }
@@ -111,6 +113,7 @@ impl Rig {
             sigma_accel_ug: 0.0,
             seed: 1,
             azimuth_rate_arcsec_s: 0.0,
+            azimuth_wobble_arcsec: 0.0,
             faults: Faults::default(),
         }
     }
@@ -167,9 +170,11 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
         }
         let t_us = rig.start_us + k as i64 * rig.tracker_period_us;
         let t = Utc::from_posix_micros(t_us, false).expect("utc");
-        let c_s_e = if rig.azimuth_rate_arcsec_s != 0.0 {
+        let c_s_e = if rig.azimuth_rate_arcsec_s != 0.0 || rig.azimuth_wobble_arcsec != 0.0 {
+            let dt = (t_us - rig.start_us) as f64 * 1e-6;
             let az = rig.azimuth_deg.to_radians()
-                + rig.azimuth_rate_arcsec_s * AS * (t_us - rig.start_us) as f64 * 1e-6;
+                + rig.azimuth_rate_arcsec_s * AS * dt
+                + rig.azimuth_wobble_arcsec * AS * (std::f64::consts::PI * dt).sin();
             solver::forward(lat, lon, &tilt, az, &rig.mount())
         } else {
             c_s_e

@@ -40,6 +40,20 @@ fn turning_rig_is_discarded_as_motion() {
 }
 
 #[test]
+fn wobbling_rig_is_discarded_as_motion() {
+    let mut rig = Rig::zenith();
+    rig.frames = 100;
+    // ±0.3° in azimuth with a 2 s period: no trend over 10 periods, but a roll scatter of
+    // 1080″/√2 ≈ 764″, 7.6× the configured σb = 100″ (limit 3×).
+    rig.azimuth_wobble_arcsec = 1080.0;
+    let out = run("wobble", &rig, "[window]\nframes = 100\n");
+    assert!(fixes(&out).is_empty(), "{out:#?}");
+    assert_eq!(out[0]["reason"], "motion", "{:#}", out[0]);
+    let detail = out[0]["detail"].as_str().expect("detail");
+    assert!(detail.contains("tracker roll"), "{detail}");
+}
+
+#[test]
 fn windows_by_duration() {
     let mut rig = Rig::zenith();
     rig.frames = 250; // 50 s at 5 Hz

@@ -172,6 +172,36 @@ pub struct Counters {
     pub discarded: u64,
 }
 
+/// A window that moved without a trend (vibration, an oscillation, a bump): scatter beyond
+/// `ratio` × the configured white noise on a tracker axis or tilt angle, or a quarter or
+/// more of its frames gated as outliers (a few misidentified star fields are far fewer).
+fn unsteady(s: &solve::Solved, e: &config::Errors, ratio: f64, frames: usize) -> Option<String> {
+    let outliers = s.mean.rejected.len();
+    if outliers * 4 >= frames.max(1) {
+        return Some(format!(
+            "{outliers} of {frames} tracker frames are outliers: the attitude was not steady"
+        ));
+    }
+    let tilt_spec = e.accel_ug * 1e-6 / (std::f64::consts::PI / 648_000.0);
+    let checks = [
+        ("tracker cross x", s.mean.scatter[0], e.tracker_cross_arcsec),
+        ("tracker cross y", s.mean.scatter[1], e.tracker_cross_arcsec),
+        ("tracker roll", s.mean.scatter[2], e.tracker_roll_arcsec),
+        ("tilt x", s.tilt.scatter[0], tilt_spec),
+        ("tilt y", s.tilt.scatter[1], tilt_spec),
+    ];
+    for (name, scatter_rad, spec) in checks {
+        let sc = solve::arcsec(scatter_rad);
+        if spec > 0.0 && sc > ratio * spec {
+            return Some(format!(
+                "{name} scatter {sc:.1}\" is {:.1}× the configured {spec:.1}\"",
+                sc / spec
+            ));
+        }
+    }
+    None
+}
+
 /// The pipeline state. See the module doc for the order of calls.
 #[derive(Debug)]
 pub struct Pipeline {
@@ -507,6 +537,9 @@ impl Pipeline {
                     return self.discard(&w, &samples, "motion", detail);
                 }
             }
+        }
+        if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
+            return self.discard(&w, &samples, "motion", detail);
         }
         self.publish(&w, &samples, solved, start, end, sigma_t)
     }
