@@ -27,9 +27,11 @@ impl PipelineCore {
 
 /// `systemctl status` line of a fix.
 fn summary(f: &fixout::Fix) -> String {
+    // Rounded first, so 359.999999° reads 0.00000, not 360.00000.
+    let az = ((f.azimuth * 1e5).round() / 1e5).rem_euclid(360.0);
     format!(
         "fix {} at {}: lat {:.7} lon {:.7} az {:.5} (σ {:.1} m N, {:.1} m E, {:.1}\" az)",
-        f.seq, f.time, f.lat, f.lon, f.azimuth, f.sigma_n_m, f.sigma_e_m, f.sigma_azimuth_arcsec
+        f.seq, f.time, f.lat, f.lon, az, f.sigma_n_m, f.sigma_e_m, f.sigma_azimuth_arcsec
     )
 }
 
