@@ -128,8 +128,10 @@ pub fn run() -> anyhow::Result<ExitCode> {
         }),
         ..super::Options::default()
     };
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread: the load is a few hundred small messages a second, and a single-threaded
+    // runtime spares the cross-thread wake-ups that dominate its CPU use (measured: 1.4% of
+    // a core with two workers). File I/O still runs on tokio's blocking pool.
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("starting the runtime")?;
