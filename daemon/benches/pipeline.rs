@@ -1,0 +1,100 @@
+//! Throughput of the offline solve: a one-hour recording (5 Hz Sagitta tracker, 20 Hz SSI2
+//! inclinometer, 1 Hz NMEA time) from bytes to FIX JSON — decoders, time-ordered merge,
+//! clock model, windows, reduction, Karcher mean, solve, covariance — as `starfix solve`
+//! runs it (file reading excluded).
+
+#[path = "../tests/solve_support.rs"]
+mod support;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use daemon::config::{Config, Input};
+use daemon::decoders::SourceDecoder;
+use daemon::pipeline::{self, Pipeline, Settings};
+use daemon::recording::{self, Decode};
+use fusion::correct::Refraction;
+
+struct Dec(SourceDecoder);
+impl Decode for Dec {
+    fn feed(&mut self, b: &[u8]) -> Vec<protocols::Observation> {
+        self.0.feed(b)
+    }
+    fn handle_can(&mut self, id: embedded_can::Id, d: &[u8]) -> Option<protocols::Observation> {
+        self.0.handle_can(id, d)
+    }
+}
+
+fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
+    let reducer = pipeline::reducer_from_config(cfg).expect("reducer");
+    let mut per = Vec::new();
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let mut d = Dec(SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder"));
+        let Input::Replay { format, .. } = &s.input else {
+            continue;
+        };
+        let (ev, _) = recording::read_bytes(
+            &files[i],
+            i,
+            *format,
+            s.transport(),
+            &s.filters,
+            &mut d,
+            &mut |_| {},
+        );
+        per.push(ev);
+    }
+    let mut p = Pipeline::new(reducer, Settings::from_config(cfg));
+    let mut bytes = 0;
+    for e in recording::merge(per) {
+        p.handle_observation(e.source, e.receive_us, e.obs);
+        while let Some(o) = p.poll_output() {
+            bytes += o.to_json().len();
+        }
+    }
+    p.finish();
+    while let Some(o) = p.poll_output() {
+        bytes += o.to_json().len();
+    }
+    bytes
+}
+
+fn bench(c: &mut Criterion) {
+    let mut rig = support::Rig::zenith();
+    rig.frames = 18_000; // one hour at 5 Hz
+    rig.sigma_cross_arcsec = 15.0;
+    rig.sigma_roll_arcsec = 100.0;
+    rig.sigma_accel_ug = 100.0;
+    let red = support::reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    });
+    let rec = support::record(&rig, &red);
+    let dir = support::scratch("bench-hour");
+    let path = support::write(&dir, &rig, &rec, "[window]\nframes = 300\n");
+    let cfg = Config::load(&path).expect("config");
+    let files: Vec<Vec<u8>> = cfg
+        .sources
+        .iter()
+        .map(|s| match &s.input {
+            Input::Replay { path, .. } => std::fs::read(path).expect("read"),
+            _ => Vec::new(),
+        })
+        .collect();
+    let mut g = c.benchmark_group("solve");
+    g.sample_size(10);
+    g.bench_function("one_hour_5hz_tracker_20hz_tilt_1hz_time", |b| {
+        b.iter(|| solve_all(&cfg, &files))
+    });
+    // The fixed cost inside the figure above: reading the EOP table (finals2000A.all).
+    g.bench_function("eop_table_load", |b| {
+        b.iter(|| pipeline::reducer_from_config(&cfg).expect("reducer"))
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    // No plots: plotters has no font here (criterion's PDF plot panics without one).
+    config = Criterion::default().without_plots();
+    targets = bench
+}
+criterion_main!(benches);
