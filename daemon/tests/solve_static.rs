@@ -51,12 +51,16 @@ fn zenith_noise_free_within_0_05_arcsec() {
 fn thirty_degrees_off_zenith_within_0_3_arcsec() {
     let mut rig = Rig::zenith();
     rig.mount_deg = [150.0, 0.0, 0.0];
+    // Two windows: the second is reduced at the first fix's position (the prior pass).
+    rig.frames = 600;
     let out = run("offzenith", &rig);
     let f = fixes(&out);
-    assert_eq!(f.len(), 1, "{out:#?}");
-    let e = errors_arcsec(f[0], &rig);
-    for (v, what) in e.iter().zip(["north", "east", "azimuth"]) {
-        assert!(v.abs() <= 0.3, "{what} error {v}\" in {:#}", f[0]);
+    assert_eq!(f.len(), 2, "{out:#?}");
+    for fix in &f {
+        let e = errors_arcsec(fix, &rig);
+        for (v, what) in e.iter().zip(["north", "east", "azimuth"]) {
+            assert!(v.abs() <= 0.3, "{what} error {v}\" in {fix:#}");
+        }
     }
     // 30° from the zenith Bennett refraction is ~33″ at 101 kPa, 10 °C (paper eq. 2).
     let refr = f[0]["corrections"]["refraction_arcsec"]
