@@ -29,6 +29,9 @@ use protocols::{DeviceTime, TimeMark, TimeScale};
 
 use crate::config::{ClockConfig, PpsPairing, Timestamps};
 
+/// Variance of the x values below which a fit estimates no rate (30 s of uniform spread).
+const MIN_RATE_SPREAD_S2: f64 = 75.0;
+
 /// Seconds from TAI to GPS time (GPS = TAI − 19 s).
 const GPS_MINUS_TAI_S: f64 = -19.0;
 
@@ -190,7 +193,13 @@ impl LineFit {
         let cxx = (sxx - s1 * xm * xm).max(0.0);
         let cxy = sxy - s1 * xm * ym;
         let cyy = (syy - s1 * ym * ym).max(0.0);
-        let slope = if n >= 3 && cxx > 1e-6 { cxy / cxx } else { 0.0 };
+        // A rate needs a spread of x: under 30 s of span (variance of a uniform spread
+        // 30²/12 = 75 s²) receive jitter dominates the slope, so fit the offset only.
+        let slope = if n >= 3 && cxx / s1 >= MIN_RATE_SPREAD_S2 {
+            cxy / cxx
+        } else {
+            0.0
+        };
         let (dof, rss) = if slope != 0.0 {
             (n - 2, (cyy - slope * cxy).max(0.0))
         } else {

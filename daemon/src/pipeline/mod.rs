@@ -220,8 +220,6 @@ pub struct Pipeline {
     window_seq: u64,
     counters: Counters,
     finished: bool,
-    /// The position of the last fix: the first reduction pass of the next window.
-    last_site: Option<fusion::correct::Site>,
 }
 
 impl Pipeline {
@@ -259,7 +257,6 @@ impl Pipeline {
                 ..Counters::default()
             },
             finished: false,
-            last_site: None,
         }
     }
 
@@ -501,7 +498,6 @@ impl Pipeline {
             self.deflection.as_ref(),
             &w.frames,
             &samples,
-            self.last_site,
         ) {
             Ok(s) => s,
             Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
@@ -545,11 +541,6 @@ impl Pipeline {
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
             return self.discard(&w, &samples, "motion", detail);
         }
-        self.last_site = Some(fusion::correct::Site {
-            lat_rad: solved.solution.lat,
-            lon_rad: solved.solution.lon,
-            height_m: 0.0,
-        });
         self.publish(&w, &samples, solved, start, end, sigma_t)
     }
 

@@ -4,7 +4,6 @@
 //! depend on it), and propagate the error specs through the solve at the actual attitude.
 
 use fusion::correct::{Applied, Reducer, Site};
-
 use fusion::covariance::{self, Averaging, Consistency, ErrorSpec, Rig, Source};
 use fusion::karcher::{self, Gate, Mean};
 use fusion::rotation::log_quat;
@@ -43,20 +42,7 @@ pub struct Solved {
     pub tilt_trend: [Option<Trend>; 2],
 }
 
-/// A prior position closer than this to the window's solution needs no further pass: the
-/// position enters only through diurnal aberration (0.3″ × the angle: nothing) and the local
-/// vertical of refraction — Bennett's R ≈ 33″ at 60° elevation changes by ≈ R/(sin e cos e)
-/// ≈ 76″ per radian of elevation (eq. 2), so 5″ of position moves the correction
-/// by < 0.002″ at 5″.
-const PRIOR_TOL_RAD: f64 = 5.0 * AS2R;
-
-/// Reduction passes at most per window (annual only, then at the position found, then once
-/// more if that moved it beyond the tolerance).
-const MAX_PASSES: usize = 4;
-
-/// Solves one window. `prior`: the position of the previous fix, if any — it stands in for
-/// the first (annual-aberration-only) pass; while the solution lands further than 5″ from the
-/// position reduced at, the window is reduced again at the new one.
+/// Solves one window.
 pub fn solve(
     reducer: &Reducer,
     spec: &ErrorSpec,
@@ -64,7 +50,6 @@ pub fn solve(
     deflection: Option<&Deflection>,
     frames: &[Frame],
     samples: &[Sample],
-    prior: Option<Site>,
 ) -> Result<Solved, fusion::Error> {
     let tilts: Vec<_> = samples.iter().map(|s| s.tilt).collect();
     let tm = tilt::average(&tilts)?;
@@ -83,44 +68,32 @@ pub fn solve(
             q.to_rotation_matrix()
         })
         .collect();
-    let reduce_at =
-        |site: Option<&Site>| -> Result<(Vec<UnitQuaternion<f64>>, Applied), fusion::Error> {
-            let mid = frames.len() / 2;
-            let mut applied = Applied::default();
-            let mut qs = Vec::with_capacity(frames.len());
-            for (i, (f, c)) in frames.iter().zip(&reported).enumerate() {
-                let r = reducer.reduce_detailed(f.utc, c, site)?;
-                if i == mid {
-                    applied = r.applied;
-                }
-                qs.push(UnitQuaternion::from_rotation_matrix(&r.c_s_e));
-            }
-            Ok((qs, applied))
-        };
-    let site_of = |s: &Solution| Site {
-        lat_rad: s.lat,
-        lon_rad: s.lon,
+    // Pass 1: annual aberration only (no position yet).
+    let mut qs = Vec::with_capacity(frames.len());
+    for (f, c) in frames.iter().zip(&reported) {
+        let c_s_e = reducer.reduce(f.utc, c, None)?;
+        qs.push(UnitQuaternion::from_rotation_matrix(&c_s_e));
+    }
+    let m0 = karcher::mean(&qs, &kcfg)?;
+    let s0 = solver::solve(&m0.mean.to_rotation_matrix(), &tm.tilt, mount)?;
+    // Pass 2: all corrections at the first position.
+    let site = Site {
+        lat_rad: s0.lat,
+        lon_rad: s0.lon,
         height_m: 0.0,
     };
-    let close = |p: &Site, s: &Solution| {
-        (p.lat_rad - s.lat).abs() <= PRIOR_TOL_RAD
-            && ((p.lon_rad - s.lon) * s.lat.cos()).abs() <= PRIOR_TOL_RAD
-    };
-    // First pass at the prior position, or with annual aberration only (no position yet);
-    // then again at the position found until it agrees with the one reduced at.
-    let mut site = prior;
-    let mut passes = 0;
-    let (qs, applied, mean, solution) = loop {
-        passes += 1;
-        let (qs, applied) = reduce_at(site.as_ref())?;
-        let mean = karcher::mean(&qs, &kcfg)?;
-        let solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, mount)?;
-        let done = site.as_ref().is_some_and(|p| close(p, &solution));
-        if done || passes >= MAX_PASSES {
-            break (qs, applied, mean, solution);
+    let mid = frames.len() / 2;
+    let mut applied = Applied::default();
+    qs.clear();
+    for (i, (f, c)) in frames.iter().zip(&reported).enumerate() {
+        let r = reducer.reduce_detailed(f.utc, c, Some(&site))?;
+        if i == mid {
+            applied = r.applied;
         }
-        site = Some(site_of(&solution));
-    };
+        qs.push(UnitQuaternion::from_rotation_matrix(&r.c_s_e));
+    }
+    let mean = karcher::mean(&qs, &kcfg)?;
+    let solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, mount)?;
 
     let avg = Averaging {
         frames: mean.used.max(1),
