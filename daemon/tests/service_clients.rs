@@ -137,6 +137,27 @@ fn bad_clients_do_not_hurt_good_ones() {
     eprintln!("VmRSS before {rss0} kB, after {rss1} kB");
     assert!(rss1 < rss0 + 4096, "RSS grew from {rss0} kB to {rss1} kB");
 
+    // logrotate: the log is moved away, SIGHUP, and the next FIX lands in a new file.
+    let log = dir.join("fixes.ndjson");
+    let rotated = dir.join("fixes.ndjson.1");
+    std::fs::rename(&log, &rotated).expect("rotate");
+    let ok = std::process::Command::new("kill")
+        .args(["-HUP", &pid.to_string()])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(ok, "kill -HUP");
+    let (_, fix) = good.next_class("FIX", Duration::from_secs(10));
+    std::thread::sleep(Duration::from_millis(200));
+    let new = std::fs::read_to_string(&log).expect("a new log after SIGHUP");
+    let seq = fix["seq"].as_u64();
+    assert!(
+        new.lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .any(|v| v["class"] == "FIX" && v["seq"].as_u64() == seq),
+        "FIX {seq:?} not in the reopened log"
+    );
+
     stop.store(true, Ordering::Relaxed);
     let _ = writer.join();
     sigterm(pid);
