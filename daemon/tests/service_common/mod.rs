@@ -228,13 +228,13 @@ pub fn config(dir: &Path, sc: &Scenario, links: &[PathBuf], port: u16, frames: u
         for (key, v) in k {
             t.push_str(&format!("{key} = {v}\n"));
         }
-        // By default the tracker is placed by receive time: on a loaded machine the
-        // receive-time jitter makes the pipeline's early device-clock rate fit (offset and
-        // rate over a few seconds) wrong by percent, and the motion check then discards
-        // windows. STARFIX_TEST_TRACKER_TIMESTAMPS=device tests the device-clock path.
+        // The tracker is placed by its own time stamps fitted to receive times (the
+        // default, `device`); STARFIX_TEST_TRACKER_TIMESTAMPS=receive places it by receive
+        // time instead (the pipeline fits a clock rate only over ≥ 30 s since 8a2e151, so
+        // receive jitter on a loaded machine no longer skews short windows).
         if role == "tracker" {
             let ts = std::env::var("STARFIX_TEST_TRACKER_TIMESTAMPS")
-                .unwrap_or_else(|_| "receive".into());
+                .unwrap_or_else(|_| "device".into());
             t.push_str(&format!("timestamps = {ts:?}\n"));
         }
     }
