@@ -417,11 +417,13 @@ impl Source {
 }
 
 /// When the fix log file is flushed to disk.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Fsync {
     /// After every line.
     Always,
+    /// At most every this many seconds while something is unsynced (`fsync = "interval"`,
+    /// `fsync_interval_s`): bounds the fixes a power cut can lose, for slow flash.
+    Interval(f64),
     /// Left to the operating system.
     Never,
 }
@@ -1139,10 +1141,39 @@ fn parse_publish(file: &str, t: Table, dir: &Path) -> Result<Publish, ConfigErro
     let unix = r.path("unix", dir)?;
     let stdout: bool = r.or("stdout", false)?;
     let fpath = r.path("file", dir)?;
-    let fsync: Option<Fsync> = r.opt("fsync")?;
-    if fsync.is_some() && fpath.is_none() {
+    let fsync_key: Option<String> = r.opt("fsync")?;
+    let interval: Option<f64> = r.opt("fsync_interval_s")?;
+    if fsync_key.is_some() && fpath.is_none() {
         return Err(r.err("fsync", "only meaningful with file = \"…\""));
     }
+    let fsync = match (fsync_key.as_deref(), interval) {
+        (None | Some("always"), None) => Some(Fsync::Always),
+        (Some("never"), None) => Some(Fsync::Never),
+        (Some("interval"), Some(s)) if s.is_finite() && s > 0.0 && s <= 3600.0 => {
+            Some(Fsync::Interval(s))
+        }
+        (Some("interval"), Some(s)) => {
+            return Err(r.err(
+                "fsync_interval_s",
+                format!("{s} is not a number of seconds in (0, 3600]"),
+            ))
+        }
+        (Some("interval"), None) => {
+            return Err(r.err("fsync_interval_s", "required with fsync = \"interval\""))
+        }
+        (_, Some(_)) => {
+            return Err(r.err(
+                "fsync_interval_s",
+                "only meaningful with fsync = \"interval\"",
+            ))
+        }
+        (Some(other), None) => {
+            return Err(r.err(
+                "fsync",
+                format!("{other:?} is not one of \"always\", \"interval\", \"never\""),
+            ))
+        }
+    };
     r.finish()?;
     Ok(Publish {
         tcp,
@@ -1254,6 +1285,31 @@ longitude_deg = 50.0
 
     fn err(text: &str) -> ConfigError {
         parse(text).expect_err("should be rejected")
+    }
+
+    #[test]
+    fn fsync_policies() {
+        let publish = |extra: &str| {
+            parse(&format!("[publish]\nfile = \"fix.log\"\n{extra}"))
+                .map(|c| c.publish.map(|p| p.fsync))
+        };
+        assert_eq!(publish("").ok(), Some(Some(Fsync::Always)));
+        assert_eq!(
+            publish("fsync = \"never\"\n").ok(),
+            Some(Some(Fsync::Never))
+        );
+        assert_eq!(
+            publish("fsync = \"interval\"\nfsync_interval_s = 2.5\n").ok(),
+            Some(Some(Fsync::Interval(2.5)))
+        );
+        let key = |extra: &str| publish(extra).expect_err("rejected").key;
+        assert_eq!(key("fsync = \"interval\"\n"), "publish.fsync_interval_s");
+        assert_eq!(
+            key("fsync = \"interval\"\nfsync_interval_s = 0.0\n"),
+            "publish.fsync_interval_s"
+        );
+        assert_eq!(key("fsync_interval_s = 1.0\n"), "publish.fsync_interval_s");
+        assert_eq!(key("fsync = \"sometimes\"\n"), "publish.fsync");
     }
 
     #[test]

@@ -247,7 +247,10 @@ pub async fn run(
 pub fn fsync_policy(cfg: &Config) -> filelog::Fsync {
     match cfg.publish.as_ref().map(|p| p.fsync) {
         Some(crate::config::Fsync::Never) => filelog::Fsync::Never,
-        _ => filelog::Fsync::EveryFix,
+        Some(crate::config::Fsync::Interval(s)) => {
+            filelog::Fsync::Interval(std::time::Duration::from_secs_f64(s))
+        }
+        Some(crate::config::Fsync::Always) | None => filelog::Fsync::EveryFix,
     }
 }
 
