@@ -1,7 +1,9 @@
 //! `starfixd --demo`: the whole service on a built-in simulated rig, with no hardware and no
 //! files: a level rig in Berlin (Sagitta at 10 Hz, a Jewell inclinometer at 20 Hz, NMEA
 //! time), 100-frame windows (a FIX every 10 s), the bundled IERS file compiled in. Fixes go
-//! to stdout and to gpsd-style TCP on 127.0.0.1:2949.
+//! to stdout and to gpsd-style TCP on 127.0.0.1:2949. The sensors carry the paper's white
+//! noise (σc 15″, σb 100″, σa 100 µg, Table 1) so the fixes scatter as a real rig's do; the
+//! biases are left out, so the published σ (which includes them) is larger than the scatter.
 
 use std::process::ExitCode;
 
@@ -33,6 +35,10 @@ longitude_deg = 13.378
 roll_deg = 0.4
 pitch_deg = -0.3
 azimuth_deg = 37.0
+[errors]
+tracker_cross_arcsec = 15.0
+tracker_roll_arcsec = 100.0
+accel_ug = 100.0
 [[sensor]]
 name = "tracker"
 role = "tracker"
