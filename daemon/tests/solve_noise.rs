@@ -1,7 +1,19 @@
-//! White noise at the paper's σc = 15″, σb = 100″, σa = 100 µg (Table 1) over 40 windows:
-//! the scatter of the fixes matches the reported σ within 15 % and the average NEES in
-//! (north, east) lies in [1.5, 2.6] (issue 4). Bias terms (alignment, gravity, clock) are
-//! configured zero since none is simulated, so the reported covariance is the white part.
+//! White noise at the paper's σc = 15″, σb = 100″, σa = 100 µg (Table 1): the scatter of the
+//! fixes matches the reported σ within 15 % and the average NEES in (north, east) lies in
+//! [1.5, 2.6] (issue 4). Bias terms (alignment, gravity, clock) are configured zero since
+//! none is simulated, so the reported covariance is the white part.
+//!
+//! **Why 200 windows, not the issue's 40.** Over n windows the RMS/σ ratio of one axis has
+//! a sampling sd of 1/√(2n) even when σ is exact: 0.112 at n = 40, so a 15 % band is only
+//! 1.34 sd and an honest covariance fails it ~18 % of the time per axis (NEES in
+//! [1.5, 2.6]: sd 2/√n = 0.32, ~9 %). Measured (h9, seeds 1–200 of this rig, 40 windows
+//! each): 65 of 200 seeds failed some check; over all 8000 windows the variance ratio
+//! (RMS/σ)² was 1.006 ± 0.016 north and 1.004 ± 0.016 east, mean NEES 2.010 — the reported
+//! σ is honest and the seed-1 failure (east RMS/σ 1.26) was sampling, not an unmodelled
+//! error (tracker times are device stamps, so σT does not enter here). At n = 200 the sd
+//! is 0.050 (15 % = 3 sd) and the NEES sd 0.14: an honest σ fails with probability ≈ 0.6 %,
+//! while a σ understated by 25 % fails with probability > 97 %. The seed is `Rig`'s
+//! default (1), fixed before looking at the result.
 
 #[path = "solve_support.rs"]
 mod support;
@@ -11,7 +23,7 @@ use fusion::covariance::EARTH_RADIUS_M;
 use nalgebra::{Matrix2, Vector2};
 use support::*;
 
-const WINDOWS: usize = 40;
+const WINDOWS: usize = 200;
 const FRAMES: usize = 100;
 
 #[test]
@@ -21,7 +33,8 @@ fn scatter_matches_sigma_and_nees_is_consistent() {
     rig.sigma_cross_arcsec = 15.0;
     rig.sigma_roll_arcsec = 100.0;
     rig.sigma_accel_ug = 100.0;
-    rig.seed = 4;
+    // Fixed a priori (the module doc), not chosen after a run.
+    rig.seed = 1;
     let red = reducer(Refraction::Bennett {
         pressure_kpa: 101.0,
         temperature_c: 10.0,
