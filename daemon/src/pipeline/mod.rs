@@ -25,6 +25,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 use fusion::correct::Reducer;
 use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas};
+use fusion::fix::FixConfig;
 use fusion::solver::{Deflection, Mount};
 use fusion::tilt::{self, Convention};
 use protocols::Observation;
@@ -176,19 +177,20 @@ pub struct Counters {
 /// `ratio` × the configured white noise on a tracker axis or tilt angle, or a quarter or
 /// more of its frames gated as outliers (a few misidentified star fields are far fewer).
 fn unsteady(s: &solve::Solved, e: &config::Errors, ratio: f64, frames: usize) -> Option<String> {
-    let outliers = s.mean.rejected.len();
+    let outliers = s.fix.rejected.len();
     if outliers * 4 >= frames.max(1) {
         return Some(format!(
             "{outliers} of {frames} tracker frames are outliers: the attitude was not steady"
         ));
     }
     let tilt_spec = e.accel_ug * 1e-6 / (std::f64::consts::PI / 648_000.0);
+    let tr = s.fix.scatter.tracker_rad;
     let checks = [
-        ("tracker cross x", s.mean.scatter[0], e.tracker_cross_arcsec),
-        ("tracker cross y", s.mean.scatter[1], e.tracker_cross_arcsec),
-        ("tracker roll", s.mean.scatter[2], e.tracker_roll_arcsec),
-        ("tilt x", s.tilt.scatter[0], tilt_spec),
-        ("tilt y", s.tilt.scatter[1], tilt_spec),
+        ("tracker cross x", tr[0], e.tracker_cross_arcsec),
+        ("tracker cross y", tr[1], e.tracker_cross_arcsec),
+        ("tracker roll", tr[2], e.tracker_roll_arcsec),
+        ("tilt x", s.fix.tilt.scatter[0], tilt_spec),
+        ("tilt y", s.fix.tilt.scatter[1], tilt_spec),
     ];
     for (name, scatter_rad, spec) in checks {
         let sc = solve::arcsec(scatter_rad);
@@ -491,22 +493,22 @@ impl Pipeline {
             gravity_ug: e.gravity_ug,
             clock_s: sigma_t,
         };
-        let solved = match solve::solve(
-            &self.reducer,
-            &spec,
-            &self.mount,
-            self.deflection.as_ref(),
-            &w.frames,
-            &samples,
-        ) {
+        let fcfg = FixConfig {
+            deflection: self.deflection,
+            // One pass at the solved position, as before `fusion::fix` existed: the default
+            // two move the golden fixes by a few mas (kept until they are regenerated).
+            position_passes: 1,
+            ..FixConfig::new(self.mount, spec)
+        };
+        let solved = match solve::solve(&self.reducer, &fcfg, &w.frames, &samples) {
             Ok(s) => s,
             Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
         };
-        if solved.mean.used < cfg.min_frames as usize {
+        if solved.fix.frames < cfg.min_frames as usize {
             let detail = format!(
                 "{} frames left after rejecting {} outliers, minimum {}",
-                solved.mean.used,
-                solved.mean.rejected.len(),
+                solved.fix.frames,
+                solved.fix.rejected.len(),
                 cfg.min_frames
             );
             return self.discard(&w, &samples, "too-few-frames", detail);
@@ -541,7 +543,7 @@ impl Pipeline {
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
             return self.discard(&w, &samples, "motion", detail);
         }
-        self.publish(&w, &samples, solved, start, end, sigma_t)
+        self.publish(&w, &samples, solved.fix, start, end, sigma_t)
     }
 
     fn iso(&self, t: f64) -> Option<String> {
@@ -578,7 +580,7 @@ impl Pipeline {
         &mut self,
         w: &Closed,
         samples: &[Sample],
-        s: solve::Solved,
+        s: fusion::fix::Fix,
         start: f64,
         end: f64,
         sigma_t: f64,
@@ -600,7 +602,7 @@ impl Pipeline {
                 *c += 1;
             }
         }
-        for r in &s.mean.rejected {
+        for r in &s.rejected {
             *rejected_by.entry("outlier".to_string()).or_default() += 1;
             if let Some(f) = w.frames.get(r.index) {
                 if let Some(c) = rej_per_source.get_mut(f.source) {
@@ -631,8 +633,8 @@ impl Pipeline {
                 });
             }
         }
-        let mw = Sigmas::of(&s.model_white);
-        let ew = Sigmas::of(&s.empirical_white);
+        let mw = Sigmas::of(&s.scatter.model_white);
+        let ew = Sigmas::of(&s.scatter.empirical_white);
         let eop = self
             .clock
             .utc_at(mid)
@@ -677,8 +679,8 @@ impl Pipeline {
             sigma_e_m: sig.east_m,
             sigma_azimuth_arcsec: solve::arcsec(sig.azimuth_rad),
             cov,
-            frames: s.mean.used,
-            rejected: s.mean.rejected.len() + w.dropped.len(),
+            frames: s.frames,
+            rejected: s.rejected.len() + w.dropped.len(),
             lat_geodetic: s.geodetic.map(|g| deg(g.lat)),
             lon_geodetic: s.geodetic.map(|g| deg(g.lon)),
             samples: samples.len(),
@@ -689,9 +691,9 @@ impl Pipeline {
             tilt_deg: [deg(s.tilt.tilt.roll), deg(s.tilt.tilt.pitch)],
             scatter: Scatter {
                 tracker_arcsec: [
-                    solve::arcsec(s.mean.scatter[0]),
-                    solve::arcsec(s.mean.scatter[1]),
-                    solve::arcsec(s.mean.scatter[2]),
+                    solve::arcsec(s.scatter.tracker_rad[0]),
+                    solve::arcsec(s.scatter.tracker_rad[1]),
+                    solve::arcsec(s.scatter.tracker_rad[2]),
                 ],
                 tilt_arcsec: [
                     solve::arcsec(s.tilt.scatter[0]),
