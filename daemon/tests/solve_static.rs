@@ -98,3 +98,47 @@ fn faults_leave_the_fix_unchanged_and_rejections_are_reported() {
     assert_eq!(fb[0]["rejected_by"]["outlier"], 3);
     assert_eq!(fb[0]["frames"], 297);
 }
+
+/// The pipeline's reducer interpolates its corrections between knots 60 s apart: over two
+/// minutes 30° off the zenith, with and without a site, it agrees with the knot-free
+/// star-field fit (`reduce_direct`) within 0.001″ — fusion's documented knot-reuse error;
+/// the interpolation itself adds at most A (ωe h)² / 8 = 5e-5″ (A = 20.5″, h = 60 s).
+#[test]
+fn pipeline_knots_match_the_direct_fit() {
+    let mut rig = Rig::zenith();
+    rig.mount_deg = [150.0, 0.0, 0.0];
+    let dir = scratch("knots");
+    let rec = Recordings {
+        sagitta: Vec::new(),
+        candump: String::new(),
+        nmea: String::new(),
+    };
+    let cfg = daemon::config::Config::load(&write(&dir, &rig, &rec, "")).expect("config");
+    let red = daemon::pipeline::reducer_from_config(&cfg).expect("reducer");
+    let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
+    let c_s_e = fusion::solver::forward(lat, lon, &rig.tilt(), 0.5, &rig.mount());
+    let site = fusion::correct::Site {
+        lat_rad: lat,
+        lon_rad: lon,
+        height_m: 0.0,
+    };
+    for k in 0..172 {
+        let t = fusion::Utc::from_posix_micros(rig.start_us + k * 700_000, false).expect("utc");
+        let c_s_i = red.earth().c_e_i(t).expect("c_e_i") * c_s_e;
+        for s in [None, Some(&site)] {
+            let a = red.reduce(t, &c_s_i, s).expect("reduce");
+            let b = red.reduce_direct(t, &c_s_i, s).expect("direct");
+            // |vee of the skew part| = sin(angle): exact for small angles, unlike acos.
+            let m = (a.inverse() * b).into_inner();
+            let v = nalgebra::Vector3::new(
+                m[(2, 1)] - m[(1, 2)],
+                m[(0, 2)] - m[(2, 0)],
+                m[(1, 0)] - m[(0, 1)],
+            );
+            let d = 0.5 * v.norm() / AS;
+            assert!(d <= 0.001, "frame {k} site {}: {d}\"", s.is_some());
+        }
+    }
+    // 120 s: three knots per site key, not thirty.
+    assert!(red.knots_computed() <= 8, "{}", red.knots_computed());
+}

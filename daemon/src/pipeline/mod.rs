@@ -155,8 +155,20 @@ pub fn reducer_from_config(c: &Config) -> Result<Reducer, crate::exit::ConfigErr
             temperature_c: c.refraction.temperature_c,
         },
     };
-    Reducer::new(earth, refraction).map_err(|e| err("refraction", e.to_string()))
+    Reducer::new(earth, refraction)
+        .and_then(|r| r.with_knots(KNOT_S, KNOT_REUSE_ARCSEC))
+        .map_err(|e| err("refraction", e.to_string()))
 }
+
+/// Knot spacing of the reducer, seconds. For a static rig diurnal aberration and refraction
+/// are constant in the Earth frame; only annual aberration turns with the Earth (amplitude
+/// A ≤ 20.5″ at ωe), so linear interpolation between knots h apart errs by at most
+/// A (ωe h)² / 8 = 5e-5″ at h = 60 s. Fusion's default 4 s made the knot fits (a refraction
+/// fixed point per virtual star) 80 % of a one-hour solve.
+const KNOT_S: f64 = 60.0;
+
+/// Knot reuse tolerance, arcseconds (fusion's default: second order below 0.001″).
+const KNOT_REUSE_ARCSEC: f64 = 600.0;
 
 /// Counters of what the pipeline took in.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
