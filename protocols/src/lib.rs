@@ -22,6 +22,7 @@ pub mod error;
 pub mod j1939;
 pub mod jewell;
 pub mod jsonl;
+mod lines;
 pub mod native;
 pub mod nivel;
 pub mod nmea;

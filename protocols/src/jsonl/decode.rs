@@ -1,5 +1,6 @@
 //! Line decoder.
 
+use crate::lines::LineBuffer;
 use crate::native::Solution;
 use crate::{DecodeStats, Decoder, DeviceTime, TimeScale};
 use serde_json::Value;
@@ -15,8 +16,7 @@ pub const MAX_LINE: usize = 4096;
 /// line without a newline is held until its newline arrives.
 #[derive(Debug, Clone, Default)]
 pub struct JsonlDecoder {
-    line: Vec<u8>,
-    overflowed: bool,
+    lines: LineBuffer<MAX_LINE>,
     stats: DecodeStats,
 }
 
@@ -92,39 +92,19 @@ impl Decoder for JsonlDecoder {
 
     fn feed(&mut self, bytes: &[u8]) -> Vec<Solution> {
         let mut out = Vec::new();
-        let mut rest = bytes;
-        while !rest.is_empty() {
-            let nl = rest.iter().position(|&b| b == b'\n');
-            let (part, done) = match nl {
-                Some(i) => (&rest[..i], true),
-                None => (rest, false),
-            };
-            rest = nl.map_or(&[][..], |i| &rest[i + 1..]);
-            if !self.overflowed {
-                if self.line.len() + part.len() > MAX_LINE {
-                    self.stats.overflow += 1;
-                    self.overflowed = true;
-                    self.line.clear();
-                } else {
-                    self.line.extend_from_slice(part);
+        self.lines.feed(bytes, &mut self.stats, |line, stats| {
+            if line.trim_ascii().is_empty() {
+                return;
+            }
+            match parse(line) {
+                Ok(s) => {
+                    stats.frames += 1;
+                    out.push(s);
                 }
+                Err(Refusal::Unknown) => stats.unknown += 1,
+                Err(Refusal::Invalid) => stats.invalid += 1,
             }
-            if !done {
-                break;
-            }
-            if !self.overflowed && !self.line.trim_ascii().is_empty() {
-                match parse(&self.line) {
-                    Ok(s) => {
-                        self.stats.frames += 1;
-                        out.push(s);
-                    }
-                    Err(Refusal::Unknown) => self.stats.unknown += 1,
-                    Err(Refusal::Invalid) => self.stats.invalid += 1,
-                }
-            }
-            self.line.clear();
-            self.overflowed = false;
-        }
+        });
         out
     }
 

@@ -1,5 +1,6 @@
 //! Line decoder and the re-stamping adapter.
 
+use crate::lines::LineBuffer;
 use crate::{DecodeStats, Decoder, DeviceTime, Observation, TimeScale};
 
 /// Most bytes one line carries.
@@ -22,8 +23,7 @@ pub struct Chunk {
 /// digits), `overflow` (a line over [`MAX_LINE`]).
 #[derive(Debug, Clone, Default)]
 pub struct StampedDecoder {
-    line: Vec<u8>,
-    overflowed: bool,
+    lines: LineBuffer<MAX_LINE>,
     stats: DecodeStats,
 }
 
@@ -74,39 +74,19 @@ impl Decoder for StampedDecoder {
 
     fn feed(&mut self, bytes: &[u8]) -> Vec<Chunk> {
         let mut out = Vec::new();
-        let mut rest = bytes;
-        while !rest.is_empty() {
-            let nl = rest.iter().position(|&b| b == b'\n');
-            let (part, done) = match nl {
-                Some(i) => (&rest[..i], true),
-                None => (rest, false),
-            };
-            rest = nl.map_or(&[][..], |i| &rest[i + 1..]);
-            if !self.overflowed {
-                if self.line.len() + part.len() > MAX_LINE {
-                    self.stats.overflow += 1;
-                    self.overflowed = true;
-                    self.line.clear();
-                } else {
-                    self.line.extend_from_slice(part);
+        self.lines.feed(bytes, &mut self.stats, |line, stats| {
+            let l = line.trim_ascii();
+            if l.is_empty() || l.starts_with(b"#") {
+                return;
+            }
+            match parse(l) {
+                Some(c) => {
+                    stats.frames += 1;
+                    out.push(c);
                 }
+                None => stats.invalid += 1,
             }
-            if !done {
-                break;
-            }
-            let l = self.line.trim_ascii();
-            if !self.overflowed && !l.is_empty() && !l.starts_with(b"#") {
-                match parse(l) {
-                    Some(c) => {
-                        self.stats.frames += 1;
-                        out.push(c);
-                    }
-                    None => self.stats.invalid += 1,
-                }
-            }
-            self.line.clear();
-            self.overflowed = false;
-        }
+        });
         out
     }
 
