@@ -1,4 +1,5 @@
-//! Framing shared by the stream decoders: a bounded line buffer (the line protocols).
+//! Framing shared by the stream decoders: a bounded line buffer (the line protocols) and a
+//! sync-search buffer with resync accounting (the binary serial protocols).
 
 use crate::DecodeStats;
 
@@ -47,5 +48,58 @@ impl<const MAX: usize> LineBuffer<MAX> {
             self.line.clear();
             self.overflowed = false;
         }
+    }
+}
+
+/// What a sync-search step found at the front of the buffer.
+pub(crate) enum Step<F> {
+    /// Not enough bytes to decide.
+    NeedMore,
+    /// Drop this many bytes (no start, or a false start).
+    Skip(usize),
+    /// Consume a whole frame of this many bytes, yielding it or not.
+    Frame(usize, Option<F>),
+}
+
+/// Buffers a byte stream and runs a decoder's `step` over it, counting one `resyncs` per run
+/// of skipped bytes (whatever the chunking) and every skipped byte in `skipped_bytes`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct SyncBuffer {
+    buf: Vec<u8>,
+    /// Inside a run of skipped bytes.
+    skipping: bool,
+}
+
+impl SyncBuffer {
+    /// Appends `bytes` and steps until `step` needs more; keeps the undecided tail.
+    pub(crate) fn feed<F>(
+        &mut self,
+        bytes: &[u8],
+        stats: &mut DecodeStats,
+        step: impl Fn(&[u8], &mut DecodeStats) -> Step<F>,
+    ) -> Vec<F> {
+        self.buf.extend_from_slice(bytes);
+        let mut out = Vec::new();
+        let mut pos = 0;
+        loop {
+            match step(&self.buf[pos..], stats) {
+                Step::NeedMore => break,
+                Step::Skip(n) => {
+                    if !self.skipping {
+                        stats.resyncs += 1;
+                    }
+                    self.skipping = true;
+                    stats.skipped_bytes += n as u64;
+                    pos += n;
+                }
+                Step::Frame(n, f) => {
+                    self.skipping = false;
+                    out.extend(f);
+                    pos += n;
+                }
+            }
+        }
+        self.buf.drain(..pos);
+        out
     }
 }

@@ -1,6 +1,7 @@
 //! Stream decoder: start byte, length, checksum, command.
 
 use super::frame::{bcd3, Reading, READING_CMD, READING_LEN, START};
+use crate::lines::{Step, SyncBuffer};
 use crate::{DecodeStats, Decoder};
 
 /// Largest LEN accepted; longer claims are treated as a false start byte.
@@ -15,9 +16,8 @@ pub const MAX_LEN: u8 = 32;
 /// after the false start byte, so a frame inside the rejected span is still found.
 #[derive(Debug, Clone, Default)]
 pub struct JewellDecoder {
-    buf: Vec<u8>,
+    buf: SyncBuffer,
     stats: DecodeStats,
-    skipping: bool,
 }
 
 impl JewellDecoder {
@@ -27,13 +27,7 @@ impl JewellDecoder {
     }
 }
 
-enum Step {
-    NeedMore,
-    Skip(usize),
-    Frame(usize, Option<Reading>),
-}
-
-fn step(b: &[u8], stats: &mut DecodeStats) -> Step {
+fn step(b: &[u8], stats: &mut DecodeStats) -> Step<Reading> {
     let Some(start) = b.iter().position(|&c| c == START) else {
         return if b.is_empty() {
             Step::NeedMore
@@ -92,29 +86,7 @@ impl Decoder for JewellDecoder {
     type Frame = Reading;
 
     fn feed(&mut self, bytes: &[u8]) -> Vec<Reading> {
-        self.buf.extend_from_slice(bytes);
-        let mut out = Vec::new();
-        let mut pos = 0;
-        loop {
-            match step(&self.buf[pos..], &mut self.stats) {
-                Step::NeedMore => break,
-                Step::Skip(n) => {
-                    if !self.skipping {
-                        self.stats.resyncs += 1;
-                    }
-                    self.skipping = true;
-                    self.stats.skipped_bytes += n as u64;
-                    pos += n;
-                }
-                Step::Frame(n, f) => {
-                    self.skipping = false;
-                    out.extend(f);
-                    pos += n;
-                }
-            }
-        }
-        self.buf.drain(..pos);
-        out
+        self.buf.feed(bytes, &mut self.stats, step)
     }
 
     fn stats(&self) -> &DecodeStats {

@@ -1,6 +1,7 @@
 //! Serial form: `F5 7A | version | length | payload | CRC-32C`.
 
 use super::frame::{Solution, PAYLOAD_LEN, VERSION};
+use crate::lines::{Step, SyncBuffer};
 use crate::{DecodeStats, Decoder};
 
 /// The two sync bytes that open a serial frame.
@@ -23,10 +24,8 @@ pub const CRC32C: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
 /// frame hidden inside a corrupt one is still found.
 #[derive(Debug, Clone, Default)]
 pub struct NativeDecoder {
-    buf: Vec<u8>,
+    buf: SyncBuffer,
     stats: DecodeStats,
-    /// Inside a run of skipped bytes (one resync per run, whatever the chunking).
-    skipping: bool,
 }
 
 impl NativeDecoder {
@@ -36,15 +35,7 @@ impl NativeDecoder {
     }
 }
 
-enum Step {
-    NeedMore,
-    /// Drop this many bytes (a false start).
-    Skip(usize),
-    /// Consume a whole frame, yielding it or not.
-    Frame(Option<Solution>),
-}
-
-fn step(b: &[u8], stats: &mut DecodeStats) -> Step {
+fn step(b: &[u8], stats: &mut DecodeStats) -> Step<Solution> {
     // Look for the sync pair; keep a trailing first sync byte for the next chunk.
     let Some(start) = b.windows(2).position(|w| w == SYNC) else {
         let keep = usize::from(b.last() == Some(&SYNC[0]));
@@ -82,11 +73,11 @@ fn step(b: &[u8], stats: &mut DecodeStats) -> Step {
     match Solution::from_payload(&payload) {
         Ok(s) => {
             stats.frames += 1;
-            Step::Frame(Some(s))
+            Step::Frame(SERIAL_LEN, Some(s))
         }
         Err(_) => {
             stats.invalid += 1;
-            Step::Frame(None)
+            Step::Frame(SERIAL_LEN, None)
         }
     }
 }
@@ -95,30 +86,7 @@ impl Decoder for NativeDecoder {
     type Frame = Solution;
 
     fn feed(&mut self, bytes: &[u8]) -> Vec<Solution> {
-        self.buf.extend_from_slice(bytes);
-        let mut out = Vec::new();
-        let mut pos = 0;
-        loop {
-            match step(&self.buf[pos..], &mut self.stats) {
-                Step::NeedMore => break,
-                Step::Skip(n) => {
-                    if !self.skipping {
-                        self.stats.resyncs += 1;
-                    }
-                    self.skipping = true;
-                    self.stats.skipped_bytes += n as u64;
-                    pos += n;
-                }
-                Step::Frame(f) => {
-                    self.skipping = false;
-                    out.extend(f);
-                    pos += SERIAL_LEN;
-                }
-            }
-        }
-        // What is left is shorter than one frame (the loop only stops on NeedMore).
-        self.buf.drain(..pos);
-        out
+        self.buf.feed(bytes, &mut self.stats, step)
     }
 
     fn stats(&self) -> &DecodeStats {
