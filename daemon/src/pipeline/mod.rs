@@ -279,6 +279,11 @@ impl Pipeline {
         &self.counters
     }
 
+    /// The reducer (Earth orientation, refraction, the knot cache and its counter).
+    pub fn reducer(&self) -> &Reducer {
+        &self.reducer
+    }
+
     /// The clock model.
     pub fn clock(&self) -> &Clock {
         &self.clock
