@@ -163,6 +163,16 @@ impl Compensation {
     }
 }
 
+/// The tilt observation of either slope message: pitch first, roll second, no device time.
+fn slope_tilt(pitch_deg: f64, roll_deg: f64, degraded: bool) -> Observation {
+    Observation::Tilt(Tilt {
+        time: None,
+        angles_deg: [pitch_deg, roll_deg],
+        temperature_c: None,
+        degraded,
+    })
+}
+
 /// Slope Sensor Information 2 (PGN 61481): pitch (first angle) and roll (second angle).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ssi2 {
@@ -193,12 +203,7 @@ impl Ssi2 {
 
     /// As a tilt observation: pitch first, roll second, no device time.
     pub fn to_observation(&self) -> Observation {
-        Observation::Tilt(Tilt {
-            time: None,
-            angles_deg: [self.pitch_deg, self.roll_deg],
-            temperature_c: None,
-            degraded: self.degraded(),
-        })
+        slope_tilt(self.pitch_deg, self.roll_deg, self.degraded())
     }
 }
 
@@ -233,12 +238,7 @@ impl Ssi {
 
     /// As a tilt observation: pitch first, roll second, no device time.
     pub fn to_observation(&self) -> Observation {
-        Observation::Tilt(Tilt {
-            time: None,
-            angles_deg: [self.pitch_deg, self.roll_deg],
-            temperature_c: None,
-            degraded: self.degraded(),
-        })
+        slope_tilt(self.pitch_deg, self.roll_deg, self.degraded())
     }
 }
 
