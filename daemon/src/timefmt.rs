@@ -3,20 +3,6 @@
 
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
-/// Days since 1970-01-01 → (year, month, day), proleptic Gregorian (H. Hinnant,
-/// `civil_from_days`).
-fn civil_from_days(days: i64) -> (i64, u32, u32) {
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (yoe + era * 400 + i64::from(month <= 2), month, day)
-}
-
 fn format(year: i64, month: u32, day: u32, micros_of_day: i64) -> String {
     // micros_of_day < 86_401_000_000: at or past 86 400 s only inside a leap second.
     let secs = micros_of_day / 1_000_000;
@@ -41,8 +27,8 @@ pub fn iso_posix_micros(micros: i64, leap: bool) -> String {
     if leap {
         of_day += 1_000_000;
     }
-    let (y, m, d) = civil_from_days(days);
-    format(y, m, d, of_day)
+    let (y, m, d) = protocols::canopen_time::civil_from_days(days);
+    format(i64::from(y), u32::from(m), u32::from(d), of_day)
 }
 
 /// TAI − UTC (s) at a POSIX instant, from fusion's built-in leap-second table (10 s before

@@ -69,7 +69,7 @@ pub(crate) fn days_in_month(year: i32, month: u8) -> u8 {
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant, "chrono-compatible
 /// low-level date algorithms", `days_from_civil`).
-pub(crate) fn days_from_civil(year: i32, month: u8, day: u8) -> i64 {
+pub fn days_from_civil(year: i32, month: u8, day: u8) -> i64 {
     let y = i64::from(year) - i64::from(month <= 2);
     let era = y.div_euclid(400);
     let yoe = y - era * 400;
@@ -79,8 +79,9 @@ pub(crate) fn days_from_civil(year: i32, month: u8, day: u8) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
-/// The inverse of [`days_from_civil`] (Hinnant's `civil_from_days`).
-pub(crate) fn civil_from_days(days: i64) -> (i32, u8, u8) {
+/// The inverse of [`days_from_civil`] (Hinnant's `civil_from_days`): (year, month, day). The
+/// year fits `i32` for any `|days|` under 7.8e11 (every day count of an `i64` of POSIX µs).
+pub fn civil_from_days(days: i64) -> (i32, u8, u8) {
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;

@@ -11,6 +11,6 @@ mod frame;
 
 pub use decode::CanopenTimeDecoder;
 pub use encode::encode_time;
-pub use frame::{TimeOfDay, DEFAULT_COB_ID};
+pub use frame::{civil_from_days, days_from_civil, TimeOfDay, DEFAULT_COB_ID};
 
 pub(crate) use frame::days_in_month;
