@@ -31,6 +31,16 @@ pub fn iso_posix_micros(micros: i64, leap: bool) -> String {
     format(i64::from(y), u32::from(m), u32::from(d), of_day)
 }
 
+/// POSIX microseconds of a UTC time mark; a leap second's 23:59:60.x reads as the next day's
+/// first second, as POSIX time does. `None` for a non-finite second.
+pub fn mark_posix_micros(m: &TimeMark) -> Option<i64> {
+    if !m.second_of_day.is_finite() {
+        return None;
+    }
+    let days = protocols::canopen_time::days_from_civil(m.year, m.month, m.day);
+    Some(days * 86_400_000_000 + (m.second_of_day * 1e6).round() as i64)
+}
+
 /// TAI − UTC (s) at a POSIX instant, from fusion's built-in leap-second table (10 s before
 /// 1972, where that table stops).
 fn tai_minus_utc_s(posix_micros: i64) -> i64 {
@@ -78,6 +88,28 @@ pub fn iso_mark(m: &TimeMark) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn marks_to_posix() {
+        let mark = |year, month, day, second_of_day| TimeMark {
+            year,
+            month,
+            day,
+            second_of_day,
+            valid: true,
+        };
+        // 2024-02-29T00:00:00Z is POSIX 1 709 164 800 s (date -d 2024-02-29Z +%s).
+        assert_eq!(
+            mark_posix_micros(&mark(2024, 2, 29, 0.0)),
+            Some(1_709_164_800_000_000)
+        );
+        // 2016-12-31T23:59:60.5 reads as 2017-01-01T00:00:00.5, POSIX 1 483 228 800.5 s.
+        assert_eq!(
+            mark_posix_micros(&mark(2016, 12, 31, 86_400.5)),
+            Some(1_483_228_800_500_000)
+        );
+        assert_eq!(mark_posix_micros(&mark(2016, 12, 31, f64::NAN)), None);
+    }
 
     #[test]
     fn posix_examples() {

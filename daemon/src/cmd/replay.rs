@@ -203,13 +203,7 @@ pub fn serial_schedule(bytes: &[u8], pace: SerialPace) -> Vec<(i64, Vec<u8>)> {
 }
 
 fn mark_us(m: &protocols::TimeMark) -> Option<i64> {
-    let days = crate::sim::scenario::days_from_civil(
-        i64::from(m.year),
-        u32::from(m.month),
-        u32::from(m.day),
-    );
-    let us = (m.second_of_day * 1e6).round() as i64;
-    (m.second_of_day.is_finite()).then_some(days * 86_400_000_000 + us)
+    crate::timefmt::mark_posix_micros(m)
 }
 
 /// Sleeps until `t_us` of the recording is due: `start` is the wall instant of `t0_us`.

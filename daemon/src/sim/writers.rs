@@ -103,8 +103,9 @@ use protocols::{cia410, j1939, jewell, native, nivel, nmea, sagitta, stamped, Ti
 use rand::Rng;
 
 use super::rig::stream;
-use super::scenario::{civil_from_days, SensorSpec};
+use super::scenario::SensorSpec;
 use super::sensors::Sample;
+use protocols::canopen_time::civil_from_days;
 
 /// What goes on the wire at one instant.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -390,15 +391,14 @@ impl Writer {
             }
             (p, Sample::Time { time_us }) => {
                 let secs = time_us.div_euclid(1_000_000);
-                let (y, m, d) = civil_from_days(secs.div_euclid(86_400));
+                let (year, m, d) = civil_from_days(secs.div_euclid(86_400));
                 let sod_us = time_us.rem_euclid(86_400_000_000);
-                let year = i32::try_from(y).unwrap_or(0);
                 match p {
                     Protocol::Nmea => {
                         let mark = protocols::TimeMark {
                             year,
-                            month: m as u8,
-                            day: d as u8,
+                            month: m,
+                            day: d,
                             second_of_day: sod_us as f64 * 1e-6,
                             valid: true,
                         };
@@ -418,8 +418,8 @@ impl Writer {
                         let sod = sod_us as f64 * 1e-6;
                         let t = j1939::TimeDate {
                             year,
-                            month: m as u8,
-                            day: d as u8,
+                            month: m,
+                            day: d,
                             hour: (sod / 3600.0) as u8,
                             minute: (sod / 60.0 % 60.0) as u8,
                             second: (sod % 60.0 * 4.0).floor() / 4.0,
@@ -433,8 +433,8 @@ impl Writer {
                     Protocol::CanopenTime => {
                         let t = protocols::canopen_time::TimeOfDay::from_civil(
                             year,
-                            m as u8,
-                            d as u8,
+                            m,
+                            d,
                             (sod_us / 1000) as u32,
                         )
                         .map_err(ctx)?;

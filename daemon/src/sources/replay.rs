@@ -57,10 +57,7 @@ fn obs_time_us(obs: &Observation) -> Option<i64> {
     let dt = match obs {
         Observation::Attitude(a) => a.time,
         Observation::Tilt(t) => t.time,
-        Observation::Time(m) => {
-            let days = days_from_civil(i64::from(m.year), m.month.into(), m.day.into());
-            return Some(days * 86_400_000_000 + (m.second_of_day * 1e6) as i64);
-        }
+        Observation::Time(m) => return crate::timefmt::mark_posix_micros(m),
     }?;
     // Only the spacing matters for pacing; TAI and GPS are brought near UTC by their
     // offsets at the time of writing (37 s, 18 s) so mixed sources stay close.
@@ -70,17 +67,6 @@ fn obs_time_us(obs: &Observation) -> Option<i64> {
         TimeScale::Gps => dt.micros - 18_000_000,
         _ => dt.micros,
     })
-}
-
-/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's `days_from_civil`).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y.rem_euclid(400);
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
 }
 
 /// Plays a recording once, then reports `finished`.
@@ -196,18 +182,4 @@ pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut
         }
     }
     ctx.set_state(SourceState::Finished, None);
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn days_from_civil_known_dates() {
-        assert_eq!(days_from_civil(1970, 1, 1), 0);
-        // 2000-01-01 is MJD 51544, and 1970-01-01 is MJD 40587.
-        assert_eq!(days_from_civil(2000, 1, 1), 51_544 - 40_587);
-        // 2024-02-29: POSIX 1709164800 / 86400.
-        assert_eq!(days_from_civil(2024, 2, 29), 1_709_164_800 / 86_400);
-    }
 }
