@@ -2,6 +2,12 @@
 //! inclinometer, 1 Hz NMEA time) from bytes to FIX JSON — decoders, time-ordered merge,
 //! clock model, windows, reduction, Karcher mean, solve, covariance — as `starfix solve`
 //! runs it (file reading excluded).
+//!
+//! Measured (2-core VM, release, h9): 273 ms with fusion's 4-s knots, 113 ms with the
+//! pipeline's 60-s knots (244 knot fits per hour). `scripts/numpy_reference.py` (the same
+//! reduction from arrays, numpy + pyerfa) takes 2.5–2.9 s: ~22×, short of the 50× target.
+//! What is left is mostly in fusion's knot fits (Bennett's fixed point, a `tan` per star per
+//! step), the decoders and the merge.
 
 #[path = "../tests/solve_support.rs"]
 mod support;
