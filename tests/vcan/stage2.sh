@@ -128,7 +128,9 @@ for name in $(cat $S/cases.list); do
 		i=$((i + 1))
 	done
 	echo "$(nfix "$R/fix.ndjson") of $want FIX objects in the file log, $i s after the replay"
-	printf '?DEVICES;\n' | timeout 5 nc 127.0.0.1 2949 >"$R/devices.ndjson" 2>/dev/null
+	# Keep the request side open a moment: busybox nc quits at EOF on stdin, which can be
+	# before the service's answer arrives.
+	{ printf '?DEVICES;\n'; sleep 2; } | timeout 5 nc 127.0.0.1 2949 >"$R/devices.ndjson" 2>/dev/null
 	kill -TERM $svc
 	i=0
 	while kill -0 $svc 2>/dev/null && [ $i -lt 50 ]; do
