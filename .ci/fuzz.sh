@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs every cargo-fuzz target in protocols/fuzz for $1 seconds each (no sanitizer, so it
+# Runs every cargo-fuzz target in protocols/fuzz (the decoders and the daemon's configuration
+# parser) for $1 seconds each (no sanitizer, so it
 # builds on stable; see shared build notes). A crash fails CI and leaves its input in
 # protocols/fuzz/artifacts/.
 set -euo pipefail

@@ -10,3 +10,8 @@ mkdir -p corpus/native_can
 # One complete classic set record per seed is rebuilt by the fuzzer quickly; start from the
 # serial payload bytes.
 cp ../src/native/testdata/solution.bin corpus/native_can/
+
+# The configuration parser: the example configuration and the golden rigs.
+mkdir -p corpus/config
+cp ../../systemd/rig.toml corpus/config/
+for f in ../../tests/replay/*/rig.toml; do cp "$f" "corpus/config/$(basename "$(dirname "$f")").toml"; done
