@@ -1,40 +1,12 @@
 //! Arbitrary CAN frames into the J1939 SSI2 decoder: the input is cut into records of
 //! `[id selector, length, data…]`; half the selectors land on the decoder's own id. Never
 //! panics, every frame is counted once, and every decoded frame re-encodes to one that
-//! decodes the same.
+//! decodes the same (see `check_can`).
 #![no_main]
-use embedded_can::{ExtendedId, Id, StandardId};
 use libfuzzer_sys::fuzz_target;
-use protocols::CanDecoder;
-
-fn id_of(sel: u8, next: u8) -> Option<Id> {
-    match sel % 4 {
-        0 | 1 => Some(Id::Extended(
-            ExtendedId::new(0x0CF0_29E2).unwrap_or(ExtendedId::ZERO),
-        )),
-        2 => StandardId::new(u16::from(sel) << 3 | u16::from(next & 7)).map(Id::Standard),
-        _ => ExtendedId::new(u32::from(sel) << 21 | u32::from(next) << 8 | 0xE2).map(Id::Extended),
-    }
-}
 
 fuzz_target!(|data: &[u8]| {
-    let mut dec = protocols::j1939::Ssi2Decoder::default();
-    let mut rest = data;
-    let mut n = 0u64;
-    while let [sel, len_byte, tail @ ..] = rest {
-        let len = usize::from(*len_byte % 65).min(tail.len());
-        let Some(id) = id_of(*sel, *len_byte) else {
-            return;
-        };
-        if let Some(f) = dec.handle(id, &tail[..len]) {
-            let (id2, data2) =
-                protocols::j1939::encode_ssi2(&f, 0xE2).expect("decoded SSI2 encodes");
-            let mut fresh = protocols::j1939::Ssi2Decoder::default();
-            assert_eq!(fresh.handle(id2, &data2), Some(f));
-        }
-        n += 1;
-        rest = &tail[len..];
-    }
-    let s = dec.stats();
-    assert_eq!(s.frames + s.errors(), n);
+    starfix_protocols_fuzz::check_can::<protocols::j1939::Ssi2Decoder, _>(data, 0x0CF0_29E2, |f| {
+        protocols::j1939::encode_ssi2(f, 0xE2).expect("a decoded SSI2 frame encodes")
+    });
 });
