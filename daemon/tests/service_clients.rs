@@ -17,18 +17,15 @@ const FRAMES: u32 = 20;
 
 #[test]
 fn bad_clients_do_not_hurt_good_ones() {
-    let dir = scratch("clients");
-    let start_us = (now_us() / 1_000_000 + 3) * 1_000_000;
-    let sc = scenario(start_us, DURATION_S, 100.0);
-    let links: Vec<_> = ["tracker", "inclinometer", "gnss"]
-        .iter()
-        .map(|n| dir.join(format!("usb-{n}")))
-        .collect();
-    let tcp = free_port();
-    let cfg = config(&dir, &sc, &links, tcp, FRAMES);
-    let mut daemon = start(&cfg, &dir);
+    let Launched {
+        dir,
+        sc,
+        tcp,
+        mut daemon,
+        ports,
+        ..
+    } = launch("clients", DURATION_S, FRAMES);
     let pid = daemon.child.id();
-    let ports: Vec<Port> = links.into_iter().map(Port::new).collect();
     let mut good = Client::connect(tcp);
     good.send("?WATCH={\"enable\":true};\n");
     let (writer, stop, _log) = spawn_writer(

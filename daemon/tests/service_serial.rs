@@ -19,19 +19,14 @@ const OUTAGE_S: f64 = 2.0;
 
 #[test]
 fn serial_rig_publishes_recovers_and_stops_cleanly() {
-    let dir = scratch("serial");
-    // The scenario starts 2 s from now so the service is up before the first byte.
-    let start_us = (now_us() / 1_000_000 + 3) * 1_000_000;
-    let sc = scenario(start_us, DURATION_S, 100.0);
-    let links: Vec<_> = ["tracker", "inclinometer", "gnss"]
-        .iter()
-        .map(|n| dir.join(format!("usb-{n}")))
-        .collect();
-    let tcp = free_port();
-    let cfg = config(&dir, &sc, &links, tcp, FRAMES);
-    let mut daemon = start(&cfg, &dir);
-    // The adapters appear after the service started (see `start`): it finds them on retry.
-    let ports: Vec<Port> = links.into_iter().map(Port::new).collect();
+    let Launched {
+        dir,
+        start_us,
+        sc,
+        tcp,
+        mut daemon,
+        ports,
+    } = launch("serial", DURATION_S, FRAMES);
     let mut watcher = Client::connect(tcp);
     watcher.send("?WATCH={\"enable\":true};\n");
     let (_, devices) = watcher.next_class("DEVICES", Duration::from_secs(5));

@@ -16,18 +16,14 @@ fn soak_cpu_and_memory() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(180.0);
-    let dir = scratch("soak");
-    let start_us = (now_us() / 1_000_000 + 3) * 1_000_000;
-    let sc = scenario(start_us, soak_s + 20.0, 100.0);
-    let links: Vec<_> = ["tracker", "inclinometer", "gnss"]
-        .iter()
-        .map(|n| dir.join(format!("usb-{n}")))
-        .collect();
-    let tcp = free_port();
-    let cfg = config(&dir, &sc, &links, tcp, 300);
-    let mut daemon = start(&cfg, &dir);
+    let Launched {
+        sc,
+        tcp,
+        mut daemon,
+        ports,
+        ..
+    } = launch("soak", soak_s + 20.0, 300);
     let pid = daemon.child.id();
-    let ports: Vec<Port> = links.into_iter().map(Port::new).collect();
     let mut watcher = Client::connect(tcp);
     watcher.send("?WATCH={\"enable\":true};\n");
     let (writer, stop, _log) = spawn_writer(

@@ -265,6 +265,47 @@ impl Drop for Daemon {
 ///
 /// Start it before creating any pty: serialport's pty fds are not close-on-exec, and a child
 /// that inherits a master keeps the "device" alive after the test unplugs it.
+/// A simulated serial rig (tracker, inclinometer, NMEA on ptys behind `usb-*` links) and the
+/// service started on it, as every service test sets them up.
+pub struct Launched {
+    /// The test's scratch folder (config, file log `fixes.ndjson`, links).
+    pub dir: PathBuf,
+    /// POSIX µs of the scenario's start: 3 s from now, so the service is up before the
+    /// first byte.
+    pub start_us: i64,
+    /// The scenario.
+    pub sc: Scenario,
+    /// The service's TCP port.
+    pub tcp: u16,
+    /// The running service.
+    pub daemon: Daemon,
+    /// The pty pairs, created after the service (see `start`): it finds them on retry.
+    pub ports: Vec<Port>,
+}
+
+/// Starts starfixd on a simulated rig of `duration_s` with windows of `frames` tracker frames.
+pub fn launch(name: &str, duration_s: f64, frames: u32) -> Launched {
+    let dir = scratch(name);
+    let start_us = (now_us() / 1_000_000 + 3) * 1_000_000;
+    let sc = scenario(start_us, duration_s, 100.0);
+    let links: Vec<_> = ["tracker", "inclinometer", "gnss"]
+        .iter()
+        .map(|n| dir.join(format!("usb-{n}")))
+        .collect();
+    let tcp = free_port();
+    let cfg = config(&dir, &sc, &links, tcp, frames);
+    let daemon = start(&cfg, &dir);
+    let ports = links.into_iter().map(Port::new).collect();
+    Launched {
+        dir,
+        start_us,
+        sc,
+        tcp,
+        daemon,
+        ports,
+    }
+}
+
 pub fn start(config: &Path, dir: &Path) -> Daemon {
     let log = std::fs::File::create(dir.join("starfixd.log")).expect("log");
     let child = Command::new(env!("CARGO_BIN_EXE_starfixd"))
