@@ -21,7 +21,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use sofars::astro::ab;
 use sofars::coords::gd2gc;
 use sofars::eph::epv00;
@@ -134,12 +134,57 @@ impl Refraction {
                 pressure_kpa,
                 temperature_c,
             } => {
-                let k = (pressure_kpa / 101.0) * (283.0 / (273.0 + temperature_c)) / 60.0;
-                let cot = |h_deg: f64| 1.0 / (h_deg + 7.31 / (h_deg + 4.4)).to_radians().tan();
-                (k * (cot(el_app.to_degrees()) - cot(90.0))).to_radians()
+                let k = Self::bennett_k(pressure_kpa, temperature_c);
+                (k * (bennett_cot(el_app.to_degrees()) - bennett_cot(90.0))).to_radians()
             }
         }
     }
+
+    /// Eq. (2)'s factor `(1/60)(P/101)(283/(273+T))`, degrees per unit cotangent.
+    fn bennett_k(pressure_kpa: f64, temperature_c: f64) -> f64 {
+        (pressure_kpa / 101.0) * (283.0 / (273.0 + temperature_c)) / 60.0
+    }
+
+    /// The apparent elevation `el′` of a star at true elevation `el` (radians): the root of
+    /// `el′ − R(el′) = el`, eq. (2) inverted. Newton's method with the derivative taken from
+    /// the same cotangent (`d cot x = −(1 + cot² x) dx`), so each step costs one `tan`:
+    /// from `el′ = el` the first step leaves ~R″R²/2 (≲ 1e-9 rad above 5°), the second
+    /// reaches rounding. Bennett's formula is the forward model, so no closed-form inverse
+    /// (Sæmundsson's is an approximation of it) would be self-consistent.
+    pub fn apparent_elevation(&self, el: f64) -> f64 {
+        let Refraction::Bennett {
+            pressure_kpa,
+            temperature_c,
+        } = *self
+        else {
+            return el;
+        };
+        let k = Self::bennett_k(pressure_kpa, temperature_c);
+        let c90 = bennett_cot(90.0);
+        let mut e = el;
+        // |dR/del′| < 0.03 above 1°, so Newton converges from el′ = el; the cap only
+        // bounds the work below the horizon's neighbourhood, where callers refuse anyway.
+        for _ in 0..8 {
+            let h = e.to_degrees();
+            let a = h + 4.4;
+            let cot = bennett_cot(h);
+            let r = (k * (cot - c90)).to_radians();
+            // dR/del′ (radians per radian): the degree factors cancel.
+            let dr = -k * (1.0 + cot * cot) * (1.0 - 7.31 / (a * a)).to_radians();
+            let step = (e - r - el) / (1.0 - dr);
+            e -= step;
+            // The remaining error is ~R″·step²/2: below 1e-18 rad once |step| < 1e-9.
+            if step.abs() < 1e-9 {
+                break;
+            }
+        }
+        e
+    }
+}
+
+/// `cot(h + 7.31/(h + 4.4))` with `h` in degrees: Bennett's argument (paper eq. 2).
+fn bennett_cot(h_deg: f64) -> f64 {
+    1.0 / (h_deg + 7.31 / (h_deg + 4.4)).to_radians().tan()
 }
 
 /// The site's velocity from Earth rotation, m/s, in the GCRS: `C_e^i (ω × r)` with `r` the
@@ -185,6 +230,17 @@ pub struct Sky {
 }
 
 impl Sky {
+    /// This (geocentric) sky seen from `site`: adds the site's rotation velocity and local
+    /// vertical. Errors: a site off the Earth.
+    fn at(mut self, site: Option<&Site>) -> Result<Sky, Error> {
+        if let Some(s) = site {
+            s.check()?;
+            self.v_site = site_velocity(&self.c_e_i, s)? / 299_792_458.0;
+            self.up = Some(self.c_e_i * s.up_itrs());
+        }
+        Ok(self)
+    }
+
     /// Apparent direction of a star whose catalogue (ICRS) direction is the unit vector `u`:
     /// aberration (`ab`) for the observer velocity, then refraction lifting it along its
     /// vertical circle. Errors: with refraction, a star below the horizon.
@@ -213,12 +269,7 @@ impl Sky {
                 ),
             });
         }
-        // Solve el′ − R(el′) = el by fixed point (|dR/del′| < 0.02 above 1°).
-        let mut el_app = el;
-        for _ in 0..6 {
-            el_app = el + self.refraction.r(el_app);
-        }
-        let dr = el_app - el;
+        let dr = self.refraction.apparent_elevation(el) - el;
         let toward_zenith = up - a * sin_el;
         let n = toward_zenith.norm();
         if n < 1e-12 {
@@ -246,8 +297,9 @@ pub struct Applied {
 /// A reduced frame: the corrected attitude and what was applied.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reduction {
-    /// Corrected sensor → ITRS rotation `C_s^e`.
-    pub c_s_e: Rotation3<f64>,
+    /// Corrected sensor → ITRS rotation `C_s^e`, as a unit quaternion (what the Karcher
+    /// mean takes).
+    pub q_s_e: UnitQuaternion<f64>,
     /// The corrections removed.
     pub applied: Applied,
 }
@@ -257,7 +309,7 @@ struct Knot {
     site: Option<[u64; 3]>,
     k: i64,
     /// The uncorrected Earth-fixed attitude the knot was computed for.
-    r_ref: Rotation3<f64>,
+    q_ref: UnitQuaternion<f64>,
     /// Rotation vector of the Earth-frame correction `Q_e` (C_s^e = Q_e C_raw^e) at `r_ref`.
     q_e: Vector3<f64>,
     /// ∂q_e/∂δ for an attitude exp(δ) r_ref: the first-order change of the correction with
@@ -266,12 +318,32 @@ struct Knot {
     applied: Applied,
 }
 
+/// A frame rotated into the Earth frame, not yet corrected ([`Reducer::prepare`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prepared {
+    t: Utc,
+    /// `C_e^i(t)ᵀ C_s^i(reported)`, as a matrix (for knot fits) and a quaternion.
+    c_raw_e: Rotation3<f64>,
+    q_raw_e: UnitQuaternion<f64>,
+    /// TAI seconds since MJD 0 (the knot clock).
+    tai_s: f64,
+}
+
+impl Prepared {
+    /// The frame's UTC.
+    pub fn time(&self) -> Utc {
+        self.t
+    }
+}
+
 /// Rings × stars per ring of the virtual field (48 stars: ample for a rigid fit whose
 /// displacement field is smooth).
 const RINGS: usize = 6;
 const PER_RING: usize = 8;
 /// Knots kept: a 60 s window has 16; a fix makes three passes over it (no site, two sites).
 const CACHE_KNOTS: usize = 64;
+/// Geocentric skies kept: the knots of a window and its neighbours.
+const CACHE_SKIES: usize = 8;
 
 /// Turns reported tracker attitudes into corrected Earth-fixed attitudes `C_s^e`.
 ///
@@ -285,6 +357,8 @@ pub struct Reducer {
     reuse_tol_rad: f64,
     field: Vec<Vector3<f64>>,
     cache: Mutex<Vec<Knot>>,
+    /// Geocentric skies of recent knot indices.
+    skies: Mutex<Vec<(i64, Sky)>>,
     knots_computed: AtomicU64,
 }
 
@@ -302,6 +376,7 @@ impl Reducer {
             reuse_tol_rad: 600.0 * AS2R,
             field: ring_field(fov_rad / 2.0, RINGS, PER_RING, 0.0),
             cache: Mutex::new(Vec::with_capacity(CACHE_KNOTS)),
+            skies: Mutex::new(Vec::with_capacity(CACHE_SKIES)),
             knots_computed: AtomicU64::new(0),
         })
     }
@@ -338,6 +413,7 @@ impl Reducer {
 
     fn clear_cache(&self) {
         self.cache.lock().unwrap_or_else(|e| e.into_inner()).clear();
+        self.skies.lock().unwrap_or_else(|e| e.into_inner()).clear();
     }
 
     /// The Earth orientation model.
@@ -369,6 +445,27 @@ impl Reducer {
     /// The sky at `t` seen from `site` (geocentric without one): `C_e^i`, velocities,
     /// vertical. Errors: `t` outside the EOP table, invalid time or site.
     pub fn sky(&self, t: Utc, site: Option<&Site>) -> Result<Sky, Error> {
+        self.geocentric_sky(t)?.at(site)
+    }
+
+    /// The geocentric sky of knot `k` at `t_k`: knots of every site share it (`epv00` is
+    /// the costliest part of a knot after the fits).
+    fn knot_sky(&self, k: i64, t_k: Utc) -> Result<Sky, Error> {
+        let hit = {
+            let skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
+            skies.iter().find(|(kk, _)| *kk == k).map(|(_, s)| *s)
+        };
+        if let Some(sky) = hit {
+            return Ok(sky);
+        }
+        let sky = self.geocentric_sky(t_k)?;
+        let mut skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
+        skies.insert(0, (k, sky));
+        skies.truncate(CACHE_SKIES);
+        Ok(sky)
+    }
+
+    fn geocentric_sky(&self, t: Utc) -> Result<Sky, Error> {
         let st = self.earth.state(t)?;
         // epv00 takes TDB; TT differs by < 2 ms, i.e. 1e-10 of the velocity change.
         let (pvh, pvb) = epv00(st.tt.0.hi, st.tt.0.lo).ok_or_else(|| Error::InvalidInput {
@@ -377,37 +474,30 @@ impl Reducer {
         })?;
         let v_earth = Vector3::new(pvb[1][0], pvb[1][1], pvb[1][2]) / C_AU_PER_DAY;
         let sun_au = Vector3::new(pvh[0][0], pvh[0][1], pvh[0][2]).norm();
-        let (v_site, up) = match site {
-            None => (Vector3::zeros(), None),
-            Some(s) => {
-                s.check()?;
-                (
-                    site_velocity(&st.c_e_i, s)? / 299_792_458.0,
-                    Some(st.c_e_i * s.up_itrs()),
-                )
-            }
-        };
         Ok(Sky {
             c_e_i: st.c_e_i,
             v_earth,
-            v_site,
+            v_site: Vector3::zeros(),
             sun_au,
-            up,
+            up: None,
             refraction: self.refraction,
         })
     }
 
     /// The inertial correction `Q` with `C_s^i(true) = Q C_s^i(reported)`: the virtual field
-    /// fitted around the current estimate, iterated twice (the field's dependence on the
-    /// estimate is second order: 20″ × 1e-4).
+    /// placed at the estimate `q · c_rep` and refitted, `iterations` times from `q`. The fit
+    /// depends on the estimate only at second order (a 20″ error in it moves `Q` by
+    /// 20″ × 1e-4), so two iterations from the identity suffice, and one from a start within
+    /// 0.01″ (a neighbouring fit) lands within 1e-11 rad.
     fn fit(
         &self,
         sky: &Sky,
         c_rep: &Rotation3<f64>,
         effects: Effects,
+        mut q: Rotation3<f64>,
+        iterations: usize,
     ) -> Result<Rotation3<f64>, Error> {
-        let mut q = Rotation3::identity();
-        for _ in 0..2 {
+        for _ in 0..iterations {
             let c_est = q * c_rep;
             let mut pairs = Vec::with_capacity(self.field.len());
             for d in &self.field {
@@ -428,27 +518,44 @@ impl Reducer {
         t_k_offset: f64,
         c_raw_e: &Rotation3<f64>,
         site: Option<&Site>,
+        moved: bool,
     ) -> Result<Knot, Error> {
         self.knots_computed.fetch_add(1, Ordering::Relaxed);
         let t_k = self.earth.leaps().add_seconds(t0, t_k_offset)?;
-        let sky = self.sky(t_k, site)?;
-        let q_e_at = |c_raw: &Rotation3<f64>, effects: Effects| -> Result<Vector3<f64>, Error> {
-            let q = self.fit(&sky, &(sky.c_e_i * c_raw), effects)?;
-            Ok(log(&(sky.c_e_i.inverse() * q * sky.c_e_i)))
+        // A knot moved to the frame's own time (past the end of the EOP table) is not the
+        // knot's instant, so it does not enter the shared cache.
+        let sky = if moved {
+            self.geocentric_sky(t_k)?
+        } else {
+            self.knot_sky(k, t_k)?
+        }
+        .at(site)?;
+        // The inertial fit for an Earth-fixed attitude, from `start` (iterations: see `fit`),
+        // and its rotation vector in the Earth frame.
+        let q_at = |c_raw: &Rotation3<f64>,
+                    effects: Effects,
+                    start: Rotation3<f64>,
+                    iterations: usize|
+         -> Result<(Rotation3<f64>, Vector3<f64>), Error> {
+            let q = self.fit(&sky, &(sky.c_e_i * c_raw), effects, start, iterations)?;
+            Ok((q, log(&(sky.c_e_i.inverse() * q * sky.c_e_i))))
         };
         let main = if site.is_some() {
             Effects::All
         } else {
             Effects::Annual
         };
-        let q_e = q_e_at(c_raw_e, main)?;
+        let (q_main, q_e) = q_at(c_raw_e, main, Rotation3::identity(), 2)?;
         // Forward differences over 1e-4 rad (20″): the second derivative (≲ 90″/rad² for
-        // refraction at 30° from the zenith) makes the slope good to 1e-8.
+        // refraction at 30° from the zenith) makes the slope good to 1e-8. Each perturbed fit
+        // starts from the main one, which it differs from by |jac|·1e-4 ≲ 1e-7 rad: one
+        // iteration leaves 1e-11 rad, 1e-7 of the difference taken.
         const EPS: f64 = 1e-4;
         let mut jac = Matrix3::zeros();
         for i in 0..3 {
             let d = Rotation3::new(Vector3::ith(i, EPS));
-            jac.set_column(i, &((q_e_at(&(d * c_raw_e), main)? - q_e) / EPS));
+            let (_, q_d) = q_at(&(d * c_raw_e), main, q_main, 1)?;
+            jac.set_column(i, &((q_d - q_e) / EPS));
         }
         let applied = match site {
             None => {
@@ -460,8 +567,9 @@ impl Reducer {
                 }
             }
             Some(_) => {
-                let ann = Rotation3::new(q_e_at(c_raw_e, Effects::Annual)?);
-                let ab = Rotation3::new(q_e_at(c_raw_e, Effects::Aberration)?);
+                // Reported magnitudes only; from the main fit (≲ 100″ away), two iterations.
+                let ann = Rotation3::new(q_at(c_raw_e, Effects::Annual, q_main, 2)?.1);
+                let ab = Rotation3::new(q_at(c_raw_e, Effects::Aberration, q_main, 2)?.1);
                 let all = Rotation3::new(q_e);
                 Applied {
                     annual_arcsec: log(&ann).norm() / AS2R,
@@ -474,7 +582,7 @@ impl Reducer {
         Ok(Knot {
             site: site.map(Site::key),
             k,
-            r_ref: *c_raw_e,
+            q_ref: UnitQuaternion::from_rotation_matrix(c_raw_e),
             q_e,
             jac,
             applied,
@@ -493,7 +601,10 @@ impl Reducer {
         c_s_i_reported: &Rotation3<f64>,
         site: Option<&Site>,
     ) -> Result<Rotation3<f64>, Error> {
-        Ok(self.reduce_detailed(t, c_s_i_reported, site)?.c_s_e)
+        Ok(self
+            .reduce_detailed(t, c_s_i_reported, site)?
+            .q_s_e
+            .to_rotation_matrix())
     }
 
     /// As [`Reducer::reduce`], also reporting the magnitudes of the corrections applied.
@@ -503,66 +614,94 @@ impl Reducer {
         c_s_i_reported: &Rotation3<f64>,
         site: Option<&Site>,
     ) -> Result<Reduction, Error> {
+        self.reduce_prepared(&self.prepare(t, c_s_i_reported)?, site)
+    }
+
+    /// The site-independent half of a reduction: the frame rotated into the Earth frame
+    /// (`C_e^i` at `t`, the costly part). A window reduced at several sites (the passes of
+    /// [`crate::fix::solve_window`]) prepares each frame once.
+    ///
+    /// Errors: a non-finite or non-orthonormal matrix, `t` outside the EOP table.
+    pub fn prepare(&self, t: Utc, c_s_i_reported: &Rotation3<f64>) -> Result<Prepared, Error> {
         valid_rotation(c_s_i_reported, "reported attitude C_s^i")?;
         let st = self.earth.state(t)?;
-        let c_raw_e = st.c_e_i.inverse() * c_s_i_reported;
         // Knot index on a TAI second count (from TT): continuous across leap seconds.
         let tai_s = (st.tt.0.hi - 2_400_000.5) * 86_400.0 + st.tt.0.lo * 86_400.0
             - crate::time::TT_MINUS_TAI_S;
+        let c_raw_e = st.c_e_i.inverse() * c_s_i_reported;
+        Ok(Prepared {
+            t,
+            c_raw_e,
+            q_raw_e: UnitQuaternion::from_rotation_matrix(&c_raw_e),
+            tai_s,
+        })
+    }
+
+    /// Completes the reduction of a [`Prepared`] frame at `site` (see [`Reducer::reduce`]).
+    ///
+    /// Errors: a site off the Earth, a field of view reaching below the horizon (with
+    /// refraction), a knot outside the EOP table.
+    pub fn reduce_prepared(&self, p: &Prepared, site: Option<&Site>) -> Result<Reduction, Error> {
+        let (t, c_raw_e, tai_s) = (p.t, p.c_raw_e, p.tai_s);
         let kf = (tai_s / self.knot_s).floor();
         let k0 = kf as i64;
         let alpha = tai_s / self.knot_s - kf;
         let key = site.map(Site::key);
-        // Attitude offset from a knot's reference, as a rotation vector. First order (the vee
-        // of the skew part) is exact to |δ|³/6: 4e-9 of 600″, far below what `jac` needs.
+        // Attitude offset from a knot's reference as a rotation vector, 2·vec(q q_ref⁻¹):
+        // exact to |δ|³/24, 1e-9 of 600″, far below what `jac` needs.
         let delta = |n: &Knot| {
-            let m = (c_raw_e * n.r_ref.inverse()).into_inner();
-            Vector3::new(
-                m[(2, 1)] - m[(1, 2)],
-                m[(0, 2)] - m[(2, 0)],
-                m[(1, 0)] - m[(0, 1)],
-            ) * 0.5
+            let d = p.q_raw_e * n.q_ref.inverse();
+            let v = d.imag() * 2.0;
+            if d.w < 0.0 {
+                -v
+            } else {
+                v
+            }
         };
-        let mut found: [Option<(Knot, Vector3<f64>)>; 2] = [None, None];
+        // Each knot's contribution (its correction at this attitude) and its applied
+        // magnitudes, computed under the lock: a knot is ~250 bytes, not worth copying out.
+        let mut found: [Option<(Vector3<f64>, Applied)>; 2] = [None, None];
         {
             let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
             for (slot, k) in found.iter_mut().zip([k0, k0 + 1]) {
                 *slot = cache
                     .iter()
                     .filter(|n| n.k == k && n.site == key)
-                    .map(|n| (*n, delta(n)))
-                    .find(|(_, d)| d.norm() <= self.reuse_tol_rad);
+                    .map(|n| (n, delta(n)))
+                    .find(|(_, d)| d.norm() <= self.reuse_tol_rad)
+                    .map(|(n, d)| (n.q_e + n.jac * d, n.applied));
             }
         }
         let mut q = Vector3::zeros();
         let mut applied = Applied::default();
         for (i, slot) in found.into_iter().enumerate() {
-            let (n, d) = match slot {
-                Some(nd) => nd,
+            let (q_i, applied_i) = match slot {
+                Some(x) => x,
                 None => {
                     let offset = (i as f64 - alpha) * self.knot_s;
-                    let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site) {
+                    let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site, false) {
                         // A knot just past the end of the EOP table: use the frame's own time
                         // (t itself is inside, or `state` above would have failed).
                         Err(Error::OutsideEop { .. }) => {
-                            self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site)?
+                            self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site, true)?
                         }
                         r => r?,
                     };
+                    let x = (n.q_e, n.applied);
                     let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
                     cache.insert(0, n);
                     cache.truncate(CACHE_KNOTS);
-                    (n, Vector3::zeros())
+                    x
                 }
             };
             let w = if i == 0 { 1.0 - alpha } else { alpha };
-            q += (n.q_e + n.jac * d) * w;
+            q += q_i * w;
             if i == 0 {
-                applied = n.applied;
+                applied = applied_i;
             }
         }
         Ok(Reduction {
-            c_s_e: Rotation3::new(q) * c_raw_e,
+            q_s_e: UnitQuaternion::from_scaled_axis(q) * p.q_raw_e,
             applied,
         })
     }
@@ -582,7 +721,7 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        let q = self.fit(&sky, c_s_i_reported, effects)?;
+        let q = self.fit(&sky, c_s_i_reported, effects, Rotation3::identity(), 2)?;
         Ok(sky.c_e_i.inverse() * q * c_s_i_reported)
     }
 }
@@ -638,6 +777,30 @@ mod tests {
         assert!(sky
             .apparent(&Vector3::new(1.0, 0.0, -0.01).normalize(), Effects::All)
             .is_err());
+    }
+
+    #[test]
+    fn apparent_elevation_inverts_eq_2() {
+        let refr = Refraction::Bennett {
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        };
+        for el_deg in [
+            1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 89.0, 90.0,
+        ] {
+            let el = f64::to_radians(el_deg);
+            let e = refr.apparent_elevation(el);
+            // The defining equation el′ − R(el′) = el, to rounding of a 1.6-rad quantity.
+            assert!((e - refr.r(e) - el).abs() < 1e-15, "{el_deg}°");
+            // And the root a slow fixed point (contraction |dR/del′| < 0.03) reaches.
+            let mut fp = el;
+            for _ in 0..60 {
+                fp = el + refr.r(fp);
+            }
+            assert!((e - fp).abs() < 1e-15, "{el_deg}°: {e} vs {fp}");
+            assert!(e >= el, "refraction lifts");
+        }
+        assert_eq!(Refraction::None.apparent_elevation(0.5), 0.5);
     }
 
     proptest! {

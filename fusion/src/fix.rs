@@ -2,7 +2,7 @@
 //! average, the solve and the covariance.
 //!
 //! ```text
-//! reduce(site: None) ─► Karcher mean ─► solve ─► reduce(site) ─► mean ─► solve ─► … ─► covariance
+//! prepare ─► reduce(site: None) ─► Karcher mean ─► solve ─► reduce(site) ─► mean ─► solve ─► … ─► covariance
 //! ```
 //!
 //! The first pass removes only annual aberration (the position is not known yet); every
@@ -15,7 +15,7 @@
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
-use crate::correct::{Applied, Reducer, Site};
+use crate::correct::{Applied, Prepared, Reducer, Site};
 use crate::covariance::{self, Averaging, Consistency, ErrorSpec, Propagated, Rig, Sigmas, Source};
 use crate::karcher::{self, Gate, Rejection};
 use crate::solver::{self, Deflection, Geodetic, Mount, Solution};
@@ -115,7 +115,7 @@ pub struct Fix {
 
 fn reduce_all(
     reducer: &Reducer,
-    frames: &[Frame],
+    frames: &[Prepared],
     site: Option<&Site>,
     out: &mut Vec<UnitQuaternion<f64>>,
 ) -> Result<Applied, Error> {
@@ -123,11 +123,11 @@ fn reduce_all(
     let mid = frames.len() / 2;
     let mut applied = Applied::default();
     for (i, f) in frames.iter().enumerate() {
-        let r = reducer.reduce_detailed(f.time, &f.c_s_i, site)?;
+        let r = reducer.reduce_prepared(f, site)?;
         if i == mid {
             applied = r.applied;
         }
-        out.push(UnitQuaternion::from_rotation_matrix(&r.c_s_e));
+        out.push(r.q_s_e);
     }
     Ok(applied)
 }
@@ -141,6 +141,21 @@ pub fn solve_window(
     reducer: &Reducer,
     cfg: &FixConfig,
     frames: &[Frame],
+    tilts: &[Tilt],
+) -> Result<Fix, Error> {
+    let prepared = frames
+        .iter()
+        .map(|f| reducer.prepare(f.time, &f.c_s_i))
+        .collect::<Result<Vec<_>, _>>()?;
+    solve_prepared(reducer, cfg, &prepared, tilts)
+}
+
+/// As [`solve_window`], from frames already rotated into the Earth frame
+/// ([`Reducer::prepare`]): for a caller that reduces the window again afterwards.
+pub fn solve_prepared(
+    reducer: &Reducer,
+    cfg: &FixConfig,
+    frames: &[Prepared],
     tilts: &[Tilt],
 ) -> Result<Fix, Error> {
     if frames.is_empty() {

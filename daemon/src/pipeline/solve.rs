@@ -1,4 +1,4 @@
-//! One window → one fix: [`fusion::fix::solve_window`] (the single composition of
+//! One window → one fix: [`fusion::fix::solve_prepared`] (the single composition of
 //! reduction, Karcher mean with outlier gating, tilt average, solve and covariance; paper
 //! section 4, eqs. 23–32), plus what only the pipeline needs: the residual trends its motion
 //! check reads.
@@ -10,7 +10,7 @@ use fusion::fix::{self, FixConfig};
 use fusion::karcher;
 use fusion::rotation::log_quat;
 use fusion::tilt::Tilt;
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 use super::window::{trend, Frame, Sample, Trend};
 
@@ -37,14 +37,17 @@ pub fn solve(
 ) -> Result<Solved, fusion::Error> {
     let input = frames
         .iter()
-        .map(|f| fix::Frame::from_quaternion(f.utc, f.q))
+        .map(|f| {
+            let x = fix::Frame::from_quaternion(f.utc, f.q)?;
+            reducer.prepare(x.time, &x.c_s_i)
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let tilts: Vec<Tilt> = samples.iter().map(|s| s.tilt).collect();
-    let fix = fix::solve_window(reducer, cfg, &input, &tilts)?;
+    let fix = fix::solve_prepared(reducer, cfg, &input, &tilts)?;
 
     // Motion: trends of the used frames' residuals in the sensor frame. The site-less
     // reduction (annual aberration only; its knots are still cached from the first pass of
-    // `solve_window`) suffices: for a static rig diurnal aberration and refraction are
+    // the solve) suffices: for a static rig diurnal aberration and refraction are
     // constant in the Earth frame, so they shift the residuals by a constant and leave the
     // slopes alone.
     let rejected: HashSet<usize> = fix.rejected.iter().map(|r| r.index).collect();
@@ -54,8 +57,7 @@ pub fn solve(
         if rejected.contains(&i) {
             continue;
         }
-        let c_s_e = reducer.reduce(f.utc, &x.c_s_i, None)?;
-        qs.push(UnitQuaternion::from_rotation_matrix(&c_s_e));
+        qs.push(reducer.reduce_prepared(x, None)?.q_s_e);
         used.push(f.t);
     }
     let inv = karcher::chordal(&qs)?.inverse();
