@@ -414,3 +414,269 @@ pub fn errors_arcsec(fix: &serde_json::Value, rig: &Rig) -> [f64; 3] {
         daz * 3600.0,
     ]
 }
+
+// ---------------------------------------------------------------------------------------
+// Across a leap second (`solve_leap.rs`): the rig's instants are counted in SI seconds with
+// fusion's leap-second table, so frames, tilt samples and time marks fall inside 23:59:60
+// as a real rig's would; each clock then labels them as it can.
+
+/// The leap-second table beside the EOP file (IERS `Leap_Second.dat`).
+pub fn leap_table() -> fusion::time::LeapTable {
+    let text = std::fs::read_to_string(eop_file().with_file_name("Leap_Second.dat"))
+        .expect("Leap_Second.dat");
+    fusion::time::LeapTable::parse(&text).expect("leap table")
+}
+
+/// How the tracker labels its frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Label {
+    /// Native frame, UTC scale (POSIX µs): inside 23:59:60 the following second's value,
+    /// with the leap flag (status bit 1, docs/protocols/serial.md) when `flag`, else without.
+    NativeUtc { flag: bool },
+    /// Native frame, TAI scale: µs since 1970 on TAI, i.e. POSIX + (TAI − UTC) of the UTC
+    /// day (Linux's `CLOCK_TAI` = `CLOCK_REALTIME` + the TAI offset), continuous across the
+    /// leap second.
+    NativeTai,
+    /// Sagitta frames in a stamped recording, placed by the host's receive time
+    /// (`timestamps = "receive"`): the rig relies on its time source.
+    SagittaReceived,
+}
+
+/// The host clock that stamps receive times (candump log, stamped recordings).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Host {
+    /// Kept on UTC: the POSIX time of the instant; inside 23:59:60 the following second's
+    /// value (`Utc::to_posix_micros`, the reading daemon/src/clock.rs assumes).
+    Utc,
+    /// Free-running, unaware of leap seconds: `offset_s` ahead of UTC at the first frame,
+    /// then one second per SI second.
+    FreeRunning { offset_s: f64 },
+}
+
+/// The recordings of a rig across a leap second.
+pub struct Across {
+    /// The tracker's recording (raw capture or stamped text).
+    pub tracker: Vec<u8>,
+    pub candump: String,
+    pub nmea: String,
+    /// True UTC of every tracker frame.
+    pub frame_utc: Vec<Utc>,
+}
+
+/// Simulates `rig` (noise-free and static: its noise, motion and fault fields are not used)
+/// from `start`, `rig.frames` frames `rig.tracker_period_us` SI microseconds apart.
+pub fn record_across(rig: &Rig, start: Utc, label: Label, host: Host, reducer: &Reducer) -> Across {
+    let leaps = leap_table();
+    let at = |dt_us: i64| {
+        leaps
+            .add_seconds(start, dt_us as f64 * 1e-6)
+            .expect("add seconds")
+    };
+    let start_posix = start.to_posix_micros().0;
+    let host_us = |u: Utc| -> i64 {
+        match host {
+            Host::Utc => u.to_posix_micros().0,
+            Host::FreeRunning { offset_s } => {
+                let dt = leaps.seconds_between(start, u).expect("seconds between");
+                start_posix + ((offset_s + dt) * 1e6).round() as i64
+            }
+        }
+    };
+    let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
+    let tilt = rig.tilt();
+    let c_s_e = solver::forward(lat, lon, &tilt, rig.azimuth_deg.to_radians(), &rig.mount());
+    let site = Site {
+        lat_rad: lat,
+        lon_rad: lon,
+        height_m: 0.0,
+    };
+
+    let mut tracker = Vec::new();
+    if label == Label::SagittaReceived {
+        tracker.extend_from_slice(b"# starfix-stamped v1 protocol=sagitta device=/dev/ttyUSB0\n");
+    }
+    let mut frame_utc = Vec::new();
+    for k in 0..rig.frames {
+        let u = at(k as i64 * rig.tracker_period_us);
+        frame_utc.push(u);
+        let c_s_i = fusion::starfield::tracker_report(reducer, u, &c_s_e, &site).expect("report");
+        let q = UnitQuaternion::from_rotation_matrix(&c_s_i);
+        let (posix, in_leap) = u.to_posix_micros();
+        match label {
+            Label::NativeUtc { .. } | Label::NativeTai => {
+                let time = match label {
+                    Label::NativeUtc { flag } => protocols::DeviceTime {
+                        scale: protocols::TimeScale::Utc,
+                        micros: posix,
+                        leap: flag && in_leap,
+                    },
+                    _ => {
+                        let dat = leaps.tai_minus_utc(u.mjd).expect("TAI - UTC");
+                        protocols::DeviceTime {
+                            scale: protocols::TimeScale::Tai,
+                            micros: posix + (dat * 1e6).round() as i64,
+                            leap: false,
+                        }
+                    }
+                };
+                let s = protocols::native::Solution {
+                    counter: k as u32,
+                    time,
+                    q: [q.w, q.i, q.j, q.k],
+                    sigma_arcsec: None,
+                    stars: 20,
+                    valid: true,
+                };
+                protocols::native::encode_serial(&s, &mut tracker).expect("native");
+            }
+            Label::SagittaReceived => {
+                let h = host_us(u);
+                let sol = Solution {
+                    counter: k as u32,
+                    time_us: h as u64,
+                    quaternion: [q.w, q.i, q.j, q.k].map(|c| c as f32),
+                    stars_matched: 20,
+                    ..Solution::default()
+                };
+                let mut frame = Vec::new();
+                sagitta::encode(&sol, &mut frame);
+                protocols::stamped::encode(h, &frame, &mut tracker).expect("stamped");
+            }
+        }
+    }
+    let end_us = rig.frames as i64 * rig.tracker_period_us;
+
+    // Inclinometer: SSI2 (exact on its grid), received 1 ms after the sample.
+    let mut candump = String::new();
+    let a = tilt.specific_force();
+    let m = Tilt::from_specific_force(&a)
+        .expect("tilt")
+        .to_slopes()
+        .expect("slopes");
+    let snap = |r: f64| (r.to_degrees() / SSI2_LSB_DEG).round() * SSI2_LSB_DEG;
+    let f = Ssi2 {
+        pitch_deg: snap(m.first),
+        roll_deg: snap(m.second),
+        pitch_compensation: Compensation::On,
+        pitch_merit: FigureOfMerit::Normal,
+        roll_compensation: Compensation::On,
+        roll_merit: FigureOfMerit::Normal,
+        latency_ms: Some(1.0),
+    };
+    let (id, data) = encode_ssi2(&f, 0xE2).expect("ssi2");
+    let raw = match id {
+        embedded_can::Id::Extended(e) => format!("{:08X}", e.as_raw()),
+        embedded_can::Id::Standard(s) => format!("{:03X}", s.as_raw()),
+    };
+    let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
+    let mut dt = -2 * rig.tilt_period_us;
+    while dt <= end_us + 2 * rig.tilt_period_us {
+        let r = host_us(at(dt)) + 1_000;
+        let _ = writeln!(
+            candump,
+            "({}.{:06}) can0 {raw}#{hex}",
+            r.div_euclid(1_000_000),
+            r.rem_euclid(1_000_000)
+        );
+        dt += rig.tilt_period_us;
+    }
+
+    // Time: ZDA on every UTC second (23:59:60 included), received 50 ms after it.
+    let mut nmea = String::from("# starfix-stamped v1 protocol=nmea device=/dev/ttyS1\n");
+    let first = leaps.add_seconds(start, -1.0).expect("add seconds");
+    let mut u = Utc {
+        mjd: first.mjd,
+        sod: first.sod.floor(),
+    };
+    let last = at(end_us + 1_000_000);
+    while leaps.seconds_between(u, last).expect("seconds between") >= 0.0 {
+        let c = u.to_calendar();
+        let ts = TimeSentence {
+            kind: SentenceKind::Zda,
+            talker: *b"GP",
+            mark: TimeMark {
+                year: c.year,
+                month: c.month,
+                day: c.day,
+                second_of_day: u.sod,
+                valid: true,
+            },
+            local_offset_min: Some(0),
+        };
+        let mut line = Vec::new();
+        protocols::nmea::encode(&ts, 2, &mut line).expect("zda");
+        let mut out = Vec::new();
+        protocols::stamped::encode(host_us(u) + 50_000, &line, &mut out).expect("stamped");
+        nmea.push_str(std::str::from_utf8(&out).expect("ascii"));
+        u = leaps.add_seconds(u, 1.0).expect("add seconds");
+    }
+    Across {
+        tracker,
+        candump,
+        nmea,
+        frame_utc,
+    }
+}
+
+/// Writes the recordings of [`record_across`] and a rig.toml into `dir`; `eop_extra` goes
+/// into `[eop]` (e.g. a `leap_seconds` path), `extra` after `[mount]`.
+pub fn write_across(
+    dir: &Path,
+    rig: &Rig,
+    rec: &Across,
+    label: Label,
+    eop_extra: &str,
+    extra: &str,
+) -> PathBuf {
+    std::fs::create_dir_all(dir.join("rec")).expect("mkdir");
+    let (file, tracker) = match label {
+        Label::SagittaReceived => (
+            "rec/tracker.stamped",
+            "protocol = \"sagitta\"\nreplay = \"rec/tracker.stamped\"\ntimestamps = \"receive\"",
+        ),
+        _ => (
+            "rec/tracker.bin",
+            "protocol = \"native\"\nreplay = \"rec/tracker.bin\"",
+        ),
+    };
+    std::fs::write(dir.join(file), &rec.tracker).expect("write");
+    std::fs::write(dir.join("rec/tilt.log"), &rec.candump).expect("write");
+    std::fs::write(dir.join("rec/gps.stamped"), &rec.nmea).expect("write");
+    let [r, p, y] = rig.mount_deg;
+    let toml = format!(
+        r#"[eop]
+file = "{eop}"
+{eop_extra}
+
+[mount]
+roll_deg = {r:?}
+pitch_deg = {p:?}
+yaw_deg = {y:?}
+
+{extra}
+
+[[source]]
+name = "tracker"
+role = "tracker"
+{tracker}
+
+[[source]]
+name = "tilt"
+role = "inclinometer"
+protocol = "j1939-ssi2"
+replay = "rec/tilt.log"
+source_address = 0xE2
+
+[[source]]
+name = "gps"
+role = "time"
+protocol = "nmea"
+replay = "rec/gps.stamped"
+time_latency_s = 0.05
+"#,
+        eop = eop_file().display()
+    );
+    let path = dir.join("rig.toml");
+    std::fs::write(&path, toml).expect("write");
+    path
+}
