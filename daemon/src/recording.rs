@@ -197,14 +197,62 @@ pub fn read_file(
     ))
 }
 
-/// Merges per-source event lists into one, ordered by time (ties: source order, then the
-/// order within the source).
-pub fn merge(per_source: Vec<Vec<Event>>) -> Vec<Event> {
-    let mut all: Vec<Event> = per_source.into_iter().flatten().collect();
-    // Stable: equal keys keep their source's order.
-    all.sort_by_key(|e| (e.key_us, e.source));
-    all
+/// Merges per-source event lists into one stream, ordered by time (ties: source order,
+/// then the order within the source): the order a stable sort of the concatenation by
+/// `(key_us, source)` gives, in O(n) when each list is already in time order (the usual
+/// case; a list that is not is stable-sorted first). Lazy: a merged copy of an hour's
+/// events (~12 MB, page-faulted fresh each time) cost more than the merge itself.
+pub fn merge(per_source: Vec<Vec<Event>>) -> Merge {
+    let key = |e: &Event| (e.key_us, e.source);
+    let left = per_source.iter().map(Vec::len).sum();
+    let lists = per_source
+        .into_iter()
+        .map(|mut v| {
+            if !v.is_sorted_by_key(key) {
+                v.sort_by_key(key);
+            }
+            (v, 0)
+        })
+        .collect();
+    Merge { lists, left }
 }
+
+/// The iterator of [`merge`].
+#[derive(Debug)]
+pub struct Merge {
+    /// Each list with the index of its next event.
+    lists: Vec<(Vec<Event>, usize)>,
+    left: usize,
+}
+
+impl Iterator for Merge {
+    type Item = Event;
+
+    fn next(&mut self) -> Option<Event> {
+        // A linear scan of the heads: a rig has a handful of sources. Strict `<` keeps the
+        // earlier list on ties, as the stable sort of the concatenation does.
+        let mut best: Option<(usize, (i64, usize))> = None;
+        for (i, (v, at)) in self.lists.iter().enumerate() {
+            if let Some(e) = v.get(*at) {
+                let k = (e.key_us, e.source);
+                if best.is_none_or(|(_, b)| k < b) {
+                    best = Some((i, k));
+                }
+            }
+        }
+        let (v, at) = self.lists.get_mut(best?.0)?;
+        let e = v.get(*at).copied();
+        *at += 1;
+        self.left = self.left.saturating_sub(1);
+        e
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        (self.left, Some(self.left))
+    }
+}
+
+impl ExactSizeIterator for Merge {}
 
 #[cfg(test)]
 mod tests {
@@ -318,8 +366,67 @@ mod tests {
             }),
             key_us,
         };
-        let m = merge(vec![vec![e(0, 5), e(0, 9)], vec![e(1, 5), e(1, 1)]]);
+        let m: Vec<Event> = merge(vec![vec![e(0, 5), e(0, 9)], vec![e(1, 5), e(1, 1)]]).collect();
         let got: Vec<_> = m.iter().map(|e| (e.source, e.key_us)).collect();
         assert_eq!(got, [(1, 1), (0, 5), (1, 5), (0, 9)]);
+    }
+
+    mod props {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn event(source: usize, key_us: i64, tag: u8) -> Event {
+            // `tag` tells events with equal keys apart, so the order among them is checked.
+            Event {
+                source,
+                receive_us: Some(i64::from(tag)),
+                obs: Observation::Tilt(Tilt {
+                    time: None,
+                    angles_deg: [0.0, 0.0],
+                    temperature_c: None,
+                    degraded: false,
+                }),
+                key_us,
+            }
+        }
+
+        /// Lists of events with few distinct keys (many ties), sources mostly the list's
+        /// own index but sometimes another, some lists sorted and some not.
+        fn lists() -> impl Strategy<Value = Vec<Vec<Event>>> {
+            prop::collection::vec(
+                (
+                    prop::collection::vec((0i64..6, 0usize..4, any::<u8>()), 0..40),
+                    any::<bool>(),
+                    any::<bool>(),
+                ),
+                0..5,
+            )
+            .prop_map(|ls| {
+                ls.into_iter()
+                    .enumerate()
+                    .map(|(i, (evs, sorted, own_source))| {
+                        let mut v: Vec<Event> = evs
+                            .into_iter()
+                            .map(|(k, s, tag)| event(if own_source { i } else { s }, k, tag))
+                            .collect();
+                        if sorted {
+                            v.sort_by_key(|e| e.key_us);
+                        }
+                        v
+                    })
+                    .collect()
+            })
+        }
+
+        proptest! {
+            #[test]
+            fn k_way_merge_is_the_stable_sort(per in lists()) {
+                // The definition: a stable sort of the concatenation by (key, source).
+                let mut want: Vec<Event> = per.iter().flatten().copied().collect();
+                want.sort_by_key(|e| (e.key_us, e.source));
+                prop_assert_eq!(merge(per.clone()).len(), want.len());
+                prop_assert_eq!(merge(per).collect::<Vec<_>>(), want);
+            }
+        }
     }
 }
