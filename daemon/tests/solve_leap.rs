@@ -387,3 +387,21 @@ fn host_fit_follows_a_sustained_step() {
     let offset = last.expect("the last mark (56 s after the step) is taken");
     assert!((offset - 1.5).abs() < 1e-6, "{offset}");
 }
+
+/// As [`native_tai_minute_windows`] with GPS time (the same conversion path, 19 s apart).
+#[test]
+#[ignore = "bug: as native_tai_minute_windows (clock.rs device_cont, recording.rs own_time_us)"]
+fn native_gps_minute_windows() {
+    let rig = rig(1200);
+    let start = dec31(MINUTE_START_SOD);
+    let (out, s) = run(
+        "leap_gps_min",
+        &rig,
+        start,
+        Label::NativeGps,
+        Host::Utc,
+        MINUTE_WINDOW,
+    );
+    print("native GPS, minute windows", &s);
+    check_minute_windows(&out, &rig, Some([0; 4]));
+}

@@ -437,6 +437,8 @@ pub enum Label {
     /// day (Linux's `CLOCK_TAI` = `CLOCK_REALTIME` + the TAI offset), continuous across the
     /// leap second.
     NativeTai,
+    /// Native frame, GPS scale: the TAI count less 19 s (GPS = TAI − 19 s, IS-GPS-200).
+    NativeGps,
     /// Sagitta frames in a stamped recording, placed by the host's receive time
     /// (`timestamps = "receive"`): the rig relies on its time source.
     SagittaReceived,
@@ -503,7 +505,7 @@ pub fn record_across(rig: &Rig, start: Utc, label: Label, host: Host, reducer: &
         let q = UnitQuaternion::from_rotation_matrix(&c_s_i);
         let (posix, in_leap) = u.to_posix_micros();
         match label {
-            Label::NativeUtc { .. } | Label::NativeTai => {
+            Label::NativeUtc { .. } | Label::NativeTai | Label::NativeGps => {
                 let time = match label {
                     Label::NativeUtc { flag } => protocols::DeviceTime {
                         scale: protocols::TimeScale::Utc,
@@ -512,9 +514,15 @@ pub fn record_across(rig: &Rig, start: Utc, label: Label, host: Host, reducer: &
                     },
                     _ => {
                         let dat = leaps.tai_minus_utc(u.mjd).expect("TAI - UTC");
+                        let tai = posix + (dat * 1e6).round() as i64;
+                        let (scale, micros) = if label == Label::NativeGps {
+                            (protocols::TimeScale::Gps, tai - 19_000_000)
+                        } else {
+                            (protocols::TimeScale::Tai, tai)
+                        };
                         protocols::DeviceTime {
-                            scale: protocols::TimeScale::Tai,
-                            micros: posix + (dat * 1e6).round() as i64,
+                            scale,
+                            micros,
                             leap: false,
                         }
                     }
