@@ -405,6 +405,11 @@ impl LeapTable {
 
     /// TAI − UTC (s) during UTC day `mjd`. Errors: a day before the table (before 1972).
     pub fn tai_minus_utc(&self, mjd: i64) -> Result<f64, Error> {
+        // Every date since the last leap second (all current data): no search. The clock
+        // model asks ~15 times per frame.
+        if let Some(last) = self.entries.last().filter(|e| mjd >= e.mjd) {
+            return Ok(last.tai_minus_utc);
+        }
         let idx = self.entries.partition_point(|e| e.mjd <= mjd);
         if idx == 0 {
             return Err(Error::InvalidInput {
