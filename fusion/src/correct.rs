@@ -315,7 +315,6 @@ struct Knot {
     /// ∂q_e/∂δ for an attitude exp(δ) r_ref: the first-order change of the correction with
     /// the attitude (refraction's gradient, aberration's field dependence).
     jac: Matrix3<f64>,
-    applied: Applied,
 }
 
 /// A frame rotated into the Earth frame, not yet corrected ([`Reducer::prepare`]).
@@ -557,35 +556,12 @@ impl Reducer {
             let (_, q_d) = q_at(&(d * c_raw_e), main, q_main, 1)?;
             jac.set_column(i, &((q_d - q_e) / EPS));
         }
-        let applied = match site {
-            None => {
-                let a = q_e.norm() / AS2R;
-                Applied {
-                    annual_arcsec: a,
-                    total_arcsec: a,
-                    ..Applied::default()
-                }
-            }
-            Some(_) => {
-                // Reported magnitudes only; from the main fit (≲ 100″ away), two iterations.
-                let ann = Rotation3::new(q_at(c_raw_e, Effects::Annual, q_main, 2)?.1);
-                let ab = Rotation3::new(q_at(c_raw_e, Effects::Aberration, q_main, 2)?.1);
-                let all = Rotation3::new(q_e);
-                Applied {
-                    annual_arcsec: log(&ann).norm() / AS2R,
-                    diurnal_arcsec: log(&(ab * ann.inverse())).norm() / AS2R,
-                    refraction_arcsec: log(&(all * ab.inverse())).norm() / AS2R,
-                    total_arcsec: q_e.norm() / AS2R,
-                }
-            }
-        };
         Ok(Knot {
             site: site.map(Site::key),
             k,
             q_ref: UnitQuaternion::from_rotation_matrix(c_raw_e),
             q_e,
             jac,
-            applied,
         })
     }
 
@@ -601,20 +577,53 @@ impl Reducer {
         c_s_i_reported: &Rotation3<f64>,
         site: Option<&Site>,
     ) -> Result<Rotation3<f64>, Error> {
-        Ok(self
-            .reduce_detailed(t, c_s_i_reported, site)?
-            .q_s_e
-            .to_rotation_matrix())
+        let p = self.prepare(t, c_s_i_reported)?;
+        Ok(self.reduce_prepared(&p, site)?.to_rotation_matrix())
     }
 
-    /// As [`Reducer::reduce`], also reporting the magnitudes of the corrections applied.
+    /// As [`Reducer::reduce`], also reporting the magnitudes of the corrections applied
+    /// ([`Reducer::applied`]: star-field fits of their own, so meant for one frame of a
+    /// window, not every frame).
     pub fn reduce_detailed(
         &self,
         t: Utc,
         c_s_i_reported: &Rotation3<f64>,
         site: Option<&Site>,
     ) -> Result<Reduction, Error> {
-        self.reduce_prepared(&self.prepare(t, c_s_i_reported)?, site)
+        let p = self.prepare(t, c_s_i_reported)?;
+        Ok(Reduction {
+            q_s_e: self.reduce_prepared(&p, site)?,
+            applied: self.applied(&p, site)?,
+        })
+    }
+
+    /// The magnitudes of the corrections a reduction of `p` at `site` removes: annual
+    /// aberration alone, then with diurnal, then with refraction, each fitted directly at the
+    /// frame's time (no knots), and the increments between them.
+    ///
+    /// Errors: as [`Reducer::reduce_prepared`].
+    pub fn applied(&self, p: &Prepared, site: Option<&Site>) -> Result<Applied, Error> {
+        let sky = self.sky(p.t, site)?;
+        let c_rep = sky.c_e_i * p.c_raw_e;
+        let fit = |effects| self.fit(&sky, &c_rep, effects, Rotation3::identity(), 2);
+        let angle = |r: &Rotation3<f64>| log(r).norm() / AS2R;
+        let ann = fit(Effects::Annual)?;
+        if site.is_none() {
+            let a = angle(&ann);
+            return Ok(Applied {
+                annual_arcsec: a,
+                total_arcsec: a,
+                ..Applied::default()
+            });
+        }
+        let ab = fit(Effects::Aberration)?;
+        let all = fit(Effects::All)?;
+        Ok(Applied {
+            annual_arcsec: angle(&ann),
+            diurnal_arcsec: angle(&(ab * ann.inverse())),
+            refraction_arcsec: angle(&(all * ab.inverse())),
+            total_arcsec: angle(&all),
+        })
     }
 
     /// The site-independent half of a reduction: the frame rotated into the Earth frame
@@ -641,7 +650,11 @@ impl Reducer {
     ///
     /// Errors: a site off the Earth, a field of view reaching below the horizon (with
     /// refraction), a knot outside the EOP table.
-    pub fn reduce_prepared(&self, p: &Prepared, site: Option<&Site>) -> Result<Reduction, Error> {
+    pub fn reduce_prepared(
+        &self,
+        p: &Prepared,
+        site: Option<&Site>,
+    ) -> Result<UnitQuaternion<f64>, Error> {
         let (t, c_raw_e, tai_s) = (p.t, p.c_raw_e, p.tai_s);
         let kf = (tai_s / self.knot_s).floor();
         let k0 = kf as i64;
@@ -658,9 +671,9 @@ impl Reducer {
                 v
             }
         };
-        // Each knot's contribution (its correction at this attitude) and its applied
-        // magnitudes, computed under the lock: a knot is ~250 bytes, not worth copying out.
-        let mut found: [Option<(Vector3<f64>, Applied)>; 2] = [None, None];
+        // Each knot's contribution (its correction at this attitude), computed under the
+        // lock: a knot is ~200 bytes, not worth copying out.
+        let mut found: [Option<Vector3<f64>>; 2] = [None, None];
         {
             let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
             for (slot, k) in found.iter_mut().zip([k0, k0 + 1]) {
@@ -669,13 +682,12 @@ impl Reducer {
                     .filter(|n| n.k == k && n.site == key)
                     .map(|n| (n, delta(n)))
                     .find(|(_, d)| d.norm() <= self.reuse_tol_rad)
-                    .map(|(n, d)| (n.q_e + n.jac * d, n.applied));
+                    .map(|(n, d)| n.q_e + n.jac * d);
             }
         }
         let mut q = Vector3::zeros();
-        let mut applied = Applied::default();
         for (i, slot) in found.into_iter().enumerate() {
-            let (q_i, applied_i) = match slot {
+            let q_i = match slot {
                 Some(x) => x,
                 None => {
                     let offset = (i as f64 - alpha) * self.knot_s;
@@ -687,7 +699,7 @@ impl Reducer {
                         }
                         r => r?,
                     };
-                    let x = (n.q_e, n.applied);
+                    let x = n.q_e;
                     let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
                     cache.insert(0, n);
                     cache.truncate(CACHE_KNOTS);
@@ -696,14 +708,8 @@ impl Reducer {
             };
             let w = if i == 0 { 1.0 - alpha } else { alpha };
             q += q_i * w;
-            if i == 0 {
-                applied = applied_i;
-            }
         }
-        Ok(Reduction {
-            q_s_e: UnitQuaternion::from_scaled_axis(q) * p.q_raw_e,
-            applied,
-        })
+        Ok(UnitQuaternion::from_scaled_axis(q) * p.q_raw_e)
     }
 
     /// The same correction without knots or cache (slow: a star-field fit per call). For

@@ -118,18 +118,12 @@ fn reduce_all(
     frames: &[Prepared],
     site: Option<&Site>,
     out: &mut Vec<UnitQuaternion<f64>>,
-) -> Result<Applied, Error> {
+) -> Result<(), Error> {
     out.clear();
-    let mid = frames.len() / 2;
-    let mut applied = Applied::default();
-    for (i, f) in frames.iter().enumerate() {
-        let r = reducer.reduce_prepared(f, site)?;
-        if i == mid {
-            applied = r.applied;
-        }
-        out.push(r.q_s_e);
+    for f in frames {
+        out.push(reducer.reduce_prepared(f, site)?);
     }
-    Ok(applied)
+    Ok(())
 }
 
 /// Solves one window (see the module doc).
@@ -169,19 +163,28 @@ pub fn solve_prepared(
         ..karcher::Config::default()
     };
     let mut qs = Vec::with_capacity(frames.len());
-    let mut applied = reduce_all(reducer, frames, None, &mut qs)?;
+    reduce_all(reducer, frames, None, &mut qs)?;
     let mut mean = karcher::mean(&qs, &kcfg)?;
     let mut solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
-    for _ in 0..cfg.position_passes.max(1) {
-        let site = Site {
+    let mut site;
+    let mut passes = cfg.position_passes.max(1);
+    loop {
+        site = Site {
             lat_rad: solution.lat,
             lon_rad: solution.lon,
             height_m: cfg.height_m,
         };
-        applied = reduce_all(reducer, frames, Some(&site), &mut qs)?;
+        reduce_all(reducer, frames, Some(&site), &mut qs)?;
         mean = karcher::mean(&qs, &kcfg)?;
         solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
+        passes -= 1;
+        if passes == 0 {
+            break;
+        }
     }
+    // Reported, not applied again: fitted directly for the middle frame at the last pass's
+    // site (a knot-free fit per window costs less than carrying magnitudes in every knot).
+    let applied = reducer.applied(&frames[frames.len() / 2], Some(&site))?;
 
     let avg = Averaging {
         frames: mean.used,

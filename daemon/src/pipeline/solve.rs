@@ -57,7 +57,7 @@ pub fn solve(
         if rejected.contains(&i) {
             continue;
         }
-        qs.push(reducer.reduce_prepared(x, None)?.q_s_e);
+        qs.push(reducer.reduce_prepared(x, None)?);
         used.push(f.t);
     }
     let inv = karcher::chordal(&qs)?.inverse();
