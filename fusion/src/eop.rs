@@ -70,98 +70,153 @@ pub struct EopTable {
 
 const FILE: &str = "finals2000A.all";
 
+/// `str::trim`'s whitespace, restricted to ASCII (the lines are checked to be ASCII).
+fn is_ws(b: u8) -> bool {
+    matches!(b, b' ' | b'\t' | b'\n' | 0x0B | 0x0C | b'\r')
+}
+
+fn trim(mut s: &[u8]) -> &[u8] {
+    while let [b, rest @ ..] = s {
+        if !is_ws(*b) {
+            break;
+        }
+        s = rest;
+    }
+    while let [rest @ .., b] = s {
+        if !is_ws(*b) {
+            break;
+        }
+        s = rest;
+    }
+    s
+}
+
 /// Bytes `a..=b` (1-based, as the ReadMe numbers them) of `line`, trimmed; `None` when blank
 /// or past the end of the line.
-fn field(line: &str, a: usize, b: usize) -> Option<&str> {
+fn field(line: &[u8], a: usize, b: usize) -> Option<&[u8]> {
     let end = b.min(line.len());
     if a > end {
         return None;
     }
-    let s = line.get(a - 1..end)?.trim();
+    let s = trim(line.get(a - 1..end)?);
     (!s.is_empty()).then_some(s)
 }
 
-fn number(line: &str, a: usize, b: usize, no: usize, what: &str) -> Result<Option<f64>, Error> {
-    match field(line, a, b) {
-        None => Ok(None),
-        Some(s) => match s.parse::<f64>() {
-            Ok(v) if v.is_finite() => Ok(Some(v)),
-            _ => Err(Error::Parse {
-                file: FILE,
-                line: no,
-                reason: format!("{what} {s:?} (bytes {a}-{b}) is not a number"),
-            }),
-        },
+/// Exact powers of ten (every one up to 1e22 is a double).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// A plain decimal (`-0.766`, `.143000`, `41684.00`) of at most 15 digits, as `str::parse`
+/// reads it: the digits and the power of ten are exact doubles, so one correctly rounded
+/// division gives the correctly rounded value (Clinger's fast path). `None` for anything
+/// else (exponents, more digits), which goes to `str::parse`.
+fn decimal(s: &[u8]) -> Option<f64> {
+    let (neg, s) = match s {
+        [b'-', r @ ..] => (true, r),
+        [b'+', r @ ..] => (false, r),
+        _ => (false, s),
+    };
+    let (mut m, mut digits, mut frac, mut point) = (0u64, 0usize, 0usize, false);
+    for &c in s {
+        match c {
+            b'0'..=b'9' => {
+                m = m * 10 + u64::from(c - b'0');
+                digits += 1;
+                frac += usize::from(point);
+                if digits > 15 {
+                    return None;
+                }
+            }
+            b'.' if !point => point = true,
+            _ => return None,
+        }
+    }
+    if digits == 0 {
+        return None;
+    }
+    // ≤ 15 digits: m < 10^15 < 2^53, and frac ≤ 15.
+    let v = m as f64 / POW10[frac];
+    Some(if neg { -v } else { v })
+}
+
+fn number(line: &[u8], a: usize, b: usize, no: usize, what: &str) -> Result<Option<f64>, Error> {
+    let Some(s) = field(line, a, b) else {
+        return Ok(None);
+    };
+    let v = decimal(s).or_else(|| std::str::from_utf8(s).ok()?.parse::<f64>().ok());
+    match v {
+        Some(v) if v.is_finite() => Ok(Some(v)),
+        _ => Err(Error::Parse {
+            file: FILE,
+            line: no,
+            reason: format!(
+                "{what} {:?} (bytes {a}-{b}) is not a number",
+                String::from_utf8_lossy(s)
+            ),
+        }),
     }
 }
 
-impl EopTable {
-    /// Parses `finals2000A.all` text. `leaps` gives TAI−UTC for UT1−TAI. Errors: a malformed
-    /// number, non-ASCII text, rows that are not consecutive days, or no usable row.
-    pub fn parse(finals_text: &str, leaps: LeapTable) -> Result<EopTable, Error> {
-        let mut rows: Vec<EopRow> = Vec::new();
-        for (i, line) in finals_text.lines().enumerate() {
-            let no = i + 1;
-            if line.trim().is_empty() {
-                continue;
-            }
-            if !line.is_ascii() {
-                return Err(Error::Parse {
-                    file: FILE,
-                    line: no,
-                    reason: "not ASCII".into(),
-                });
-            }
-            let mjd = number(line, 8, 15, no, "MJD")?.ok_or_else(|| Error::Parse {
-                file: FILE,
-                line: no,
-                reason: "no MJD in bytes 8-15".into(),
-            })?;
-            let xp = number(line, 19, 27, no, "PM-x")?;
-            let yp = number(line, 38, 46, no, "PM-y")?;
-            let dut = number(line, 59, 68, no, "UT1-UTC")?;
-            let dx = number(line, 98, 106, no, "dX")?;
-            let dy = number(line, 117, 125, no, "dY")?;
-            let (Some(xp), Some(yp), Some(dut)) = (xp, yp, dut) else {
-                // A date-only row: the usable range has ended (blank trailing rows).
-                break;
-            };
-            if mjd.fract() != 0.0 || !(0.0..1e6).contains(&mjd) {
-                return Err(Error::Parse {
-                    file: FILE,
-                    line: no,
-                    reason: format!("MJD {mjd} is not a whole day"),
-                });
-            }
-            let mjd = mjd as i64;
-            if let Some(prev) = rows.last() {
-                if mjd != prev.mjd + 1 {
-                    return Err(Error::Parse {
-                        file: FILE,
-                        line: no,
-                        reason: format!("MJD {mjd} does not follow {}", prev.mjd),
-                    });
-                }
-            }
-            let flag = |col: usize| line.as_bytes().get(col - 1).copied().unwrap_or(b' ');
-            let predicted =
-                flag(17) != b'I' || flag(58) != b'I' || flag(96) != b'I' || dx.is_none();
-            let dat = leaps.tai_minus_utc(mjd).map_err(|e| Error::Parse {
-                file: FILE,
-                line: no,
-                reason: e.to_string(),
-            })?;
-            rows.push(EopRow {
-                mjd,
-                xp_arcsec: xp,
-                yp_arcsec: yp,
-                ut1_minus_utc_s: dut,
-                ut1_minus_tai_s: dut - dat,
-                dx_mas: dx,
-                dy_mas: dy,
-                predicted,
-            });
+/// The incremental reader behind [`EopTable::parse`]: the file in chunks of any size
+/// ([`EopParser::push`]), then [`EopParser::finish`]. Lets a caller read the 3.8 MB file
+/// through a small buffer instead of holding it.
+#[derive(Debug, Clone)]
+pub struct EopParser {
+    leaps: LeapTable,
+    rows: Vec<EopRow>,
+    /// An unfinished line carried over from the previous chunk.
+    partial: Vec<u8>,
+    /// Lines seen so far (for error messages).
+    line_no: usize,
+    /// A date-only row was seen: the rest of the file is not read.
+    ended: bool,
+}
+
+impl EopParser {
+    /// A reader using `leaps` for UT1−TAI.
+    pub fn new(leaps: LeapTable) -> Self {
+        EopParser {
+            leaps,
+            rows: Vec::new(),
+            partial: Vec::new(),
+            line_no: 0,
+            ended: false,
         }
+    }
+
+    /// Reads the complete lines of `bytes` (after what earlier calls left unfinished).
+    /// Errors as [`EopTable::parse`]; after an error the reader is not to be used further.
+    pub fn push(&mut self, mut bytes: &[u8]) -> Result<(), Error> {
+        while !self.ended {
+            let Some(i) = memchr::memchr(b'\n', bytes) else {
+                self.partial.extend_from_slice(bytes);
+                return Ok(());
+            };
+            let (head, tail) = (&bytes[..i], &bytes[i + 1..]);
+            bytes = tail;
+            if self.partial.is_empty() {
+                self.line(head.strip_suffix(b"\r").unwrap_or(head))?;
+            } else {
+                let mut l = std::mem::take(&mut self.partial);
+                l.extend_from_slice(head);
+                self.line(l.strip_suffix(b"\r").unwrap_or(&l))?;
+                l.clear();
+                self.partial = l;
+            }
+        }
+        Ok(())
+    }
+
+    /// The table, after a last line without a newline. Errors: fewer than two usable rows.
+    pub fn finish(mut self) -> Result<EopTable, Error> {
+        if !self.ended && !self.partial.is_empty() {
+            // As `str::lines`: a last line without `\n` keeps a trailing `\r`.
+            let l = std::mem::take(&mut self.partial);
+            self.line(&l)?;
+        }
+        let rows = self.rows;
         if rows.len() < 2 {
             return Err(Error::Parse {
                 file: FILE,
@@ -172,9 +227,95 @@ impl EopTable {
         let last_observed_mjd = rows.iter().rev().find(|r| !r.predicted).map(|r| r.mjd);
         Ok(EopTable {
             rows,
-            leaps,
+            leaps: self.leaps,
             last_observed_mjd,
         })
+    }
+
+    /// One line, without its line ending.
+    fn line(&mut self, line: &[u8]) -> Result<(), Error> {
+        self.line_no += 1;
+        let no = self.line_no;
+        if !line.is_ascii() {
+            // Blank as `str::trim` sees it (Unicode spaces) is skipped, like any blank line.
+            if std::str::from_utf8(line).is_ok_and(|t| t.trim().is_empty()) {
+                return Ok(());
+            }
+            return Err(Error::Parse {
+                file: FILE,
+                line: no,
+                reason: "not ASCII".into(),
+            });
+        }
+        if trim(line).is_empty() {
+            return Ok(());
+        }
+        let mjd = number(line, 8, 15, no, "MJD")?.ok_or_else(|| Error::Parse {
+            file: FILE,
+            line: no,
+            reason: "no MJD in bytes 8-15".into(),
+        })?;
+        let xp = number(line, 19, 27, no, "PM-x")?;
+        let yp = number(line, 38, 46, no, "PM-y")?;
+        let dut = number(line, 59, 68, no, "UT1-UTC")?;
+        let dx = number(line, 98, 106, no, "dX")?;
+        let dy = number(line, 117, 125, no, "dY")?;
+        let (Some(xp), Some(yp), Some(dut)) = (xp, yp, dut) else {
+            // A date-only row: the usable range has ended (blank trailing rows).
+            self.ended = true;
+            return Ok(());
+        };
+        if mjd.fract() != 0.0 || !(0.0..1e6).contains(&mjd) {
+            return Err(Error::Parse {
+                file: FILE,
+                line: no,
+                reason: format!("MJD {mjd} is not a whole day"),
+            });
+        }
+        let mjd = mjd as i64;
+        if let Some(prev) = self.rows.last() {
+            if mjd != prev.mjd + 1 {
+                return Err(Error::Parse {
+                    file: FILE,
+                    line: no,
+                    reason: format!("MJD {mjd} does not follow {}", prev.mjd),
+                });
+            }
+        }
+        let flag = |col: usize| line.get(col - 1).copied().unwrap_or(b' ');
+        let predicted = flag(17) != b'I' || flag(58) != b'I' || flag(96) != b'I' || dx.is_none();
+        let dat = self.leaps.tai_minus_utc(mjd).map_err(|e| Error::Parse {
+            file: FILE,
+            line: no,
+            reason: e.to_string(),
+        })?;
+        self.rows.push(EopRow {
+            mjd,
+            xp_arcsec: xp,
+            yp_arcsec: yp,
+            ut1_minus_utc_s: dut,
+            ut1_minus_tai_s: dut - dat,
+            dx_mas: dx,
+            dy_mas: dy,
+            predicted,
+        });
+        Ok(())
+    }
+}
+
+impl EopTable {
+    /// Parses `finals2000A.all` text. `leaps` gives TAI−UTC for UT1−TAI. Errors: a malformed
+    /// number, non-ASCII text, rows that are not consecutive days, or no usable row.
+    pub fn parse(finals_text: &str, leaps: LeapTable) -> Result<EopTable, Error> {
+        Self::parse_bytes(finals_text.as_bytes(), leaps)
+    }
+
+    /// [`EopTable::parse`] of the file's bytes (no UTF-8 check: the lines must be ASCII).
+    pub fn parse_bytes(finals: &[u8], leaps: LeapTable) -> Result<EopTable, Error> {
+        let mut p = EopParser::new(leaps);
+        p.rows.reserve(finals.len() / 180 + 1); // 188-byte rows: one allocation
+        p.push(finals)?;
+        p.finish()
     }
 
     /// Builds the table from the text of `finals2000A.all` and, when present, of
@@ -418,5 +559,57 @@ mod tests {
             Err(Error::Parse { line: 2, .. })
         ));
         assert!(EopTable::parse("\u{e9}\u{e9}\u{e9}", l).is_err());
+    }
+
+    #[test]
+    fn every_row_reads_as_str_parse_reads_it() {
+        let t = EopTable::from_files(FINALS, None).unwrap();
+        let col = |l: &str, a: usize, b: usize| l[a - 1..b].trim().parse::<f64>().unwrap();
+        for (r, l) in t.rows().iter().zip(FINALS.lines()) {
+            assert_eq!(r.mjd as f64, col(l, 8, 15));
+            assert_eq!(r.xp_arcsec.to_bits(), col(l, 19, 27).to_bits(), "{l}");
+            assert_eq!(r.yp_arcsec.to_bits(), col(l, 38, 46).to_bits(), "{l}");
+            assert_eq!(r.ut1_minus_utc_s.to_bits(), col(l, 59, 68).to_bits(), "{l}");
+            if let Some(dx) = r.dx_mas {
+                assert_eq!(dx.to_bits(), col(l, 98, 106).to_bits(), "{l}");
+            }
+        }
+    }
+
+    #[test]
+    fn any_chunking_reads_the_same_table() {
+        let whole = EopTable::from_files(FINALS, None).unwrap();
+        for n in [1, 187, 189, 4096, 65_536] {
+            let mut p = EopParser::new(LeapTable::builtin());
+            for c in FINALS.as_bytes().chunks(n) {
+                p.push(c).unwrap();
+            }
+            assert_eq!(p.finish().unwrap(), whole, "chunks of {n}");
+        }
+        // Line endings as `str::lines` reads them: `\r\n`, and a last line without one.
+        let rows: Vec<&str> = FINALS.lines().take(3).collect();
+        let crlf = format!("{}\r\n{}\r\n{}", rows[0], rows[1], rows[2]);
+        let t = EopTable::parse(&crlf, LeapTable::builtin()).unwrap();
+        assert_eq!(t.rows(), &whole.rows()[..3]);
+    }
+
+    mod props {
+        use super::super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            /// The fast decimal reader agrees with `str::parse` bit for bit, or declines.
+            #[test]
+            fn decimal_is_str_parse(s in "[+-]?[0-9]{0,17}(\\.[0-9]{0,17})?") {
+                let want = s.parse::<f64>().ok();
+                match decimal(s.as_bytes()) {
+                    Some(v) => prop_assert_eq!(Some(v.to_bits()), want.map(f64::to_bits)),
+                    None => {
+                        let digits = s.bytes().filter(u8::is_ascii_digit).count();
+                        prop_assert!(want.is_none() || digits > 15, "declined {s:?}");
+                    }
+                }
+            }
+        }
     }
 }

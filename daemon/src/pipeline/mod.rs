@@ -130,12 +130,14 @@ pub fn reducer_from_config(c: &Config) -> Result<Reducer, crate::exit::ConfigErr
         key: key.to_string(),
         reason,
     };
-    let finals = std::fs::read_to_string(&eop.file).map_err(|e| {
+    let cannot = |e: std::io::Error| {
         err(
             "eop.file",
             format!("cannot read {}: {e}", eop.file.display()),
         )
-    })?;
+    };
+    let bad = |e: fusion::Error| err("eop.file", format!("{}: {e}", eop.file.display()));
+    let mut finals = std::fs::File::open(&eop.file).map_err(cannot)?;
     let leap = match &eop.leap_seconds {
         Some(p) => Some(std::fs::read_to_string(p).map_err(|e| {
             err(
@@ -145,8 +147,22 @@ pub fn reducer_from_config(c: &Config) -> Result<Reducer, crate::exit::ConfigErr
         })?),
         None => None,
     };
-    let table = fusion::eop::EopTable::from_files(&finals, leap.as_deref())
-        .map_err(|e| err("eop.file", format!("{}: {e}", eop.file.display())))?;
+    let leaps = match &leap {
+        Some(t) => fusion::time::LeapTable::parse(t).map_err(bad)?,
+        None => fusion::time::LeapTable::builtin(),
+    };
+    // Through a small buffer: a fresh 3.8 MB one cost more in page faults than the parse.
+    let mut parser = fusion::eop::EopParser::new(leaps);
+    let mut buf = vec![0u8; 64 * 1024];
+    loop {
+        match std::io::Read::read(&mut finals, &mut buf) {
+            Ok(0) => break,
+            Ok(n) => parser.push(&buf[..n]).map_err(bad)?,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(cannot(e)),
+        }
+    }
+    let table = parser.finish().map_err(bad)?;
     let earth = fusion::earth::Earth::new(table);
     let refraction = match c.refraction.model {
         RefractionModel::None => fusion::correct::Refraction::None,
