@@ -152,6 +152,12 @@ impl Refraction {
     /// reaches rounding. Bennett's formula is the forward model, so no closed-form inverse
     /// (Sæmundsson's is an approximation of it) would be self-consistent.
     pub fn apparent_elevation(&self, el: f64) -> f64 {
+        self.apparent_elevation_from(el, el)
+    }
+
+    /// As [`Refraction::apparent_elevation`], Newton started from `guess` (a star's `el′`
+    /// for a nearby direction: one step then suffices).
+    fn apparent_elevation_from(&self, el: f64, guess: f64) -> f64 {
         let Refraction::Bennett {
             pressure_kpa,
             temperature_c,
@@ -161,7 +167,7 @@ impl Refraction {
         };
         let k = Self::bennett_k(pressure_kpa, temperature_c);
         let c90 = bennett_cot(90.0);
-        let mut e = el;
+        let mut e = if guess.is_finite() { guess } else { el };
         // |dR/del′| < 0.03 above 1°, so Newton converges from el′ = el; the cap only
         // bounds the work below the horizon's neighbourhood, where callers refuse anyway.
         for _ in 0..8 {
@@ -173,13 +179,28 @@ impl Refraction {
             let dr = -k * (1.0 + cot * cot) * (1.0 - 7.31 / (a * a)).to_radians();
             let step = (e - r - el) / (1.0 - dr);
             e -= step;
-            // The remaining error is ~R″·step²/2: below 1e-18 rad once |step| < 1e-9.
-            if step.abs() < 1e-9 {
+            // The remaining error is ~R″·step²/2: |R″| < 1 above 5° (≲ 15 at 1°), so below
+            // 5e-13 rad (1e-7″; 7e-12 at 1°) once |step| < 1e-6.
+            if step.abs() < 1e-6 {
                 break;
             }
         }
         e
     }
+}
+
+/// The Earth's barycentric velocity / c (GCRS ≈ BCRS axes) and the Sun–Earth distance (au)
+/// from `epv00` at the two-part TT date `(hi, lo)`. `epv00` takes TDB; TT differs by < 2 ms,
+/// 1e-10 of the velocity change.
+fn ephemeris(hi: f64, lo: f64) -> Result<(Vector3<f64>, f64), Error> {
+    let (pvh, pvb) = epv00(hi, lo).ok_or_else(|| Error::InvalidInput {
+        what: "time",
+        reason: "outside the 1900–2100 range of epv00".into(),
+    })?;
+    Ok((
+        Vector3::new(pvb[1][0], pvb[1][1], pvb[1][2]) / C_AU_PER_DAY,
+        Vector3::new(pvh[0][0], pvh[0][1], pvh[0][2]).norm(),
+    ))
 }
 
 /// `cot(h + 7.31/(h + 4.4))` with `h` in degrees: Bennett's argument (paper eq. 2).
@@ -245,6 +266,18 @@ impl Sky {
     /// aberration (`ab`) for the observer velocity, then refraction lifting it along its
     /// vertical circle. Errors: with refraction, a star below the horizon.
     pub fn apparent(&self, u: &Vector3<f64>, effects: Effects) -> Result<Vector3<f64>, Error> {
+        Ok(self.apparent_from(u, effects, 0.0)?.0)
+    }
+
+    /// As [`Sky::apparent`], with a guess of the star's refraction (radians; e.g. its value
+    /// for a nearby direction) to start the inversion of eq. (2) from; also returns the
+    /// refraction applied.
+    fn apparent_from(
+        &self,
+        u: &Vector3<f64>,
+        effects: Effects,
+        r_guess: f64,
+    ) -> Result<(Vector3<f64>, f64), Error> {
         let v = match effects {
             Effects::Annual => self.v_earth,
             _ => self.v_earth + self.v_site,
@@ -253,10 +286,10 @@ impl Sky {
         let p = ab(&[u.x, u.y, u.z], &[v.x, v.y, v.z], self.sun_au, bm1);
         let a = Vector3::new(p[0], p[1], p[2]);
         if effects != Effects::All {
-            return Ok(a);
+            return Ok((a, 0.0));
         }
         let (Some(up), Refraction::Bennett { .. }) = (self.up, self.refraction) else {
-            return Ok(a);
+            return Ok((a, 0.0));
         };
         let sin_el = a.dot(&up).clamp(-1.0, 1.0);
         let el = sin_el.asin();
@@ -269,14 +302,14 @@ impl Sky {
                 ),
             });
         }
-        let dr = self.refraction.apparent_elevation(el) - el;
+        let dr = self.refraction.apparent_elevation_from(el, el + r_guess) - el;
         let toward_zenith = up - a * sin_el;
         let n = toward_zenith.norm();
         if n < 1e-12 {
-            return Ok(a); // at the zenith R = 0
+            return Ok((a, 0.0)); // at the zenith R = 0
         }
         let (s, c) = dr.sin_cos();
-        Ok(a * c + toward_zenith * (s / n))
+        Ok((a * c + toward_zenith * (s / n), dr))
     }
 }
 
@@ -341,8 +374,11 @@ const RINGS: usize = 6;
 const PER_RING: usize = 8;
 /// Knots kept: a 60 s window has 16; a fix makes three passes over it (no site, two sites).
 const CACHE_KNOTS: usize = 64;
-/// Geocentric skies kept: the knots of a window and its neighbours.
+/// Geocentric skies (and ephemeris nodes) kept: the knots of a window and its neighbours.
 const CACHE_SKIES: usize = 8;
+/// Spacing of the `epv00` grid the knots interpolate, days (30 min).
+const EPHEMERIS_STEP_DAYS: f64 = 1.0 / 48.0;
+const J2000_JD: f64 = 2_451_545.0;
 
 /// Turns reported tracker attitudes into corrected Earth-fixed attitudes `C_s^e`.
 ///
@@ -358,6 +394,8 @@ pub struct Reducer {
     cache: Mutex<Vec<Knot>>,
     /// Geocentric skies of recent knot indices.
     skies: Mutex<Vec<(i64, Sky)>>,
+    /// `epv00` at recent grid nodes: (node, Earth velocity / c, Sun distance au).
+    ephemeris: Mutex<Vec<(i64, Vector3<f64>, f64)>>,
     knots_computed: AtomicU64,
 }
 
@@ -376,6 +414,7 @@ impl Reducer {
             field: ring_field(fov_rad / 2.0, RINGS, PER_RING, 0.0),
             cache: Mutex::new(Vec::with_capacity(CACHE_KNOTS)),
             skies: Mutex::new(Vec::with_capacity(CACHE_SKIES)),
+            ephemeris: Mutex::new(Vec::with_capacity(CACHE_SKIES)),
             knots_computed: AtomicU64::new(0),
         })
     }
@@ -457,22 +496,18 @@ impl Reducer {
         if let Some(sky) = hit {
             return Ok(sky);
         }
-        let sky = self.geocentric_sky(t_k)?;
+        let sky = self.interpolated_sky(t_k)?;
         let mut skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
         skies.insert(0, (k, sky));
         skies.truncate(CACHE_SKIES);
         Ok(sky)
     }
 
+    /// The geocentric sky at `t` with `epv00` evaluated at `t` itself (what [`Reducer::sky`]
+    /// and the forward model use).
     fn geocentric_sky(&self, t: Utc) -> Result<Sky, Error> {
         let st = self.earth.state(t)?;
-        // epv00 takes TDB; TT differs by < 2 ms, i.e. 1e-10 of the velocity change.
-        let (pvh, pvb) = epv00(st.tt.0.hi, st.tt.0.lo).ok_or_else(|| Error::InvalidInput {
-            what: "time",
-            reason: "outside the 1900–2100 range of epv00".into(),
-        })?;
-        let v_earth = Vector3::new(pvb[1][0], pvb[1][1], pvb[1][2]) / C_AU_PER_DAY;
-        let sun_au = Vector3::new(pvh[0][0], pvh[0][1], pvh[0][2]).norm();
+        let (v_earth, sun_au) = ephemeris(st.tt.0.hi, st.tt.0.lo)?;
         Ok(Sky {
             c_e_i: st.c_e_i,
             v_earth,
@@ -483,11 +518,51 @@ impl Reducer {
         })
     }
 
+    /// The geocentric sky at `t` with the Earth's velocity and Sun distance interpolated
+    /// linearly between `epv00` evaluations on a grid [`EPHEMERIS_STEP_DAYS`] apart (cached):
+    /// what the reduction's knots use. The velocity's curvature (v ω² h²/8 with the annual ω;
+    /// the Moon's monthly 12.5 m/s term contributes less) leaves < 1e-3 m/s over 30 min,
+    /// i.e. < 4e-12 rad of aberration, where `epv00` itself costs as much as a knot's fits.
+    fn interpolated_sky(&self, t: Utc) -> Result<Sky, Error> {
+        let st = self.earth.state(t)?;
+        let days = (st.tt.0.hi - J2000_JD) + st.tt.0.lo;
+        let x = days / EPHEMERIS_STEP_DAYS;
+        let n = x.floor();
+        let f = x - n;
+        let (v0, s0) = self.grid_ephemeris(n as i64)?;
+        let (v1, s1) = self.grid_ephemeris(n as i64 + 1)?;
+        Ok(Sky {
+            c_e_i: st.c_e_i,
+            v_earth: v0 * (1.0 - f) + v1 * f,
+            v_site: Vector3::zeros(),
+            sun_au: s0 * (1.0 - f) + s1 * f,
+            up: None,
+            refraction: self.refraction,
+        })
+    }
+
+    /// `epv00` at grid node `n` (TT = J2000 + n · step), cached.
+    fn grid_ephemeris(&self, n: i64) -> Result<(Vector3<f64>, f64), Error> {
+        {
+            let grid = self.ephemeris.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some((_, v, s)) = grid.iter().find(|(m, _, _)| *m == n) {
+                return Ok((*v, *s));
+            }
+        }
+        let (v, s) = ephemeris(J2000_JD, n as f64 * EPHEMERIS_STEP_DAYS)?;
+        let mut grid = self.ephemeris.lock().unwrap_or_else(|e| e.into_inner());
+        grid.insert(0, (n, v, s));
+        grid.truncate(CACHE_SKIES);
+        Ok((v, s))
+    }
+
     /// The inertial correction `Q` with `C_s^i(true) = Q C_s^i(reported)`: the virtual field
     /// placed at the estimate `q · c_rep` and refitted, `iterations` times from `q`. The fit
     /// depends on the estimate only at second order (a 20″ error in it moves `Q` by
     /// 20″ × 1e-4), so two iterations from the identity suffice, and one from a start within
-    /// 0.01″ (a neighbouring fit) lands within 1e-11 rad.
+    /// 0.01″ (a neighbouring fit) lands within 1e-11 rad. `refraction` holds each virtual
+    /// star's refraction (radians, zeros for none known), updated: the inversion of eq. (2)
+    /// starts from it, which saves a Newton step per star when it comes from a nearby fit.
     fn fit(
         &self,
         sky: &Sky,
@@ -495,13 +570,20 @@ impl Reducer {
         effects: Effects,
         mut q: Rotation3<f64>,
         iterations: usize,
+        refraction: &mut [f64],
     ) -> Result<Rotation3<f64>, Error> {
+        // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
+        // length of every `refraction` array here.
+        debug_assert_eq!(self.field.len(), refraction.len());
+        let mut pairs = Vec::with_capacity(self.field.len());
         for _ in 0..iterations {
             let c_est = q * c_rep;
-            let mut pairs = Vec::with_capacity(self.field.len());
-            for d in &self.field {
+            pairs.clear();
+            for (d, r) in self.field.iter().zip(refraction.iter_mut()) {
                 let u = c_est * d;
-                pairs.push((u, sky.apparent(&u, effects)?));
+                let (a, r_new) = sky.apparent_from(&u, effects, *r)?;
+                *r = r_new;
+                pairs.push((u, a));
             }
             q = wahba(&pairs)?;
         }
@@ -524,27 +606,29 @@ impl Reducer {
         // A knot moved to the frame's own time (past the end of the EOP table) is not the
         // knot's instant, so it does not enter the shared cache.
         let sky = if moved {
-            self.geocentric_sky(t_k)?
+            self.interpolated_sky(t_k)?
         } else {
             self.knot_sky(k, t_k)?
         }
         .at(site)?;
-        // The inertial fit for an Earth-fixed attitude, from `start` (iterations: see `fit`),
-        // and its rotation vector in the Earth frame.
-        let q_at = |c_raw: &Rotation3<f64>,
-                    effects: Effects,
-                    start: Rotation3<f64>,
-                    iterations: usize|
-         -> Result<(Rotation3<f64>, Vector3<f64>), Error> {
-            let q = self.fit(&sky, &(sky.c_e_i * c_raw), effects, start, iterations)?;
-            Ok((q, log(&(sky.c_e_i.inverse() * q * sky.c_e_i))))
-        };
         let main = if site.is_some() {
             Effects::All
         } else {
             Effects::Annual
         };
-        let (q_main, q_e) = q_at(c_raw_e, main, Rotation3::identity(), 2)?;
+        // The inertial fit for an Earth-fixed attitude, from `start` (iterations and the
+        // stars' refraction: see `fit`), and its rotation vector in the Earth frame.
+        let q_at = |c_raw: &Rotation3<f64>,
+                    start: Rotation3<f64>,
+                    iterations: usize,
+                    refraction: &mut [f64]|
+         -> Result<(Rotation3<f64>, Vector3<f64>), Error> {
+            let c_rep = sky.c_e_i * c_raw;
+            let q = self.fit(&sky, &c_rep, main, start, iterations, refraction)?;
+            Ok((q, log(&(sky.c_e_i.inverse() * q * sky.c_e_i))))
+        };
+        let mut refraction = [0.0; RINGS * PER_RING];
+        let (q_main, q_e) = q_at(c_raw_e, Rotation3::identity(), 2, &mut refraction)?;
         // Forward differences over 1e-4 rad (20″): the second derivative (≲ 90″/rad² for
         // refraction at 30° from the zenith) makes the slope good to 1e-8. Each perturbed fit
         // starts from the main one, which it differs from by |jac|·1e-4 ≲ 1e-7 rad: one
@@ -553,7 +637,7 @@ impl Reducer {
         let mut jac = Matrix3::zeros();
         for i in 0..3 {
             let d = Rotation3::new(Vector3::ith(i, EPS));
-            let (_, q_d) = q_at(&(d * c_raw_e), main, q_main, 1)?;
+            let (_, q_d) = q_at(&(d * c_raw_e), q_main, 1, &mut refraction.clone())?;
             jac.set_column(i, &((q_d - q_e) / EPS));
         }
         Ok(Knot {
@@ -603,9 +687,19 @@ impl Reducer {
     ///
     /// Errors: as [`Reducer::reduce_prepared`].
     pub fn applied(&self, p: &Prepared, site: Option<&Site>) -> Result<Applied, Error> {
-        let sky = self.sky(p.t, site)?;
+        let sky = self.interpolated_sky(p.t)?.at(site)?;
         let c_rep = sky.c_e_i * p.c_raw_e;
-        let fit = |effects| self.fit(&sky, &c_rep, effects, Rotation3::identity(), 2);
+        let fit = |effects| {
+            let mut refraction = [0.0; RINGS * PER_RING];
+            self.fit(
+                &sky,
+                &c_rep,
+                effects,
+                Rotation3::identity(),
+                2,
+                &mut refraction,
+            )
+        };
         let angle = |r: &Rotation3<f64>| log(r).norm() / AS2R;
         let ann = fit(Effects::Annual)?;
         if site.is_none() {
@@ -727,7 +821,15 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        let q = self.fit(&sky, c_s_i_reported, effects, Rotation3::identity(), 2)?;
+        let mut refraction = [0.0; RINGS * PER_RING];
+        let q = self.fit(
+            &sky,
+            c_s_i_reported,
+            effects,
+            Rotation3::identity(),
+            2,
+            &mut refraction,
+        )?;
         Ok(sky.c_e_i.inverse() * q * c_s_i_reported)
     }
 }
@@ -786,6 +888,27 @@ mod tests {
     }
 
     #[test]
+    fn interpolated_ephemeris_matches_epv00() {
+        // The bound of `interpolated_sky`: 4e-12 rad of aberration (|Δv|/c), over a day of
+        // instants between grid nodes, at perihelion (2024-01-03) and aphelion (2024-07-05).
+        let red = reducer();
+        for mjd in [60312, 60496] {
+            for i in 0..97 {
+                let t = Utc {
+                    mjd,
+                    sod: i as f64 * 893.7,
+                };
+                let exact = red.geocentric_sky(t).unwrap();
+                let interp = red.interpolated_sky(t).unwrap();
+                let dv = (exact.v_earth - interp.v_earth).norm();
+                assert!(dv < 4e-12, "{mjd} {}: {dv:e}", t.sod);
+                assert!((exact.sun_au - interp.sun_au).abs() < 1e-9);
+                assert_eq!(exact.c_e_i, interp.c_e_i);
+            }
+        }
+    }
+
+    #[test]
     fn apparent_elevation_inverts_eq_2() {
         let refr = Refraction::Bennett {
             pressure_kpa: 101.0,
@@ -798,6 +921,11 @@ mod tests {
             let e = refr.apparent_elevation(el);
             // The defining equation el′ − R(el′) = el, to rounding of a 1.6-rad quantity.
             assert!((e - refr.r(e) - el).abs() < 1e-15, "{el_deg}°");
+            // From a guess 1e-7 rad off (a neighbouring star's fit) it lands on the same root.
+            // Within the stopping rule's bound (`apparent_elevation_from`).
+            let warm = refr.apparent_elevation_from(el, e + 1e-7);
+            let bound = if el_deg >= 5.0 { 5e-13 } else { 7e-12 };
+            assert!((warm - e).abs() < bound, "{el_deg}°: warm {warm} vs {e}");
             // And the root a slow fixed point (contraction |dR/del′| < 0.03) reaches.
             let mut fp = el;
             for _ in 0..60 {

@@ -182,16 +182,18 @@ pub fn average(samples: &[Tilt]) -> Result<TiltMean, Error> {
     if samples.is_empty() {
         return Err(Error::EmptyWindow("no tilt samples"));
     }
-    let mut sum = Vector3::zeros();
-    for s in samples {
-        sum += s.validated()?.specific_force();
-    }
+    // Each sample's direction once (two sincos): the residual pass below reuses them.
+    let forces = samples
+        .iter()
+        .map(|s| Ok(s.validated()?.specific_force()))
+        .collect::<Result<Vec<_>, Error>>()?;
+    let sum: Vector3<f64> = forces.iter().sum();
     let mean = Tilt::from_specific_force(&sum)?;
     let m = mean.specific_force();
     // Residuals in the body x-y plane of the mean direction (small-angle tilt errors).
     let (mut sx, mut sy) = (0.0, 0.0);
-    for s in samples {
-        let r = s.specific_force() - m;
+    for f in &forces {
+        let r = f - m;
         sx += r.x * r.x;
         sy += r.y * r.y;
     }
