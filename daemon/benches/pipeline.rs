@@ -29,8 +29,8 @@ impl Decode for Dec {
     }
 }
 
-fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
-    let reducer = pipeline::reducer_from_config(cfg).expect("reducer");
+/// Decodes every recording: the per-source event lists.
+fn read_all(cfg: &Config, files: &[Vec<u8>]) -> Vec<Vec<recording::Event>> {
     let mut per = Vec::new();
     for (i, s) in cfg.sources.iter().enumerate() {
         let mut d = Dec(SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder"));
@@ -48,6 +48,12 @@ fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
         );
         per.push(ev);
     }
+    per
+}
+
+fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
+    let reducer = pipeline::reducer_from_config(cfg).expect("reducer");
+    let per = read_all(cfg, files);
     let mut p = Pipeline::new(reducer, Settings::from_config(cfg));
     let mut bytes = 0;
     for e in recording::merge(per) {
@@ -93,6 +99,11 @@ fn bench(c: &mut Criterion) {
     // The fixed cost inside the figure above: reading the EOP table (finals2000A.all).
     g.bench_function("eop_table_load", |b| {
         b.iter(|| pipeline::reducer_from_config(&cfg).expect("reducer"))
+    });
+    // The stages inside it: decoding the recordings, and their merge.
+    g.bench_function("read_recordings", |b| b.iter(|| read_all(&cfg, &files)));
+    g.bench_function("read_and_merge", |b| {
+        b.iter(|| recording::merge(read_all(&cfg, &files)).count())
     });
     g.finish();
 }
