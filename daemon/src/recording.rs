@@ -100,25 +100,28 @@ pub fn read_bytes(
         (f, _) => f,
     };
     let mut out = Vec::new();
-    let mut push =
-        |obs: Observation, receive_us: Option<i64>, stats: &mut ReadStats| match receive_us
-            .or_else(|| own_time_us(&obs))
-        {
-            Some(key_us) => out.push(Event {
-                source,
-                receive_us,
-                obs,
-                key_us,
-            }),
-            None => stats.untimed += 1,
+    let push =
+        |out: &mut Vec<Event>, obs: Observation, receive_us: Option<i64>, stats: &mut ReadStats| {
+            match receive_us.or_else(|| own_time_us(&obs)) {
+                Some(key_us) => out.push(Event {
+                    source,
+                    receive_us,
+                    obs,
+                    key_us,
+                }),
+                None => stats.untimed += 1,
+            }
         };
     let mut done = 0u64;
     match format {
         ReplayFormat::Raw | ReplayFormat::Auto => {
             stats.format = Some("raw");
-            for chunk in bytes.chunks(CHUNK) {
+            for (i, chunk) in bytes.chunks(CHUNK).enumerate() {
                 for obs in decoder.feed(chunk) {
-                    push(obs, None, &mut stats);
+                    push(&mut out, obs, None, &mut stats);
+                }
+                if i == 0 {
+                    presize(&mut out, chunk.len(), bytes.len());
                 }
                 done += chunk.len() as u64;
                 progress(done);
@@ -127,11 +130,14 @@ pub fn read_bytes(
         ReplayFormat::Stamped => {
             stats.format = Some("stamped");
             let mut lines = StampedDecoder::new();
-            for chunk in bytes.chunks(CHUNK) {
+            for (i, chunk) in bytes.chunks(CHUNK).enumerate() {
                 for c in lines.feed(chunk) {
                     for obs in decoder.feed(&c.bytes) {
-                        push(obs, Some(c.time_us), &mut stats);
+                        push(&mut out, obs, Some(c.time_us), &mut stats);
                     }
+                }
+                if i == 0 {
+                    presize(&mut out, chunk.len(), bytes.len());
                 }
                 done += chunk.len() as u64;
                 progress(done);
@@ -139,7 +145,7 @@ pub fn read_bytes(
             // A last line without its newline.
             for c in lines.feed(b"\n") {
                 for obs in decoder.feed(&c.bytes) {
-                    push(obs, Some(c.time_us), &mut stats);
+                    push(&mut out, obs, Some(c.time_us), &mut stats);
                 }
             }
             stats.container = lines.stats().clone();
@@ -147,38 +153,49 @@ pub fn read_bytes(
         ReplayFormat::Candump => {
             stats.format = Some("candump");
             let mut log = CandumpDecoder::new();
-            let mut handle = |r: protocols::candump::Record, stats: &mut ReadStats| {
-                let Some((id, data)) = r.frame.data() else {
-                    stats.not_data += 1;
-                    return;
+            let mut handle =
+                |r: protocols::candump::Record, out: &mut Vec<Event>, stats: &mut ReadStats| {
+                    let Some((id, data)) = r.frame.data() else {
+                        stats.not_data += 1;
+                        return;
+                    };
+                    let raw = match id {
+                        Id::Standard(s) => u32::from(s.as_raw()),
+                        Id::Extended(e) => e.as_raw(),
+                    };
+                    if !filters.is_empty() && !filters.iter().any(|f| f.matches(raw)) {
+                        stats.filtered += 1;
+                        return;
+                    }
+                    let t = r.time.device_time().micros;
+                    if let Some(obs) = decoder.handle_can(id, data) {
+                        push(out, obs, Some(t), stats);
+                    }
                 };
-                let raw = match id {
-                    Id::Standard(s) => u32::from(s.as_raw()),
-                    Id::Extended(e) => e.as_raw(),
-                };
-                if !filters.is_empty() && !filters.iter().any(|f| f.matches(raw)) {
-                    stats.filtered += 1;
-                    return;
-                }
-                let t = r.time.device_time().micros;
-                if let Some(obs) = decoder.handle_can(id, data) {
-                    push(obs, Some(t), stats);
-                }
-            };
-            for chunk in bytes.chunks(CHUNK) {
-                for r in log.feed(chunk) {
-                    handle(r, &mut stats);
+            for (i, chunk) in bytes.chunks(CHUNK).enumerate() {
+                log.feed_each(chunk, |r| handle(r, &mut out, &mut stats));
+                if i == 0 {
+                    presize(&mut out, chunk.len(), bytes.len());
                 }
                 done += chunk.len() as u64;
                 progress(done);
             }
             if let Some(r) = log.finish() {
-                handle(r, &mut stats);
+                handle(r, &mut out, &mut stats);
             }
             stats.container = log.stats().clone();
         }
     }
     (out, stats)
+}
+
+/// After the first chunk, reserves room for the whole recording at that chunk's density
+/// (an hour is ~10 MB of events; growing by doubling copied most of them again).
+fn presize(out: &mut Vec<Event>, first: usize, total: usize) {
+    if first > 0 && first < total {
+        let est = out.len().saturating_mul(total / first + 1);
+        out.reserve(est.saturating_sub(out.len()));
+    }
 }
 
 /// Reads a recording file; see [`read_bytes`].

@@ -111,12 +111,12 @@ pub fn parse_line_bytes(line: &[u8]) -> Result<Record, LineError> {
 }
 
 fn skip_space(s: &[u8]) -> &[u8] {
-    let n = s.iter().take_while(|&&b| is_space(b)).count();
+    let n = s.iter().position(|&b| !is_space(b)).unwrap_or(s.len());
     &s[n..]
 }
 
 fn token(s: &[u8]) -> (&[u8], &[u8]) {
-    let n = s.iter().take_while(|&&b| !is_space(b)).count();
+    let n = s.iter().position(|&b| is_space(b)).unwrap_or(s.len());
     s.split_at(n)
 }
 
@@ -128,10 +128,8 @@ fn parse_time(s: &[u8]) -> Result<(Timestamp, &[u8]), LineError> {
         if !b.is_ascii_digit() {
             break;
         }
-        secs = secs
-            .checked_mul(10)
-            .and_then(|v| v.checked_add(u64::from(b - b'0')))
-            .ok_or(LineError::BadTimestamp)?;
+        // Saturating: an overflow is > MAX_SECS, the same BadTimestamp below.
+        secs = secs.saturating_mul(10).saturating_add(u64::from(b - b'0'));
         i += 1;
     }
     if i == 0 || s.get(i) != Some(&b'.') || secs > Timestamp::MAX_SECS {
@@ -314,15 +312,13 @@ impl CandumpDecoder {
     }
 }
 
-impl Decoder for CandumpDecoder {
-    type Frame = Record;
-
-    fn feed(&mut self, bytes: &[u8]) -> Vec<Record> {
-        // About one record per 48 bytes (a short classic line): one allocation per feed.
-        let mut out = Vec::with_capacity(bytes.len() / 48 + 1);
+impl CandumpDecoder {
+    /// [`Decoder::feed`] without collecting: `on_record` gets each record as its line
+    /// completes (a log of an hour is ~100 000 records of ~130 bytes; no Vec per chunk).
+    pub fn feed_each(&mut self, bytes: &[u8], mut on_record: impl FnMut(Record)) {
         let mut rest = bytes;
         if self.overlong || !self.partial.is_empty() {
-            let Some(nl) = rest.iter().position(|&b| b == b'\n') else {
+            let Some(nl) = memchr::memchr(b'\n', rest) else {
                 if !self.overlong {
                     if self.partial.len() + rest.len() > MAX_LINE {
                         self.partial.clear();
@@ -332,7 +328,7 @@ impl Decoder for CandumpDecoder {
                         self.partial.extend_from_slice(rest);
                     }
                 }
-                return out;
+                return;
             };
             let (head, tail) = rest.split_at(nl);
             rest = &tail[1..];
@@ -344,15 +340,19 @@ impl Decoder for CandumpDecoder {
             } else {
                 let mut line = std::mem::take(&mut self.partial);
                 line.extend_from_slice(head);
-                out.extend(self.line(&line));
+                if let Some(r) = self.line(&line) {
+                    on_record(r);
+                }
                 line.clear();
                 self.partial = line; // keep the allocation
             }
         }
-        while let Some(nl) = rest.iter().position(|&b| b == b'\n') {
+        while let Some(nl) = memchr::memchr(b'\n', rest) {
             let (line, tail) = rest.split_at(nl);
             rest = &tail[1..];
-            out.extend(self.line(line));
+            if let Some(r) = self.line(line) {
+                on_record(r);
+            }
         }
         if rest.len() > MAX_LINE {
             self.overlong = true;
@@ -360,6 +360,16 @@ impl Decoder for CandumpDecoder {
         } else {
             self.partial.extend_from_slice(rest);
         }
+    }
+}
+
+impl Decoder for CandumpDecoder {
+    type Frame = Record;
+
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Record> {
+        // About one record per 48 bytes (a short classic line): one allocation per feed.
+        let mut out = Vec::with_capacity(bytes.len() / 48 + 1);
+        self.feed_each(bytes, |r| out.push(r));
         out
     }
 
