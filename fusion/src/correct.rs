@@ -152,22 +152,24 @@ impl Refraction {
     /// reaches rounding. Bennett's formula is the forward model, so no closed-form inverse
     /// (Sæmundsson's is an approximation of it) would be self-consistent.
     pub fn apparent_elevation(&self, el: f64) -> f64 {
-        self.apparent_elevation_from(el, el)
+        self.solve_elevation(el, el).0
     }
 
     /// As [`Refraction::apparent_elevation`], Newton started from `guess` (a star's `el′`
-    /// for a nearby direction: one step then suffices).
-    fn apparent_elevation_from(&self, el: f64, guess: f64) -> f64 {
+    /// for a nearby direction: one step then suffices); also returns dR/del′ at the last
+    /// step (for [`StarRefraction`]'s linearisation).
+    fn solve_elevation(&self, el: f64, guess: f64) -> (f64, f64) {
         let Refraction::Bennett {
             pressure_kpa,
             temperature_c,
         } = *self
         else {
-            return el;
+            return (el, 0.0);
         };
         let k = Self::bennett_k(pressure_kpa, temperature_c);
         let c90 = bennett_cot(90.0);
         let mut e = if guess.is_finite() { guess } else { el };
+        let mut dr = 0.0;
         // |dR/del′| < 0.03 above 1°, so Newton converges from el′ = el; the cap only
         // bounds the work below the horizon's neighbourhood, where callers refuse anyway.
         for _ in 0..8 {
@@ -176,7 +178,7 @@ impl Refraction {
             let cot = bennett_cot(h);
             let r = (k * (cot - c90)).to_radians();
             // dR/del′ (radians per radian): the degree factors cancel.
-            let dr = -k * (1.0 + cot * cot) * (1.0 - 7.31 / (a * a)).to_radians();
+            dr = -k * (1.0 + cot * cot) * (1.0 - 7.31 / (a * a)).to_radians();
             let step = (e - r - el) / (1.0 - dr);
             e -= step;
             // The remaining error is ~R″·step²/2: |R″| < 1 above 5° (≲ 15 at 1°), so below
@@ -185,7 +187,7 @@ impl Refraction {
                 break;
             }
         }
-        e
+        (e, dr)
     }
 }
 
@@ -266,18 +268,19 @@ impl Sky {
     /// aberration (`ab`) for the observer velocity, then refraction lifting it along its
     /// vertical circle. Errors: with refraction, a star below the horizon.
     pub fn apparent(&self, u: &Vector3<f64>, effects: Effects) -> Result<Vector3<f64>, Error> {
-        Ok(self.apparent_from(u, effects, 0.0)?.0)
+        self.apparent_from(u, effects, &mut StarRefraction::default(), false)
     }
 
-    /// As [`Sky::apparent`], with a guess of the star's refraction (radians; e.g. its value
-    /// for a nearby direction) to start the inversion of eq. (2) from; also returns the
-    /// refraction applied.
+    /// As [`Sky::apparent`], remembering the star's refraction in `star`: a later call for a
+    /// nearby direction starts the inversion of eq. (2) from it (one Newton step), or with
+    /// `linear` takes it to first order about it (no inversion: see [`StarRefraction`]).
     fn apparent_from(
         &self,
         u: &Vector3<f64>,
         effects: Effects,
-        r_guess: f64,
-    ) -> Result<(Vector3<f64>, f64), Error> {
+        star: &mut StarRefraction,
+        linear: bool,
+    ) -> Result<Vector3<f64>, Error> {
         let v = match effects {
             Effects::Annual => self.v_earth,
             _ => self.v_earth + self.v_site,
@@ -286,13 +289,34 @@ impl Sky {
         let p = ab(&[u.x, u.y, u.z], &[v.x, v.y, v.z], self.sun_au, bm1);
         let a = Vector3::new(p[0], p[1], p[2]);
         if effects != Effects::All {
-            return Ok((a, 0.0));
+            return Ok(a);
         }
         let (Some(up), Refraction::Bennett { .. }) = (self.up, self.refraction) else {
-            return Ok((a, 0.0));
+            return Ok(a);
         };
         let sin_el = a.dot(&up).clamp(-1.0, 1.0);
-        let el = sin_el.asin();
+        let cos_ref = (1.0 - star.sin_el * star.sin_el).sqrt();
+        let (el, dr) = if linear && star.known && cos_ref > 1e-3 {
+            // First order in the elevation change Δ: el from sin el (error tan el·Δ²/2),
+            // then Δr = Δel·R′/(1 − R′) (from el′ − R(el′) = el).
+            let el = star.el + (sin_el - star.sin_el) / cos_ref;
+            (
+                el,
+                star.r + (el - star.el) * star.slope / (1.0 - star.slope),
+            )
+        } else {
+            let el = sin_el.asin();
+            let guess = el + if star.known { star.r } else { 0.0 };
+            let (e, slope) = self.refraction.solve_elevation(el, guess);
+            *star = StarRefraction {
+                sin_el,
+                el,
+                r: e - el,
+                slope,
+                known: true,
+            };
+            (el, e - el)
+        };
         if el < 0.0 {
             return Err(Error::InvalidInput {
                 what: "attitude",
@@ -302,15 +326,40 @@ impl Sky {
                 ),
             });
         }
-        let dr = self.refraction.apparent_elevation_from(el, el + r_guess) - el;
         let toward_zenith = up - a * sin_el;
         let n = toward_zenith.norm();
         if n < 1e-12 {
-            return Ok((a, 0.0)); // at the zenith R = 0
+            return Ok(a); // at the zenith R = 0
         }
         let (s, c) = dr.sin_cos();
-        Ok((a * c + toward_zenith * (s / n), dr))
+        Ok(a * c + toward_zenith * (s / n))
     }
+}
+
+/// How a star-field fit iterates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FitMode {
+    /// Until converged; each star's refraction solved (and stored in its `StarRefraction`).
+    Converge,
+    /// One iteration from a converged neighbouring fit, the stars' refraction taken to first
+    /// order about it: a Jacobian column. One iteration, because the difference of the two
+    /// fits must not be swamped by what either left unconverged (the difference is divided
+    /// by 1e-4).
+    Perturbed,
+}
+
+/// One virtual star's refraction as a fit last solved it: the true elevation (and its sine),
+/// R, and dR/del′. The next fit of a nearby attitude starts its Newton step from R; a
+/// Jacobian fit, whose stars move by ≤ 1e-4 rad, takes R to first order instead, which
+/// leaves R″Δ²/2 ≲ 5e-9 rad × R″ — the forward difference's own truncation term, so the
+/// Jacobian's accuracy class is unchanged.
+#[derive(Debug, Clone, Copy, Default)]
+struct StarRefraction {
+    sin_el: f64,
+    el: f64,
+    r: f64,
+    slope: f64,
+    known: bool,
 }
 
 /// Magnitudes of the corrections applied to a frame, arcseconds (rotation angles of the
@@ -376,6 +425,10 @@ const PER_RING: usize = 8;
 const CACHE_KNOTS: usize = 64;
 /// Geocentric skies (and ephemeris nodes) kept: the knots of a window and its neighbours.
 const CACHE_SKIES: usize = 8;
+/// A fit has converged when an iteration moves it by less than this (1e-7″).
+const FIT_CONVERGED_RAD: f64 = 5e-13;
+/// Iterations a fit from the identity may take (it needs three or four; see `fit`).
+const FIT_MAX_ITERATIONS: usize = 8;
 /// Spacing of the `epv00` grid the knots interpolate, days (30 min).
 const EPHEMERIS_STEP_DAYS: f64 = 1.0 / 48.0;
 const J2000_JD: f64 = 2_451_545.0;
@@ -557,35 +610,50 @@ impl Reducer {
     }
 
     /// The inertial correction `Q` with `C_s^i(true) = Q C_s^i(reported)`: the virtual field
-    /// placed at the estimate `q · c_rep` and refitted, `iterations` times from `q`. The fit
-    /// depends on the estimate only at second order (a 20″ error in it moves `Q` by
-    /// 20″ × 1e-4), so two iterations from the identity suffice, and one from a start within
-    /// 0.01″ (a neighbouring fit) lands within 1e-11 rad. `refraction` holds each virtual
-    /// star's refraction (radians, zeros for none known), updated: the inversion of eq. (2)
-    /// starts from it, which saves a Newton step per star when it comes from a nearby fit.
+    /// placed at the estimate `q · c_rep` and refitted from `q`, until an update moves `Q` by
+    /// less than [`FIT_CONVERGED_RAD`] ([`FitMode`]). Each iteration shrinks the error by the
+    /// displacement field's gradient (~1e-4 for aberration, up to ~1e-3 for refraction 60°
+    /// from the zenith), so a fit from the identity takes three to four. `stars` holds each
+    /// virtual star's refraction from the previous fit ([`StarRefraction`]; default: none
+    /// known).
     fn fit(
         &self,
         sky: &Sky,
         c_rep: &Rotation3<f64>,
         effects: Effects,
         mut q: Rotation3<f64>,
-        iterations: usize,
-        refraction: &mut [f64],
+        stars: &mut [StarRefraction],
+        mode: FitMode,
     ) -> Result<Rotation3<f64>, Error> {
+        let (max_iterations, linear) = match mode {
+            FitMode::Converge => (FIT_MAX_ITERATIONS, false),
+            FitMode::Perturbed => (1, true),
+        };
         // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
-        // length of every `refraction` array here.
-        debug_assert_eq!(self.field.len(), refraction.len());
+        // length of every `stars` array here.
+        debug_assert_eq!(self.field.len(), stars.len());
         let mut pairs = Vec::with_capacity(self.field.len());
-        for _ in 0..iterations {
+        for _ in 0..max_iterations {
             let c_est = q * c_rep;
             pairs.clear();
-            for (d, r) in self.field.iter().zip(refraction.iter_mut()) {
+            for (d, star) in self.field.iter().zip(stars.iter_mut()) {
                 let u = c_est * d;
-                let (a, r_new) = sky.apparent_from(&u, effects, *r)?;
-                *r = r_new;
-                pairs.push((u, a));
+                pairs.push((u, sky.apparent_from(&u, effects, star, linear)?));
             }
-            q = wahba(&pairs)?;
+            let next = wahba(&pairs)?;
+            // The update's angle, from the skew part (exact to its cube at these sizes).
+            let m = (next * q.inverse()).into_inner();
+            let moved = Vector3::new(
+                m[(2, 1)] - m[(1, 2)],
+                m[(0, 2)] - m[(2, 0)],
+                m[(1, 0)] - m[(0, 1)],
+            )
+            .norm()
+                * 0.5;
+            q = next;
+            if moved < FIT_CONVERGED_RAD {
+                break;
+            }
         }
         Ok(q)
     }
@@ -616,28 +684,39 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        // The inertial fit for an Earth-fixed attitude, from `start` (iterations and the
-        // stars' refraction: see `fit`), and its rotation vector in the Earth frame.
+        // The inertial fit for an Earth-fixed attitude, from `start` (the stars' refraction
+        // and the mode: see `fit`), and its rotation vector in the Earth frame.
         let q_at = |c_raw: &Rotation3<f64>,
                     start: Rotation3<f64>,
-                    iterations: usize,
-                    refraction: &mut [f64]|
+                    stars: &mut [StarRefraction],
+                    mode: FitMode|
          -> Result<(Rotation3<f64>, Vector3<f64>), Error> {
             let c_rep = sky.c_e_i * c_raw;
-            let q = self.fit(&sky, &c_rep, main, start, iterations, refraction)?;
+            let q = self.fit(&sky, &c_rep, main, start, stars, mode)?;
             Ok((q, log(&(sky.c_e_i.inverse() * q * sky.c_e_i))))
         };
-        let mut refraction = [0.0; RINGS * PER_RING];
-        let (q_main, q_e) = q_at(c_raw_e, Rotation3::identity(), 2, &mut refraction)?;
+        let mut stars = [StarRefraction::default(); RINGS * PER_RING];
+        let (q_main, q_e) = q_at(
+            c_raw_e,
+            Rotation3::identity(),
+            &mut stars,
+            FitMode::Converge,
+        )?;
         // Forward differences over 1e-4 rad (20″): the second derivative (≲ 90″/rad² for
         // refraction at 30° from the zenith) makes the slope good to 1e-8. Each perturbed fit
-        // starts from the main one, which it differs from by |jac|·1e-4 ≲ 1e-7 rad: one
-        // iteration leaves 1e-11 rad, 1e-7 of the difference taken.
+        // takes one iteration from the converged main one: it leaves the fit's contraction
+        // (≲ 1e-3, `fit`) of the difference taken, i.e. the slope good to ≲ 0.1 %. Its stars'
+        // refraction is the main fit's to first order (`StarRefraction`).
         const EPS: f64 = 1e-4;
         let mut jac = Matrix3::zeros();
         for i in 0..3 {
             let d = Rotation3::new(Vector3::ith(i, EPS));
-            let (_, q_d) = q_at(&(d * c_raw_e), q_main, 1, &mut refraction.clone())?;
+            let (_, q_d) = q_at(
+                &(d * c_raw_e),
+                q_main,
+                &mut stars.clone(),
+                FitMode::Perturbed,
+            )?;
             jac.set_column(i, &((q_d - q_e) / EPS));
         }
         Ok(Knot {
@@ -690,14 +769,14 @@ impl Reducer {
         let sky = self.interpolated_sky(p.t)?.at(site)?;
         let c_rep = sky.c_e_i * p.c_raw_e;
         let fit = |effects| {
-            let mut refraction = [0.0; RINGS * PER_RING];
+            let mut stars = [StarRefraction::default(); RINGS * PER_RING];
             self.fit(
                 &sky,
                 &c_rep,
                 effects,
                 Rotation3::identity(),
-                2,
-                &mut refraction,
+                &mut stars,
+                FitMode::Converge,
             )
         };
         let angle = |r: &Rotation3<f64>| log(r).norm() / AS2R;
@@ -821,14 +900,14 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        let mut refraction = [0.0; RINGS * PER_RING];
+        let mut stars = [StarRefraction::default(); RINGS * PER_RING];
         let q = self.fit(
             &sky,
             c_s_i_reported,
             effects,
             Rotation3::identity(),
-            2,
-            &mut refraction,
+            &mut stars,
+            FitMode::Converge,
         )?;
         Ok(sky.c_e_i.inverse() * q * c_s_i_reported)
     }
@@ -888,6 +967,69 @@ mod tests {
     }
 
     #[test]
+    fn knots_with_their_jacobian_match_the_direct_fit_low_in_the_sky() {
+        // Boresight 60° from the zenith (stars 20–40° up, refraction 1.3′–2.6′, gradient
+        // ~5″/°), frames up to 550″ from the attitude a knot was fitted for: the knot's
+        // correction carried by its Jacobian must agree with a knot-free fit within 0.001″
+        // (the reuse tolerance's promise, module doc).
+        let red = {
+            let eop = EopTable::from_files(include_str!("../../data/eop/finals2000A.all"), None);
+            Reducer::new(
+                Earth::new(eop.unwrap()),
+                Refraction::Bennett {
+                    pressure_kpa: 101.0,
+                    temperature_c: 10.0,
+                },
+            )
+            .unwrap()
+            .with_knots(60.0, 600.0)
+            .unwrap()
+        };
+        let site = Site {
+            lat_rad: 35f64.to_radians(),
+            lon_rad: 50f64.to_radians(),
+            height_m: 0.0,
+        };
+        let t0 = Utc {
+            mjd: 60_477,
+            sod: 72_010.0,
+        };
+        let sky = red.sky(t0, Some(&site)).unwrap();
+        // Sensor +z toward azimuth ~0 at 30° elevation: turn the local vertical by 60°.
+        let up = sky.up.unwrap();
+        let east = Vector3::z().cross(&up).normalize();
+        let tilt = Rotation3::new(east * 60f64.to_radians());
+        let look = Rotation3::rotation_between(&Vector3::z(), &(tilt * up)).unwrap();
+        let base = look;
+        // Offsets in the sensor frame: (x, y, boresight z), arcsec.
+        let err = |off: Vector3<f64>, i: f64| {
+            let c = base * Rotation3::new(off * AS2R);
+            let t = Utc {
+                sod: t0.sod + i,
+                ..t0
+            };
+            let cached = red.reduce(t, &c, Some(&site)).unwrap();
+            let direct = red.reduce_direct(t, &c, Some(&site)).unwrap();
+            log(&(cached * direct.inverse())).norm() / AS2R
+        };
+        let e0 = err(Vector3::zeros(), 0.0);
+        let roll = err(Vector3::new(0.0, 0.0, 550.0), 1.0);
+        let cross = [
+            err(Vector3::new(150.0, 0.0, 0.0), 2.0),
+            err(Vector3::new(0.0, -150.0, 0.0), 3.0),
+            err(Vector3::new(100.0, 100.0, 400.0), 4.0),
+        ];
+        eprintln!("at the knot {e0}″, roll 550″: {roll}″, cross 150″: {cross:?}″");
+        let worst = cross.iter().fold(e0.max(roll), |a, b| a.max(*b));
+        assert_eq!(
+            red.knots_computed(),
+            2,
+            "one pair of knots served every frame"
+        );
+        assert!(worst < 0.001, "{worst}″");
+    }
+
+    #[test]
     fn interpolated_ephemeris_matches_epv00() {
         // The bound of `interpolated_sky`: 4e-12 rad of aberration (|Δv|/c), over a day of
         // instants between grid nodes, at perihelion (2024-01-03) and aphelion (2024-07-05).
@@ -923,7 +1065,7 @@ mod tests {
             assert!((e - refr.r(e) - el).abs() < 1e-15, "{el_deg}°");
             // From a guess 1e-7 rad off (a neighbouring star's fit) it lands on the same root.
             // Within the stopping rule's bound (`apparent_elevation_from`).
-            let warm = refr.apparent_elevation_from(el, e + 1e-7);
+            let warm = refr.solve_elevation(el, e + 1e-7).0;
             let bound = if el_deg >= 5.0 { 5e-13 } else { 7e-12 };
             assert!((warm - e).abs() < bound, "{el_deg}°: warm {warm} vs {e}");
             // And the root a slow fixed point (contraction |dR/del′| < 0.03) reaches.
