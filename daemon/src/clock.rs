@@ -23,7 +23,7 @@
 
 use std::collections::VecDeque;
 
-use fusion::time::LeapTable;
+use fusion::time::{LeapTable, TaiOrigin};
 use fusion::Utc;
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
@@ -230,6 +230,9 @@ pub struct Clock {
     sources: Vec<SourceClock>,
     /// The epoch of the continuous count.
     epoch: Option<Utc>,
+    /// The epoch's TAI split, when it is a valid instant (saves two of the four leap-table
+    /// conversions per frame).
+    origin: Option<TaiOrigin>,
     /// UTC − host (s) against host time (continuous s).
     host: LineFit,
     /// Per source: device − UTC (s) against device time (continuous s).
@@ -259,6 +262,7 @@ impl Clock {
             leaps,
             clock_s,
             epoch: None,
+            origin: None,
             host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
             devices: (0..n)
                 .map(|_| LineFit::new(cfg.fit_span_s, cfg.outlier_s, 1e-6))
@@ -291,14 +295,27 @@ impl Clock {
 
     /// Continuous seconds of `u` since the epoch (set by the first call).
     fn cont(&mut self, u: Utc) -> Result<f64, ClockError> {
-        let epoch = *self.epoch.get_or_insert(u);
-        Self::conv(self.leaps.seconds_between(epoch, u))
+        let epoch = match self.epoch {
+            Some(e) => e,
+            None => {
+                self.origin = self.leaps.origin(u).ok();
+                *self.epoch.insert(u)
+            }
+        };
+        match &self.origin {
+            Some(o) => Self::conv(self.leaps.seconds_since(o, u)),
+            // An epoch that is no valid instant: the conversion's own error.
+            None => Self::conv(self.leaps.seconds_between(epoch, u)),
+        }
     }
 
     /// The UTC instant `t` continuous seconds after the epoch.
     pub fn utc_at(&self, t: f64) -> Result<Utc, ClockError> {
         let epoch = self.epoch.ok_or(ClockError::NoTime)?;
-        Self::conv(self.leaps.add_seconds(epoch, t))
+        match &self.origin {
+            Some(o) => Self::conv(self.leaps.add_to(o, t)),
+            None => Self::conv(self.leaps.add_seconds(epoch, t)),
+        }
     }
 
     /// Continuous seconds of a host POSIX µs time stamp.

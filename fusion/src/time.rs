@@ -476,22 +476,40 @@ impl LeapTable {
         Ok((t.mjd, t.sod + self.tai_minus_utc(t.mjd)?))
     }
 
+    /// `t` as the origin of repeated [`LeapTable::seconds_since`] and
+    /// [`LeapTable::add_to`] (a clock's epoch): its TAI split done once. Errors as
+    /// [`LeapTable::check`].
+    pub fn origin(&self, t: Utc) -> Result<TaiOrigin, Error> {
+        let (day, tai_s) = self.tai_split(t)?;
+        Ok(TaiOrigin { day, tai_s })
+    }
+
     /// SI seconds from `a` to `b` (positive when `b` is later), counting leap seconds.
     pub fn seconds_between(&self, a: Utc, b: Utc) -> Result<f64, Error> {
-        let (da, sa) = self.tai_split(a)?;
+        self.seconds_since(&self.origin(a)?, b)
+    }
+
+    /// [`LeapTable::seconds_between`] from an origin.
+    pub fn seconds_since(&self, a: &TaiOrigin, b: Utc) -> Result<f64, Error> {
         let (db, sb) = self.tai_split(b)?;
-        Ok((db - da) as f64 * DAY_S + (sb - sa))
+        Ok((db - a.day) as f64 * DAY_S + (sb - a.tai_s))
     }
 
     /// `t` plus `dt` SI seconds (may be negative), across leap seconds.
     pub fn add_seconds(&self, t: Utc, dt: f64) -> Result<Utc, Error> {
+        // The offset is checked first, as before origins existed.
         if !dt.is_finite() {
-            return Err(Error::InvalidInput {
-                what: "time offset",
-                reason: format!("{dt} is not finite"),
-            });
+            return Err(not_finite(dt));
         }
-        let (d, s) = self.tai_split(t)?;
+        self.add_to(&self.origin(t)?, dt)
+    }
+
+    /// [`LeapTable::add_seconds`] to an origin.
+    pub fn add_to(&self, t: &TaiOrigin, dt: f64) -> Result<Utc, Error> {
+        if !dt.is_finite() {
+            return Err(not_finite(dt));
+        }
+        let (d, s) = (t.day, t.tai_s);
         // TAI instant as (day d, seconds s + dt); find the UTC day m with
         // m·86400 + dat(m) ≤ T < (m+1)·86400 + dat(m+1).
         let s = s + dt;
@@ -520,6 +538,20 @@ impl LeapTable {
             sod: sod.min(len - 1e-9),
         })
     }
+}
+
+fn not_finite(dt: f64) -> Error {
+    Error::InvalidInput {
+        what: "time offset",
+        reason: format!("{dt} is not finite"),
+    }
+}
+
+/// A UTC instant as a TAI day and seconds, from [`LeapTable::origin`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaiOrigin {
+    day: i64,
+    tai_s: f64,
 }
 
 fn parse_expiry(s: &str) -> Option<i64> {
