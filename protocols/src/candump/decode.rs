@@ -193,26 +193,31 @@ fn parse_id(s: &[u8]) -> Result<IdField, LineError> {
 
 /// Hex byte pairs, optionally separated by `.`, up to `max` bytes; returns the rest.
 fn parse_data(s: &[u8], max: usize) -> Result<(Payload, &[u8]), LineError> {
-    let mut data = Payload::EMPTY;
+    // `max` ≤ Payload::MAX, so `n < max` bounds the array too.
+    let max = max.min(Payload::MAX);
+    let mut bytes = [0u8; Payload::MAX];
+    let mut n = 0;
     let mut i = 0;
-    while i < s.len() {
-        if s[i] == b'.' {
+    while let Some(&c) = s.get(i) {
+        if c == b'.' {
             i += 1;
             continue;
         }
-        let Some(hi) = hex(s[i]) else {
+        let Some(hi) = hex(c) else {
             break;
         };
         let lo = s
             .get(i + 1)
             .and_then(|&b| hex(b))
             .ok_or(LineError::BadData)?;
-        if data.as_slice().len() >= max || !data.push(hi << 4 | lo) {
+        let Some(slot) = bytes.get_mut(n).filter(|_| n < max) else {
             return Err(LineError::BadLength);
-        }
+        };
+        *slot = hi << 4 | lo;
+        n += 1;
         i += 2;
     }
-    Ok((data, &s[i..]))
+    Ok((Payload::from_array(bytes, n), &s[i..]))
 }
 
 fn parse_frame(s: &[u8]) -> Result<CanFrame, LineError> {

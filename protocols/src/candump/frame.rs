@@ -85,20 +85,13 @@ impl Payload {
         &self.bytes[..usize::from(self.len)]
     }
 
-    /// Appends a byte; `false` (and unchanged) when full.
-    pub(crate) fn push(&mut self, b: u8) -> bool {
-        if usize::from(self.len) >= Self::MAX {
-            return false;
+    /// The first `len` bytes of `bytes` (`len` ≤ 64, else clamped).
+    pub(crate) fn from_array(bytes: [u8; 64], len: usize) -> Self {
+        Payload {
+            len: len.min(Self::MAX) as u8,
+            bytes,
         }
-        self.bytes[usize::from(self.len)] = b;
-        self.len += 1;
-        true
     }
-
-    pub(crate) const EMPTY: Payload = Payload {
-        len: 0,
-        bytes: [0; 64],
-    };
 }
 
 impl std::fmt::Debug for Payload {
