@@ -205,6 +205,20 @@ fn ephemeris(hi: f64, lo: f64) -> Result<(Vector3<f64>, f64), Error> {
     ))
 }
 
+/// `(sin x, cos x)`, by their Taylor series for the small angles refraction turns a star
+/// (≤ 0.6° = 0.01 rad above 1° elevation): at |x| < 0.02 the first omitted terms,
+/// x⁹/9! and x¹⁰/10!, are < 2e-21, below the rounding of either value; `sin_cos` otherwise.
+/// Written out because libm's general `sin_cos` was a tenth of a knot's cost.
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    if x.abs() >= 0.02 {
+        return x.sin_cos();
+    }
+    let x2 = x * x;
+    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
+    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    (s, c)
+}
+
 /// `cot(h + 7.31/(h + 4.4))` with `h` in degrees: Bennett's argument (paper eq. 2).
 fn bennett_cot(h_deg: f64) -> f64 {
     1.0 / (h_deg + 7.31 / (h_deg + 4.4)).to_radians().tan()
@@ -331,7 +345,7 @@ impl Sky {
         if n < 1e-12 {
             return Ok(a); // at the zenith R = 0
         }
-        let (s, c) = dr.sin_cos();
+        let (s, c) = small_sin_cos(dr);
         Ok(a * c + toward_zenith * (s / n))
     }
 }
@@ -625,15 +639,22 @@ impl Reducer {
         stars: &mut [StarRefraction],
         mode: FitMode,
     ) -> Result<Rotation3<f64>, Error> {
-        let (max_iterations, linear) = match mode {
-            FitMode::Converge => (FIT_MAX_ITERATIONS, false),
-            FitMode::Perturbed => (1, true),
+        let max_iterations = match mode {
+            FitMode::Converge => FIT_MAX_ITERATIONS,
+            FitMode::Perturbed => 1,
         };
         // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
         // length of every `stars` array here.
         debug_assert_eq!(self.field.len(), stars.len());
         let mut pairs = Vec::with_capacity(self.field.len());
-        for _ in 0..max_iterations {
+        for i in 0..max_iterations {
+            // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
+            // iteration to the second, so both solve eq. (2); from the third on they move by
+            // ≲ 1e-3 of that, and first order about the second leaves R″Δ²/2 < 1e-15 rad.
+            let linear = match mode {
+                FitMode::Converge => i >= 2,
+                FitMode::Perturbed => true,
+            };
             let c_est = q * c_rep;
             pairs.clear();
             for (d, star) in self.field.iter().zip(stars.iter_mut()) {
@@ -1027,6 +1048,18 @@ mod tests {
             "one pair of knots served every frame"
         );
         assert!(worst < 0.001, "{worst}″");
+    }
+
+    #[test]
+    fn small_sin_cos_is_sin_cos() {
+        for i in -2000..=2000 {
+            let x = i as f64 * 1.0e-5 + 3.3e-9;
+            let (s, c) = small_sin_cos(x);
+            // Within an ulp or two of libm's (sin x ≤ 0.02: ulp 3.5e-18; cos ≈ 1: 1.1e-16).
+            assert!((s - x.sin()).abs() <= 8e-18, "{x}");
+            assert!((c - x.cos()).abs() <= 2.3e-16, "{x}");
+        }
+        assert_eq!(small_sin_cos(0.5), 0.5f64.sin_cos());
     }
 
     #[test]
