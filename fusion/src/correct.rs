@@ -782,26 +782,19 @@ impl Reducer {
     }
 
     /// The magnitudes of the corrections a reduction of `p` at `site` removes: annual
-    /// aberration alone, then with diurnal, then with refraction, each fitted directly at the
-    /// frame's time (no knots), and the increments between them.
+    /// aberration alone and with diurnal, fitted directly at the frame's time; all of them,
+    /// as the reduction applies them (its knots); and the increments between them.
     ///
     /// Errors: as [`Reducer::reduce_prepared`].
     pub fn applied(&self, p: &Prepared, site: Option<&Site>) -> Result<Applied, Error> {
         let sky = self.interpolated_sky(p.t)?.at(site)?;
         let c_rep = sky.c_e_i * p.c_raw_e;
-        let fit = |effects| {
+        let fit = |effects, start| {
             let mut stars = [StarRefraction::default(); RINGS * PER_RING];
-            self.fit(
-                &sky,
-                &c_rep,
-                effects,
-                Rotation3::identity(),
-                &mut stars,
-                FitMode::Converge,
-            )
+            self.fit(&sky, &c_rep, effects, start, &mut stars, FitMode::Converge)
         };
         let angle = |r: &Rotation3<f64>| log(r).norm() / AS2R;
-        let ann = fit(Effects::Annual)?;
+        let ann = fit(Effects::Annual, Rotation3::identity())?;
         if site.is_none() {
             let a = angle(&ann);
             return Ok(Applied {
@@ -810,8 +803,10 @@ impl Reducer {
                 ..Applied::default()
             });
         }
-        let ab = fit(Effects::Aberration)?;
-        let all = fit(Effects::All)?;
+        let ab = fit(Effects::Aberration, ann)?;
+        // The reduction's correction, C_s^e C_raw^e⁻¹, taken to the inertial frame.
+        let all_e = (self.reduce_prepared(p, site)? * p.q_raw_e.inverse()).to_rotation_matrix();
+        let all = sky.c_e_i * all_e * sky.c_e_i.inverse();
         Ok(Applied {
             annual_arcsec: angle(&ann),
             diurnal_arcsec: angle(&(ab * ann.inverse())),
