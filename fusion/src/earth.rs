@@ -36,16 +36,42 @@ const DJM0: f64 = 2_400_000.5;
 
 type Segment = [[f64; 3]; NODES];
 
+/// Spacing of the per-frame nodes of [`Earth::state`], TAI seconds.
+const NODE_S: f64 = 60.0;
+/// Nodes kept (a window spans two or three).
+const CACHE_NODES: usize = 8;
+const DAY_S: f64 = 86_400.0;
+
+/// The slow parts of the chain at one node: ERFA's `c2ixys` (with dX, dY) and `pom00`
+/// matrices, and the EOP.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    n: i64,
+    q: Matrix3<f64>,
+    w: Matrix3<f64>,
+    eop: EopSample,
+}
+
 /// Earth orientation: EOP and leap seconds, with a lazily filled X, Y, s grid.
 #[derive(Debug)]
 pub struct Earth {
     eop: EopTable,
     cache: Mutex<Vec<(i64, Segment)>>,
+    nodes: Mutex<Vec<Node>>,
 }
 
 /// Converts an ERFA row-major matrix into nalgebra's.
 pub(crate) fn mat(m: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| m[i][j])
+}
+
+/// Converts an nalgebra matrix into ERFA's row-major array.
+fn arr(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    [
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+    ]
 }
 
 /// X, Y, s of IAU 2006/2000A straight from `xys06a` (no dX, dY), radians.
@@ -79,6 +105,7 @@ impl Earth {
         Earth {
             eop,
             cache: Mutex::new(Vec::with_capacity(CACHE_DAYS)),
+            nodes: Mutex::new(Vec::with_capacity(CACHE_NODES)),
         }
     }
 
@@ -159,7 +186,85 @@ impl Earth {
     }
 
     /// `C_e^i` plus the times and EOP it was computed from.
+    ///
+    /// Per frame only the Earth rotation angle is evaluated at `t`: the slow parts — `Q`
+    /// (X, Y, s with dX, dY), `W` (polar motion) and the EOP — are taken at nodes
+    /// [`NODE_S`] TAI seconds apart and interpolated linearly. Over 60 s their curvature
+    /// (nutation's fastest terms, ~0.1″ at 5–14 days) leaves < 3e-14 rad; across a UTC
+    /// midnight, where the daily EOP polynomial changes stencil and its slope has a kink, the
+    /// line differs from it by ≲ 2e-9 s of UT1, 1.5e-13 rad (test
+    /// `node_interpolation_matches_the_exact_chain`). A node past the end of the EOP table
+    /// falls back to evaluating everything at `t`.
     pub fn state(&self, t: Utc) -> Result<EarthState, Error> {
+        let tai = self.leaps().tai(t)?;
+        let tai_s = (tai.0.hi - DJM0) * DAY_S + tai.0.lo * DAY_S;
+        let x = tai_s / NODE_S;
+        let n = x.floor();
+        let f = x - n;
+        let nodes = self
+            .node(n as i64, t, n * NODE_S - tai_s)
+            .and_then(|a| Ok((a, self.node(n as i64 + 1, t, (n + 1.0) * NODE_S - tai_s)?)));
+        let (a, b) = match nodes {
+            Ok(ab) => ab,
+            Err(Error::OutsideEop { .. }) => return self.state_exact(t),
+            Err(e) => return Err(e),
+        };
+        let lerp = |u: f64, v: f64| u + (v - u) * f;
+        let eop = EopSample {
+            xp: lerp(a.eop.xp, b.eop.xp),
+            yp: lerp(a.eop.yp, b.eop.yp),
+            dx: lerp(a.eop.dx, b.eop.dx),
+            dy: lerp(a.eop.dy, b.eop.dy),
+            ut1_minus_tai_s: lerp(a.eop.ut1_minus_tai_s, b.eop.ut1_minus_tai_s),
+            predicted: a.eop.predicted || b.eop.predicted,
+            age_days: lerp(a.eop.age_days, b.eop.age_days),
+        };
+        let tt = tai.tt();
+        let ut1 = tai.ut1(eop.ut1_minus_tai_s);
+        let q = a.q + (b.q - a.q) * f;
+        let w = a.w + (b.w - a.w) * f;
+        let era = era00(ut1.0.hi, ut1.0.lo);
+        let c2t = mat(&c2tcio(&arr(&q), era, &arr(&w)));
+        Ok(EarthState {
+            c_e_i: Rotation3::from_matrix_unchecked(c2t.transpose()),
+            tt,
+            ut1,
+            eop,
+        })
+    }
+
+    /// The slow parts of the chain at TAI node `n` (`dt` seconds from `t`), cached.
+    fn node(&self, n: i64, t: Utc, dt: f64) -> Result<Node, Error> {
+        {
+            let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(node) = nodes.iter().find(|m| m.n == n) {
+                return Ok(*node);
+            }
+        }
+        let tn = self.leaps().add_seconds(t, dt)?;
+        let tai = self.leaps().tai(tn)?;
+        let eop = self.eop.at(tn)?;
+        let tt = tai.tt();
+        let mut xys = self.xys(tt)?;
+        xys[0] += eop.dx;
+        xys[1] += eop.dy;
+        let node = Node {
+            n,
+            q: mat(&c2ixys(xys[0], xys[1], xys[2])),
+            w: mat(&pom00(eop.xp, eop.yp, sp00(tt.0.hi, tt.0.lo))),
+            eop,
+        };
+        let mut nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
+        if !nodes.iter().any(|m| m.n == n) {
+            nodes.insert(0, node);
+            nodes.truncate(CACHE_NODES);
+        }
+        Ok(node)
+    }
+
+    /// [`Earth::state`] with everything evaluated at `t` (the EOP and X, Y, s still from
+    /// their tables): near the end of the EOP table, and the reference of the node cache.
+    pub fn state_exact(&self, t: Utc) -> Result<EarthState, Error> {
         let tai = self.leaps().tai(t)?;
         let eop = self.eop.at(t)?;
         let tt = tai.tt();
@@ -193,6 +298,47 @@ pub struct EarthState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn node_interpolation_matches_the_exact_chain() {
+        // Every 7.3 s over an hour, within a UTC day and across the 2016-12-31 leap second
+        // (TAI nodes, UTC frames inside 23:59:60, the EOP stencil changing at midnight): the
+        // node-interpolated matrix and EOP against the same chain evaluated at each instant.
+        // Bounds of `state`: 3e-14 rad within a day, 1.5e-13 rad and 2e-9 s of UT1 across
+        // midnight.
+        let eop = EopTable::from_files(
+            include_str!("../../data/eop/finals2000A.all"),
+            Some(include_str!("../../data/eop/Leap_Second.dat")),
+        )
+        .unwrap();
+        let earth = Earth::new(eop);
+        let leaps = earth.leaps().clone();
+        for (start, bound, bound_ut1) in [
+            (
+                Utc::from_calendar(2024, 6, 15, 20.0 * 3600.0).unwrap(),
+                3e-14,
+                1e-10,
+            ),
+            (
+                Utc::from_calendar(2016, 12, 31, 86_400.0 - 1800.0).unwrap(),
+                1.5e-13,
+                2e-9,
+            ),
+        ] {
+            let mut worst = 0.0f64;
+            let mut worst_ut1 = 0.0f64;
+            for i in 0..500 {
+                let t = leaps.add_seconds(start, i as f64 * 7.3).unwrap();
+                let a = earth.state(t).unwrap();
+                let b = earth.state_exact(t).unwrap();
+                worst = worst.max((a.c_e_i.matrix() - b.c_e_i.matrix()).amax());
+                worst_ut1 = worst_ut1.max((a.eop.ut1_minus_tai_s - b.eop.ut1_minus_tai_s).abs());
+                assert_eq!(a.tt, b.tt);
+            }
+            assert!(worst < bound, "from {start:?}: {worst:e} rad");
+            assert!(worst_ut1 < bound_ut1, "from {start:?}: {worst_ut1:e} s");
+        }
+    }
 
     #[test]
     fn earth_is_send_sync() {
