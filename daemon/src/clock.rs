@@ -32,8 +32,8 @@ use crate::config::{ClockConfig, PpsPairing, Timestamps};
 /// Variance of the x values below which a fit estimates no rate (30 s of uniform spread).
 const MIN_RATE_SPREAD_S2: f64 = 75.0;
 
-/// Seconds from TAI to GPS time (GPS = TAI − 19 s).
-const GPS_MINUS_TAI_S: f64 = -19.0;
+/// Microseconds from TAI to GPS time (GPS = TAI − 19 s).
+const GPS_MINUS_TAI_US: i64 = -19_000_000;
 
 /// How a frame's time was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -315,25 +315,29 @@ impl Clock {
                 self.cont(u)
             }
             _ => {
-                // Counted from 1970-01-01 on that scale: find the UTC instant via TAI − UTC.
-                let shift = if d.scale == TimeScale::Gps {
-                    -GPS_MINUS_TAI_S
+                // Counted from 1970-01-01T00:00:00 on that scale. Split the TAI count into
+                // day and µs (exact), then let the leap table place it: 0h UTC of that day
+                // is TAI − UTC (of the UTC day) later on the TAI count, and `add_seconds`
+                // walks across the day boundary and into 23:59:60 when the instant lies
+                // past it (TAI − UTC of the TAI day is wrong there: in the last TAI − UTC
+                // seconds of a UTC day that ends in a leap second, and inside that second).
+                const DAY_US: i64 = 86_400_000_000;
+                let shift_us = if d.scale == TimeScale::Gps {
+                    -GPS_MINUS_TAI_US
                 } else {
-                    0.0
+                    0
                 };
-                let tai_s = d.micros as f64 * 1e-6 + shift;
-                // First guess with the TAI − UTC of the day, then correct once.
-                let guess_posix = tai_s - self.tai_minus_utc_near(tai_s);
-                let us = (guess_posix * 1e6).round() as i64;
-                let u = Self::conv(Utc::from_posix_micros(us, false))?;
+                let tai_us = d.micros.saturating_add(shift_us);
+                let day0 = Utc {
+                    mjd: tai_us.div_euclid(DAY_US) + 40_587,
+                    sod: 0.0,
+                };
+                let dat = Self::conv(self.leaps.tai_minus_utc(day0.mjd))?;
+                let dt = tai_us.rem_euclid(DAY_US) as f64 * 1e-6 - dat;
+                let u = Self::conv(self.leaps.add_seconds(day0, dt))?;
                 self.cont(u)
             }
         }
-    }
-
-    fn tai_minus_utc_near(&self, tai_posix_s: f64) -> f64 {
-        let mjd = (tai_posix_s / 86_400.0).floor() as i64 + 40_587;
-        self.leaps.tai_minus_utc(mjd).unwrap_or(37.0)
     }
 
     /// Records a PPS edge seen by the host at `host_us` (POSIX µs) for time source `src`.
@@ -619,6 +623,36 @@ mod tests {
         assert!((b.utc.sod - 86_400.5).abs() < 1e-9, "{:?}", b.utc);
         // 00:00:00.5 is two SI seconds after 23:59:59.5.
         assert!((d.t - a.t - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn tai_and_gps_stamps_near_a_leap_second_use_the_utc_day() {
+        // Leap_Second.dat: TAI − UTC = 36 s through 2016-12-31 (23:59:60 included), 37 s
+        // from 2017-01-01; GPS = TAI − 19 s. POSIX 1483228800 = 2017-01-01T00:00:00Z, so
+        // UTC 2016-12-31 `sod` has TAI count 1483228800 − 86400 + sod + 36 (sod ≤ 86401).
+        let dec31_tai = |sod: f64| 1_483_142_400.0 + sod + 36.0;
+        let cases = [
+            // (TAI count, s; expected MJD, sod)
+            (dec31_tai(86_363.5), 57_753, 86_363.5), // 23:59:23.5: TAI day still Dec 31
+            (dec31_tai(86_364.5), 57_753, 86_364.5), // 23:59:24.5: TAI day already Jan 1
+            (dec31_tai(86_399.5), 57_753, 86_399.5), // 23:59:59.5
+            (dec31_tai(86_400.5), 57_753, 86_400.5), // 23:59:60.5
+            (1_483_228_800.5 + 37.0, 57_754, 0.5),   // 2017-01-01T00:00:00.5
+        ];
+        for scale in [TimeScale::Tai, TimeScale::Gps] {
+            let mut c = clock(1);
+            let shift = if scale == TimeScale::Gps { -19.0 } else { 0.0 };
+            for (tai, mjd, sod) in cases {
+                let d = DeviceTime {
+                    scale,
+                    micros: ((tai + shift) * 1e6).round() as i64,
+                    leap: false,
+                };
+                let s = c.stamp(0, None, Some(d)).expect("stamp");
+                assert_eq!(s.utc.mjd, mjd, "{scale:?} {tai}: {:?}", s.utc);
+                assert!((s.utc.sod - sod).abs() < 1e-6, "{scale:?} {tai}: {:?}", s.utc);
+            }
+        }
     }
 
     #[test]
