@@ -650,7 +650,11 @@ mod tests {
                 };
                 let s = c.stamp(0, None, Some(d)).expect("stamp");
                 assert_eq!(s.utc.mjd, mjd, "{scale:?} {tai}: {:?}", s.utc);
-                assert!((s.utc.sod - sod).abs() < 1e-6, "{scale:?} {tai}: {:?}", s.utc);
+                assert!(
+                    (s.utc.sod - sod).abs() < 1e-6,
+                    "{scale:?} {tai}: {:?}",
+                    s.utc
+                );
             }
         }
     }
