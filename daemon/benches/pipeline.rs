@@ -43,6 +43,7 @@ fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
             *format,
             s.transport(),
             &s.filters,
+            reducer.earth().leaps(),
             &mut d,
             &mut |_| {},
         );

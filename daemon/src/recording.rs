@@ -8,14 +8,17 @@
 //! - a **candump -l log** for CAN: the log time is the receive time.
 //!
 //! Every source is read through its own decoder; [`merge`] orders the observations of all
-//! sources by time (receive time where the recording has one, else the frame's own time).
+//! sources by time (receive time where the recording has one, else the frame's own time), on
+//! one TAI count so that stamps of every time scale, and 23:59:60, compare.
 
 use std::path::Path;
 
 use embedded_can::Id;
+use fusion::time::LeapTable;
+use fusion::Utc;
 use protocols::candump::CandumpDecoder;
 use protocols::stamped::{looks_stamped, StampedDecoder};
-use protocols::{DecodeStats, Decoder, Observation};
+use protocols::{DecodeStats, Decoder, DeviceTime, Observation, TimeScale};
 
 use crate::config::{CanFilter, ReplayFormat, Transport};
 
@@ -37,7 +40,8 @@ pub struct Event {
     pub receive_us: Option<i64>,
     /// The observation.
     pub obs: Observation,
-    /// The merge key, POSIX µs: the receive time, else the frame's own time.
+    /// The merge key, µs since 1970-01-01T00:00:00 TAI ([`receive_key_us`],
+    /// [`own_time_us`]): the receive time, else the frame's own time.
     pub key_us: i64,
 }
 
@@ -58,14 +62,56 @@ pub struct ReadStats {
     pub container: DecodeStats,
 }
 
-/// POSIX µs of an observation's own time, if it carries one.
-pub fn own_time_us(obs: &Observation) -> Option<i64> {
+/// µs per day.
+const DAY_US: i64 = 86_400_000_000;
+/// MJD of 1970-01-01.
+const MJD_1970: i64 = 40_587;
+/// µs from TAI to GPS time (GPS = TAI − 19 s).
+const GPS_MINUS_TAI_US: i64 = -19_000_000;
+
+/// The key of a UTC instant: µs since 1970-01-01T00:00:00 TAI, i.e. POSIX µs of the instant
+/// (23:59:60.x as 86 400.x s into its day) plus TAI − UTC of its UTC day. Continuous through a
+/// leap second, and the count TAI and GPS stamps are on. Before the table (1972) TAI − UTC is
+/// taken as 0: the clock model cannot place such times anyway, the key only orders them.
+fn utc_key_us(u: Utc, leaps: &LeapTable) -> i64 {
+    let dat_us = (leaps.tai_minus_utc(u.mjd).unwrap_or(0.0) * 1e6).round() as i64;
+    u.mjd
+        .saturating_sub(MJD_1970)
+        .saturating_mul(DAY_US)
+        .saturating_add((u.sod * 1e6).round() as i64)
+        .saturating_add(dat_us)
+}
+
+/// The merge key of a receive time (host POSIX µs, which cannot name 23:59:60).
+pub fn receive_key_us(posix_us: i64, leaps: &LeapTable) -> i64 {
+    let day = posix_us.div_euclid(DAY_US) + MJD_1970;
+    let dat_us = (leaps.tai_minus_utc(day).unwrap_or(0.0) * 1e6).round() as i64;
+    posix_us.saturating_add(dat_us)
+}
+
+/// The merge key of an observation's own time (TAI µs since 1970, see [`Event::key_us`]), if
+/// it carries one: a UTC stamp flagged as inside 23:59:60 keys between 23:59:59 and
+/// 00:00:00, a TAI or GPS stamp where the UTC instant it names keys.
+pub fn own_time_us(obs: &Observation, leaps: &LeapTable) -> Option<i64> {
+    let device = |t: DeviceTime| match t.scale {
+        TimeScale::Utc => {
+            // A leap flag outside the first second of a day is malformed: key it unflagged
+            // (the clock model reports it).
+            let u = Utc::from_posix_micros(t.micros, t.leap)
+                .or_else(|_| Utc::from_posix_micros(t.micros, false))
+                .ok()?;
+            Some(utc_key_us(u, leaps))
+        }
+        TimeScale::Gps => Some(t.micros.saturating_sub(GPS_MINUS_TAI_US)),
+        // TAI (and, as in the clock model, any other continuous scale).
+        _ => Some(t.micros),
+    };
     match obs {
-        Observation::Attitude(a) => a.time.map(|t| t.micros),
-        Observation::Tilt(t) => t.time.map(|t| t.micros),
+        Observation::Attitude(a) => a.time.and_then(device),
+        Observation::Tilt(t) => t.time.and_then(device),
         Observation::Time(m) => {
-            let u = fusion::Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
-            Some(u.to_posix_micros().0)
+            let u = Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
+            Some(utc_key_us(u, leaps))
         }
     }
 }
@@ -74,13 +120,16 @@ pub fn own_time_us(obs: &Observation) -> Option<i64> {
 const CHUNK: usize = 64 * 1024;
 
 /// Reads the recording `bytes` of source `source` (protocol transport `transport`) through
-/// `decoder`. `progress` is called with the bytes consumed so far.
+/// `decoder`; `leaps` places the merge keys. `progress` is called with the bytes consumed so
+/// far.
+#[allow(clippy::too_many_arguments)]
 pub fn read_bytes(
     bytes: &[u8],
     source: usize,
     format: ReplayFormat,
     transport: Transport,
     filters: &[CanFilter],
+    leaps: &LeapTable,
     decoder: &mut dyn Decode,
     progress: &mut dyn FnMut(u64),
 ) -> (Vec<Event>, ReadStats) {
@@ -102,7 +151,8 @@ pub fn read_bytes(
     let mut out = Vec::new();
     let mut push =
         |obs: Observation, receive_us: Option<i64>, stats: &mut ReadStats| match receive_us
-            .or_else(|| own_time_us(&obs))
+            .map(|r| receive_key_us(r, leaps))
+            .or_else(|| own_time_us(&obs, leaps))
         {
             Some(key_us) => out.push(Event {
                 source,
@@ -182,18 +232,20 @@ pub fn read_bytes(
 }
 
 /// Reads a recording file; see [`read_bytes`].
+#[allow(clippy::too_many_arguments)]
 pub fn read_file(
     path: &Path,
     source: usize,
     format: ReplayFormat,
     transport: Transport,
     filters: &[CanFilter],
+    leaps: &LeapTable,
     decoder: &mut dyn Decode,
     progress: &mut dyn FnMut(u64),
 ) -> std::io::Result<(Vec<Event>, ReadStats)> {
     let bytes = std::fs::read(path)?;
     Ok(read_bytes(
-        &bytes, source, format, transport, filters, decoder, progress,
+        &bytes, source, format, transport, filters, leaps, decoder, progress,
     ))
 }
 
@@ -297,6 +349,7 @@ mod tests {
             ReplayFormat::Auto,
             Transport::Serial,
             &[],
+            &LeapTable::builtin(),
             &mut Fake,
             &mut |_| {},
         );
@@ -317,6 +370,7 @@ mod tests {
             ReplayFormat::Auto,
             Transport::Serial,
             &[],
+            &LeapTable::builtin(),
             &mut Fake,
             &mut |_| {},
         );
@@ -341,6 +395,7 @@ mod tests {
             ReplayFormat::Auto,
             Transport::Can,
             &filters,
+            &LeapTable::builtin(),
             &mut Fake,
             &mut |_| {},
         );
@@ -369,6 +424,48 @@ mod tests {
         let m: Vec<Event> = merge(vec![vec![e(0, 5), e(0, 9)], vec![e(1, 5), e(1, 1)]]).collect();
         let got: Vec<_> = m.iter().map(|e| (e.source, e.key_us)).collect();
         assert_eq!(got, [(1, 1), (0, 5), (1, 5), (0, 9)]);
+    }
+
+    #[test]
+    fn keys_are_tai_through_a_leap_second_on_every_scale() {
+        // Leap_Second.dat: TAI − UTC = 36 s through 2016-12-31 23:59:60, 37 s from
+        // 2017-01-01 (POSIX 1483228800); GPS = TAI − 19 s. Keys in µs since 1970 TAI.
+        let leaps = LeapTable::builtin();
+        let us = |s: f64| (s * 1e6).round() as i64;
+        let tilt = |scale, secs: f64, leap| {
+            Observation::Tilt(Tilt {
+                time: Some(DeviceTime {
+                    scale,
+                    micros: us(secs),
+                    leap,
+                }),
+                angles_deg: [0.0, 0.0],
+                temperature_c: None,
+                degraded: false,
+            })
+        };
+        let key = |o: Observation| own_time_us(&o, &leaps).expect("timed");
+        let mid = 1_483_228_800.5; // POSIX of 00:00:00.5, and of 23:59:60.5 when flagged
+        let before = key(tilt(TimeScale::Utc, mid - 1.0, false)); // 23:59:59.5
+        let inside = key(tilt(TimeScale::Utc, mid, true)); // 23:59:60.5
+        let after = key(tilt(TimeScale::Utc, mid, false)); // 00:00:00.5
+        assert_eq!(before, us(mid - 1.0 + 36.0));
+        assert_eq!(inside, us(mid + 36.0));
+        assert_eq!(after, us(mid + 37.0));
+        // The same instant 23:59:60.5 on TAI, on GPS, as a ZDA mark.
+        assert_eq!(key(tilt(TimeScale::Tai, mid + 36.0, false)), inside);
+        assert_eq!(key(tilt(TimeScale::Gps, mid + 36.0 - 19.0, false)), inside);
+        let zda = Observation::Time(protocols::TimeMark {
+            year: 2016,
+            month: 12,
+            day: 31,
+            second_of_day: 86_400.5,
+            valid: true,
+        });
+        assert_eq!(key(zda), inside);
+        // A receive time (POSIX, no leap second to name) on the same count.
+        assert_eq!(receive_key_us(us(mid - 1.0), &leaps), before);
+        assert_eq!(receive_key_us(us(mid), &leaps), after);
     }
 
     mod props {

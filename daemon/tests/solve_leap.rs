@@ -246,8 +246,6 @@ fn native_utc_leap_flag_minute_windows() {
 /// only of the leap second's frames (23:59:60.0–60.8, centre 23:59:60.4). Every one must be
 /// within 0.05″ and the times must run 23:59:50.4, …, 23:59:59.4, 23:59:60.4, 00:00:00.4, …
 #[test]
-#[ignore = "bug: daemon/src/recording.rs own_time_us keys a leap-flagged stamp by the \
-            following second's POSIX value, so merge() interleaves 23:59:60.x with 00:00:00.x"]
 fn native_utc_leap_flag_one_second_windows() {
     let rig = rig(105);
     let label = Label::NativeUtc { flag: true };
@@ -277,9 +275,6 @@ fn native_utc_leap_flag_one_second_windows() {
 /// The same four minute windows from a native tracker that stamps TAI (continuous: no
 /// 23:59:60 to name). The pipeline converts to UTC with the leap-second table.
 #[test]
-#[ignore = "bug: daemon/src/clock.rs device_cont takes TAI − UTC of the TAI day, not of the \
-            UTC day: TAI stamps in the last 37 s before the leap (and inside it) land 1 s early; \
-            and daemon/src/recording.rs own_time_us keys TAI stamps 37 s after the tilt"]
 fn native_tai_minute_windows() {
     let rig = rig(1200);
     let start = dec31(MINUTE_START_SOD);
@@ -390,7 +385,6 @@ fn host_fit_follows_a_sustained_step() {
 
 /// As [`native_tai_minute_windows`] with GPS time (the same conversion path, 19 s apart).
 #[test]
-#[ignore = "bug: as native_tai_minute_windows (clock.rs device_cont, recording.rs own_time_us)"]
 fn native_gps_minute_windows() {
     let rig = rig(1200);
     let start = dec31(MINUTE_START_SOD);

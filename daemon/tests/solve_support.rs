@@ -374,6 +374,7 @@ pub fn solve(config: &Path) -> Vec<serde_json::Value> {
             *format,
             s.transport(),
             &s.filters,
+            reducer.earth().leaps(),
             &mut d,
             &mut |_| {},
         )

@@ -86,6 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             *format,
             s.transport(),
             &s.filters,
+            reducer.earth().leaps(),
             &mut decoders[*i],
             &mut |n| bar.set_position(base + n),
         );
