@@ -32,6 +32,13 @@ use crate::config::{ClockConfig, PpsPairing, Timestamps};
 /// Variance of the x values below which a fit estimates no rate (30 s of uniform spread).
 const MIN_RATE_SPREAD_S2: f64 = 75.0;
 
+/// Consecutive refused points that, agreeing with each other, restart a fit (a step of the
+/// clock: an NTP step, a free-running host read as POSIX across a leap second). Five marks
+/// at 1 Hz, 5 s: one wrong mark (or two) among good ones never restarts the fit, since a
+/// good point in between clears the run, and five agreeing wrong marks in a row are a
+/// lasting change, not noise; at 5 Hz device frames it is 1 s.
+const STEP_POINTS: usize = 5;
+
 /// Microseconds from TAI to GPS time (GPS = TAI − 19 s).
 const GPS_MINUS_TAI_US: i64 = -19_000_000;
 
@@ -112,6 +119,10 @@ struct LineFit {
     origin: Option<(f64, f64)>,
     /// Σ1, Σx, Σy, Σx², Σxy, Σy² of the points relative to `origin`.
     sums: [f64; 6],
+    /// The latest run of consecutive refused points (at most [`STEP_POINTS`]).
+    refused: VecDeque<(f64, f64)>,
+    /// Times the fit was restarted on a step.
+    steps: u64,
 }
 
 /// A prediction of the line and its 1σ.
@@ -130,6 +141,8 @@ impl LineFit {
             pts: VecDeque::new(),
             origin: None,
             sums: [0.0; 6],
+            refused: VecDeque::new(),
+            steps: 0,
         }
     }
 
@@ -146,15 +159,51 @@ impl LineFit {
     }
 
     /// Adds a point unless it is an outlier against the current fit; returns whether it
-    /// was taken. Points older than the span are dropped.
+    /// was taken. Points older than the span are dropped. A point refused as the last of
+    /// [`STEP_POINTS`] consecutive refused points that a line through them fits within the
+    /// gate restarts the fit from those points (a step; counted) and is taken.
     fn add(&mut self, x: f64, y: f64) -> bool {
         if self.pts.len() >= 3 {
             if let Some(p) = self.predict(x) {
                 if (y - p.y).abs() > self.outlier {
-                    return false;
+                    return self.refuse(x, y);
                 }
             }
         }
+        self.refused.clear();
+        self.push(x, y);
+        true
+    }
+
+    /// A refused point: kept in the run of refused points; restarts the fit when the run
+    /// is a step.
+    fn refuse(&mut self, x: f64, y: f64) -> bool {
+        self.refused.push_back((x, y));
+        if self.refused.len() > STEP_POINTS {
+            self.refused.pop_front();
+        }
+        if self.refused.len() < STEP_POINTS {
+            return false;
+        }
+        let mut fresh = LineFit::new(self.span, self.outlier, self.sigma0);
+        for &(xr, yr) in &self.refused {
+            fresh.push(xr, yr);
+        }
+        let agree = self.refused.iter().all(|&(xr, yr)| {
+            fresh
+                .predict(xr)
+                .is_some_and(|p| (yr - p.y).abs() <= self.outlier)
+        });
+        if !agree {
+            return false;
+        }
+        fresh.steps = self.steps + 1;
+        *self = fresh;
+        true
+    }
+
+    /// Adds a point without the gate.
+    fn push(&mut self, x: f64, y: f64) {
         if self.origin.is_none() {
             self.origin = Some((x, y));
         }
@@ -172,7 +221,6 @@ impl LineFit {
             self.origin = None;
             self.sums = [0.0; 6];
         }
-        true
     }
 
     fn is_empty(&self) -> bool {
@@ -278,6 +326,14 @@ impl Clock {
     /// Time marks taken and rejected (as outliers) so far.
     pub fn mark_counts(&self) -> (u64, u64) {
         (self.marks, self.marks_rejected)
+    }
+
+    /// Steps of a clock (host or device) the model has followed so far: times a fit was
+    /// restarted because [`STEP_POINTS`] consecutive points refused as outliers agreed.
+    pub fn steps(&self) -> u64 {
+        self.devices
+            .iter()
+            .fold(self.host.steps, |n, d| n.saturating_add(d.steps))
     }
 
     /// The leap-second table in use.
@@ -594,6 +650,62 @@ mod tests {
             .expect("mark");
         assert_eq!(taken, None);
         assert_eq!(c.mark_counts(), (11, 1));
+    }
+
+    #[test]
+    fn host_fit_restarts_after_a_sustained_step() {
+        // 60 marks with the host 0.3 s behind UTC, then it is stepped 1 s (> outlier_s =
+        // 0.5 s): UTC − host = 1.3 s from mark 60 on.
+        let mut c = clock(2);
+        let off = |k: i64| if k < 60 { 0.3 } else { 1.3 };
+        let mut taken = Vec::new();
+        for k in 0..80 {
+            let utc = T0 as f64 + k as f64;
+            let host = ((utc - off(k)) * 1e6).round() as i64;
+            taken.push(c.handle_mark(1, Some(host), &mark_at(utc)).expect("mark"));
+        }
+        // Marks 60–63 refused; the fifth agreeing one (64) restarts the fit and is taken.
+        assert!(taken[..60].iter().all(Option::is_some));
+        assert!(taken[60..64].iter().all(Option::is_none), "{taken:?}");
+        for t in &taken[64..] {
+            let t = t.expect("taken after the step");
+            assert!((t - 1.3).abs() < 1e-6, "{t}");
+        }
+        assert_eq!(c.mark_counts(), (80, 4));
+        assert_eq!(c.steps(), 1);
+        // A frame received now is placed with the new offset.
+        let host = T0 as f64 + 80.0 - 1.3;
+        let s = c
+            .stamp(0, Some((host * 1e6).round() as i64), None)
+            .expect("stamp");
+        let err = s.utc.to_posix_micros().0 - (T0 + 80) * 1_000_000;
+        assert!(err.abs() <= 2, "{err} µs");
+    }
+
+    #[test]
+    fn wrong_marks_that_do_not_agree_or_last_do_not_restart_the_fit() {
+        let mut c = clock(2);
+        let mut feed = |k: i64, wrong_s: f64| {
+            let utc = T0 as f64 + k as f64;
+            c.handle_mark(1, Some((utc * 1e6) as i64), &mark_at(utc + wrong_s))
+                .expect("mark")
+        };
+        for k in 0..20 {
+            assert!(feed(k, 0.0).is_some());
+        }
+        // Four marks 3 s wrong, then a good one: the run is broken.
+        for k in 20..24 {
+            assert!(feed(k, 3.0).is_none());
+        }
+        assert!(feed(24, 0.0).is_some());
+        // Eight wrong marks alternating ±3 s: no five of them agree within 0.5 s.
+        for k in 25..33 {
+            let w = if k % 2 == 0 { 3.0 } else { -3.0 };
+            assert!(feed(k, w).is_none(), "{k}");
+        }
+        assert!(feed(33, 0.0).is_some());
+        assert_eq!(c.steps(), 0);
+        assert_eq!(c.mark_counts(), (34, 12));
     }
 
     #[test]

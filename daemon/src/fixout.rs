@@ -78,6 +78,8 @@ pub struct ClockInfo {
     pub sigma_s: f64,
     /// How the frames were timed (`device`, `device-fitted`, `receive`, `receive-measured`).
     pub basis: &'static str,
+    /// Clock steps the clock model has followed so far (since the start).
+    pub steps: u64,
 }
 
 /// A published fix (CONTRACT fields first).
@@ -334,6 +336,7 @@ mod tests {
             clock: ClockInfo {
                 sigma_s: 0.5,
                 basis: "device",
+                steps: 0,
             },
             flags: vec![],
         }

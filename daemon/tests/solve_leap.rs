@@ -321,8 +321,6 @@ fn zda_rig_host_on_utc_minute_windows() {
 /// POSIX, that reading skips the leap second the table knows of, so from then on the marks
 /// say +1.5 s. Without the time source every fix would be 2.5 s × 12.32″/s = 30.8″ off.
 #[test]
-#[ignore = "bug: daemon/src/clock.rs LineFit::add rejects every point after a step larger \
-            than outlier_s and never recovers: the host offset stays at the pre-step value"]
 fn zda_rig_free_running_host_minute_windows() {
     let rig = rig(1200);
     let start = dec31(MINUTE_START_SOD);
@@ -346,7 +344,6 @@ fn zda_rig_free_running_host_minute_windows() {
 /// = 0.5 s) against a fit that only accepted marks can move — for as long as the marks
 /// keep coming. A model that follows a sustained step takes the later marks again.
 #[test]
-#[ignore = "bug: daemon/src/clock.rs LineFit::add never recovers from a step > outlier_s"]
 fn host_fit_follows_a_sustained_step() {
     use daemon::clock::{Clock, SourceClock};
     use daemon::config::{ClockConfig, Timestamps};

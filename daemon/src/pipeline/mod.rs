@@ -757,6 +757,7 @@ impl Pipeline {
             clock: ClockInfo {
                 sigma_s: sigma_t,
                 basis,
+                steps: self.clock.steps(),
             },
             flags,
         };

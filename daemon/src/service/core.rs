@@ -63,6 +63,7 @@ impl Core for PipelineCore {
             "host_measured": clock.measured(),
             "time_marks": marks,
             "time_marks_rejected": rejected,
+            "clock_steps": clock.steps(),
         }))
     }
 }
