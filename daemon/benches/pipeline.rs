@@ -43,7 +43,7 @@ fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
             *format,
             s.transport(),
             &s.filters,
-            reducer.earth().leaps(),
+            &fusion::time::LeapTable::builtin(),
             &mut d,
             &mut |_| {},
         );
