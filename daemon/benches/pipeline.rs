@@ -43,6 +43,7 @@ fn read_all(cfg: &Config, files: &[Vec<u8>]) -> Vec<Vec<recording::Event>> {
             *format,
             s.transport(),
             &s.filters,
+            &fusion::time::LeapTable::builtin(),
             &mut d,
             &mut |_| {},
         );
