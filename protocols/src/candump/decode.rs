@@ -116,7 +116,8 @@ fn skip_space(s: &[u8]) -> &[u8] {
 }
 
 fn token(s: &[u8]) -> (&[u8], &[u8]) {
-    let n = s.iter().position(|&b| is_space(b)).unwrap_or(s.len());
+    // `is_space`'s two bytes, found with memchr (the frame token is most of a line).
+    let n = memchr::memchr2(b' ', b'\t', s).unwrap_or(s.len());
     s.split_at(n)
 }
 
