@@ -213,9 +213,18 @@ fn small_sin_cos(x: f64) -> (f64, f64) {
     if x.abs() >= 0.02 {
         return x.sin_cos();
     }
+    // Horner in x² with the factorials' reciprocals as constants (multiplications, not
+    // divisions: this runs for every virtual star in every fit).
+    const S3: f64 = 1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = 1.0 / 5040.0;
+    const C2: f64 = 0.5;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = 1.0 / 720.0;
+    const C8: f64 = 1.0 / 40320.0;
     let x2 = x * x;
-    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
-    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    let s = x * (1.0 - x2 * (S3 - x2 * (S5 - x2 * S7)));
+    let c = 1.0 - x2 * (C2 - x2 * (C4 - x2 * (C6 - x2 * C8)));
     (s, c)
 }
 
@@ -646,7 +655,7 @@ impl Reducer {
         // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
         // length of every `stars` array here.
         debug_assert_eq!(self.field.len(), stars.len());
-        let mut pairs = Vec::with_capacity(self.field.len());
+        let mut pairs = [(Vector3::zeros(), Vector3::zeros()); RINGS * PER_RING];
         for i in 0..max_iterations {
             // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
             // iteration to the second, so both solve eq. (2); from the third on they move by
@@ -656,10 +665,9 @@ impl Reducer {
                 FitMode::Perturbed => true,
             };
             let c_est = q * c_rep;
-            pairs.clear();
-            for (d, star) in self.field.iter().zip(stars.iter_mut()) {
+            for ((d, star), pair) in self.field.iter().zip(stars.iter_mut()).zip(&mut pairs) {
                 let u = c_est * d;
-                pairs.push((u, sky.apparent_from(&u, effects, star, linear)?));
+                *pair = (u, sky.apparent_from(&u, effects, star, linear)?);
             }
             let next = wahba(&pairs)?;
             // The update's angle, from the skew part (exact to its cube at these sizes).

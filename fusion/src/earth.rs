@@ -201,9 +201,7 @@ impl Earth {
         let x = tai_s / NODE_S;
         let n = x.floor();
         let f = x - n;
-        let nodes = self
-            .node(n as i64, t, n * NODE_S - tai_s)
-            .and_then(|a| Ok((a, self.node(n as i64 + 1, t, (n + 1.0) * NODE_S - tai_s)?)));
+        let nodes = self.nodes(n as i64, t, n * NODE_S - tai_s);
         let (a, b) = match nodes {
             Ok(ab) => ab,
             Err(Error::OutsideEop { .. }) => return self.state_exact(t),
@@ -233,14 +231,26 @@ impl Earth {
         })
     }
 
-    /// The slow parts of the chain at TAI node `n` (`dt` seconds from `t`), cached.
-    fn node(&self, n: i64, t: Utc, dt: f64) -> Result<Node, Error> {
-        {
+    /// Nodes `n` and `n + 1` (the first `dt` seconds from `t`), from the cache when there
+    /// (one lock for both: this runs per frame).
+    fn nodes(&self, n: i64, t: Utc, dt: f64) -> Result<(Node, Node), Error> {
+        let hit = {
             let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
-            if let Some(node) = nodes.iter().find(|m| m.n == n) {
-                return Ok(*node);
-            }
-        }
+            let find = |n| nodes.iter().find(|m| m.n == n).copied();
+            (find(n), find(n + 1))
+        };
+        Ok(match hit {
+            (Some(a), Some(b)) => (a, b),
+            (a, b) => (
+                a.map_or_else(|| self.node(n, t, dt), Ok)?,
+                b.map_or_else(|| self.node(n + 1, t, dt + NODE_S), Ok)?,
+            ),
+        })
+    }
+
+    /// Computes the slow parts of the chain at TAI node `n` (`dt` seconds from `t`) and
+    /// caches them.
+    fn node(&self, n: i64, t: Utc, dt: f64) -> Result<Node, Error> {
         let tn = self.leaps().add_seconds(t, dt)?;
         let tai = self.leaps().tai(tn)?;
         let eop = self.eop.at(tn)?;
