@@ -145,8 +145,13 @@ impl Slopes {
                 self.second.to_degrees()
             )));
         }
-        // The unit specific force is (ax, −my, −√z2) for a tilt below 90°.
-        Tilt::from_specific_force(&Vector3::new(ax, -my, -z2.sqrt()))
+        // The unit specific force is (ax, −my, −√z2) for a tilt below 90°; of
+        // `from_specific_force`, θb = asin(ax) is the first slope itself (|s₁| < 90°), and
+        // φb = atan2(−Ay, −Az) = atan2(my, √z2). Per inclinometer sample, hence no detour.
+        Ok(Tilt {
+            roll: my.atan2(z2.sqrt()),
+            pitch: self.first,
+        })
     }
 }
 
