@@ -3,11 +3,15 @@
 //! clock model, windows, reduction, Karcher mean, solve, covariance — as `starfix solve`
 //! runs it (file reading excluded).
 //!
-//! Measured (2-core VM, release, h9): 273 ms with fusion's 4-s knots, 113 ms with the
-//! pipeline's 60-s knots (244 knot fits per hour). `scripts/numpy_reference.py` (the same
-//! reduction from arrays, numpy + pyerfa) takes 2.5–2.9 s: ~22×, short of the 50× target.
-//! What is left is mostly in fusion's knot fits (Bennett's fixed point, a `tan` per star per
-//! step), the decoders and the merge.
+//! Measured (2-core VM shared with other builds, release): 273 ms with fusion's 4-s knots,
+//! 113 ms with the pipeline's 60-s knots, 42.9 ms after the I/O cuts (lazy k-way merge,
+//! leap-table fast path and cached clock epoch, byte-column streamed EOP parse, candump
+//! records to a callback) and fusion's (cheaper knots, one Earth rotation per frame).
+//! `scripts/numpy_reference.py` (the same reduction from arrays, numpy + pyerfa) takes
+//! 2.31 s: 54×. Of the 42 ms (perf): the window solves ~16; decoding ~12
+//! (`solve/read_recordings`; candump lines ~6); the EOP load 2.9 (`solve/eop_table_load`);
+//! the clock model ~3; the merge ~3 (its events are cache-cold by then); the rest of
+//! `handle_observation` ~4, mostly `fusion::tilt`'s trigonometry.
 
 #[path = "../tests/solve_support.rs"]
 mod support;
