@@ -77,10 +77,7 @@ impl Deframer {
         while !rest.is_empty() {
             // Fast path: copy the run of plain bytes up to the next special byte at once.
             if !self.escaped {
-                let run = rest
-                    .iter()
-                    .position(|&b| b == END || b == ESC)
-                    .unwrap_or(rest.len());
+                let run = memchr::memchr2(END, ESC, rest).unwrap_or(rest.len());
                 if run > 0 {
                     self.extend(&rest[..run]);
                     rest = &rest[run..];
