@@ -8,7 +8,9 @@
 //! leap-table fast path and cached clock epoch, byte-column streamed EOP parse, candump
 //! records to a callback) and fusion's (cheaper knots, one Earth rotation per frame).
 //! `scripts/numpy_reference.py` (the same reduction from arrays, numpy + pyerfa) takes
-//! 2.31 s: 54×. Of the 42 ms (perf): the window solves ~16; decoding ~12
+//! 2.31 s: 54×. On the quiet machine afterwards, runs taken together: 40–48 ms (best CPU
+//! time 40.0 ms; criterion 42–51 ms) against 2.28–3.46 s (best 2.28 s), 57–61×; both sides
+//! drift together with the host. Of the 42 ms (perf): the window solves ~16; decoding ~12
 //! (`solve/read_recordings`; candump lines ~6); the EOP load 2.9 (`solve/eop_table_load`);
 //! the clock model ~3; the merge ~3 (its events are cache-cold by then); the rest of
 //! `handle_observation` ~4, mostly `fusion::tilt`'s trigonometry.
