@@ -146,18 +146,75 @@ fn sod(posix_us: i64) -> (i32, u8, u8, f64) {
     (c.year, c.month, c.day, u.sod)
 }
 
-/// Simulates the rig.
-pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
-    let mut rng = StdRng::seed_from_u64(rig.seed);
-    let lat = rig.lat_deg.to_radians();
-    let lon = rig.lon_deg.to_radians();
-    let tilt = rig.tilt();
-    let c_s_e = solver::forward(lat, lon, &tilt, rig.azimuth_deg.to_radians(), &rig.mount());
+/// The rig's true sensor → ITRS attitude and its site.
+fn truth(rig: &Rig) -> (Rotation3<f64>, Site) {
+    let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
+    let c_s_e = solver::forward(
+        lat,
+        lon,
+        &rig.tilt(),
+        rig.azimuth_deg.to_radians(),
+        &rig.mount(),
+    );
     let site = Site {
         lat_rad: lat,
         lon_rad: lon,
         height_m: 0.0,
     };
+    (c_s_e, site)
+}
+
+/// Appends the candump -l line of an SSI2 frame (source address 0xE2, slopes on the
+/// 0.002° grid) received at POSIX µs `r_us`.
+fn ssi2_candump(out: &mut String, m: &Slopes, r_us: i64) {
+    let snap = |r: f64| (r.to_degrees() / SSI2_LSB_DEG).round() * SSI2_LSB_DEG;
+    let f = Ssi2 {
+        pitch_deg: snap(m.first),
+        roll_deg: snap(m.second),
+        pitch_compensation: Compensation::On,
+        pitch_merit: FigureOfMerit::Normal,
+        roll_compensation: Compensation::On,
+        roll_merit: FigureOfMerit::Normal,
+        latency_ms: Some(1.0),
+    };
+    let (id, data) = encode_ssi2(&f, 0xE2).expect("ssi2");
+    let raw = match id {
+        embedded_can::Id::Extended(e) => format!("{:08X}", e.as_raw()),
+        embedded_can::Id::Standard(s) => format!("{:03X}", s.as_raw()),
+    };
+    let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
+    let _ = writeln!(
+        out,
+        "({}.{:06}) can0 {raw}#{hex}",
+        r_us.div_euclid(1_000_000),
+        r_us.rem_euclid(1_000_000)
+    );
+}
+
+/// Appends the stamped-recording line of a ZDA sentence for `mark`, read at POSIX µs `r_us`.
+fn stamped_zda(out: &mut String, mark: TimeMark, r_us: i64) {
+    let ts = TimeSentence {
+        kind: SentenceKind::Zda,
+        talker: *b"GP",
+        mark,
+        local_offset_min: Some(0),
+    };
+    let mut line = Vec::new();
+    protocols::nmea::encode(&ts, 2, &mut line).expect("zda");
+    let mut rec = Vec::new();
+    protocols::stamped::encode(r_us, &line, &mut rec).expect("stamped");
+    out.push_str(std::str::from_utf8(&rec).expect("ascii"));
+}
+
+/// The header of the stamped NMEA recording.
+const NMEA_HEADER: &str = "# starfix-stamped v1 protocol=nmea device=/dev/ttyS1\n";
+
+/// Simulates the rig.
+pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
+    let mut rng = StdRng::seed_from_u64(rig.seed);
+    let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
+    let tilt = rig.tilt();
+    let (c_s_e, site) = truth(rig);
     let f = &rig.faults;
 
     // Tracker: Sagitta SLIP frames, raw capture.
@@ -244,55 +301,24 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
             .expect("tilt")
             .to_slopes()
             .expect("slopes");
-        let snap = |r: f64| (r.to_degrees() / SSI2_LSB_DEG).round() * SSI2_LSB_DEG;
-        let f = Ssi2 {
-            pitch_deg: snap(m.first),
-            roll_deg: snap(m.second),
-            pitch_compensation: Compensation::On,
-            pitch_merit: FigureOfMerit::Normal,
-            roll_compensation: Compensation::On,
-            roll_merit: FigureOfMerit::Normal,
-            latency_ms: Some(1.0),
-        };
-        let (id, data) = encode_ssi2(&f, 0xE2).expect("ssi2");
-        let raw = match id {
-            embedded_can::Id::Extended(e) => format!("{:08X}", e.as_raw()),
-            embedded_can::Id::Standard(s) => format!("{:03X}", s.as_raw()),
-        };
-        let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
         // Received 1 ms after the sample (the latency byte).
-        let r = t_us + 1_000;
-        let _ = writeln!(
-            can,
-            "({}.{:06}) can0 {raw}#{hex}",
-            r.div_euclid(1_000_000),
-            r.rem_euclid(1_000_000)
-        );
+        ssi2_candump(&mut can, &m, t_us + 1_000);
         t_us += rig.tilt_period_us;
     }
 
     // Time: NMEA ZDA at 1 Hz, stamped, received 50 ms after the second it labels.
-    let mut nmea = String::from("# starfix-stamped v1 protocol=nmea device=/dev/ttyS1\n");
+    let mut nmea = String::from(NMEA_HEADER);
     let mut s_us = (rig.start_us / 1_000_000 - 1) * 1_000_000;
     while s_us <= rig.end_us() + 1_000_000 {
         let (year, month, day, second_of_day) = sod(s_us);
-        let ts = TimeSentence {
-            kind: SentenceKind::Zda,
-            talker: *b"GP",
-            mark: TimeMark {
-                year,
-                month,
-                day,
-                second_of_day,
-                valid: true,
-            },
-            local_offset_min: Some(0),
+        let mark = TimeMark {
+            year,
+            month,
+            day,
+            second_of_day,
+            valid: true,
         };
-        let mut line = Vec::new();
-        protocols::nmea::encode(&ts, 2, &mut line).expect("zda");
-        let mut out = Vec::new();
-        protocols::stamped::encode(s_us + 50_000, &line, &mut out).expect("stamped");
-        nmea.push_str(std::str::from_utf8(&out).expect("ascii"));
+        stamped_zda(&mut nmea, mark, s_us + 50_000);
         s_us += 1_000_000;
     }
     Recordings {
@@ -304,14 +330,41 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
 
 /// Writes the recordings and a rig.toml into `dir`; returns the config path.
 pub fn write(dir: &Path, rig: &Rig, rec: &Recordings, extra: &str) -> PathBuf {
+    write_rig(
+        dir,
+        rig,
+        ("rec/tracker.bin", &rec.sagitta),
+        "protocol = \"sagitta\"\nreplay = \"rec/tracker.bin\"",
+        &rec.candump,
+        &rec.nmea,
+        "",
+        extra,
+    )
+}
+
+/// Writes a tracker recording (`file`, bytes), the SSI2 candump log and the stamped NMEA
+/// recording into `dir/rec`, and the rig.toml that reads them (`tracker`: the tracker
+/// source's protocol keys; `eop_extra` goes into `[eop]`, `extra` after `[mount]`).
+#[allow(clippy::too_many_arguments)]
+fn write_rig(
+    dir: &Path,
+    rig: &Rig,
+    (file, bytes): (&str, &[u8]),
+    tracker: &str,
+    candump: &str,
+    nmea: &str,
+    eop_extra: &str,
+    extra: &str,
+) -> PathBuf {
     std::fs::create_dir_all(dir.join("rec")).expect("mkdir");
-    std::fs::write(dir.join("rec/tracker.bin"), &rec.sagitta).expect("write");
-    std::fs::write(dir.join("rec/tilt.log"), &rec.candump).expect("write");
-    std::fs::write(dir.join("rec/gps.stamped"), &rec.nmea).expect("write");
+    std::fs::write(dir.join(file), bytes).expect("write");
+    std::fs::write(dir.join("rec/tilt.log"), candump).expect("write");
+    std::fs::write(dir.join("rec/gps.stamped"), nmea).expect("write");
     let [r, p, y] = rig.mount_deg;
     let toml = format!(
         r#"[eop]
 file = "{eop}"
+{eop_extra}
 
 [mount]
 roll_deg = {r:?}
@@ -323,8 +376,7 @@ yaw_deg = {y:?}
 [[source]]
 name = "tracker"
 role = "tracker"
-protocol = "sagitta"
-replay = "rec/tracker.bin"
+{tracker}
 
 [[source]]
 name = "tilt"
@@ -485,14 +537,8 @@ pub fn record_across(rig: &Rig, start: Utc, label: Label, host: Host, reducer: &
             }
         }
     };
-    let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
     let tilt = rig.tilt();
-    let c_s_e = solver::forward(lat, lon, &tilt, rig.azimuth_deg.to_radians(), &rig.mount());
-    let site = Site {
-        lat_rad: lat,
-        lon_rad: lon,
-        height_m: 0.0,
-    };
+    let (c_s_e, site) = truth(rig);
 
     let mut tracker = Vec::new();
     if label == Label::SagittaReceived {
@@ -562,36 +608,14 @@ pub fn record_across(rig: &Rig, start: Utc, label: Label, host: Host, reducer: &
         .expect("tilt")
         .to_slopes()
         .expect("slopes");
-    let snap = |r: f64| (r.to_degrees() / SSI2_LSB_DEG).round() * SSI2_LSB_DEG;
-    let f = Ssi2 {
-        pitch_deg: snap(m.first),
-        roll_deg: snap(m.second),
-        pitch_compensation: Compensation::On,
-        pitch_merit: FigureOfMerit::Normal,
-        roll_compensation: Compensation::On,
-        roll_merit: FigureOfMerit::Normal,
-        latency_ms: Some(1.0),
-    };
-    let (id, data) = encode_ssi2(&f, 0xE2).expect("ssi2");
-    let raw = match id {
-        embedded_can::Id::Extended(e) => format!("{:08X}", e.as_raw()),
-        embedded_can::Id::Standard(s) => format!("{:03X}", s.as_raw()),
-    };
-    let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
     let mut dt = -2 * rig.tilt_period_us;
     while dt <= end_us + 2 * rig.tilt_period_us {
-        let r = host_us(at(dt)) + 1_000;
-        let _ = writeln!(
-            candump,
-            "({}.{:06}) can0 {raw}#{hex}",
-            r.div_euclid(1_000_000),
-            r.rem_euclid(1_000_000)
-        );
+        ssi2_candump(&mut candump, &m, host_us(at(dt)) + 1_000);
         dt += rig.tilt_period_us;
     }
 
     // Time: ZDA on every UTC second (23:59:60 included), received 50 ms after it.
-    let mut nmea = String::from("# starfix-stamped v1 protocol=nmea device=/dev/ttyS1\n");
+    let mut nmea = String::from(NMEA_HEADER);
     let first = leaps.add_seconds(start, -1.0).expect("add seconds");
     let mut u = Utc {
         mjd: first.mjd,
@@ -600,23 +624,14 @@ pub fn record_across(rig: &Rig, start: Utc, label: Label, host: Host, reducer: &
     let last = at(end_us + 1_000_000);
     while leaps.seconds_between(u, last).expect("seconds between") >= 0.0 {
         let c = u.to_calendar();
-        let ts = TimeSentence {
-            kind: SentenceKind::Zda,
-            talker: *b"GP",
-            mark: TimeMark {
-                year: c.year,
-                month: c.month,
-                day: c.day,
-                second_of_day: u.sod,
-                valid: true,
-            },
-            local_offset_min: Some(0),
+        let mark = TimeMark {
+            year: c.year,
+            month: c.month,
+            day: c.day,
+            second_of_day: u.sod,
+            valid: true,
         };
-        let mut line = Vec::new();
-        protocols::nmea::encode(&ts, 2, &mut line).expect("zda");
-        let mut out = Vec::new();
-        protocols::stamped::encode(host_us(u) + 50_000, &line, &mut out).expect("stamped");
-        nmea.push_str(std::str::from_utf8(&out).expect("ascii"));
+        stamped_zda(&mut nmea, mark, host_us(u) + 50_000);
         u = leaps.add_seconds(u, 1.0).expect("add seconds");
     }
     Across {
@@ -637,7 +652,6 @@ pub fn write_across(
     eop_extra: &str,
     extra: &str,
 ) -> PathBuf {
-    std::fs::create_dir_all(dir.join("rec")).expect("mkdir");
     let (file, tracker) = match label {
         Label::SagittaReceived => (
             "rec/tracker.stamped",
@@ -648,44 +662,14 @@ pub fn write_across(
             "protocol = \"native\"\nreplay = \"rec/tracker.bin\"",
         ),
     };
-    std::fs::write(dir.join(file), &rec.tracker).expect("write");
-    std::fs::write(dir.join("rec/tilt.log"), &rec.candump).expect("write");
-    std::fs::write(dir.join("rec/gps.stamped"), &rec.nmea).expect("write");
-    let [r, p, y] = rig.mount_deg;
-    let toml = format!(
-        r#"[eop]
-file = "{eop}"
-{eop_extra}
-
-[mount]
-roll_deg = {r:?}
-pitch_deg = {p:?}
-yaw_deg = {y:?}
-
-{extra}
-
-[[source]]
-name = "tracker"
-role = "tracker"
-{tracker}
-
-[[source]]
-name = "tilt"
-role = "inclinometer"
-protocol = "j1939-ssi2"
-replay = "rec/tilt.log"
-source_address = 0xE2
-
-[[source]]
-name = "gps"
-role = "time"
-protocol = "nmea"
-replay = "rec/gps.stamped"
-time_latency_s = 0.05
-"#,
-        eop = eop_file().display()
-    );
-    let path = dir.join("rig.toml");
-    std::fs::write(&path, toml).expect("write");
-    path
+    write_rig(
+        dir,
+        rig,
+        (file, &rec.tracker),
+        tracker,
+        &rec.candump,
+        &rec.nmea,
+        eop_extra,
+        extra,
+    )
 }
