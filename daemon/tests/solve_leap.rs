@@ -15,7 +15,7 @@ mod support;
 use std::path::Path;
 use std::process::Command;
 
-use fusion::correct::{Refraction, Site};
+use fusion::correct::Refraction;
 use fusion::Utc;
 use serde_json::Value;
 use support::*;
@@ -202,19 +202,7 @@ fn native_utc_leap_flag_minute_windows() {
     // What one second does to a fix: the leap second's middle frame (23:59:60.4) as the
     // tracker reported it, reduced at 00:00:00.4 and solved.
     let red = reducer(BENNETT);
-    let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
-    let c_s_e = fusion::solver::forward(
-        lat,
-        lon,
-        &rig.tilt(),
-        rig.azimuth_deg.to_radians(),
-        &rig.mount(),
-    );
-    let site = Site {
-        lat_rad: lat,
-        lon_rad: lon,
-        height_m: 0.0,
-    };
+    let (c_s_e, site) = truth(&rig);
     let t = dec31(86_400.4);
     let c_s_i = fusion::starfield::tracker_report(&red, t, &c_s_e, &site).expect("report");
     let solved = |u: Utc| {
@@ -227,7 +215,7 @@ fn native_utc_leap_flag_minute_windows() {
         sod: 0.4,
     });
     let east = |s: &fusion::solver::Solution| {
-        (s.lon - lon).to_degrees() * 3600.0 * rig.lat_deg.to_radians().cos()
+        (s.lon - site.lon_rad).to_degrees() * 3600.0 * rig.lat_deg.to_radians().cos()
     };
     let (e_right, e_late) = (east(&right), east(&late));
     eprintln!("one frame: east error {e_right:+.4}\" at its time, {e_late:+.4}\" one second late");

@@ -147,7 +147,7 @@ fn sod(posix_us: i64) -> (i32, u8, u8, f64) {
 }
 
 /// The rig's true sensor → ITRS attitude and its site.
-fn truth(rig: &Rig) -> (Rotation3<f64>, Site) {
+pub fn truth(rig: &Rig) -> (Rotation3<f64>, Site) {
     let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
     let c_s_e = solver::forward(
         lat,
