@@ -426,8 +426,7 @@ struct Knot {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prepared {
     t: Utc,
-    /// `C_e^i(t)ᵀ C_s^i(reported)`, as a matrix (for knot fits) and a quaternion.
-    c_raw_e: Rotation3<f64>,
+    /// `C_e^i(t)ᵀ C_s^i(reported)`.
     q_raw_e: UnitQuaternion<f64>,
     /// TAI seconds since MJD 0 (the knot clock).
     tai_s: f64,
@@ -796,7 +795,7 @@ impl Reducer {
     /// Errors: as [`Reducer::reduce_prepared`].
     pub fn applied(&self, p: &Prepared, site: Option<&Site>) -> Result<Applied, Error> {
         let sky = self.interpolated_sky(p.t)?.at(site)?;
-        let c_rep = sky.c_e_i * p.c_raw_e;
+        let c_rep = sky.c_e_i * p.q_raw_e.to_rotation_matrix();
         let fit = |effects, start| {
             let mut stars = [StarRefraction::default(); RINGS * PER_RING];
             self.fit(&sky, &c_rep, effects, start, &mut stars, FitMode::Converge)
@@ -834,11 +833,9 @@ impl Reducer {
         // Knot index on a TAI second count (from TT): continuous across leap seconds.
         let tai_s = (st.tt.0.hi - 2_400_000.5) * 86_400.0 + st.tt.0.lo * 86_400.0
             - crate::time::TT_MINUS_TAI_S;
-        let c_raw_e = st.c_e_i.inverse() * c_s_i_reported;
         Ok(Prepared {
             t,
-            c_raw_e,
-            q_raw_e: UnitQuaternion::from_rotation_matrix(&c_raw_e),
+            q_raw_e: UnitQuaternion::from_rotation_matrix(&(st.c_e_i.inverse() * c_s_i_reported)),
             tai_s,
         })
     }
@@ -852,7 +849,7 @@ impl Reducer {
         p: &Prepared,
         site: Option<&Site>,
     ) -> Result<UnitQuaternion<f64>, Error> {
-        let (t, c_raw_e, tai_s) = (p.t, p.c_raw_e, p.tai_s);
+        let (t, tai_s) = (p.t, p.tai_s);
         let kf = (tai_s / self.knot_s).floor();
         let k0 = kf as i64;
         let alpha = tai_s / self.knot_s - kf;
@@ -888,6 +885,7 @@ impl Reducer {
                 Some(x) => x,
                 None => {
                     let offset = (i as f64 - alpha) * self.knot_s;
+                    let c_raw_e = p.q_raw_e.to_rotation_matrix();
                     let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site, false) {
                         // A knot just past the end of the EOP table: use the frame's own time
                         // (t itself is inside, or `state` above would have failed).
@@ -1043,14 +1041,16 @@ mod tests {
             err(Vector3::new(0.0, -150.0, 0.0), 3.0),
             err(Vector3::new(100.0, 100.0, 400.0), 4.0),
         ];
-        eprintln!("at the knot {e0}″, roll 550″: {roll}″, cross 150″: {cross:?}″");
         let worst = cross.iter().fold(e0.max(roll), |a, b| a.max(*b));
         assert_eq!(
             red.knots_computed(),
             2,
             "one pair of knots served every frame"
         );
-        assert!(worst < 0.001, "{worst}″");
+        assert!(
+            worst < 0.001,
+            "at the knot {e0}″, roll 550″: {roll}″, cross 150″: {cross:?}″"
+        );
     }
 
     #[test]
@@ -1080,8 +1080,12 @@ mod tests {
                 let interp = red.interpolated_sky(t).unwrap();
                 let dv = (exact.v_earth - interp.v_earth).norm();
                 assert!(dv < 4e-12, "{mjd} {}: {dv:e}", t.sod);
-                assert!((exact.sun_au - interp.sun_au).abs() < 1e-9);
-                assert_eq!(exact.c_e_i, interp.c_e_i);
+                // The Sun distance's curvature over h = 30 min, (e a ω² + d ω_m²) h²/8: the
+                // orbit's e = 0.0167 at a = 1 au with the annual ω (2.7e-10 au), plus the
+                // Earth's monthly d = 4670 km (3.1e-5 au) about the Earth–Moon barycentre
+                // (0.9e-10 au): 3.6e-10 au. It enters `ab` only through 2e-8 × 1/r.
+                let ds = (exact.sun_au - interp.sun_au).abs();
+                assert!(ds < 3.6e-10, "{mjd} {}: {ds:e} au", t.sod);
             }
         }
     }

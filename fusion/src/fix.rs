@@ -166,21 +166,17 @@ pub fn solve_prepared(
     reduce_all(reducer, frames, None, &mut qs)?;
     let mut mean = karcher::mean(&qs, &kcfg)?;
     let mut solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
-    let mut site;
-    let mut passes = cfg.position_passes.max(1);
-    loop {
-        site = Site {
-            lat_rad: solution.lat,
-            lon_rad: solution.lon,
-            height_m: cfg.height_m,
-        };
+    let site_of = |s: &Solution| Site {
+        lat_rad: s.lat,
+        lon_rad: s.lon,
+        height_m: cfg.height_m,
+    };
+    let mut site = site_of(&solution);
+    for _ in 0..cfg.position_passes.max(1) {
+        site = site_of(&solution);
         reduce_all(reducer, frames, Some(&site), &mut qs)?;
         mean = karcher::mean(&qs, &kcfg)?;
         solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
-        passes -= 1;
-        if passes == 0 {
-            break;
-        }
     }
     // Reported, not applied again: fitted directly for the middle frame at the last pass's
     // site (a knot-free fit per window costs less than carrying magnitudes in every knot).
