@@ -27,24 +27,9 @@ fn binary_solves_recordings_and_reports_config_errors() {
     let dir = scratch("cli");
     let cfg = write(&dir, &rig, &rec, "[window]\nframes = 300\n");
 
-    let out = starfix()
-        .args(["solve", "--config"])
-        .arg(&cfg)
-        .output()
-        .expect("run starfix");
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8(out.stdout).expect("utf8");
-    let objs: Vec<serde_json::Value> = text
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
-        .collect();
+    let objs = solve_binary(&cfg, &[]);
     let fixes: Vec<_> = objs.iter().filter(|o| o["class"] == "FIX").collect();
-    assert_eq!(fixes.len(), 2, "{text}");
+    assert_eq!(fixes.len(), 2, "{objs:#?}");
     assert_eq!(fixes[0]["seq"], 1);
     assert_eq!(fixes[1]["seq"], 2);
     assert_eq!(fixes[0]["rejected"], 1);

@@ -12,9 +12,6 @@
 #[path = "solve_support.rs"]
 mod support;
 
-use std::path::Path;
-use std::process::Command;
-
 use fusion::correct::Refraction;
 use fusion::Utc;
 use serde_json::Value;
@@ -41,26 +38,6 @@ fn dec31(sod: f64) -> Utc {
     }
 }
 
-/// Runs the real binary; returns every output object.
-fn starfix_solve(cfg: &Path) -> Vec<Value> {
-    let out = Command::new(env!("CARGO_BIN_EXE_starfix"))
-        .args(["solve", "--quiet", "--config"])
-        .arg(cfg)
-        .output()
-        .expect("run starfix");
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout)
-        .expect("utf8")
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
-        .collect()
-}
-
 /// A static rig at 35°N 50°E, tracker at the zenith, 5 Hz tracker, 20 Hz SSI2.
 fn rig(frames: usize) -> Rig {
     Rig {
@@ -85,7 +62,7 @@ fn run(
     let rec = record_across(rig, start, label, host, &red);
     let dir = scratch(name);
     let cfg = write_across(&dir, rig, &rec, label, "", window);
-    let out = starfix_solve(&cfg);
+    let out = solve_binary(&cfg, &["--quiet"]);
     for w in out.iter().filter(|o| o["class"] == "WINDOW") {
         eprintln!("  discarded {} {}: {}", w["time"], w["reason"], w["detail"]);
     }
@@ -121,6 +98,16 @@ fn print(what: &str, s: &[Row]) {
 /// second's 5 frames and ends at 00:00:29.3 (59.8 SI s, one of them 23:59:60).
 const MINUTE_START_SOD: f64 = 86_250.5; // 23:57:30.5
 const MINUTE_WINDOW: &str = "[window]\nframes = 300\n";
+
+/// Records and solves the four minute windows of a 1200-frame rig from 23:57:30.5 (see
+/// [`MINUTE_START_SOD`]), printing the fixes under `what`; returns the rig and the outputs.
+fn minute_windows(name: &str, label: Label, host: Host, what: &str) -> (Rig, Vec<Value>) {
+    let rig = rig(1200);
+    let start = dec31(MINUTE_START_SOD);
+    let (out, s) = run(name, &rig, start, label, host, MINUTE_WINDOW);
+    print(what, &s);
+    (rig, out)
+}
 
 /// The minute windows' expected (time, start, end): frame k at start + 0.2 k SI seconds.
 const MINUTE_TIMES: [(&str, &str, &str); 4] = [
@@ -178,24 +165,21 @@ fn check_minute_windows(out: &[Value], rig: &Rig, rejected: Option<[u64; 4]>) {
 /// would catch it.
 #[test]
 fn native_utc_leap_flag_minute_windows() {
-    let rig = rig(1200);
-    let start = dec31(MINUTE_START_SOD);
-    let label = Label::NativeUtc { flag: true };
-    let (out, s) = run("leap_utc_min", &rig, start, label, Host::Utc, MINUTE_WINDOW);
-    print("native UTC, leap flag, minute windows", &s);
+    let (rig, out) = minute_windows(
+        "leap_utc_min",
+        Label::NativeUtc { flag: true },
+        Host::Utc,
+        "native UTC, leap flag, minute windows",
+    );
     check_minute_windows(&out, &rig, Some([0; 4]));
 
     // Without the flag: the leap second's 5 frames read as 00:00:00.x, one second late.
-    let label = Label::NativeUtc { flag: false };
-    let (out, s) = run(
+    let (rig, out) = minute_windows(
         "leap_utc_noflag",
-        &rig,
-        start,
-        label,
+        Label::NativeUtc { flag: false },
         Host::Utc,
-        MINUTE_WINDOW,
+        "native UTC, no leap flag",
     );
-    print("native UTC, no leap flag", &s);
     check_minute_windows(&out, &rig, Some([0, 0, 5, 0]));
     assert_eq!(fixes(&out)[2]["rejected_by"]["outlier"], 5);
 
@@ -264,17 +248,12 @@ fn native_utc_leap_flag_one_second_windows() {
 /// 23:59:60 to name). The pipeline converts to UTC with the leap-second table.
 #[test]
 fn native_tai_minute_windows() {
-    let rig = rig(1200);
-    let start = dec31(MINUTE_START_SOD);
-    let (out, s) = run(
+    let (rig, out) = minute_windows(
         "leap_tai_min",
-        &rig,
-        start,
         Label::NativeTai,
         Host::Utc,
-        MINUTE_WINDOW,
+        "native TAI, minute windows",
     );
-    print("native TAI, minute windows", &s);
     check_minute_windows(&out, &rig, Some([0; 4]));
 }
 
@@ -286,17 +265,12 @@ fn native_tai_minute_windows() {
 /// says 23:59:60.4 (its first and last frames are outside the leap second).
 #[test]
 fn zda_rig_host_on_utc_minute_windows() {
-    let rig = rig(1200);
-    let start = dec31(MINUTE_START_SOD);
-    let (out, s) = run(
+    let (rig, out) = minute_windows(
         "leap_zda_utc",
-        &rig,
-        start,
         Label::SagittaReceived,
         Host::Utc,
-        MINUTE_WINDOW,
+        "ZDA rig, host on UTC, minute windows",
     );
-    print("ZDA rig, host on UTC, minute windows", &s);
     check_minute_windows(&out, &rig, Some([0, 0, 5, 0]));
     for fix in fixes(&out) {
         assert_eq!(fix["clock"]["basis"], "receive-measured", "{fix:#}");
@@ -310,17 +284,12 @@ fn zda_rig_host_on_utc_minute_windows() {
 /// say +1.5 s. Without the time source every fix would be 2.5 s × 12.32″/s = 30.8″ off.
 #[test]
 fn zda_rig_free_running_host_minute_windows() {
-    let rig = rig(1200);
-    let start = dec31(MINUTE_START_SOD);
-    let (out, s) = run(
+    let (rig, out) = minute_windows(
         "leap_zda_free",
-        &rig,
-        start,
         Label::SagittaReceived,
         Host::FreeRunning { offset_s: -2.5 },
-        MINUTE_WINDOW,
+        "ZDA rig, free-running host, minute windows",
     );
-    print("ZDA rig, free-running host, minute windows", &s);
     // A model that follows the step may gate the few frames between the step and the marks
     // that reveal it, so rejections are not checked.
     check_minute_windows(&out, &rig, None);
@@ -371,16 +340,11 @@ fn host_fit_follows_a_sustained_step() {
 /// As [`native_tai_minute_windows`] with GPS time (the same conversion path, 19 s apart).
 #[test]
 fn native_gps_minute_windows() {
-    let rig = rig(1200);
-    let start = dec31(MINUTE_START_SOD);
-    let (out, s) = run(
+    let (rig, out) = minute_windows(
         "leap_gps_min",
-        &rig,
-        start,
         Label::NativeGps,
         Host::Utc,
-        MINUTE_WINDOW,
+        "native GPS, minute windows",
     );
-    print("native GPS, minute windows", &s);
     check_minute_windows(&out, &rig, Some([0; 4]));
 }

@@ -407,6 +407,29 @@ pub fn scratch(name: &str) -> PathBuf {
     base
 }
 
+/// Runs the real `starfix solve --config CONFIG` (with `args` before `--config`), asserts
+/// exit 0 and returns every output object (one JSON object per line).
+pub fn solve_binary(config: &Path, args: &[&str]) -> Vec<serde_json::Value> {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_starfix"))
+        .arg("solve")
+        .args(args)
+        .arg("--config")
+        .arg(config)
+        .output()
+        .expect("run starfix");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout)
+        .expect("utf8")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect()
+}
+
 /// Runs the in-process solve (config → recordings → pipeline) and returns the outputs.
 pub fn solve(config: &Path) -> Vec<serde_json::Value> {
     use daemon::config::{Config, Input};
