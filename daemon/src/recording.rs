@@ -330,6 +330,16 @@ mod tests {
     use super::*;
     use protocols::{DeviceTime, Tilt, TimeScale};
 
+    /// A level inclinometer sample with device time `time` (the tests care only for times).
+    fn level(time: Option<DeviceTime>) -> Observation {
+        Observation::Tilt(Tilt {
+            time,
+            angles_deg: [0.0, 0.0],
+            temperature_c: None,
+            degraded: false,
+        })
+    }
+
     /// A decoder that turns each byte into a tilt with that many seconds, and each CAN
     /// frame into a tilt without time.
     struct Fake;
@@ -338,16 +348,11 @@ mod tests {
             bytes
                 .iter()
                 .map(|&b| {
-                    Observation::Tilt(Tilt {
-                        time: (b != 0).then_some(DeviceTime {
-                            scale: TimeScale::Utc,
-                            micros: i64::from(b) * 1_000_000,
-                            leap: false,
-                        }),
-                        angles_deg: [0.0, 0.0],
-                        temperature_c: None,
-                        degraded: false,
-                    })
+                    level((b != 0).then_some(DeviceTime {
+                        scale: TimeScale::Utc,
+                        micros: i64::from(b) * 1_000_000,
+                        leap: false,
+                    }))
                 })
                 .collect()
         }
@@ -432,12 +437,7 @@ mod tests {
         let e = |source, key_us| Event {
             source,
             receive_us: None,
-            obs: Observation::Tilt(Tilt {
-                time: None,
-                angles_deg: [0.0, 0.0],
-                temperature_c: None,
-                degraded: false,
-            }),
+            obs: level(None),
             key_us,
         };
         let m: Vec<Event> = merge(vec![vec![e(0, 5), e(0, 9)], vec![e(1, 5), e(1, 1)]]).collect();
@@ -452,16 +452,11 @@ mod tests {
         let leaps = LeapTable::builtin();
         let us = |s: f64| (s * 1e6).round() as i64;
         let tilt = |scale, secs: f64, leap| {
-            Observation::Tilt(Tilt {
-                time: Some(DeviceTime {
-                    scale,
-                    micros: us(secs),
-                    leap,
-                }),
-                angles_deg: [0.0, 0.0],
-                temperature_c: None,
-                degraded: false,
-            })
+            level(Some(DeviceTime {
+                scale,
+                micros: us(secs),
+                leap,
+            }))
         };
         let key = |o: Observation| own_time_us(&o, &leaps).expect("timed");
         let mid = 1_483_228_800.5; // POSIX of 00:00:00.5, and of 23:59:60.5 when flagged
@@ -496,12 +491,7 @@ mod tests {
             Event {
                 source,
                 receive_us: Some(i64::from(tag)),
-                obs: Observation::Tilt(Tilt {
-                    time: None,
-                    angles_deg: [0.0, 0.0],
-                    temperature_c: None,
-                    degraded: false,
-                }),
+                obs: level(None),
                 key_us,
             }
         }
