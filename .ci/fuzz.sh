@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs every cargo-fuzz target in protocols/fuzz (the decoders and the daemon's configuration
+# Runs every cargo-fuzz target in protocols/fuzz (the decoders and the pipeline's configuration
 # parser) for $1 seconds each (no sanitizer, so it
 # builds on stable; see shared build notes). A crash fails CI and leaves its input in
 # protocols/fuzz/artifacts/.

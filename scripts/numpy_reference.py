@@ -17,7 +17,7 @@ Per window: chordal mean (eigh of sum q q^T), a Karcher refinement (eq. 24/30) w
 aberration only), pass 2 reduces at the pass-1 position (`position_passes = 1`, as the
 pipeline runs).
 
-What it does NOT do, against the Rust figure (`cargo bench -p starfix-daemon --bench
+What it does NOT do, against the Rust figure (`cargo bench -p starfix-pipeline --bench
 pipeline`): no decoding of bytes, no time-ordered merge, no clock model, no motion trends,
 no covariance propagation, no chi-square, no JSON (all of which the Rust figure includes).
 What it does MORE: `c2t06a` evaluates the full nutation series per frame, where starfix

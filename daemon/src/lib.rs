@@ -1,19 +1,16 @@
-//! starfix's service and tools: sources, the clock model, the fusion task, publishers,
-//! configuration and the command-line entry points. The only crate that does I/O.
+//! starfix's service and tools: sources, the fusion task, publishers, systemd, and the
+//! command-line entry points over the pipeline (`starfix-pipeline`) and the simulated rig
+//! (`starfix-sim`).
+//!
+//! **Architecture Invariant:** this is the only crate with tasks, sockets, threads and the
+//! host's clock. Decoding, the clock model, windows and the FIX objects live in the pipeline
+//! crate, which cannot reach any of them; here they are driven, never reimplemented.
 
-pub mod clock;
 pub mod cmd;
-pub mod config;
-pub mod decoders;
 pub mod exit;
-pub mod fixout;
 pub mod logging;
-pub mod pipeline;
 pub mod plot;
 pub mod publish;
-pub mod recording;
 pub mod service;
-pub mod sim;
 pub mod sources;
 pub mod systemd;
-pub mod timefmt;

@@ -259,7 +259,7 @@ fn native_tai_minute_windows() {
 
 /// A rig that relies on its NMEA ZDA source: Sagitta frames placed by the host's receive
 /// time (`timestamps = "receive"`), the host kept on UTC. ZDA sends 23:59:60. The host's
-/// POSIX stamps cannot name 23:59:60 (they read 00:00:00.x there; daemon/src/clock.rs
+/// POSIX stamps cannot name 23:59:60 (they read 00:00:00.x there; pipeline/src/clock.rs
 /// documents it), so the leap second's 5 frames are placed one second late and the gate
 /// rejects them: every fix is still within 0.05″ and the window centred in the leap second
 /// says 23:59:60.4 (its first and last frames are outside the leap second).
@@ -302,8 +302,8 @@ fn zda_rig_free_running_host_minute_windows() {
 /// keep coming. A model that follows a sustained step takes the later marks again.
 #[test]
 fn host_fit_follows_a_sustained_step() {
-    use daemon::clock::{Clock, SourceClock};
-    use daemon::config::{ClockConfig, Timestamps};
+    use pipeline::clock::{Clock, SourceClock};
+    use pipeline::config::{ClockConfig, Timestamps};
     let leaps = leap_table();
     let src = SourceClock {
         timestamps: Timestamps::Device,

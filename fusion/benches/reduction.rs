@@ -151,6 +151,8 @@ fn cpu_rate(_c: &mut Criterion) {
         for (t, r) in &frames {
             red.reduce(*t, r, site).expect("reduces");
         }
+        // A bench times itself; the crate's no-clock rule (fusion/clippy.toml) is for fusion.
+        #[allow(clippy::disallowed_methods)]
         let (Some(c0), w0) = (cpu_ns(), std::time::Instant::now()) else {
             return;
         };

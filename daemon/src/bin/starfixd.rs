@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use daemon::config::Config;
 use daemon::service;
+use pipeline::config::Config;
 
 /// starfixd: astronomical latitude, longitude and azimuth from a star tracker and an
 /// inclinometer, served as gpsd-style JSON.

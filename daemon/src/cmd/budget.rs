@@ -14,9 +14,9 @@ use fusion::solver::Mount;
 use fusion::tilt::Tilt;
 use serde::Serialize;
 
-use crate::config::Config;
-use crate::exit::ConfigError;
 use crate::plot::{self, Panel};
+use pipeline::config::Config;
+use pipeline::ConfigError;
 
 /// Arguments of `starfix budget`.
 #[derive(Debug, clap::Args)]

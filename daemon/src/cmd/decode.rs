@@ -16,9 +16,9 @@ use protocols::stamped::{StampedDecoder, HEADER as STAMPED_HEADER};
 use protocols::{Decoder, DeviceTime, Observation, TimeScale};
 use serde_json::{json, Map, Value};
 
-use crate::config::Transport;
-use crate::decoders::SourceDecoder;
-use crate::timefmt;
+use pipeline::config::Transport;
+use pipeline::decoders::SourceDecoder;
+use pipeline::timefmt;
 
 /// Arguments of `starfix decode`.
 #[derive(Debug, clap::Args)]
@@ -38,8 +38,8 @@ pub struct Args {
 }
 
 /// The input file and the protocol-options table from the words after `--protocol P`.
-fn split_rest(rest: &[String]) -> Result<(PathBuf, toml::Table), crate::exit::ConfigError> {
-    let cli_err = |key: &str, reason: &str| crate::exit::ConfigError {
+fn split_rest(rest: &[String]) -> Result<(PathBuf, toml::Table), pipeline::ConfigError> {
+    let cli_err = |key: &str, reason: &str| pipeline::ConfigError {
         file: "command line".into(),
         key: key.into(),
         reason: reason.into(),
@@ -220,7 +220,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         } else {
             format!("--{}", e.key.replace('_', "-"))
         };
-        crate::exit::ConfigError {
+        pipeline::ConfigError {
             file: "command line".into(),
             key,
             reason: e.reason,

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use protocols::{candump, native, nmea, sagitta, stamped, Decoder};
 
-use crate::exit::ConfigError;
+use pipeline::ConfigError;
 
 /// Arguments of `starfix replay`.
 #[derive(Debug, clap::Args)]
@@ -203,7 +203,7 @@ pub fn serial_schedule(bytes: &[u8], pace: SerialPace) -> Vec<(i64, Vec<u8>)> {
 }
 
 fn mark_us(m: &protocols::TimeMark) -> Option<i64> {
-    crate::timefmt::mark_posix_micros(m)
+    pipeline::timefmt::mark_posix_micros(m)
 }
 
 /// Sleeps until `t_us` of the recording is due: `start` is the wall instant of `t0_us`.

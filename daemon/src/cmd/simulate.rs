@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::sim::{self, Scenario};
+use ::sim::{self, Scenario};
 
 /// Arguments of `starfix simulate`.
 #[derive(Debug, clap::Args)]

@@ -5,12 +5,12 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::config::{Config, Input};
-use crate::decoders::SourceDecoder;
-use crate::exit::ConfigError;
-use crate::fixout::{Format, Writer};
-use crate::pipeline::{self, Pipeline, Settings};
-use crate::recording::{self, ReadStats};
+use pipeline::config::{Config, Input};
+use pipeline::decoders::SourceDecoder;
+use pipeline::fixout::{Format, Writer};
+use pipeline::recording::{self, ReadStats};
+use pipeline::ConfigError;
+use pipeline::{Pipeline, Settings};
 
 /// Arguments of `starfix solve`.
 #[derive(Debug, clap::Args)]
@@ -19,19 +19,31 @@ pub struct Args {
     #[arg(long)]
     pub config: PathBuf,
     /// Output format: NDJSON (FIX and WINDOW objects), CSV or GeoJSON (fixes only).
-    #[arg(long, value_enum, default_value_t = Format::Ndjson)]
-    pub format: Format,
+    #[arg(long, value_enum, default_value_t = OutputFormat::Ndjson)]
+    pub format: OutputFormat,
     /// No progress bar and no summary on stderr.
     #[arg(long, short)]
     pub quiet: bool,
 }
 
-impl recording::Decode for SourceDecoder {
-    fn feed(&mut self, bytes: &[u8]) -> Vec<protocols::Observation> {
-        SourceDecoder::feed(self, bytes)
-    }
-    fn handle_can(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<protocols::Observation> {
-        SourceDecoder::handle_can(self, id, data)
+/// `--format`: the command line's names of [`Format`] (the pipeline crate knows no clap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OutputFormat {
+    /// One JSON object per line (FIX and WINDOW).
+    Ndjson,
+    /// One row per fix, with a header.
+    Csv,
+    /// A GeoJSON FeatureCollection of the fixes (points at lon, lat).
+    Geojson,
+}
+
+impl From<OutputFormat> for Format {
+    fn from(f: OutputFormat) -> Format {
+        match f {
+            OutputFormat::Ndjson => Format::Ndjson,
+            OutputFormat::Csv => Format::Csv,
+            OutputFormat::Geojson => Format::Geojson,
+        }
     }
 }
 
@@ -46,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .map_err(|e| e.into_config_error(&file, &format!("source[{i}]")))?;
         decoders.push(d);
     }
-    let reducer = pipeline::reducer_from_config(&cfg)?;
+    let reducer = pipeline::eop::reducer_from_config(&cfg)?;
 
     // Read every recording (the progress bar counts bytes over all of them).
     let mut files = Vec::with_capacity(cfg.sources.len());
@@ -99,7 +111,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     let mut p = Pipeline::new(reducer, Settings::from_config(&cfg));
     let stdout = std::io::stdout().lock();
-    let mut w = Writer::new(std::io::BufWriter::new(stdout), args.format);
+    let mut w = Writer::new(std::io::BufWriter::new(stdout), args.format.into());
     for e in events {
         p.handle_observation(e.source, e.receive_us, e.obs);
         while let Some(o) = p.poll_output() {

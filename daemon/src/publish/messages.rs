@@ -62,7 +62,7 @@ pub fn iso_utc(t: SystemTime) -> String {
 
 /// ISO-8601 UTC of POSIX microseconds.
 pub fn iso_from_micros(micros: i64) -> String {
-    crate::timefmt::iso_posix_micros(micros, false)
+    pipeline::timefmt::iso_posix_micros(micros, false)
 }
 
 /// The `VERSION` object sent to every client on connect.

@@ -2,13 +2,13 @@
 //!
 //! The fusion task serialises every object once into an [`Event`] and hands it on:
 //! network clients ([`tcp`], [`unix`]) subscribe to a `broadcast` channel, each through its
-//! own bounded queue ([`session`]); the local sinks ([`stdout`], [`filelog`]) get a bounded
+//! own bounded queue ([`client`]); the local sinks ([`stdout`], [`filelog`]) get a bounded
 //! `mpsc` each. Nothing here can block the fusion task: a client that does not read is
 //! dropped and counted, a sink that cannot keep up drops and counts.
 
+pub mod client;
 pub mod filelog;
 pub mod messages;
-pub mod session;
 pub mod stdout;
 pub mod tcp;
 pub mod unix;

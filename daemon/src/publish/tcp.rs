@@ -3,7 +3,7 @@
 use anyhow::Context;
 use tokio::net::TcpListener;
 
-use super::{session, Hub};
+use super::{client, Hub};
 
 /// Binds `addr`; the listener is then served by [`serve`].
 pub async fn bind(addr: &str) -> anyhow::Result<TcpListener> {
@@ -25,7 +25,7 @@ pub async fn serve(listener: TcpListener, hub: Hub) {
                     let (rd, wr) = stream.into_split();
                     let hub = hub.clone();
                     tokio::spawn(async move {
-                        session::serve(rd, wr, hub, peer.to_string()).await;
+                        client::serve(rd, wr, hub, peer.to_string()).await;
                     });
                 }
                 Err(e) => {

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::Context;
 use tokio::net::UnixListener;
 
-use super::{session, Hub};
+use super::{client, Hub};
 
 /// Binds the socket at `path`, replacing a stale socket file left by an earlier run.
 pub fn bind(path: &Path) -> anyhow::Result<UnixListener> {
@@ -30,7 +30,7 @@ pub async fn serve(listener: UnixListener, path: std::path::PathBuf, hub: Hub) {
                     let (rd, wr) = stream.into_split();
                     let hub = hub.clone();
                     tokio::spawn(async move {
-                        session::serve(rd, wr, hub, "unix".into()).await;
+                        client::serve(rd, wr, hub, "unix".into()).await;
                     });
                 }
                 Err(e) => {

@@ -1,11 +1,11 @@
-//! The pipeline ([`crate::pipeline::Pipeline`]) as the fusion task's [`Core`].
+//! The pipeline ([`pipeline::Pipeline`]) as the fusion task's [`Core`].
 
 use protocols::Observation;
 use serde_json::{json, Value};
 
 use super::fusion::{Core, Output};
-use crate::fixout;
-use crate::pipeline::Pipeline;
+use pipeline::fixout;
+use pipeline::Pipeline;
 
 /// The shared sans-I/O pipeline, driven by the service.
 pub struct PipelineCore {
@@ -74,16 +74,16 @@ pub type Decoders = Vec<Box<dyn crate::sources::Decode>>;
 /// Everything `starfixd --config` needs from a configuration: it is checked for the
 /// service, every source's decoder is built (protocol keys validated) and the EOP file read.
 /// Errors are configuration errors (exit 78) naming file and key, or I/O errors reading EOP.
-pub fn build(cfg: &crate::config::Config) -> anyhow::Result<(Box<dyn Core>, Decoders)> {
+pub fn build(cfg: &pipeline::config::Config) -> anyhow::Result<(Box<dyn Core>, Decoders)> {
     cfg.for_service()?;
     let file = cfg.file.display().to_string();
     let mut decoders: Vec<Box<dyn crate::sources::Decode>> = Vec::new();
     for (i, s) in cfg.sources.iter().enumerate() {
-        let d = crate::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
+        let d = pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
             .map_err(|e| e.into_config_error(&file, &format!("source[{i}]")))?;
         decoders.push(Box::new(d));
     }
-    let reducer = crate::pipeline::reducer_from_config(cfg)?;
-    let pipeline = Pipeline::new(reducer, crate::pipeline::Settings::from_config(cfg));
+    let reducer = pipeline::eop::reducer_from_config(cfg)?;
+    let pipeline = Pipeline::new(reducer, pipeline::Settings::from_config(cfg));
     Ok((Box::new(PipelineCore::new(pipeline)), decoders))
 }

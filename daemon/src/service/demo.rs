@@ -9,11 +9,11 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
-use crate::config::Config;
-use crate::pipeline::{Pipeline, Settings};
-use crate::sim::{Generator, Scenario, StarSky};
 use crate::sources::sim::SimRig;
 use crate::sources::Decode;
+use ::sim::{Generator, Scenario, StarSky};
+use pipeline::config::Config;
+use pipeline::{Pipeline, Settings};
 
 /// The bundled IERS Bulletin A file (data/eop/), so the demo needs no files.
 const FINALS: &str = include_str!("../../../data/eop/finals2000A.all");
@@ -69,9 +69,9 @@ fn config(sc: &Scenario, keys: &[toml::Table]) -> anyhow::Result<Config> {
     );
     for (s, k) in sc.sensors.iter().zip(keys) {
         let role = match s.role {
-            crate::sim::scenario::Role::Tracker => "tracker",
-            crate::sim::scenario::Role::Inclinometer => "inclinometer",
-            crate::sim::scenario::Role::Time => "time",
+            ::sim::scenario::Role::Tracker => "tracker",
+            ::sim::scenario::Role::Inclinometer => "inclinometer",
+            ::sim::scenario::Role::Time => "time",
         };
         t.push_str(&format!(
             "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = \"sim:{}\"\n",
@@ -102,7 +102,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
     let cfg = config(&sc, &keys)?;
     let mut decoders: Vec<Box<dyn Decode>> = Vec::new();
     for (i, s) in cfg.sources.iter().enumerate() {
-        let d = crate::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
+        let d = pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
             .map_err(|e| e.into_config_error("<built-in demo>", &format!("source[{i}]")))?;
         decoders.push(Box::new(d));
     }

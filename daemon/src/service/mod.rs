@@ -1,7 +1,7 @@
 //! The starfixd runtime: source tasks → fusion task → publishers, with signals and systemd.
 //!
 //! ```text
-//!  source task ─┐  bounded mpsc<Input>        ┌─► broadcast<Event> ─► TCP / Unix sessions
+//!  source task ─┐  bounded mpsc<Input>        ┌─► broadcast<Event> ─► TCP / Unix clients
 //!  source task ─┼──────────────────────► fusion task ─► watch<latest FIX>  (each: bounded queue)
 //!  source task ─┘   (try_send: live,       (owns the  ─► mpsc<Event> ─► stdout
 //!                    send: recordings)      Core)     ─► mpsc<Event> ─► file log
@@ -29,11 +29,11 @@ use tokio::sync::{broadcast, mpsc, watch};
 
 pub use fusion::{Core, Output};
 
-use crate::config::{Config, Input as SourceInput, Transport};
 use crate::publish::{self, filelog, stdout, Event, Hub};
 use crate::sources::{self, Decode, SourceCtx};
 use crate::systemd::Notifier;
 use health::{HealthBoard, SourceInfo, SourceState};
+use pipeline::config::{Config, Input as SourceInput, Transport};
 
 /// Capacity of each local sink's queue (stdout, file log), in objects.
 pub const SINK_CAPACITY: usize = 4096;
@@ -246,11 +246,11 @@ pub async fn run(
 /// Resolves the file-log fsync policy; kept here so the binary and tests agree.
 pub fn fsync_policy(cfg: &Config) -> filelog::Fsync {
     match cfg.publish.as_ref().map(|p| p.fsync) {
-        Some(crate::config::Fsync::Never) => filelog::Fsync::Never,
-        Some(crate::config::Fsync::Interval(s)) => {
+        Some(pipeline::config::Fsync::Never) => filelog::Fsync::Never,
+        Some(pipeline::config::Fsync::Interval(s)) => {
             filelog::Fsync::Interval(std::time::Duration::from_secs_f64(s))
         }
-        Some(crate::config::Fsync::Always) | None => filelog::Fsync::EveryFix,
+        Some(pipeline::config::Fsync::Always) | None => filelog::Fsync::EveryFix,
     }
 }
 

@@ -12,8 +12,8 @@ use std::time::SystemTime;
 use socketcan::{CanFilter, CanFrame, EmbeddedFrame, ErrorCause, SocketOptions};
 
 use super::{posix_us, Backoff, SourceCtx};
-use crate::config::CanFilter as FilterConfig;
 use crate::service::health::{CanErrors, SourceState};
+use pipeline::config::CanFilter as FilterConfig;
 
 type Socket = socketcan::tokio::CanSocket;
 

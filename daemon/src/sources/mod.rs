@@ -31,6 +31,20 @@ pub trait Decode: Send + 'static {
     fn stats(&self) -> DecodeStats;
 }
 
+impl Decode for pipeline::decoders::SourceDecoder {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        pipeline::decoders::SourceDecoder::feed(self, bytes)
+    }
+
+    fn handle_can(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<Observation> {
+        pipeline::decoders::SourceDecoder::handle_can(self, id, data)
+    }
+
+    fn stats(&self) -> DecodeStats {
+        pipeline::decoders::SourceDecoder::stats(self).clone()
+    }
+}
+
 /// What the fusion task receives.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Input {

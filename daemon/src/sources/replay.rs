@@ -18,8 +18,8 @@ use protocols::{Decoder, Observation, TimeScale};
 use tokio::io::AsyncReadExt;
 
 use super::{posix_us, SourceCtx};
-use crate::config::{Pace, ReplayFormat};
 use crate::service::health::SourceState;
+use pipeline::config::{Pace, ReplayFormat};
 
 /// The pacing clock: recording time → wall time, anchored at the first record.
 #[derive(Debug)]
@@ -57,7 +57,7 @@ fn obs_time_us(obs: &Observation) -> Option<i64> {
     let dt = match obs {
         Observation::Attitude(a) => a.time,
         Observation::Tilt(t) => t.time,
-        Observation::Time(m) => return crate::timefmt::mark_posix_micros(m),
+        Observation::Time(m) => return pipeline::timefmt::mark_posix_micros(m),
     }?;
     // Only the spacing matters for pacing; TAI and GPS are brought near UTC by their
     // offsets at the time of writing (37 s, 18 s) so mixed sources stay close.

@@ -9,8 +9,8 @@ use tokio::io::AsyncReadExt;
 use tokio_serial::{SerialPortBuilderExt, SerialStream};
 
 use super::{posix_us, Backoff, SourceCtx};
-use crate::config::{FlowControl, Parity, SerialPort};
 use crate::service::health::SourceState;
+use pipeline::config::{FlowControl, Parity, SerialPort};
 
 fn open(port: &SerialPort) -> Result<SerialStream, tokio_serial::Error> {
     let parity = match port.parity {

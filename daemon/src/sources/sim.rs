@@ -8,8 +8,8 @@ use tokio::sync::mpsc;
 
 use super::{posix_us, SourceCtx};
 use crate::service::health::SourceState;
-use crate::sim::writers::Wire;
-use crate::sim::{Generator, Scenario, StarSky};
+use ::sim::writers::Wire;
+use ::sim::{Generator, Scenario, StarSky};
 
 /// What the simulated rig needs: the scenario and the Earth orientation text.
 #[derive(Debug, Clone)]

@@ -11,10 +11,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use daemon::sim::writers::Wire;
-use daemon::sim::{Generator, Scenario, StarSky};
 use serde_json::Value;
 use serialport::{SerialPort, TTYPort};
+use sim::writers::Wire;
+use sim::{Generator, Scenario, StarSky};
 
 pub fn now_us() -> i64 {
     SystemTime::now()
@@ -153,7 +153,7 @@ pub fn spawn_writer(
     let h = std::thread::spawn(move || {
         let sky = StarSky::from_eop_file(&sc, &eop_file()).expect("sky");
         let gen = Generator::new(&sc, &sky).expect("generator");
-        let start_us = daemon::sim::scenario::parse_iso_utc(&sc.start).expect("start");
+        let start_us = sim::scenario::parse_iso_utc(&sc.start).expect("start");
         let mut unplugged = false;
         let mut replugged = false;
         for ev in gen {
@@ -215,9 +215,9 @@ pub fn config(dir: &Path, sc: &Scenario, links: &[PathBuf], port: u16, frames: u
     );
     for ((s, link), k) in sc.sensors.iter().zip(links).zip(&keys) {
         let role = match s.role {
-            daemon::sim::scenario::Role::Tracker => "tracker",
-            daemon::sim::scenario::Role::Inclinometer => "inclinometer",
-            daemon::sim::scenario::Role::Time => "time",
+            sim::scenario::Role::Tracker => "tracker",
+            sim::scenario::Role::Inclinometer => "inclinometer",
+            sim::scenario::Role::Time => "time",
         };
         t.push_str(&format!(
             "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = {:?}\nbaud = 115200\n",

@@ -8,7 +8,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    match daemon::config::Config::parse(text, "fuzz.toml", std::path::Path::new("/rigs")) {
+    match pipeline::config::Config::parse(text, "fuzz.toml", std::path::Path::new("/rigs")) {
         Ok(cfg) => {
             let _ = cfg.for_solve();
             let _ = cfg.for_service();

@@ -3,10 +3,10 @@
 
 use std::collections::VecDeque;
 
-use super::rig::Rig;
-use super::scenario::Scenario;
-use super::sensors::{EpochCache, SampleFaults, SensorModel, Sky};
-use super::writers::{Protocol, Wire, Writer};
+use crate::rig::Rig;
+use crate::scenario::Scenario;
+use crate::sensors::{EpochCache, SampleFaults, SensorModel, Sky};
+use crate::writers::{Protocol, Wire, Writer};
 
 /// One unit on a wire.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,7 +77,7 @@ impl<'s> Generator<'s> {
                     )
                 })?;
                 if Protocol::parse(&s.protocol).map(|p| p.transport())
-                    != Some(super::writers::Transport::Can)
+                    != Some(crate::writers::Transport::Can)
                 {
                     anyhow::bail!("sensor {}: error frames need a CAN protocol", s.name);
                 }

@@ -1,7 +1,7 @@
 //! Protocol writers: each simulated sample becomes what the sensor puts on its wire — serial
 //! bytes or CAN frames — with the byte-level faults (garbage, corruption, truncation).
 
-use super::scenario::Role;
+use crate::scenario::Role;
 
 /// A protocol the simulator can write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,9 +102,9 @@ use embedded_can::{Id, StandardId};
 use protocols::{cia410, j1939, jewell, native, nivel, nmea, sagitta, stamped, TimeScale};
 use rand::Rng;
 
-use super::rig::stream;
-use super::scenario::SensorSpec;
-use super::sensors::Sample;
+use crate::rig::stream;
+use crate::scenario::SensorSpec;
+use crate::sensors::Sample;
 use protocols::canopen_time::civil_from_days;
 
 /// What goes on the wire at one instant.
@@ -130,7 +130,7 @@ pub enum Wire {
 pub struct Writer {
     protocol: Protocol,
     name: String,
-    faults: super::scenario::Faults,
+    faults: crate::scenario::Faults,
     rng: rand::rngs::StdRng,
     sigma_arcsec: Option<[f32; 3]>,
     cia410: Option<cia410::Cia410Config>,

@@ -182,7 +182,7 @@ where
     let counters = &hub.health.counters;
     counters.clients.fetch_add(1, Ordering::Relaxed);
     counters.clients_total.fetch_add(1, Ordering::Relaxed);
-    let end = session(rd, wr, &hub).await;
+    let end = converse(rd, wr, &hub).await;
     counters.clients.fetch_sub(1, Ordering::Relaxed);
     match end {
         End::Slow => {
@@ -195,7 +195,7 @@ where
     end
 }
 
-async fn session<R, W>(rd: R, wr: W, hub: &Hub) -> End
+async fn converse<R, W>(rd: R, wr: W, hub: &Hub) -> End
 where
     R: AsyncRead + Unpin + Send + 'static,
     W: AsyncWrite + Unpin + Send + 'static,

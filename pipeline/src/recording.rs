@@ -21,14 +21,24 @@ use protocols::stamped::{looks_stamped, StampedDecoder};
 use protocols::{DecodeStats, Decoder, DeviceTime, Observation, TimeScale};
 
 use crate::config::{CanFilter, ReplayFormat, Transport};
+use crate::decoders::SourceDecoder;
 
-/// What the reader needs of a protocol decoder (implemented by the daemon's
-/// `decoders::SourceDecoder`).
+/// What the reader needs of a protocol decoder (implemented by [`SourceDecoder`], and by
+/// stand-ins in tests).
 pub trait Decode {
     /// Serial bytes in, observations out.
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
     /// One CAN frame in.
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation>;
+}
+
+impl Decode for SourceDecoder {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        SourceDecoder::feed(self, bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        SourceDecoder::handle_can(self, id, data)
+    }
 }
 
 /// One decoded observation of one source.

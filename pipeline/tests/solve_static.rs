@@ -3,7 +3,7 @@
 //! 30° off the zenith (issue 4). Faults in the tracker stream leave the fix unchanged and
 //! the misidentified star fields are reported as rejected.
 
-#[path = "solve_support.rs"]
+#[path = "support/mod.rs"]
 mod support;
 
 use fusion::correct::Refraction;
@@ -113,8 +113,8 @@ fn pipeline_knots_match_the_direct_fit() {
         candump: String::new(),
         nmea: String::new(),
     };
-    let cfg = daemon::config::Config::load(&write(&dir, &rig, &rec, "")).expect("config");
-    let red = daemon::pipeline::reducer_from_config(&cfg).expect("reducer");
+    let cfg = pipeline::config::Config::load(&write(&dir, &rig, &rec, "")).expect("config");
+    let red = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
     let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
     let c_s_e = fusion::solver::forward(lat, lon, &rig.tilt(), 0.5, &rig.mount());
     let site = fusion::correct::Site {

@@ -2,7 +2,6 @@
 //! decoders, a noise-free rig solves to its truth through fusion's reduction and solve, the
 //! error model has the σ it was given, and injected faults are what the decoders count.
 
-use daemon::sim::{self, Recordings, Scenario};
 use fusion::correct::{Reducer, Refraction, Site};
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
@@ -11,6 +10,7 @@ use fusion::tilt::{self, Convention};
 use fusion::Utc;
 use nalgebra::{Rotation3, UnitQuaternion};
 use protocols::{candump, cia410, j1939, native, sagitta, CanDecoder, Decoder};
+use sim::{Recordings, Scenario};
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 

@@ -15,7 +15,7 @@
 //! while a σ understated by 25 % fails with probability > 97 %. The seed is `Rig`'s
 //! default (1), fixed before looking at the result.
 
-#[path = "solve_support.rs"]
+#[path = "support/mod.rs"]
 mod support;
 
 use fusion::correct::Refraction;

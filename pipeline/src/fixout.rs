@@ -188,7 +188,7 @@ impl Output {
 }
 
 /// Output formats of `starfix solve`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
     /// One JSON object per line (FIX and WINDOW).
     Ndjson,

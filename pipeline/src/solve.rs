@@ -12,7 +12,7 @@ use fusion::rotation::log_quat;
 use fusion::tilt::Tilt;
 use nalgebra::Vector3;
 
-use super::window::{trend, Frame, Sample, Trend};
+use crate::window::{trend, Frame, Sample, Trend};
 
 const AS2R: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 

@@ -10,8 +10,8 @@ use fusion::eop::EopTable;
 use fusion::Utc;
 use nalgebra::{Matrix3, Rotation3};
 
-use super::scenario::Scenario;
-use super::Sky;
+use crate::scenario::Scenario;
+use crate::Sky;
 
 /// The repository's bundled EOP file (`data/eop/finals2000A.all`).
 pub fn repo_eop_file() -> PathBuf {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::exit::ConfigError;
+use pipeline::ConfigError;
 
 /// A simulated static rig and its sensors.
 #[derive(Debug, Clone, Deserialize)]
@@ -465,13 +465,13 @@ impl Scenario {
             if !(s.latency_s.is_finite() && (0.0..10.0).contains(&s.latency_s)) {
                 return Err(bad(&key("latency_s"), "must lie in [0, 10) s".into()));
             }
-            let Some(p) = super::writers::Protocol::parse(&s.protocol) else {
+            let Some(p) = crate::writers::Protocol::parse(&s.protocol) else {
                 return Err(bad(
                     &key("protocol"),
                     format!(
                         "unknown protocol {:?} (one of {})",
                         s.protocol,
-                        super::writers::Protocol::ALL.join(", ")
+                        crate::writers::Protocol::ALL.join(", ")
                     ),
                 ));
             };
@@ -529,7 +529,7 @@ pub fn parse_iso_utc(s: &str) -> Option<i64> {
 
 /// Formats POSIX microseconds as ISO-8601 UTC with microseconds and `Z`.
 pub fn format_iso_utc(us: i64) -> String {
-    crate::timefmt::iso_posix_micros(us, false)
+    pipeline::timefmt::iso_posix_micros(us, false)
 }
 
 #[cfg(test)]

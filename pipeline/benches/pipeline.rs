@@ -15,31 +15,21 @@
 //! the clock model ~3; the merge ~3 (its events are cache-cold by then); the rest of
 //! `handle_observation` ~4, mostly `fusion::tilt`'s trigonometry.
 
-#[path = "../tests/solve_support.rs"]
+#[path = "../tests/support/mod.rs"]
 mod support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use daemon::config::{Config, Input};
-use daemon::decoders::SourceDecoder;
-use daemon::pipeline::{self, Pipeline, Settings};
-use daemon::recording::{self, Decode};
 use fusion::correct::Refraction;
-
-struct Dec(SourceDecoder);
-impl Decode for Dec {
-    fn feed(&mut self, b: &[u8]) -> Vec<protocols::Observation> {
-        self.0.feed(b)
-    }
-    fn handle_can(&mut self, id: embedded_can::Id, d: &[u8]) -> Option<protocols::Observation> {
-        self.0.handle_can(id, d)
-    }
-}
+use pipeline::config::{Config, Input};
+use pipeline::decoders::SourceDecoder;
+use pipeline::recording;
+use pipeline::{Pipeline, Settings};
 
 /// Decodes every recording: the per-source event lists.
 fn read_all(cfg: &Config, files: &[Vec<u8>]) -> Vec<Vec<recording::Event>> {
     let mut per = Vec::new();
     for (i, s) in cfg.sources.iter().enumerate() {
-        let mut d = Dec(SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder"));
+        let mut d = SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
         let Input::Replay { format, .. } = &s.input else {
             continue;
         };
@@ -59,7 +49,7 @@ fn read_all(cfg: &Config, files: &[Vec<u8>]) -> Vec<Vec<recording::Event>> {
 }
 
 fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
-    let reducer = pipeline::reducer_from_config(cfg).expect("reducer");
+    let reducer = pipeline::eop::reducer_from_config(cfg).expect("reducer");
     let per = read_all(cfg, files);
     let mut p = Pipeline::new(reducer, Settings::from_config(cfg));
     let mut bytes = 0;
@@ -105,7 +95,7 @@ fn bench(c: &mut Criterion) {
     });
     // The fixed cost inside the figure above: reading the EOP table (finals2000A.all).
     g.bench_function("eop_table_load", |b| {
-        b.iter(|| pipeline::reducer_from_config(&cfg).expect("reducer"))
+        b.iter(|| pipeline::eop::reducer_from_config(&cfg).expect("reducer"))
     });
     // The stages inside it: decoding the recordings, and their merge.
     g.bench_function("read_recordings", |b| b.iter(|| read_all(&cfg, &files)));

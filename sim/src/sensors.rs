@@ -1,12 +1,12 @@
 //! The sensor models: what each simulated sensor measures, sample by sample, with the
 //! paper's error model and the sample-level faults (dropouts, misidentified star fields,
-//! sign flips). Encoding into bytes is [`super::writers`]' job.
+//! sign flips). Encoding into bytes is [`crate::writers`]' job.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::Rng;
 
-use super::rig::{exp_so3, normal, stream, Epoch, Rig, ARCSEC, GAMMA};
-use super::scenario::{Role, Scenario, SensorSpec};
+use crate::rig::{exp_so3, normal, stream, Epoch, Rig, ARCSEC, GAMMA};
+use crate::scenario::{Role, Scenario, SensorSpec};
 
 /// The sky as a star tracker sees it: the star-level forward model.
 pub trait Sky: Send + Sync {

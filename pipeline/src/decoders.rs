@@ -100,8 +100,8 @@ impl ProtocolOptionError {
     }
 
     /// As the exit-78 error, naming `file` and the key under `prefix` (e.g. `source[1]`).
-    pub fn into_config_error(self, file: &str, prefix: &str) -> crate::exit::ConfigError {
-        crate::exit::ConfigError {
+    pub fn into_config_error(self, file: &str, prefix: &str) -> crate::ConfigError {
+        crate::ConfigError {
             file: file.to_string(),
             key: if prefix.is_empty() {
                 self.key
@@ -535,20 +535,6 @@ impl SourceDecoder {
             }
             other => other,
         }
-    }
-}
-
-impl crate::sources::Decode for SourceDecoder {
-    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
-        SourceDecoder::feed(self, bytes)
-    }
-
-    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
-        SourceDecoder::handle_can(self, id, data)
-    }
-
-    fn stats(&self) -> DecodeStats {
-        self.stats.clone()
     }
 }
 

@@ -7,12 +7,12 @@ use std::path::Path;
 use anyhow::Context;
 use protocols::candump;
 
-use super::events::{Event, Generator};
-use super::rig::ARCSEC;
-use super::scenario::{format_iso_utc, Role, Scenario};
-use super::sky::{repo_eop_file, StarSky};
-use super::writers::{Protocol, Transport, Wire};
-use super::Sky;
+use crate::events::{Event, Generator};
+use crate::rig::ARCSEC;
+use crate::scenario::{format_iso_utc, Role, Scenario};
+use crate::sky::{repo_eop_file, StarSky};
+use crate::writers::{Protocol, Transport, Wire};
+use crate::Sky;
 
 /// Everything `starfix simulate` writes, in memory.
 #[derive(Debug, Clone)]
@@ -128,7 +128,7 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
     let mut bodies: Vec<Vec<u8>> = protocols
         .iter()
         .map(|p| match p.transport() {
-            Transport::StampedSerial => format!("{}\n", super::writers::stamped_header()).into(),
+            Transport::StampedSerial => format!("{}\n", crate::writers::stamped_header()).into(),
             _ => Vec::new(),
         })
         .collect();
@@ -203,7 +203,7 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
                 lon: wrap180(e.lon_astro * d),
                 deflection_arcsec: b.deflection_rad.map(|v| v / ARCSEC),
                 misalignment_arcsec: b.misalignment_rad.map(|v| v / ARCSEC),
-                accel_bias_ug: b.accel_bias.map(|v| v / super::rig::GAMMA * 1e6),
+                accel_bias_ug: b.accel_bias.map(|v| v / crate::rig::GAMMA * 1e6),
                 clock_error_s: b.clock_error_s,
             }
         })

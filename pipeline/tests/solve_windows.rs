@@ -2,7 +2,7 @@
 //! duration; the partial window at the end of a recording is published only when it meets
 //! the minimum, and flagged.
 
-#[path = "solve_support.rs"]
+#[path = "support/mod.rs"]
 mod support;
 
 use fusion::correct::Refraction;

@@ -5,7 +5,7 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-use super::scenario::Scenario;
+use crate::scenario::Scenario;
 
 /// Arcseconds per radian.
 pub const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);

@@ -1,25 +1,4 @@
-//! The pipeline core: observations in, fixes and discarded windows out.
-//!
-//! Sans-I/O in the quinn style: it reads no clock and does no I/O. The caller — the service
-//! (live sources) or `starfix solve` (recordings) — passes each decoded observation with the
-//! index of its source and its receive time, then polls for output; the same code path
-//! serves both, only where the bytes come from differs.
-//!
-//! ```text
-//!   handle_observation(source, receive_us, Observation)   (in time order)
-//!        │   Time  → clock model          Tilt → timed tilt buffer
-//!        │   Attitude → timed frame → current window ── full (frames | seconds) ──┐
-//!        ▼                                                                         ▼
-//!   poll_output() ◄── FIX | WINDOW (discarded: motion, too few frames/samples) ◄── solve
-//!   finish()      — end of recording: the partial window, published only if it meets
-//!                   the minimum, flagged `partial`
-//! ```
-//!
-//! Order of calls: any number of `handle_observation`, `poll_output` until `None` whenever
-//! convenient, `finish` once at the end, then `poll_output` until `None`.
-
-pub mod solve;
-pub mod window;
+//! [`Pipeline`]: observations in, fixes and discarded windows out (the crate docs draw it).
 
 use std::collections::{BTreeMap, VecDeque};
 
@@ -35,7 +14,7 @@ use crate::config::{self, Config, RefractionModel, Role, WindowLength};
 use crate::fixout::{
     ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
-use window::{is_motion, Closed, Dropped, Frame, Sample};
+use crate::window::{is_motion, Closed, Dropped, Frame, Sample};
 
 /// A pending window is solved once tilt has been seen past its end, or tracker frames this
 /// many seconds past it (the inclinometer may have stopped).
@@ -121,71 +100,6 @@ impl Settings {
     }
 }
 
-/// Builds the reducer `[eop]` and `[refraction]` describe (reads the EOP files). An
-/// unreadable or malformed EOP file is a configuration error naming `eop.file`.
-pub fn reducer_from_config(c: &Config) -> Result<Reducer, crate::exit::ConfigError> {
-    let eop = c.need_eop()?;
-    let err = |key: &str, reason: String| crate::exit::ConfigError {
-        file: c.file.display().to_string(),
-        key: key.to_string(),
-        reason,
-    };
-    let cannot = |e: std::io::Error| {
-        err(
-            "eop.file",
-            format!("cannot read {}: {e}", eop.file.display()),
-        )
-    };
-    let bad = |e: fusion::Error| err("eop.file", format!("{}: {e}", eop.file.display()));
-    let mut finals = std::fs::File::open(&eop.file).map_err(cannot)?;
-    let leap = match &eop.leap_seconds {
-        Some(p) => Some(std::fs::read_to_string(p).map_err(|e| {
-            err(
-                "eop.leap_seconds",
-                format!("cannot read {}: {e}", p.display()),
-            )
-        })?),
-        None => None,
-    };
-    let leaps = match &leap {
-        Some(t) => fusion::time::LeapTable::parse(t).map_err(bad)?,
-        None => fusion::time::LeapTable::builtin(),
-    };
-    // Through a small buffer: a fresh 3.8 MB one cost more in page faults than the parse.
-    let mut parser = fusion::eop::EopParser::new(leaps);
-    let mut buf = vec![0u8; 64 * 1024];
-    loop {
-        match std::io::Read::read(&mut finals, &mut buf) {
-            Ok(0) => break,
-            Ok(n) => parser.push(&buf[..n]).map_err(bad)?,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(cannot(e)),
-        }
-    }
-    let table = parser.finish().map_err(bad)?;
-    let earth = fusion::earth::Earth::new(table);
-    let refraction = match c.refraction.model {
-        RefractionModel::None => fusion::correct::Refraction::None,
-        RefractionModel::Bennett => fusion::correct::Refraction::Bennett {
-            pressure_kpa: c.refraction.pressure_kpa,
-            temperature_c: c.refraction.temperature_c,
-        },
-    };
-    Reducer::new(earth, refraction)
-        .and_then(|r| r.with_knots(KNOT_S, KNOT_REUSE_ARCSEC))
-        .map_err(|e| err("refraction", e.to_string()))
-}
-
-/// Knot spacing of the reducer, seconds. For a static rig diurnal aberration and refraction
-/// are constant in the Earth frame; only annual aberration turns with the Earth (amplitude
-/// A ≤ 20.5″ at ωe), so linear interpolation between knots h apart errs by at most
-/// A (ωe h)² / 8 = 5e-5″ at h = 60 s. Fusion's default 4 s made the knot fits (a refraction
-/// fixed point per virtual star) 80 % of a one-hour solve.
-const KNOT_S: f64 = 60.0;
-
-/// Knot reuse tolerance, arcseconds (fusion's default: second order below 0.001″).
-const KNOT_REUSE_ARCSEC: f64 = 600.0;
-
 /// Counters of what the pipeline took in.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -204,7 +118,12 @@ pub struct Counters {
 /// A window that moved without a trend (vibration, an oscillation, a bump): scatter beyond
 /// `ratio` × the configured white noise on a tracker axis or tilt angle, or a quarter or
 /// more of its frames gated as outliers (a few misidentified star fields are far fewer).
-fn unsteady(s: &solve::Solved, e: &config::Errors, ratio: f64, frames: usize) -> Option<String> {
+fn unsteady(
+    s: &crate::solve::Solved,
+    e: &config::Errors,
+    ratio: f64,
+    frames: usize,
+) -> Option<String> {
     let outliers = s.fix.rejected.len();
     if outliers * 4 >= frames.max(1) {
         return Some(format!(
@@ -221,7 +140,7 @@ fn unsteady(s: &solve::Solved, e: &config::Errors, ratio: f64, frames: usize) ->
         ("tilt y", s.fix.tilt.scatter[1], tilt_spec),
     ];
     for (name, scatter_rad, spec) in checks {
-        let sc = solve::arcsec(scatter_rad);
+        let sc = crate::solve::arcsec(scatter_rad);
         if spec > 0.0 && sc > ratio * spec {
             return Some(format!(
                 "{name} scatter {sc:.1}\" is {:.1}× the configured {spec:.1}\"",
@@ -533,7 +452,7 @@ impl Pipeline {
             position_passes: 1,
             ..FixConfig::new(self.mount, spec)
         };
-        let solved = match solve::solve(&self.reducer, &fcfg, &w.frames, &samples) {
+        let solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &samples) {
             Ok(s) => s,
             Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
         };
@@ -554,8 +473,8 @@ impl Pipeline {
                 if is_motion(t, cfg.motion_sigma, floor) {
                     let detail = format!(
                         "{name} changed {:.2}\" across the window (σ {:.2}\")",
-                        solve::arcsec(t.change),
-                        solve::arcsec(t.sigma)
+                        crate::solve::arcsec(t.change),
+                        crate::solve::arcsec(t.sigma)
                     );
                     return self.discard(&w, &samples, "motion", detail);
                 }
@@ -566,8 +485,8 @@ impl Pipeline {
                 if is_motion(t, cfg.motion_sigma, floor) {
                     let detail = format!(
                         "{name} changed {:.2}\" across the window (σ {:.2}\")",
-                        solve::arcsec(t.change),
-                        solve::arcsec(t.sigma)
+                        crate::solve::arcsec(t.change),
+                        crate::solve::arcsec(t.sigma)
                     );
                     return self.discard(&w, &samples, "motion", detail);
                 }
@@ -710,7 +629,7 @@ impl Pipeline {
             },
             sigma_n_m: sig.north_m,
             sigma_e_m: sig.east_m,
-            sigma_azimuth_arcsec: solve::arcsec(sig.azimuth_rad),
+            sigma_azimuth_arcsec: crate::solve::arcsec(sig.azimuth_rad),
             cov,
             frames: s.frames,
             rejected: s.rejected.len() + w.dropped.len(),
@@ -724,13 +643,13 @@ impl Pipeline {
             tilt_deg: [deg(s.tilt.tilt.roll), deg(s.tilt.tilt.pitch)],
             scatter: Scatter {
                 tracker_arcsec: [
-                    solve::arcsec(s.scatter.tracker_rad[0]),
-                    solve::arcsec(s.scatter.tracker_rad[1]),
-                    solve::arcsec(s.scatter.tracker_rad[2]),
+                    crate::solve::arcsec(s.scatter.tracker_rad[0]),
+                    crate::solve::arcsec(s.scatter.tracker_rad[1]),
+                    crate::solve::arcsec(s.scatter.tracker_rad[2]),
                 ],
                 tilt_arcsec: [
-                    solve::arcsec(s.tilt.scatter[0]),
-                    solve::arcsec(s.tilt.scatter[1]),
+                    crate::solve::arcsec(s.tilt.scatter[0]),
+                    crate::solve::arcsec(s.tilt.scatter[1]),
                 ],
                 model_sigma_n_m: mw.north_m,
                 model_sigma_e_m: mw.east_m,

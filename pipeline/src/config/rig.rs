@@ -1,0 +1,332 @@
+//! The rig and solve sections: `[eop]`, `[mount]`, `[window]`, `[refraction]`, `[errors]`,
+//! `[site]`, `[clock]` and `[budget]`.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use toml::Table;
+
+use super::reader::Reader;
+use crate::ConfigError;
+
+/// `[eop]`: Earth orientation data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Eop {
+    /// IERS `finals2000A` file (resolved path).
+    pub file: PathBuf,
+    /// `Leap_Second.dat`: the configured path, or the file beside `file` when it exists.
+    pub leap_seconds: Option<PathBuf>,
+}
+
+/// `[mount]`: nominal tracker-to-body rotation, `C_s^b = Rz(yaw) Ry(pitch) Rx(roll)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mount {
+    /// Roll about x, degrees.
+    pub roll_deg: f64,
+    /// Pitch about y, degrees.
+    pub pitch_deg: f64,
+    /// Yaw about z, degrees.
+    pub yaw_deg: f64,
+}
+
+/// How a window is delimited.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WindowLength {
+    /// A fixed number of tracker frames.
+    Frames(u32),
+    /// A fixed duration, seconds.
+    Seconds(f64),
+}
+
+/// `[window]`: how tracker frames are grouped into fixes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    /// Frames or seconds per window.
+    pub length: WindowLength,
+    /// Fewest accepted tracker frames for a fix; a shorter window is discarded.
+    pub min_frames: u32,
+    /// Fewest tilt samples for a fix.
+    pub min_tilt_samples: u32,
+    /// Motion threshold: a change across the window larger than this many σ of its noise
+    /// discards the window.
+    pub motion_sigma: f64,
+    /// Motion threshold floor, arcseconds: changes below it never count as motion.
+    pub motion_floor_arcsec: f64,
+    /// A window whose tracker or tilt scatter exceeds this many times the `[errors]` spec
+    /// is unsteady (vibration, an oscillation no trend shows) and discarded as motion.
+    pub max_scatter_ratio: f64,
+}
+
+impl Default for Window {
+    fn default() -> Self {
+        Window {
+            length: WindowLength::Frames(300),
+            min_frames: 150,
+            min_tilt_samples: 1,
+            motion_sigma: 6.0,
+            motion_floor_arcsec: 0.5,
+            max_scatter_ratio: 3.0,
+        }
+    }
+}
+
+/// Refraction model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RefractionModel {
+    /// Bennett's formula, paper equation (2).
+    Bennett,
+    /// No refraction correction.
+    None,
+}
+
+/// `[refraction]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refraction {
+    /// The model.
+    pub model: RefractionModel,
+    /// Air pressure, kPa.
+    pub pressure_kpa: f64,
+    /// Air temperature, °C.
+    pub temperature_c: f64,
+}
+
+impl Default for Refraction {
+    fn default() -> Self {
+        Refraction {
+            model: RefractionModel::Bennett,
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        }
+    }
+}
+
+/// `[errors]`: 1σ sensor specs that feed the published covariance (paper Table 1 defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Errors {
+    /// σc, tracker cross-boresight, arcsec.
+    pub tracker_cross_arcsec: f64,
+    /// σb, tracker roll about the boresight, arcsec.
+    pub tracker_roll_arcsec: f64,
+    /// σa, accelerometer (per axis), µg.
+    pub accel_ug: f64,
+    /// σe, tracker-to-inclinometer alignment (per axis), degrees.
+    pub alignment_deg: f64,
+    /// σg, deflection of gravity (horizontal components), µg.
+    pub gravity_ug: f64,
+    /// σT, clock, seconds: used where no time source measures the clock.
+    pub clock_s: f64,
+}
+
+impl Default for Errors {
+    fn default() -> Self {
+        // Paper Table 1.
+        Errors {
+            tracker_cross_arcsec: 15.0,
+            tracker_roll_arcsec: 100.0,
+            accel_ug: 100.0,
+            alignment_deg: 0.01,
+            gravity_ug: 50.0,
+            clock_s: 0.5,
+        }
+    }
+}
+
+/// `[site]`: deflection of the vertical, for geodetic output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Site {
+    /// ξ, north-south component, arcsec.
+    pub deflection_xi_arcsec: f64,
+    /// η, east-west component, arcsec.
+    pub deflection_eta_arcsec: f64,
+}
+
+/// `[clock]`: the clock model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClockConfig {
+    /// Span of the sliding least-squares fit of a device clock against UTC, seconds.
+    pub fit_span_s: f64,
+    /// A time mark that disagrees with the model by more than this is an outlier, seconds.
+    pub outlier_s: f64,
+}
+
+impl Default for ClockConfig {
+    fn default() -> Self {
+        ClockConfig {
+            fit_span_s: 600.0,
+            outlier_s: 0.5,
+        }
+    }
+}
+
+/// `[budget]`: the attitude and position `starfix budget` evaluates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    /// Latitude, degrees.
+    pub latitude_deg: f64,
+    /// Longitude, degrees, east positive.
+    pub longitude_deg: f64,
+    /// Rig roll φb, degrees.
+    pub roll_deg: f64,
+    /// Rig pitch θb, degrees.
+    pub pitch_deg: f64,
+    /// Rig azimuth ψb, degrees.
+    pub yaw_deg: f64,
+    /// Frames averaged.
+    pub frames: u32,
+}
+
+pub(super) fn parse_eop(file: &str, t: Table, dir: &Path) -> Result<Eop, ConfigError> {
+    let mut r = Reader::new(file, "eop", t);
+    let f = r
+        .path("file", dir)?
+        .ok_or_else(|| r.err("file", "missing (required)"))?;
+    let leap = r.path("leap_seconds", dir)?;
+    r.finish()?;
+    let leap_seconds = leap.or_else(|| {
+        let beside = f.with_file_name("Leap_Second.dat");
+        beside.is_file().then_some(beside)
+    });
+    Ok(Eop {
+        file: f,
+        leap_seconds,
+    })
+}
+
+pub(super) fn parse_window(file: &str, t: Table) -> Result<Window, ConfigError> {
+    let d = Window::default();
+    let mut r = Reader::new(file, "window", t);
+    let frames: Option<u32> = r.opt("frames")?;
+    let seconds: Option<f64> = r.opt("seconds")?;
+    let length = match (frames, seconds) {
+        (Some(_), Some(_)) => {
+            return Err(r.err(
+                "seconds",
+                "give either window.frames or window.seconds, not both",
+            ))
+        }
+        (Some(0), None) => return Err(r.err("frames", "must be at least 1")),
+        (Some(n), None) => WindowLength::Frames(n),
+        (None, Some(s)) => {
+            if !(s.is_finite() && s > 0.0 && s <= 86400.0) {
+                return Err(r.err("seconds", format!("{s} is out of range (0, 86400]")));
+            }
+            WindowLength::Seconds(s)
+        }
+        (None, None) => d.length,
+    };
+    let default_min = match length {
+        WindowLength::Frames(n) => n.div_ceil(2),
+        WindowLength::Seconds(_) => 10,
+    };
+    let min_frames: u32 = r.or("min_frames", default_min)?;
+    if min_frames == 0 {
+        return Err(r.err("min_frames", "must be at least 1"));
+    }
+    if let WindowLength::Frames(n) = length {
+        if min_frames > n {
+            return Err(r.err(
+                "min_frames",
+                format!("{min_frames} exceeds window.frames = {n}"),
+            ));
+        }
+    }
+    let min_tilt_samples: u32 = r.or("min_tilt_samples", d.min_tilt_samples)?;
+    if min_tilt_samples == 0 {
+        return Err(r.err("min_tilt_samples", "must be at least 1"));
+    }
+    let motion_sigma = r.f64_in("motion_sigma", d.motion_sigma, 1.0, 1e6)?;
+    let motion_floor_arcsec = r.f64_in("motion_floor_arcsec", d.motion_floor_arcsec, 0.0, 1e7)?;
+    let max_scatter_ratio = r.f64_in("max_scatter_ratio", d.max_scatter_ratio, 1.0, 1e9)?;
+    r.finish()?;
+    Ok(Window {
+        length,
+        min_frames,
+        min_tilt_samples,
+        motion_sigma,
+        motion_floor_arcsec,
+        max_scatter_ratio,
+    })
+}
+
+pub(super) fn parse_mount(file: &str, t: Table) -> Result<Mount, ConfigError> {
+    let mut r = Reader::new(file, "mount", t);
+    let m = Mount {
+        roll_deg: r.f64_in("roll_deg", 0.0, -360.0, 360.0)?,
+        pitch_deg: r.f64_in("pitch_deg", 0.0, -360.0, 360.0)?,
+        yaw_deg: r.f64_in("yaw_deg", 0.0, -360.0, 360.0)?,
+    };
+    r.finish()?;
+    Ok(m)
+}
+
+pub(super) fn parse_refraction(file: &str, t: Table) -> Result<Refraction, ConfigError> {
+    let d = Refraction::default();
+    let mut r = Reader::new(file, "refraction", t);
+    let v = Refraction {
+        model: r.or("model", d.model)?,
+        pressure_kpa: r.f64_in("pressure_kpa", d.pressure_kpa, 0.0, 200.0)?,
+        temperature_c: r.f64_in("temperature_c", d.temperature_c, -100.0, 100.0)?,
+    };
+    r.finish()?;
+    Ok(v)
+}
+
+pub(super) fn parse_errors(file: &str, t: Table) -> Result<Errors, ConfigError> {
+    let d = Errors::default();
+    let mut r = Reader::new(file, "errors", t);
+    let big = 1e9;
+    let v = Errors {
+        tracker_cross_arcsec: r.f64_in("tracker_cross_arcsec", d.tracker_cross_arcsec, 0.0, big)?,
+        tracker_roll_arcsec: r.f64_in("tracker_roll_arcsec", d.tracker_roll_arcsec, 0.0, big)?,
+        accel_ug: r.f64_in("accel_ug", d.accel_ug, 0.0, big)?,
+        alignment_deg: r.f64_in("alignment_deg", d.alignment_deg, 0.0, 180.0)?,
+        gravity_ug: r.f64_in("gravity_ug", d.gravity_ug, 0.0, big)?,
+        clock_s: r.f64_in("clock_s", d.clock_s, 0.0, big)?,
+    };
+    r.finish()?;
+    Ok(v)
+}
+
+pub(super) fn parse_site(file: &str, t: Table) -> Result<Site, ConfigError> {
+    let mut r = Reader::new(file, "site", t);
+    let v = Site {
+        deflection_xi_arcsec: r.f64_in("deflection_xi_arcsec", 0.0, -3600.0, 3600.0)?,
+        deflection_eta_arcsec: r.f64_in("deflection_eta_arcsec", 0.0, -3600.0, 3600.0)?,
+    };
+    r.finish()?;
+    Ok(v)
+}
+
+pub(super) fn parse_clock(file: &str, t: Table) -> Result<ClockConfig, ConfigError> {
+    let d = ClockConfig::default();
+    let mut r = Reader::new(file, "clock", t);
+    let v = ClockConfig {
+        fit_span_s: r.f64_in("fit_span_s", d.fit_span_s, 1.0, 1e7)?,
+        outlier_s: r.f64_in("outlier_s", d.outlier_s, 1e-6, 1e6)?,
+    };
+    r.finish()?;
+    Ok(v)
+}
+
+pub(super) fn parse_budget(file: &str, t: Table) -> Result<Budget, ConfigError> {
+    let mut r = Reader::new(file, "budget", t);
+    let lat: f64 = r.req("latitude_deg")?;
+    let lat = r.check_range("latitude_deg", lat, -90.0, 90.0)?;
+    let lon: f64 = r.req("longitude_deg")?;
+    let lon = r.check_range("longitude_deg", lon, -360.0, 360.0)?;
+    let frames: u32 = r.or("frames", 1)?;
+    if frames == 0 {
+        return Err(r.err("frames", "must be at least 1"));
+    }
+    let v = Budget {
+        latitude_deg: lat,
+        longitude_deg: lon,
+        roll_deg: r.f64_in("roll_deg", 0.0, -180.0, 180.0)?,
+        pitch_deg: r.f64_in("pitch_deg", 0.0, -90.0, 90.0)?,
+        yaw_deg: r.f64_in("yaw_deg", 0.0, -360.0, 360.0)?,
+        frames,
+    };
+    r.finish()?;
+    Ok(v)
+}

@@ -1,0 +1,393 @@
+//! `[[source]]`: what a source is (role, protocol), where its bytes come from (a serial
+//! port, a CAN interface, a recording) and how its times are read.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use toml::Table;
+
+use super::reader::Reader;
+use super::{transport_of, Transport, PROTOCOLS};
+use crate::ConfigError;
+
+/// What a source contributes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// Star tracker attitudes.
+    Tracker,
+    /// Inclinometer tilt.
+    Inclinometer,
+    /// UTC time marks.
+    Time,
+}
+
+/// Serial parity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Parity {
+    /// No parity (8N1).
+    #[default]
+    None,
+    /// Even parity.
+    Even,
+    /// Odd parity.
+    Odd,
+}
+
+/// Serial flow control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FlowControl {
+    /// None.
+    #[default]
+    None,
+    /// XON/XOFF.
+    Software,
+    /// RTS/CTS.
+    Hardware,
+}
+
+/// A serial port.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SerialPort {
+    /// Device path.
+    pub device: PathBuf,
+    /// Baud rate.
+    pub baud: u32,
+    /// Parity.
+    pub parity: Parity,
+    /// Data bits, 5–8.
+    pub data_bits: u8,
+    /// Stop bits, 1 or 2.
+    pub stop_bits: u8,
+    /// Flow control.
+    pub flow_control: FlowControl,
+}
+
+/// One CAN acceptance filter: a frame passes when `id & mask == self.id & mask`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanFilter {
+    /// Identifier to match.
+    pub id: u32,
+    /// Bits of the identifier that must match.
+    pub mask: u32,
+}
+
+impl CanFilter {
+    /// Whether `raw_id` passes.
+    pub fn matches(&self, raw_id: u32) -> bool {
+        raw_id & self.mask == self.id & self.mask
+    }
+}
+
+/// How a recording is stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReplayFormat {
+    /// Chosen by protocol and content: `candump` for CAN protocols; for serial, `stamped`
+    /// when the file starts with the stamped-format header, else `raw`.
+    Auto,
+    /// Raw serial bytes, no receive times.
+    Raw,
+    /// The time-stamped serial recording format.
+    Stamped,
+    /// A can-utils `candump -l` log.
+    Candump,
+}
+
+/// Pace of a recording played by the service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pace {
+    /// As recorded.
+    Realtime,
+    /// As fast as it can be read.
+    Fast,
+}
+
+/// Where a source's bytes come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A serial port.
+    Serial(SerialPort),
+    /// A SocketCAN interface.
+    Can {
+        /// Interface name, e.g. `can0`.
+        iface: String,
+    },
+    /// A recording.
+    Replay {
+        /// The file (resolved path).
+        path: PathBuf,
+        /// How it is stored.
+        format: ReplayFormat,
+        /// Pace in the service.
+        pace: Pace,
+    },
+}
+
+/// Which edge of a PPS pulse a time sentence labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PpsPairing {
+    /// The sentence follows the pulse it labels (most receivers).
+    Before,
+    /// The sentence labels the next pulse (u-blox TIM-TP style).
+    After,
+}
+
+/// Which time stamps a source's frames are placed by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Timestamps {
+    /// The device's own time stamp where the frame carries one, else the receive time.
+    Device,
+    /// Always the (host or recording) receive time.
+    Receive,
+}
+
+/// A time source's options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimeOptions {
+    /// PPS device (`/dev/pps0`), when a pulse disciplines the time marks.
+    pub pps: Option<PathBuf>,
+    /// Which pulse a sentence labels.
+    pub pps_pairing: PpsPairing,
+    /// 1σ of one time mark against UTC, seconds.
+    pub sigma_s: f64,
+    /// Mean delay from the labelled instant to reception, seconds (subtracted).
+    pub latency_s: f64,
+}
+
+/// One `[[source]]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Source {
+    /// Unique name.
+    pub name: String,
+    /// What it contributes.
+    pub role: Role,
+    /// Protocol key (see [`PROTOCOLS`]).
+    pub protocol: String,
+    /// Where the bytes come from.
+    pub input: Input,
+    /// CAN acceptance filters (empty: everything passes).
+    pub filters: Vec<CanFilter>,
+    /// Which time stamps place the frames.
+    pub timestamps: Timestamps,
+    /// Fixed delay from sample to reception, seconds, subtracted from receive times.
+    pub latency_s: f64,
+    /// Time-source options (role `time` only; defaults otherwise).
+    pub time: TimeOptions,
+    /// Keys this module does not know: the protocol's own, for its decoder.
+    pub protocol_keys: Table,
+}
+
+impl Source {
+    /// The transport of the protocol.
+    pub fn transport(&self) -> Transport {
+        transport_of(&self.protocol).unwrap_or(Transport::Serial)
+    }
+}
+
+pub(super) fn parse_source(
+    file: &str,
+    i: usize,
+    t: Table,
+    dir: &Path,
+) -> Result<Source, ConfigError> {
+    let mut r = Reader::new(file, format!("source[{i}]"), t);
+    let name: String = r.req("name")?;
+    if name.is_empty() {
+        return Err(r.err("name", "empty"));
+    }
+    let role: Role = r.req("role")?;
+    let protocol: String = r.req("protocol")?;
+    let Some(transport) = transport_of(&protocol) else {
+        let known: Vec<&str> = PROTOCOLS.iter().map(|(p, _)| *p).collect();
+        return Err(r.err(
+            "protocol",
+            format!(
+                "unknown protocol {protocol:?} (known: {})",
+                known.join(", ")
+            ),
+        ));
+    };
+    let expected_role_ok = match protocol.as_str() {
+        "sagitta" | "native" | "native-can" => role == Role::Tracker,
+        "nmea" | "j1939-time" | "canopen-time" => role == Role::Time,
+        "cia410" | "j1939-ssi2" | "j1939-ssi" | "nivel" | "jewell" => role == Role::Inclinometer,
+        _ => true,
+    };
+    if !expected_role_ok {
+        return Err(r.err(
+            "role",
+            format!("protocol {protocol:?} cannot serve role {role:?}"),
+        ));
+    }
+
+    let device = r.path("device", dir)?;
+    let can: Option<String> = r.opt("can")?;
+    let replay = r.path("replay", dir)?;
+    let given = [device.is_some(), can.is_some(), replay.is_some()]
+        .iter()
+        .filter(|b| **b)
+        .count();
+    if given != 1 {
+        return Err(r.err(
+            "replay",
+            format!("give exactly one of device, can or replay (got {given})"),
+        ));
+    }
+    // Serial keys are only meaningful with `device`; reject them elsewhere so a typo shows.
+    let baud: Option<u32> = r.opt("baud")?;
+    let parity: Option<Parity> = r.opt("parity")?;
+    let data_bits: Option<u8> = r.opt("data_bits")?;
+    let stop_bits: Option<u8> = r.opt("stop_bits")?;
+    let flow: Option<FlowControl> = r.opt("flow_control")?;
+    let replay_format: Option<ReplayFormat> = r.opt("replay_format")?;
+    let pace: Option<Pace> = r.opt("pace")?;
+    let filters: Vec<CanFilter> = r.or("filters", Vec::new())?;
+
+    let input = if let Some(device) = device {
+        if transport == Transport::Can {
+            return Err(r.err(
+                "device",
+                format!("protocol {protocol:?} is a CAN protocol: use can = \"can0\""),
+            ));
+        }
+        let baud = baud.unwrap_or(115_200);
+        if baud == 0 {
+            return Err(r.err("baud", "must be positive"));
+        }
+        let data_bits = data_bits.unwrap_or(8);
+        if !(5..=8).contains(&data_bits) {
+            return Err(r.err("data_bits", format!("{data_bits} is not 5, 6, 7 or 8")));
+        }
+        let stop_bits = stop_bits.unwrap_or(1);
+        if !(1..=2).contains(&stop_bits) {
+            return Err(r.err("stop_bits", format!("{stop_bits} is not 1 or 2")));
+        }
+        Input::Serial(SerialPort {
+            device,
+            baud,
+            parity: parity.unwrap_or_default(),
+            data_bits,
+            stop_bits,
+            flow_control: flow.unwrap_or_default(),
+        })
+    } else {
+        for (k, set) in [
+            ("baud", baud.is_some()),
+            ("parity", parity.is_some()),
+            ("data_bits", data_bits.is_some()),
+            ("stop_bits", stop_bits.is_some()),
+            ("flow_control", flow.is_some()),
+        ] {
+            if set {
+                return Err(r.err(k, "only meaningful with device = \"/dev/…\""));
+            }
+        }
+        if let Some(iface) = can {
+            if transport == Transport::Serial {
+                return Err(r.err(
+                    "can",
+                    format!("protocol {protocol:?} is a serial protocol: use device = \"/dev/…\""),
+                ));
+            }
+            if iface.is_empty() {
+                return Err(r.err("can", "empty interface name"));
+            }
+            Input::Can { iface }
+        } else if let Some(path) = replay {
+            let format = replay_format.unwrap_or(ReplayFormat::Auto);
+            match (transport, format) {
+                (Transport::Can, ReplayFormat::Raw | ReplayFormat::Stamped) => {
+                    return Err(r.err(
+                        "replay_format",
+                        "a CAN protocol is recorded as a candump -l log",
+                    ))
+                }
+                (Transport::Serial, ReplayFormat::Candump) => {
+                    return Err(r.err(
+                        "replay_format",
+                        "a serial protocol is recorded as a raw or stamped capture",
+                    ))
+                }
+                _ => {}
+            }
+            Input::Replay {
+                path,
+                format,
+                pace: pace.unwrap_or(Pace::Realtime),
+            }
+        } else {
+            // `given == 1` above guarantees one of the three.
+            return Err(r.err("replay", "give exactly one of device, can or replay"));
+        }
+    };
+    if !matches!(input, Input::Replay { .. }) {
+        if replay_format.is_some() {
+            return Err(r.err("replay_format", "only meaningful with replay = \"…\""));
+        }
+        if pace.is_some() {
+            return Err(r.err("pace", "only meaningful with replay = \"…\""));
+        }
+    }
+    if !filters.is_empty() && transport != Transport::Can {
+        return Err(r.err("filters", "only meaningful for CAN protocols"));
+    }
+
+    let timestamps: Timestamps = r.or("timestamps", Timestamps::Device)?;
+    let latency_s = r.f64_in("latency_s", 0.0, -10.0, 10.0)?;
+
+    let pps = r.path("pps", dir)?;
+    let pps_pairing: Option<PpsPairing> = r.opt("pps_pairing")?;
+    let sigma: Option<f64> = r.opt("time_sigma_s")?;
+    let time_latency: Option<f64> = r.opt("time_latency_s")?;
+    if role != Role::Time {
+        for (k, set) in [
+            ("pps", pps.is_some()),
+            ("pps_pairing", pps_pairing.is_some()),
+            ("time_sigma_s", sigma.is_some()),
+            ("time_latency_s", time_latency.is_some()),
+        ] {
+            if set {
+                return Err(r.err(k, "only meaningful with role = \"time\""));
+            }
+        }
+    }
+    if pps_pairing.is_some() && pps.is_none() {
+        return Err(r.err("pps_pairing", "only meaningful with pps = \"/dev/pps…\""));
+    }
+    // Without PPS an NMEA sentence or a CAN time frame is good to tens of milliseconds;
+    // with PPS the pulse edge to a few microseconds.
+    let default_sigma = if pps.is_some() { 1e-5 } else { 0.02 };
+    let sigma_s = sigma.unwrap_or(default_sigma);
+    let sigma_s = r.check_range("time_sigma_s", sigma_s, 1e-9, 100.0)?;
+    let time_latency_s = time_latency.unwrap_or(0.0);
+    let time_latency_s = r.check_range("time_latency_s", time_latency_s, -10.0, 10.0)?;
+
+    // What is left is the protocol's own: its decoder says whether it can use it.
+    if let Err(e) = crate::decoders::SourceDecoder::new(&protocol, &r.table) {
+        return Err(e.into_config_error(file, &r.prefix));
+    }
+    Ok(Source {
+        name,
+        role,
+        protocol,
+        input,
+        filters,
+        timestamps,
+        latency_s,
+        time: TimeOptions {
+            pps,
+            pps_pairing: pps_pairing.unwrap_or(PpsPairing::Before),
+            sigma_s,
+            latency_s: time_latency_s,
+        },
+        // What is left is the protocol's own; its decoder validates it.
+        protocol_keys: r.table,
+    })
+}

@@ -1,0 +1,221 @@
+//! The configuration parsed from text: every section, its defaults and its errors.
+
+use std::net::SocketAddr;
+
+use super::*;
+
+fn parse(text: &str) -> Result<Config, ConfigError> {
+    Config::parse(text, "rig.toml", Path::new("/rigs"))
+}
+
+const FULL: &str = r#"
+[eop]
+file = "eop/finals2000A.all"
+
+[mount]
+roll_deg = 180.0
+pitch_deg = 0.0
+yaw_deg = 0.0
+
+[window]
+frames = 300
+
+[refraction]
+model = "bennett"
+pressure_kpa = 101.0
+temperature_c = 10.0
+
+[errors]
+tracker_cross_arcsec = 15.0
+tracker_roll_arcsec = 100.0
+accel_ug = 100.0
+alignment_deg = 0.01
+gravity_ug = 50.0
+clock_s = 0.5
+
+[site]
+deflection_xi_arcsec = 0.0
+deflection_eta_arcsec = 0.0
+
+[[source]]
+name = "tracker"
+role = "tracker"
+protocol = "sagitta"
+device = "/dev/ttyUSB0"
+baud = 115200
+
+[[source]]
+name = "tilt"
+role = "inclinometer"
+protocol = "cia410"
+can = "can0"
+node_id = 0x10
+resolution_deg = 0.0001
+
+[[source]]
+name = "gps"
+role = "time"
+protocol = "nmea"
+replay = "rec/nmea.bin"
+pace = "fast"
+
+[publish]
+tcp = "127.0.0.1:2949"
+
+[budget]
+latitude_deg = 35.0
+longitude_deg = 50.0
+"#;
+
+#[test]
+fn contract_example_parses() {
+    let c = parse(FULL).expect("valid");
+    assert_eq!(
+        c.eop.as_ref().map(|e| e.file.clone()),
+        Some(PathBuf::from("/rigs/eop/finals2000A.all"))
+    );
+    assert_eq!(c.mount.map(|m| m.roll_deg), Some(180.0));
+    assert_eq!(c.window.length, WindowLength::Frames(300));
+    assert_eq!(c.window.min_frames, 150);
+    assert_eq!(c.sources.len(), 3);
+    assert_eq!(c.sources[1].protocol_keys.len(), 2);
+    assert_eq!(
+        c.sources[2].input,
+        Input::Replay {
+            path: PathBuf::from("/rigs/rec/nmea.bin"),
+            format: ReplayFormat::Auto,
+            pace: Pace::Fast
+        }
+    );
+    assert!(c.site.is_some());
+    assert_eq!(
+        c.publish.as_ref().and_then(|p| p.tcp),
+        "127.0.0.1:2949".parse::<SocketAddr>().ok()
+    );
+    assert!(c.for_budget().is_ok());
+    // A live serial tracker is not something `solve` can read.
+    let e = c.for_solve().expect_err("live source");
+    assert_eq!(e.key, "source[0].replay");
+    assert!(c.for_service().is_ok());
+}
+
+fn err(text: &str) -> ConfigError {
+    parse(text).expect_err("should be rejected")
+}
+
+#[test]
+fn fsync_policies() {
+    let publish = |extra: &str| {
+        parse(&format!("[publish]\nfile = \"fix.log\"\n{extra}"))
+            .map(|c| c.publish.map(|p| p.fsync))
+    };
+    assert_eq!(publish("").ok(), Some(Some(Fsync::Always)));
+    assert_eq!(
+        publish("fsync = \"never\"\n").ok(),
+        Some(Some(Fsync::Never))
+    );
+    assert_eq!(
+        publish("fsync = \"interval\"\nfsync_interval_s = 2.5\n").ok(),
+        Some(Some(Fsync::Interval(2.5)))
+    );
+    let key = |extra: &str| publish(extra).expect_err("rejected").key;
+    assert_eq!(key("fsync = \"interval\"\n"), "publish.fsync_interval_s");
+    assert_eq!(
+        key("fsync = \"interval\"\nfsync_interval_s = 0.0\n"),
+        "publish.fsync_interval_s"
+    );
+    assert_eq!(key("fsync_interval_s = 1.0\n"), "publish.fsync_interval_s");
+    assert_eq!(key("fsync = \"sometimes\"\n"), "publish.fsync");
+}
+
+#[test]
+fn unknown_keys_are_named() {
+    let e = err("[window]\nframs = 300\n");
+    assert_eq!(e.key, "window.frams");
+    assert!(e.reason.contains("unknown"), "{e}");
+    assert_eq!(err("[windows]\nframes = 3\n").key, "windows");
+    assert_eq!(err("[errors]\nclock = 1.0\n").key, "errors.clock");
+}
+
+#[test]
+fn bad_values_are_named() {
+    let e = err("[window]\nframes = \"many\"\n");
+    assert_eq!(e.key, "window.frames");
+    assert_eq!(err("[window]\nframes = 0\n").key, "window.frames");
+    assert_eq!(
+        err("[window]\nframes = 10\nseconds = 5.0\n").key,
+        "window.seconds"
+    );
+    assert_eq!(
+        err("[window]\nframes = 10\nmin_frames = 11\n").key,
+        "window.min_frames"
+    );
+    assert_eq!(
+        err("[refraction]\nmodel = \"saastamoinen\"\n").key,
+        "refraction.model"
+    );
+    assert_eq!(err("[errors]\naccel_ug = -1.0\n").key, "errors.accel_ug");
+    assert_eq!(err("[publish]\ntcp = \"localhost\"\n").key, "publish.tcp");
+    assert_eq!(
+        err("[budget]\nlatitude_deg = 95.0\nlongitude_deg = 0.0\n").key,
+        "budget.latitude_deg"
+    );
+    assert_eq!(
+        err("[budget]\nlongitude_deg = 0.0\n").key,
+        "budget.latitude_deg"
+    );
+    assert_eq!(err("[eop]\n").key, "eop.file");
+    assert_eq!(err("window = 3\n").key, "window");
+    assert_eq!(err("[window\n").key, "(syntax)");
+}
+
+#[test]
+fn source_errors_are_named() {
+    let base = "[[source]]\nname = \"t\"\nrole = \"tracker\"\n";
+    let e = err(&format!("{base}protocol = \"sagita\"\nreplay = \"x\"\n"));
+    assert_eq!(e.key, "source[0].protocol");
+    let e = err(&format!("{base}protocol = \"sagitta\"\n"));
+    assert_eq!(e.key, "source[0].replay");
+    let e = err(&format!(
+        "{base}protocol = \"sagitta\"\nreplay = \"x\"\nbaud = 9600\n"
+    ));
+    assert_eq!(e.key, "source[0].baud");
+    let e = err(&format!("{base}protocol = \"sagitta\"\ncan = \"can0\"\n"));
+    assert_eq!(e.key, "source[0].can");
+    let e = err(&format!("{base}protocol = \"cia410\"\nreplay = \"x\"\n"));
+    assert_eq!(e.key, "source[0].role");
+    let e = err(&format!(
+        "{base}protocol = \"sagitta\"\nreplay = \"x\"\npps = \"/dev/pps0\"\n"
+    ));
+    assert_eq!(e.key, "source[0].pps");
+    let e = err(&format!(
+            "{base}protocol = \"sagitta\"\nreplay = \"x\"\n[[source]]\nname = \"t\"\nrole = \"tracker\"\nprotocol = \"sagitta\"\nreplay = \"y\"\n"
+        ));
+    assert_eq!(e.key, "source[1].name");
+}
+
+#[test]
+fn command_requirements() {
+    let c = parse("[budget]\nlatitude_deg = 1.0\nlongitude_deg = 2.0\n[mount]\n").expect("ok");
+    assert_eq!(c.for_budget().expect_err("no errors").key, "errors");
+    assert_eq!(c.for_solve().expect_err("no eop").key, "eop");
+    let c = parse("[eop]\nfile = \"f\"\n[mount]\n").expect("ok");
+    assert_eq!(c.for_solve().expect_err("no sources").key, "source");
+}
+
+#[test]
+fn defaults_and_time_options() {
+    let c = parse(
+            "[[source]]\nname = \"g\"\nrole = \"time\"\nprotocol = \"nmea\"\nreplay = \"g.bin\"\npps = \"/dev/pps0\"\n",
+        )
+        .expect("ok");
+    let s = &c.sources[0];
+    assert_eq!(s.time.pps, Some(PathBuf::from("/dev/pps0")));
+    assert_eq!(s.time.pps_pairing, PpsPairing::Before);
+    assert!(s.time.sigma_s < 1e-3);
+    assert_eq!(c.errors, Errors::default());
+    assert_eq!(c.window, Window::default());
+    let c = parse("[window]\nseconds = 60.0\n").expect("ok");
+    assert_eq!(c.window.length, WindowLength::Seconds(60.0));
+    assert_eq!(c.window.min_frames, 10);
+}

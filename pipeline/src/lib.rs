@@ -1,0 +1,51 @@
+//! starfix's pipeline: what the service and `starfix solve` share, from decoded observations
+//! to FIX and WINDOW objects.
+//!
+//! **Architecture Invariant:** this crate has no async runtime, no sockets and no threads, and
+//! reads no clock: time arrives with every observation. It reads files only where its caller
+//! names them (the configuration, the IERS tables, recordings) and writes only to a `Write` it
+//! is handed. Its `Cargo.toml` depends on no tokio and no I/O crate, so the compiler keeps the
+//! live service and `starfix solve` on the same code; only where the bytes come from differs.
+//!
+//! ```text
+//!  [[source]] ──► config ──► decoders::SourceDecoder  (bytes / CAN frames → Observation)
+//!                                 │          recording: files read through the same decoders,
+//!                                 ▼          merged in time order (offline)
+//!                             clock          (every observation gets a UTC time and its σ)
+//!                                 ▼
+//!                             Pipeline       (windows, tilt matched to them, motion check,
+//!                                 ▼           fusion's solve: solve, window)
+//!                             fixout         (FIX / WINDOW objects: NDJSON, CSV, GeoJSON)
+//! ```
+//!
+//! [`Pipeline`] is sans-I/O in the quinn style. The caller — the service (live sources) or
+//! `starfix solve` (recordings) — passes each decoded observation with the index of its
+//! source and its receive time, then polls for output.
+//!
+//! ```text
+//!   handle_observation(source, receive_us, Observation)   (in time order)
+//!        │   Time  → clock model          Tilt → timed tilt buffer
+//!        │   Attitude → timed frame → current window ── full (frames | seconds) ──┐
+//!        ▼                                                                         ▼
+//!   poll_output() ◄── FIX | WINDOW (discarded: motion, too few frames/samples) ◄── solve
+//!   finish()      — end of recording: the partial window, published only if it meets
+//!                   the minimum, flagged `partial`
+//! ```
+//!
+//! Order of calls: any number of `handle_observation`, `poll_output` until `None` whenever
+//! convenient, `finish` once at the end, then `poll_output` until `None`.
+
+pub mod clock;
+pub mod config;
+pub mod decoders;
+pub mod eop;
+mod error;
+pub mod fixout;
+mod pipeline;
+pub mod recording;
+pub mod solve;
+pub mod timefmt;
+pub mod window;
+
+pub use error::ConfigError;
+pub use pipeline::{Counters, Pipeline, Settings, SourceSpec};
