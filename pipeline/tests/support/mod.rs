@@ -24,15 +24,11 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
-pub const EOP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/eop");
+/// The repository's bundled IERS files (data/eop), so the tests need nothing outside the checkout.
+pub const EOP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/eop");
 
 pub fn eop_file() -> PathBuf {
-    let p = PathBuf::from(EOP_DIR).join("finals2000A.all");
-    if p.is_file() {
-        p
-    } else {
-        PathBuf::from("/work/shared/data/eop/finals2000A.all")
-    }
+    PathBuf::from(EOP_DIR).join("finals2000A.all")
 }
 
 pub fn reducer(refraction: Refraction) -> Reducer {
