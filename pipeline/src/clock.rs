@@ -345,6 +345,19 @@ impl Clock {
         &self.leaps
     }
 
+    /// Takes a reloaded leap-second table when it extends the one in use (the same steps,
+    /// perhaps more after them, perhaps a later expiry), so every time already counted keeps
+    /// its value. A table that rewrites past steps is not taken; returns whether it was.
+    pub fn extend_leaps(&mut self, leaps: &LeapTable) -> bool {
+        if !leaps.entries().starts_with(self.leaps.entries()) {
+            return false;
+        }
+        self.leaps = leaps.clone();
+        // The epoch's TAI split is recomputed against the new table (same value, by the above).
+        self.origin = self.epoch.and_then(|e| self.leaps.origin(e).ok());
+        true
+    }
+
     fn conv<T>(r: Result<T, fusion::Error>) -> Result<T, ClockError> {
         r.map_err(|e| ClockError::Convert(e.to_string()))
     }

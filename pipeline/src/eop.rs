@@ -1,66 +1,114 @@
-//! The IERS tables a configuration names, loaded into the reducer fusion reduces frames with.
+//! The IERS tables a configuration names, loaded into the reducer fusion reduces frames with,
+//! and what they cover (the end date, days left, expiry).
 //!
 //! `[eop] file` (finals2000A.all) and `leap_seconds` (Leap_Second.dat, optional) are read here
-//! and nowhere else; an unreadable or malformed file is a configuration error naming its key.
+//! and nowhere else; an unreadable or malformed file is a configuration error naming its key
+//! at start ([`reducer_from_config`]), and a [`LoadError`] naming file and line on a reload
+//! ([`load`]), where the service keeps the table in use.
+
+use std::path::PathBuf;
 
 use fusion::correct::Reducer;
+use fusion::eop::EopTable;
 
-use crate::config::{Config, RefractionModel};
+use crate::config::{Config, Eop, Refraction, RefractionModel};
 use crate::ConfigError;
 
-/// Builds the reducer `[eop]` and `[refraction]` describe (reads the EOP files). An
-/// unreadable or malformed EOP file is a configuration error naming `eop.file`.
-pub fn reducer_from_config(c: &Config) -> Result<Reducer, ConfigError> {
-    let eop = c.need_eop()?;
-    let err = |key: &str, reason: String| ConfigError {
-        file: c.file.display().to_string(),
-        key: key.to_string(),
-        reason,
+/// Why the IERS files could not be loaded: which file, which line (when a line is at fault)
+/// and what is wrong. Displays as `FILE line N: REASON` (or `FILE: REASON`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}{}: {reason}", file.display(), line.map_or(String::new(), |l| format!(" line {l}")))]
+pub struct LoadError {
+    /// The file at fault.
+    pub file: PathBuf,
+    /// Its configuration key (`eop.file`, `eop.leap_seconds`, `refraction`).
+    pub key: &'static str,
+    /// Line from 1, when a line is at fault.
+    pub line: Option<usize>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl LoadError {
+    fn of(file: &std::path::Path, key: &'static str, e: fusion::Error) -> Self {
+        match e {
+            // The parse error's own `file` is the kind ("finals2000A"): the path replaces it.
+            fusion::Error::Parse { line, reason, .. } => LoadError {
+                file: file.to_path_buf(),
+                key,
+                line: (line > 0).then_some(line),
+                reason,
+            },
+            e => LoadError {
+                file: file.to_path_buf(),
+                key,
+                line: None,
+                reason: e.to_string(),
+            },
+        }
+    }
+}
+
+/// Reads `[eop]`'s files and builds the reducer with `refraction` (what a SIGHUP reload calls;
+/// blocking file I/O and a parse of ~0.1 s, so off the service's async threads).
+pub fn load(eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
+    let cannot = |p: &std::path::Path, key, e: std::io::Error| LoadError {
+        file: p.to_path_buf(),
+        key,
+        line: None,
+        reason: format!("cannot read: {e}"),
     };
-    let cannot = |e: std::io::Error| {
-        err(
-            "eop.file",
-            format!("cannot read {}: {e}", eop.file.display()),
-        )
-    };
-    let bad = |e: fusion::Error| err("eop.file", format!("{}: {e}", eop.file.display()));
-    let mut finals = std::fs::File::open(&eop.file).map_err(cannot)?;
-    let leap = match &eop.leap_seconds {
-        Some(p) => Some(std::fs::read_to_string(p).map_err(|e| {
-            err(
-                "eop.leap_seconds",
-                format!("cannot read {}: {e}", p.display()),
-            )
-        })?),
-        None => None,
-    };
-    let leaps = match &leap {
-        Some(t) => fusion::time::LeapTable::parse(t).map_err(bad)?,
+    let leaps = match &eop.leap_seconds {
+        Some(p) => {
+            let t = std::fs::read_to_string(p).map_err(|e| cannot(p, "eop.leap_seconds", e))?;
+            fusion::time::LeapTable::parse(&t)
+                .map_err(|e| LoadError::of(p, "eop.leap_seconds", e))?
+        }
         None => fusion::time::LeapTable::builtin(),
     };
+    let mut finals =
+        std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
     // Through a small buffer: a fresh 3.8 MB one cost more in page faults than the parse.
     let mut parser = fusion::eop::EopParser::new(leaps);
     let mut buf = vec![0u8; 64 * 1024];
+    let bad = |e| LoadError::of(&eop.file, "eop.file", e);
     loop {
         match std::io::Read::read(&mut finals, &mut buf) {
             Ok(0) => break,
             Ok(n) => parser.push(&buf[..n]).map_err(bad)?,
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(cannot(e)),
+            Err(e) => return Err(cannot(&eop.file, "eop.file", e)),
         }
     }
     let table = parser.finish().map_err(bad)?;
     let earth = fusion::earth::Earth::new(table);
-    let refraction = match c.refraction.model {
+    let refraction_model = match refraction.model {
         RefractionModel::None => fusion::correct::Refraction::None,
         RefractionModel::Bennett => fusion::correct::Refraction::Bennett {
-            pressure_kpa: c.refraction.pressure_kpa,
-            temperature_c: c.refraction.temperature_c,
+            pressure_kpa: refraction.pressure_kpa,
+            temperature_c: refraction.temperature_c,
         },
     };
-    Reducer::new(earth, refraction)
+    Reducer::new(earth, refraction_model)
         .and_then(|r| r.with_knots(KNOT_S, KNOT_REUSE_ARCSEC))
-        .map_err(|e| err("refraction", e.to_string()))
+        .map_err(|e| LoadError {
+            file: eop.file.clone(),
+            key: "refraction",
+            line: None,
+            reason: e.to_string(),
+        })
+}
+
+/// Builds the reducer `[eop]` and `[refraction]` describe (reads the EOP files). An
+/// unreadable or malformed EOP file is a configuration error naming `eop.file` (or
+/// `eop.leap_seconds`), the path and the line.
+pub fn reducer_from_config(c: &Config) -> Result<Reducer, ConfigError> {
+    let eop = c.need_eop()?;
+    load(eop, &c.refraction).map_err(|e| ConfigError {
+        file: c.file.display().to_string(),
+        key: e.key.to_string(),
+        reason: e.to_string(),
+    })
 }
 
 /// Knot spacing of the reducer, seconds. For a static rig diurnal aberration and refraction
@@ -72,3 +120,75 @@ const KNOT_S: f64 = 60.0;
 
 /// Knot reuse tolerance, arcseconds (fusion's default: second order below 0.001″).
 const KNOT_REUSE_ARCSEC: f64 = 600.0;
+
+/// MJD of 1970-01-01.
+const MJD_UNIX_EPOCH: i64 = 40_587;
+
+/// The last UTC day (MJD) a table covers in full. Its last row is at 0h of the day after, and
+/// interpolation stops there ([`EopTable::at_mjd`]). Predictions count: a fix solved on
+/// predicted rows is published, flagged `eop-predicted`.
+pub fn ends_mjd(t: &EopTable) -> i64 {
+    t.range().1 - 1
+}
+
+/// An MJD as `YYYY-MM-DD`.
+pub fn mjd_date(mjd: i64) -> String {
+    let (y, m, d) = protocols::canopen_time::civil_from_days(mjd - MJD_UNIX_EPOCH);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// Whole days from the UTC day of `mjd` (fractional MJD) to the table's last day: 0 on the
+/// last day, negative once past it.
+pub fn days_left(t: &EopTable, mjd: f64) -> i64 {
+    ends_mjd(t) - mjd.floor() as i64
+}
+
+/// Fractional MJD of a POSIX time in microseconds (UTC days of 86 400 s, as POSIX counts).
+pub fn posix_mjd(micros: i64) -> f64 {
+    MJD_UNIX_EPOCH as f64 + micros as f64 / 86_400e6
+}
+
+/// Default of `[eop] warn_days`: days left below which fixes are flagged `eop-expiring` and
+/// the service warns. IERS Bulletin A predicts a year ahead and is issued weekly, so a table
+/// with 30 days left has missed weeks of updates: time to fetch one, well before it runs out.
+pub const WARN_DAYS_DEFAULT: f64 = 30.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_and_days_left() {
+        // MJD 51544 is 2000-01-01 (the J2000 day, IERS ReadMe); 61742 is 2027-12-03, the
+        // last row of the bundled file (fusion's eop tests), so its last full day is 12-02.
+        assert_eq!(mjd_date(51_544), "2000-01-01");
+        assert_eq!(mjd_date(61_741), "2027-12-02");
+        // 946684800 s is 2000-01-01T00:00:00Z.
+        assert_eq!(posix_mjd(946_684_800_000_000), 51_544.0);
+    }
+
+    #[test]
+    fn a_malformed_line_names_the_file_and_the_line() {
+        let dir = std::env::temp_dir().join(format!("starfix-eop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let finals = dir.join("finals2000A.all");
+        let good = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../data/eop/finals2000A.all"
+        ))
+        .unwrap();
+        // Line 3 with its MJD overwritten by letters.
+        let mut lines: Vec<String> = good.lines().take(5).map(str::to_string).collect();
+        lines[2].replace_range(7..15, "abcdefgh");
+        std::fs::write(&finals, lines.join("\n")).unwrap();
+        let eop = Eop {
+            file: finals.clone(),
+            leap_seconds: None,
+            warn_days: WARN_DAYS_DEFAULT,
+        };
+        let e = load(&eop, &Refraction::default()).unwrap_err();
+        assert_eq!((e.line, e.key), (Some(3), "eop.file"), "{e}");
+        assert!(e.to_string().starts_with(&format!("{} line 3: ", finals.display())));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -136,6 +136,7 @@ pub struct Fix {
     /// Clock.
     pub clock: ClockInfo,
     /// `partial` (end of recording, shorter than configured), `eop-predicted`,
+    /// `eop-expiring` (fewer than `[eop] warn_days` left in the table),
     /// `scatter-too-large`, `scatter-too-small`, `tilt-degraded`.
     pub flags: Vec<&'static str>,
 }

@@ -1,6 +1,7 @@
 //! [`Pipeline`]: observations in, fixes and discarded windows out (the crate docs draw it).
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 use fusion::correct::Reducer;
 use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas};
@@ -78,6 +79,8 @@ pub struct Settings {
     pub refraction: RefractionModel,
     /// Sources, in configuration order.
     pub sources: Vec<SourceSpec>,
+    /// `[eop] warn_days`: fixes with fewer days left in the table are flagged `eop-expiring`.
+    pub eop_warn_days: f64,
 }
 
 impl Settings {
@@ -96,6 +99,10 @@ impl Settings {
             clock: c.clock,
             refraction: c.refraction.model,
             sources: c.sources.iter().map(SourceSpec::from_config).collect(),
+            eop_warn_days: c
+                .eop
+                .as_ref()
+                .map_or(crate::eop::WARN_DAYS_DEFAULT, |e| e.warn_days),
         }
     }
 }
@@ -154,7 +161,8 @@ fn unsteady(
 /// The pipeline state. See the module doc for the order of calls.
 #[derive(Debug)]
 pub struct Pipeline {
-    reducer: Reducer,
+    /// The table for windows that open from now on (each captures it: [`Closed::reducer`]).
+    reducer: Arc<Reducer>,
     clock: Clock,
     settings: Settings,
     mount: Mount,
@@ -173,7 +181,8 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// A pipeline over `reducer` (Earth orientation and refraction) with `settings`.
-    pub fn new(reducer: Reducer, settings: Settings) -> Self {
+    pub fn new(reducer: impl Into<Arc<Reducer>>, settings: Settings) -> Self {
+        let reducer = reducer.into();
         let leaps = reducer.earth().leaps().clone();
         let clock = Clock::new(
             leaps,
@@ -217,6 +226,23 @@ impl Pipeline {
     /// The reducer (Earth orientation, refraction, the knot cache and its counter).
     pub fn reducer(&self) -> &Reducer {
         &self.reducer
+    }
+
+    /// Installs a reloaded table (Earth orientation, leap seconds, refraction): windows that
+    /// open from now on are solved with it; the open window and those waiting for tilt keep
+    /// the table they opened with. The clock takes the new leap-second table when it
+    /// extends the one in use ([`Clock::extend_leaps`]).
+    pub fn replace_reducer(&mut self, reducer: Arc<Reducer>) {
+        self.clock.extend_leaps(reducer.earth().leaps());
+        self.reducer = reducer;
+    }
+
+    /// Days left in the table in use ([`crate::eop::days_left`]) at the latest tracker frame;
+    /// `None` before the first timed frame.
+    pub fn eop_days_left(&self) -> Option<i64> {
+        let u = self.clock.utc_at(self.latest_frame).ok()?;
+        let mjd = u.mjd_f64(self.clock.leaps()).ok()?;
+        Some(crate::eop::days_left(self.reducer.earth().eop(), mjd))
     }
 
     /// The clock model.
@@ -342,6 +368,9 @@ impl Pipeline {
                 }
             }
         }
+        if self.current.reducer.is_none() {
+            self.current.reducer = Some(self.reducer.clone());
+        }
         let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
         if !valid {
             self.current.dropped.push(Dropped {
@@ -400,6 +429,7 @@ impl Pipeline {
         let Some((start, end)) = w.span() else {
             return self.discard(&w, &[], "too-few-frames", "no usable tracker frame".into());
         };
+        let reducer = w.reducer.clone().unwrap_or_else(|| self.reducer.clone());
         // Tilt samples within the window, widened by half the mean frame interval.
         let half = if w.frames.len() > 1 {
             0.5 * (end - start) / (w.frames.len() - 1) as f64
@@ -452,7 +482,10 @@ impl Pipeline {
             position_passes: 1,
             ..FixConfig::new(self.mount, spec)
         };
-        let solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &samples) {
+        if let Some(detail) = self.expired(&reducer, end) {
+            return self.discard(&w, &samples, "eop-expired", detail);
+        }
+        let solved = match crate::solve::solve(&reducer, &fcfg, &w.frames, &samples) {
             Ok(s) => s,
             Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
         };
@@ -495,7 +528,26 @@ impl Pipeline {
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
             return self.discard(&w, &samples, "motion", detail);
         }
-        self.publish(&w, &samples, solved.fix, start, end, sigma_t)
+        self.publish(&w, &samples, &reducer, solved.fix, start, end, sigma_t)
+    }
+
+    /// Why a window ending at `end` cannot be solved with `reducer`'s table: it ends past
+    /// the table's last day (no extrapolation: [`fusion::eop::EopTable::at_mjd`]).
+    fn expired(&self, reducer: &Reducer, end: f64) -> Option<String> {
+        let table = reducer.earth().eop();
+        let mjd = self
+            .clock
+            .utc_at(end)
+            .ok()?
+            .mjd_f64(self.clock.leaps())
+            .ok()?;
+        (mjd > table.range().1 as f64).then(|| {
+            format!(
+                "the IERS table ends {}: install a newer finals2000A.all at [eop] file and \
+                 reload (systemctl reload starfixd)",
+                crate::eop::mjd_date(crate::eop::ends_mjd(table))
+            )
+        })
     }
 
     fn iso(&self, t: f64) -> Option<String> {
@@ -528,10 +580,12 @@ impl Pipeline {
         }))
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn publish(
         &mut self,
         w: &Closed,
         samples: &[Sample],
+        reducer: &Reducer,
         s: fusion::fix::Fix,
         start: f64,
         end: f64,
@@ -587,17 +641,21 @@ impl Pipeline {
         }
         let mw = Sigmas::of(&s.scatter.model_white);
         let ew = Sigmas::of(&s.scatter.empirical_white);
-        let eop = self
-            .clock
-            .utc_at(mid)
-            .ok()
-            .and_then(|u| self.reducer.earth().eop().at(u).ok());
+        let table = reducer.earth().eop();
+        let mid_utc = self.clock.utc_at(mid).ok();
+        let eop = mid_utc.and_then(|u| table.at(u).ok());
+        let days_left = mid_utc
+            .and_then(|u| u.mjd_f64(self.clock.leaps()).ok())
+            .map(|m| crate::eop::days_left(table, m));
         let mut flags = Vec::new();
         if w.partial {
             flags.push("partial");
         }
         if eop.is_some_and(|e| e.predicted) {
             flags.push("eop-predicted");
+        }
+        if days_left.is_some_and(|d| (d as f64) < self.settings.eop_warn_days) {
+            flags.push("eop-expiring");
         }
         match s.consistency.and_then(|c| c.flag) {
             Some(Inconsistency::ScatterTooLarge) => flags.push("scatter-too-large"),

@@ -52,8 +52,11 @@ pub struct Sample {
 }
 
 /// A closed window waiting for its tilt samples.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct Closed {
+    /// The Earth orientation table in effect when the window opened (its first frame): the
+    /// window is solved with it, whatever a reload installs meanwhile.
+    pub reducer: Option<std::sync::Arc<fusion::correct::Reducer>>,
     /// Usable frames, in time order.
     pub frames: Vec<Frame>,
     /// Frames dropped before the solve.

@@ -16,6 +16,10 @@ pub struct Eop {
     pub file: PathBuf,
     /// `Leap_Second.dat`: the configured path, or the file beside `file` when it exists.
     pub leap_seconds: Option<PathBuf>,
+    /// `warn_days`: below this many days left in the table, fixes are flagged
+    /// `eop-expiring` and the service warns once a day (default
+    /// [`crate::eop::WARN_DAYS_DEFAULT`]).
+    pub warn_days: f64,
 }
 
 /// `[mount]`: nominal tracker-to-body rotation, `C_s^b = Rz(yaw) Ry(pitch) Rx(roll)`.
@@ -182,6 +186,7 @@ pub(super) fn parse_eop(file: &str, t: Table, dir: &Path) -> Result<Eop, ConfigE
         .path("file", dir)?
         .ok_or_else(|| r.err("file", "missing (required)"))?;
     let leap = r.path("leap_seconds", dir)?;
+    let warn_days = r.f64_in("warn_days", crate::eop::WARN_DAYS_DEFAULT, 0.0, 3660.0)?;
     r.finish()?;
     let leap_seconds = leap.or_else(|| {
         let beside = f.with_file_name("Leap_Second.dat");
@@ -190,6 +195,7 @@ pub(super) fn parse_eop(file: &str, t: Table, dir: &Path) -> Result<Eop, ConfigE
     Ok(Eop {
         file: f,
         leap_seconds,
+        warn_days,
     })
 }
 
