@@ -56,6 +56,20 @@ impl Core for PipelineCore {
         self.pipeline.finish();
     }
 
+    fn replace_reducer(&mut self, reducer: std::sync::Arc<fusion::correct::Reducer>) {
+        self.pipeline.replace_reducer(reducer);
+    }
+
+    fn eop_ends_mjd(&self) -> Option<i64> {
+        Some(pipeline::eop::ends_mjd(self.pipeline.reducer().earth().eop()))
+    }
+
+    fn eop_days_left(&self) -> Option<(i64, i64)> {
+        let days = self.pipeline.eop_days_left()?;
+        // The day counted from: the table's last day less the days left.
+        Some((days, self.eop_ends_mjd()? - days))
+    }
+
     fn clock_state(&self, _source: usize) -> Option<Value> {
         let clock = self.pipeline.clock();
         let (marks, rejected) = clock.mark_counts();

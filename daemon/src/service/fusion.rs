@@ -4,6 +4,7 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use ::fusion::correct::Reducer;
 use protocols::Observation;
 use serde_json::Value;
 use tokio::sync::{broadcast, mpsc, watch};
@@ -24,6 +25,16 @@ pub trait Core: Send + 'static {
     fn finish(&mut self);
     /// The clock state of source `source`, for its `SOURCE` object.
     fn clock_state(&self, _source: usize) -> Option<Value> {
+        None
+    }
+    /// Installs a reloaded IERS table for the windows that open from now on.
+    fn replace_reducer(&mut self, _reducer: Arc<Reducer>) {}
+    /// The last day the table in use covers (MJD), if there is one.
+    fn eop_ends_mjd(&self) -> Option<i64> {
+        None
+    }
+    /// Days left in the table at the latest frame, and that frame's UTC day (MJD).
+    fn eop_days_left(&self) -> Option<(i64, i64)> {
         None
     }
 }
@@ -62,6 +73,8 @@ pub struct Wiring {
     pub notifier: Notifier,
     /// How often watchers get `STATUS`.
     pub status_interval: Duration,
+    /// Tables reloaded on SIGHUP (parsed elsewhere, installed here between windows).
+    pub reloads: mpsc::Receiver<Arc<Reducer>>,
 }
 
 impl std::fmt::Debug for Wiring {
@@ -108,7 +121,10 @@ impl Fusion {
                     };
                     self.latest.send_replace(Some(e.clone()));
                     self.publish(e, true);
-                    self.notifier.status(&summary);
+                    match self.health.eop.notify_line() {
+                        Some(eop) => self.notifier.status(&format!("{summary}; {eop}")),
+                        None => self.notifier.status(&summary),
+                    }
                     self.health.record_fix(summary);
                 }
                 Output::Other(line) => {
@@ -123,6 +139,26 @@ impl Fusion {
                     }
                 }
             }
+        }
+    }
+
+    /// Days left in the table: into STATUS, and a journal warning (and `systemctl status`
+    /// line) once a day while short.
+    fn eop_tick(&mut self) {
+        let Some(ends) = self.health.eop.ends_mjd() else {
+            return;
+        };
+        let (days, today) = self.core.eop_days_left().unwrap_or_else(|| {
+            // No frame yet: the host's day.
+            let micros = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX));
+            let today = pipeline::eop::posix_mjd(micros).floor() as i64;
+            (ends - today, today)
+        });
+        if let Some(msg) = self.health.eop.update(days, today) {
+            tracing::warn!("{msg}");
+            self.notifier.status(&msg);
         }
     }
 
@@ -158,6 +194,7 @@ pub async fn run(w: Wiring) {
         mut shutdown,
         notifier,
         status_interval,
+        mut reloads,
     } = w;
     let mut f = Fusion {
         core,
@@ -192,10 +229,21 @@ pub async fn run(w: Wiring) {
                     f.drain();
                 }
             },
+            Some(r) = reloads.recv() => {
+                let ends = pipeline::eop::ends_mjd(r.earth().eop());
+                f.core.replace_reducer(r);
+                f.health.eop.reloaded(ends);
+                tracing::info!(
+                    "IERS table reloaded: it ends {}; windows opening from now on use it",
+                    pipeline::eop::mjd_date(ends)
+                );
+                f.eop_tick();
+            }
             _ = tick.tick() => {
                 f.notifier.ping();
                 let now = Instant::now();
                 f.health.tick(now);
+                f.eop_tick();
                 if now.duration_since(last_status) >= status_interval {
                     last_status = now;
                     f.publish(f.health.status(), false);

@@ -244,6 +244,10 @@ pub struct Counters {
     pub bad_requests: AtomicU64,
     /// Events a local sink (stdout, file log) could not take and dropped.
     pub sink_dropped: AtomicU64,
+    /// Clients closed after `[publish] client_idle_s` without a request or a delivery.
+    pub clients_idle: AtomicU64,
+    /// Clients refused (answered with ERROR, then closed) at `[publish] max_clients`.
+    pub clients_refused: AtomicU64,
 }
 
 /// Every source's health plus the service counters.
@@ -253,6 +257,8 @@ pub struct HealthBoard {
     pub sources: Vec<Arc<SourceHealth>>,
     /// Service counters.
     pub counters: Counters,
+    /// The IERS table (STATUS `eop`).
+    pub eop: super::eop::EopBoard,
     started: Instant,
     last_fix: Mutex<Option<(SystemTime, String)>>,
 }
@@ -266,6 +272,7 @@ impl HealthBoard {
                 .map(|i| Arc::new(SourceHealth::new(i)))
                 .collect(),
             counters: Counters::default(),
+            eop: super::eop::EopBoard::default(),
             started: Instant::now(),
             last_fix: Mutex::new(None),
         }
@@ -329,6 +336,9 @@ impl HealthBoard {
                 "clients_dropped": c.clients_dropped.load(Ordering::Relaxed),
                 "bad_requests": c.bad_requests.load(Ordering::Relaxed),
                 "sink_dropped": c.sink_dropped.load(Ordering::Relaxed),
+                "clients_idle_closed": c.clients_idle.load(Ordering::Relaxed),
+                "clients_refused": c.clients_refused.load(Ordering::Relaxed),
+                "eop": self.eop.to_json(),
             }),
         )
     }

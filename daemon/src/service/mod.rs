@@ -17,6 +17,7 @@
 
 pub mod core;
 pub mod demo;
+pub mod eop;
 pub mod fusion;
 pub mod health;
 
@@ -25,6 +26,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
+use ::fusion::correct::Reducer;
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use fusion::{Core, Output};
@@ -183,6 +185,12 @@ pub async fn run(
     }
     drop(input_tx);
 
+    if let Some(eop) = &cfg.eop {
+        health
+            .eop
+            .start(eop.file.display().to_string(), eop.warn_days, core.eop_ends_mjd());
+    }
+    let (reload_tx, reload_rx) = mpsc::channel(1);
     let fusion = tokio::spawn(fusion::run(fusion::Wiring {
         core,
         inputs: input_rx,
@@ -193,6 +201,7 @@ pub async fn run(
         shutdown: shutdown_rx.clone(),
         notifier: notifier.clone(),
         status_interval: opts.status_interval,
+        reloads: reload_rx,
     }));
 
     // READY once every source has made its first attempt (open or down), at most 2 s.
@@ -221,8 +230,9 @@ pub async fn run(
                 break
             }
             _ = hup.recv() => {
-                tracing::info!("SIGHUP: reopening log files");
+                tracing::info!("SIGHUP: reopening log files, reloading the IERS files");
                 hup_tx.send_modify(|g| *g += 1);
+                reload_eop(&cfg, &health, &reload_tx).await;
             }
         }
     }
@@ -241,6 +251,33 @@ pub async fn run(
         tracing::warn!("shutdown took longer than {SHUTDOWN_GRACE:?}; exiting anyway");
     }
     Ok(())
+}
+
+/// Re-reads `[eop]`'s files off the async threads (a parse of ~0.1 s) and hands a good table
+/// to the fusion task, which installs it between windows. A file that does not parse is
+/// refused: the table in use stays, STATUS `eop.error` and one journal line say why.
+async fn reload_eop(cfg: &Config, health: &HealthBoard, to_fusion: &mpsc::Sender<Arc<Reducer>>) {
+    let Some(eop) = cfg.eop.clone() else {
+        return;
+    };
+    let refraction = cfg.refraction;
+    let parsed = tokio::task::spawn_blocking(move || pipeline::eop::load(&eop, &refraction)).await;
+    match parsed {
+        Ok(Ok(r)) => {
+            // The fusion task takes at most one waiting table; a newer one replaces it there.
+            if to_fusion.send(Arc::new(r)).await.is_err() {
+                tracing::warn!("IERS reload: the fusion task has stopped");
+            }
+        }
+        Ok(Err(e)) => {
+            tracing::warn!("IERS reload refused, the table in use is kept: {e}");
+            health.eop.refused(e.to_string());
+        }
+        Err(e) => {
+            tracing::error!("IERS reload failed: {e}");
+            health.eop.refused(format!("reload failed: {e}"));
+        }
+    }
 }
 
 /// Resolves the file-log fsync policy; kept here so the binary and tests agree.
