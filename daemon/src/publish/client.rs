@@ -19,9 +19,16 @@
 //! Output goes through one bounded queue per client ([`CLIENT_QUEUE`] objects) drained by a
 //! writer task: when the queue is full the client is not reading, so it is dropped and
 //! counted in `clients_dropped` — the fusion task and other clients never wait for it.
+//!
+//! Limits (`[publish]`): a client that neither sends a request nor has a write to it complete
+//! for `client_idle_s` is closed and counted in `clients_idle_closed` (a watcher is sent a
+//! STATUS every 10 s, so only a silent connection or one that stopped reading idles). At
+//! `max_clients` a new client is sent one `ERROR` object, closed and counted in
+//! `clients_refused`.
 
-use std::sync::atomic::Ordering;
-use std::time::SystemTime;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, SystemTime};
 
 use serde_json::Value;
 use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncWrite, AsyncWriteExt, BufReader};
@@ -171,7 +178,14 @@ pub enum End {
     Slow,
     /// The service is shutting down.
     Shutdown,
+    /// Neither a request nor a completed write for `client_idle_s`.
+    Idle,
+    /// `max_clients` were being served already.
+    Refused,
 }
+
+/// How long a refused client's ERROR may take to write.
+const REFUSE_WRITE: Duration = Duration::from_secs(1);
 
 /// Serves one client until it leaves, is dropped, or the service stops.
 pub async fn serve<R, W>(rd: R, wr: W, hub: Hub, peer: String) -> End
@@ -180,11 +194,29 @@ where
     W: AsyncWrite + Unpin + Send + 'static,
 {
     let counters = &hub.health.counters;
-    counters.clients.fetch_add(1, Ordering::Relaxed);
+    let max = hub.limits.max_clients;
+    if counters
+        .clients
+        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+            (n < max).then_some(n + 1)
+        })
+        .is_err()
+    {
+        counters.clients_refused.fetch_add(1, Ordering::Relaxed);
+        tracing::debug!(%peer, "client refused: max_clients = {max} served already");
+        refuse(wr, max).await;
+        drop(rd);
+        return End::Refused;
+    }
     counters.clients_total.fetch_add(1, Ordering::Relaxed);
     let end = converse(rd, wr, &hub).await;
     counters.clients.fetch_sub(1, Ordering::Relaxed);
     match end {
+        End::Idle => {
+            counters.clients_idle.fetch_add(1, Ordering::Relaxed);
+            tracing::info!(%peer, "client closed: idle for {:?}", hub.limits.idle.unwrap_or_default());
+        }
+        End::Refused => {}
         End::Slow => {
             counters.clients_dropped.fetch_add(1, Ordering::Relaxed);
             tracing::warn!(%peer, "client dropped: not reading (queue of {CLIENT_QUEUE} full)");
@@ -195,15 +227,50 @@ where
     end
 }
 
+/// One ERROR to a client over the limit, then close (bounded: it may not read either).
+async fn refuse<W: AsyncWrite + Unpin>(mut wr: W, max: usize) {
+    let e = messages::error(&format!(
+        "too many clients: max_clients = {max} are connected; try again later"
+    ));
+    let mut line = e.line.as_bytes().to_vec();
+    line.push(b'\n');
+    let _ = tokio::time::timeout(REFUSE_WRITE, async {
+        let _ = wr.write_all(&line).await;
+        let _ = wr.shutdown().await;
+    })
+    .await;
+}
+
+/// Milliseconds since `base` of the latest activity (a request read, a write completed).
+#[derive(Debug)]
+struct Activity {
+    base: tokio::time::Instant,
+    last_ms: AtomicU64,
+}
+
+impl Activity {
+    fn touch(&self) {
+        let ms = u64::try_from(self.base.elapsed().as_millis()).unwrap_or(u64::MAX);
+        self.last_ms.fetch_max(ms, Ordering::Relaxed);
+    }
+    fn last(&self) -> tokio::time::Instant {
+        self.base + Duration::from_millis(self.last_ms.load(Ordering::Relaxed))
+    }
+}
+
 async fn converse<R, W>(rd: R, wr: W, hub: &Hub) -> End
 where
     R: AsyncRead + Unpin + Send + 'static,
     W: AsyncWrite + Unpin + Send + 'static,
 {
     let (out_tx, out_rx) = mpsc::channel::<Event>(CLIENT_QUEUE);
-    let writer = tokio::spawn(write_loop(wr, out_rx));
+    let activity = Arc::new(Activity {
+        base: tokio::time::Instant::now(),
+        last_ms: AtomicU64::new(0),
+    });
+    let writer = tokio::spawn(write_loop(wr, out_rx, activity.clone()));
     let abort = writer.abort_handle();
-    let end = drive(rd, hub, out_tx, writer).await;
+    let end = drive(rd, hub, out_tx, writer, &activity).await;
     // The writer may be stuck in a write to a client that does not read: stop it.
     abort.abort();
     end
@@ -214,8 +281,13 @@ async fn drive<R: AsyncRead + Unpin>(
     hub: &Hub,
     out: mpsc::Sender<Event>,
     mut writer: tokio::task::JoinHandle<()>,
+    activity: &Activity,
 ) -> End {
     let mut lines = LineReader::new(rd, MAX_REQUEST);
+    // Far enough away to mean never, without overflowing an Instant.
+    let idle = hub.limits.idle.unwrap_or(Duration::from_secs(100 * 365 * 86_400));
+    let idle_check = tokio::time::sleep(idle);
+    tokio::pin!(idle_check);
     let mut events: Option<broadcast::Receiver<Event>> = None;
     let mut shutdown = hub.shutdown.clone();
     let send = |e: Event| out.try_send(e).is_ok();
@@ -227,6 +299,13 @@ async fn drive<R: AsyncRead + Unpin>(
             biased;
             _ = shutdown.changed() => return End::Shutdown,
             _ = &mut writer => return End::Closed,
+            _ = &mut idle_check => {
+                let due = activity.last() + idle;
+                if tokio::time::Instant::now() >= due {
+                    return End::Idle;
+                }
+                idle_check.as_mut().reset(due);
+            }
             ev = recv(&mut events) => match ev {
                 Ok(e) => if !send(e) { return End::Slow },
                 Err(broadcast::error::RecvError::Lagged(_)) => return End::Slow,
@@ -237,6 +316,7 @@ async fn drive<R: AsyncRead + Unpin>(
                     Ok(Some(l)) => l,
                     Ok(None) | Err(_) => return End::Closed,
                 };
+                activity.touch();
                 let reqs = match line {
                     Line::Text(t) => parse_line(&t),
                     Line::TooLong => vec![Err(format!("request line longer than {MAX_REQUEST} bytes"))],
@@ -302,7 +382,11 @@ fn answer(
     }
 }
 
-async fn write_loop<W: AsyncWrite + Unpin>(mut wr: W, mut rx: mpsc::Receiver<Event>) {
+async fn write_loop<W: AsyncWrite + Unpin>(
+    mut wr: W,
+    mut rx: mpsc::Receiver<Event>,
+    activity: Arc<Activity>,
+) {
     let mut buf = Vec::with_capacity(1024);
     while let Some(e) = rx.recv().await {
         buf.clear();
@@ -321,6 +405,7 @@ async fn write_loop<W: AsyncWrite + Unpin>(mut wr: W, mut rx: mpsc::Receiver<Eve
         if wr.write_all(&buf).await.is_err() {
             return;
         }
+        activity.touch();
     }
     let _ = wr.shutdown().await;
 }

@@ -35,4 +35,29 @@ pub struct Hub {
     pub health: Arc<HealthBoard>,
     /// Becomes `true` when the service shuts down.
     pub shutdown: watch::Receiver<bool>,
+    /// `[publish] client_idle_s` and `max_clients`.
+    pub limits: Limits,
+}
+
+/// Limits on network clients.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Close a client neither sending nor sent anything this long (`None`: never).
+    pub idle: Option<std::time::Duration>,
+    /// Clients served at once.
+    pub max_clients: usize,
+}
+
+impl Limits {
+    /// From `[publish]` (the defaults without one).
+    pub fn from_config(p: Option<&pipeline::config::Publish>) -> Self {
+        use pipeline::config::{CLIENT_IDLE_S_DEFAULT, MAX_CLIENTS_DEFAULT};
+        let (idle_s, max) = p.map_or((CLIENT_IDLE_S_DEFAULT, MAX_CLIENTS_DEFAULT), |p| {
+            (p.client_idle_s, p.max_clients)
+        });
+        Limits {
+            idle: (idle_s > 0.0).then(|| std::time::Duration::from_secs_f64(idle_s)),
+            max_clients: max,
+        }
+    }
 }

@@ -110,6 +110,7 @@ pub async fn run(
         latest_fix: latest_rx,
         health: health.clone(),
         shutdown: shutdown_rx.clone(),
+        limits: publish::Limits::from_config(cfg.publish.as_ref()),
     };
 
     // Publishers first, so a bad address fails before any device is touched.

@@ -31,7 +31,7 @@ use toml::Table;
 use crate::ConfigError;
 use reader::{clean, Reader};
 
-pub use publish::{Fsync, Publish};
+pub use publish::{Fsync, Publish, CLIENT_IDLE_S_DEFAULT, MAX_CLIENTS_DEFAULT};
 pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
     WindowLength,

@@ -33,7 +33,22 @@ pub struct Publish {
     pub file: Option<PathBuf>,
     /// Flush policy of `file`.
     pub fsync: Fsync,
+    /// `client_idle_s`: a TCP/Unix client that neither sends a request nor is sent anything
+    /// for this long is closed (0: never). Default [`CLIENT_IDLE_S_DEFAULT`].
+    pub client_idle_s: f64,
+    /// `max_clients`: TCP and Unix clients served at once; one more is answered with an
+    /// ERROR object and closed. Default [`MAX_CLIENTS_DEFAULT`].
+    pub max_clients: usize,
 }
+
+/// Default `[publish] client_idle_s`: ten minutes. A watching client is sent a STATUS every
+/// 10 s and so never idles; a poller asking at least every few minutes neither; a
+/// connection that sends nothing and watches nothing holds a task and a socket for nothing.
+pub const CLIENT_IDLE_S_DEFAULT: f64 = 600.0;
+
+/// Default `[publish] max_clients`: far more than a rig's monitors and loggers, far fewer
+/// than the 1024 file descriptors systemd's default `LimitNOFILE` soft limit allows.
+pub const MAX_CLIENTS_DEFAULT: usize = 64;
 
 pub(super) fn parse_publish(file: &str, t: Table, dir: &Path) -> Result<Publish, ConfigError> {
     let mut r = Reader::new(file, "publish", t);
@@ -83,6 +98,11 @@ pub(super) fn parse_publish(file: &str, t: Table, dir: &Path) -> Result<Publish,
             ))
         }
     };
+    let client_idle_s = r.f64_in("client_idle_s", CLIENT_IDLE_S_DEFAULT, 0.0, 86_400.0)?;
+    let max_clients: usize = r.or("max_clients", MAX_CLIENTS_DEFAULT)?;
+    if max_clients == 0 {
+        return Err(r.err("max_clients", "0 would refuse every client; at least 1"));
+    }
     r.finish()?;
     Ok(Publish {
         tcp,
@@ -90,5 +110,7 @@ pub(super) fn parse_publish(file: &str, t: Table, dir: &Path) -> Result<Publish,
         stdout,
         file: fpath,
         fsync: fsync.unwrap_or(Fsync::Always),
+        client_idle_s,
+        max_clients,
     })
 }
