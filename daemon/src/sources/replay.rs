@@ -6,7 +6,8 @@
 //!   decoded frames themselves (Sagitta exposure time, NMEA time), and a frame without one
 //!   takes the last time seen.
 //!
-//! `realtime` keeps the recorded spacing from the first record on; `fast` plays as fast as
+//! `realtime` keeps the recorded spacing from the first record on, `"x100"` (or `100`) that
+//! spacing divided by 100 (a soak of a day in 14.4 minutes); `fast` plays as fast as
 //! the fusion task consumes (the source waits for room in the channel, so nothing is dropped).
 //! At the end of the file the source reports `finished`; it is not replayed again.
 
@@ -28,6 +29,15 @@ struct Pacer {
     origin: Option<(i64, tokio::time::Instant)>,
 }
 
+/// The anchor every paced recording of the process shares: the first record any of them
+/// plays, and when. Sources anchored each at its own first record would drift apart by the
+/// difference of their start times (and at `x500` a millisecond of wall time is half a
+/// second of data, enough to solve a window before its tilt arrives).
+fn shared_origin(t_us: i64) -> (i64, tokio::time::Instant) {
+    static ORIGIN: std::sync::OnceLock<(i64, tokio::time::Instant)> = std::sync::OnceLock::new();
+    *ORIGIN.get_or_init(|| (t_us, tokio::time::Instant::now()))
+}
+
 impl Pacer {
     fn new(pace: Pace) -> Self {
         Pacer { pace, origin: None }
@@ -38,11 +48,13 @@ impl Pacer {
         if self.pace == Pace::Fast {
             return !ctx.stopping();
         }
-        let (t0, w0) = *self
-            .origin
-            .get_or_insert((t_us, tokio::time::Instant::now()));
+        let (t0, w0) = *self.origin.get_or_insert_with(|| shared_origin(t_us));
         // A time stamp that goes backwards plays at once.
         let ahead = u64::try_from(t_us.saturating_sub(t0)).unwrap_or(0);
+        let ahead = match self.pace {
+            Pace::Times(n) => (ahead as f64 / n) as u64,
+            _ => ahead,
+        };
         let due = w0 + Duration::from_micros(ahead);
         let now = tokio::time::Instant::now();
         if due <= now {

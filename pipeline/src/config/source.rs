@@ -97,14 +97,43 @@ pub enum ReplayFormat {
     Candump,
 }
 
-/// Pace of a recording played by the service.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
+/// Pace of a recording played by the service: `pace = "realtime"` (the default), `"fast"`,
+/// or a multiplier of real time, `"x100"` or `100` (a day in 14.4 minutes; every source of
+/// the rig keeps the recorded spacing between its frames, divided by the multiplier).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Pace {
     /// As recorded.
     Realtime,
     /// As fast as it can be read.
     Fast,
+    /// The recorded spacing divided by this (> 0, finite; 1 is `realtime`).
+    Times(f64),
+}
+
+/// Largest `pace` multiplier: a day in under a second is `fast` in all but name.
+pub const PACE_MAX: f64 = 100_000.0;
+
+impl Pace {
+    /// `"realtime"`, `"fast"`, `"xN"` or a number `N` (0 < N ≤ [`PACE_MAX`]).
+    pub fn parse(v: &toml::Value) -> Result<Pace, String> {
+        let n = match v {
+            toml::Value::String(s) if s == "realtime" => return Ok(Pace::Realtime),
+            toml::Value::String(s) if s == "fast" => return Ok(Pace::Fast),
+            toml::Value::String(s) => s
+                .strip_prefix('x')
+                .and_then(|n| n.parse::<f64>().ok())
+                .ok_or_else(|| {
+                    format!("{s:?} is not \"realtime\", \"fast\" or a multiplier like \"x100\"")
+                })?,
+            toml::Value::Integer(i) => *i as f64,
+            toml::Value::Float(f) => *f,
+            other => return Err(format!("{other} is not \"realtime\", \"fast\" or a multiplier")),
+        };
+        if !(n.is_finite() && n > 0.0 && n <= PACE_MAX) {
+            return Err(format!("multiplier {n} is out of range (0, {PACE_MAX}]"));
+        }
+        Ok(if n == 1.0 { Pace::Realtime } else { Pace::Times(n) })
+    }
 }
 
 /// Where a source's bytes come from.
@@ -247,7 +276,11 @@ pub(super) fn parse_source(
     let stop_bits: Option<u8> = r.opt("stop_bits")?;
     let flow: Option<FlowControl> = r.opt("flow_control")?;
     let replay_format: Option<ReplayFormat> = r.opt("replay_format")?;
-    let pace: Option<Pace> = r.opt("pace")?;
+    let pace: Option<toml::Value> = r.opt("pace")?;
+    let pace = match pace {
+        None => None,
+        Some(v) => Some(Pace::parse(&v).map_err(|e| r.err("pace", e))?),
+    };
     let filters: Vec<CanFilter> = r.or("filters", Vec::new())?;
 
     let input = if let Some(device) = device {
