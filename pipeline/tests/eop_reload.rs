@@ -1,0 +1,168 @@
+//! The IERS table changing under a running pipeline (`Pipeline::replace_reducer`, what a
+//! SIGHUP reload does): a window is solved with the table in effect when it opened, windows
+//! opened after a reload use the new one; a table about to end flags fixes `eop-expiring`, a
+//! table that has ended yields a WINDOW saying so instead of a fix.
+
+#[path = "support/mod.rs"]
+mod support;
+
+use std::sync::Arc;
+
+use fusion::correct::{Reducer, Refraction};
+use fusion::earth::Earth;
+use fusion::eop::EopTable;
+use pipeline::config::{Config, Input};
+use support::*;
+
+/// MJD of a POSIX time (µs), whole days: 1970-01-01 is MJD 40587.
+fn mjd_of(us: i64) -> i64 {
+    40_587 + us.div_euclid(86_400_000_000)
+}
+
+/// The bundled table with every row after MJD `last` removed (MJD in columns 8–15, the
+/// IERS ReadMe's layout).
+fn trimmed(last: i64) -> Arc<Reducer> {
+    let finals = std::fs::read_to_string(eop_file()).expect("finals");
+    let text: String = finals
+        .lines()
+        .filter(|l| {
+            l.get(7..15)
+                .and_then(|m| m.trim().parse::<f64>().ok())
+                .is_some_and(|m| (m as i64) <= last)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let leap = std::fs::read_to_string(eop_file().with_file_name("Leap_Second.dat")).ok();
+    let table = EopTable::from_files(&text, leap.as_deref()).expect("trimmed table");
+    assert_eq!(table.range().1, last, "the trimmed table's last row");
+    Arc::new(Reducer::new(Earth::new(table), Refraction::None).expect("reducer"))
+}
+
+/// The rig's recordings through a pipeline; `at(k, pipeline)` is called before the k-th
+/// tracker observation (from 0). Outputs in order.
+fn run(
+    name: &str,
+    rig: &Rig,
+    first: Arc<Reducer>,
+    mut at: impl FnMut(usize, &mut pipeline::Pipeline),
+) -> Vec<serde_json::Value> {
+    let rec = record(rig, &reducer(Refraction::None));
+    let dir = scratch(name);
+    let path = write(
+        &dir,
+        rig,
+        &rec,
+        "[window]\nframes = 100\n[refraction]\nmodel = \"none\"\n",
+    );
+    let cfg = Config::load(&path).expect("config");
+    let mut per = Vec::new();
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let mut d =
+            pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
+        let Input::Replay { path, format, .. } = &s.input else {
+            panic!("not a replay source")
+        };
+        let (ev, _) = pipeline::recording::read_file(
+            path,
+            i,
+            *format,
+            s.transport(),
+            &s.filters,
+            first.earth().leaps(),
+            &mut d,
+            &mut |_| {},
+        )
+        .expect("read");
+        per.push(ev);
+    }
+    let mut p = pipeline::Pipeline::new(first, pipeline::Settings::from_config(&cfg));
+    let mut out = Vec::new();
+    let mut k = 0;
+    for e in pipeline::recording::merge(per) {
+        if matches!(e.obs, protocols::Observation::Attitude(_)) {
+            at(k, &mut p);
+            k += 1;
+        }
+        p.handle_observation(e.source, e.receive_us, e.obs);
+        while let Some(o) = p.poll_output() {
+            out.push(serde_json::from_str(&o.to_json()).expect("json"));
+        }
+    }
+    p.finish();
+    while let Some(o) = p.poll_output() {
+        out.push(serde_json::from_str(&o.to_json()).expect("json"));
+    }
+    out
+}
+
+/// 300 frames at 5 Hz: three windows of 100 frames (20 s each).
+fn rig() -> Rig {
+    Rig::zenith()
+}
+
+#[test]
+fn a_window_spanning_a_reload_is_solved_with_the_table_it_opened_with() {
+    let rig = rig();
+    let day = mjd_of(rig.start_us);
+    // Reload, before tracker frame 150 (the middle of window 2), a table that ended a week
+    // before the data: the windows opened after it cannot be solved.
+    let ended = trimmed(day - 7);
+    let out = run("reload-span", &rig, Arc::new(reducer(Refraction::None)), |k, p| {
+        if k == 150 {
+            p.replace_reducer(ended.clone());
+        }
+    });
+    let classes: Vec<&str> = out.iter().filter_map(|o| o["class"].as_str()).collect();
+    // Window 1 closed before the reload, window 2 spans it: both fixes from the table they
+    // opened with; window 3 opened after it: refused, naming the table's last day.
+    assert_eq!(classes, ["FIX", "FIX", "WINDOW"], "{out:#?}");
+    assert_eq!(out[2]["reason"], "eop-expired", "{:#}", out[2]);
+    let ends = pipeline::eop::mjd_date(day - 8);
+    let detail = out[2]["detail"].as_str().expect("detail");
+    assert!(detail.contains(&ends) && detail.contains("reload"), "{detail}");
+    // The control: the same reload before frame 50 (inside window 1) spares only window 1.
+    let out = run("reload-early", &rig, Arc::new(reducer(Refraction::None)), |k, p| {
+        if k == 50 {
+            p.replace_reducer(ended.clone());
+        }
+    });
+    let classes: Vec<&str> = out.iter().filter_map(|o| o["class"].as_str()).collect();
+    assert_eq!(classes, ["FIX", "WINDOW", "WINDOW"], "{out:#?}");
+}
+
+#[test]
+fn a_table_ending_in_ten_days_flags_every_fix_expiring() {
+    let rig = rig();
+    let day = mjd_of(rig.start_us);
+    // Last row at 0h of day + 11: the last full day is day + 10, 10 days left (< 30).
+    let out = run("expiring", &rig, trimmed(day + 11), |_, _| {});
+    let fx = fixes(&out);
+    assert_eq!(fx.len(), 3, "{out:#?}");
+    for f in &fx {
+        let flags = f["flags"].as_array().expect("flags");
+        assert!(flags.iter().any(|x| x == "eop-expiring"), "{f:#}");
+    }
+    // The whole bundled table (to 2027) is no reason to warn in 2024.
+    let out = run("not-expiring", &rig, Arc::new(reducer(Refraction::None)), |_, _| {});
+    for f in fixes(&out) {
+        let flags = f["flags"].as_array().expect("flags");
+        assert!(!flags.iter().any(|x| x == "eop-expiring"), "{f:#}");
+    }
+}
+
+
+#[test]
+fn a_reload_reaches_the_days_left() {
+    let rig = rig();
+    let day = mjd_of(rig.start_us);
+    let mut seen = Vec::new();
+    run("days-left", &rig, Arc::new(reducer(Refraction::None)), |k, p| {
+        if k == 150 {
+            seen.push(p.eop_days_left());
+            p.replace_reducer(trimmed(day + 11));
+            seen.push(p.eop_days_left());
+        }
+    });
+    // Before: to the bundled table's last full day, 2027-12-02 (MJD 61741); after: 10.
+    assert_eq!(seen, [Some(61_741 - day), Some(10)]);
+}
