@@ -1,11 +1,16 @@
-//! Not a timed test (ignored by default): CPU and memory of starfixd on a 10 Hz tracker and a
-//! 100 Hz inclinometer over ptys for `STARFIX_SOAK_S` seconds (default 180). Run with
-//! `cargo test --release -p starfix-daemon --test service_soak -- --ignored --nocapture`.
+//! Soaks (ignored by default: minutes each, release builds).
+//!
+//! `soak_cpu_and_memory`: CPU and memory of starfixd on a 10 Hz tracker and a 100 Hz
+//! inclinometer over ptys in real time for `STARFIX_SOAK_S` seconds (default 180).
+//! `soak_a_simulated_day`: 24 simulated hours with faults, replayed at x480.
+//! Run with `cargo test --release -p starfix-daemon --test service_soak -- --ignored --nocapture`.
 
 mod service_common;
 
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
+
+use serde_json::Value;
 
 use service_common::*;
 
@@ -58,4 +63,224 @@ fn soak_cpu_and_memory() {
     let _ = writer.join();
     sigterm(pid);
     let _ = wait_exit(&mut daemon.child, Duration::from_secs(3));
+}
+
+/// The day's scenario: a level rig (Sagitta 10 Hz, a J1939 SSI2 inclinometer 100 Hz on CAN —
+/// the service plays candump logs, not stamped serial —, NMEA 1 Hz) with faults sprinkled
+/// over the day: garbage and corrupt frames on every line, misidentified star fields, CAN
+/// error frames, a tracker dropout every few hours.
+fn day_scenario(hours: f64) -> sim::Scenario {
+    let s = hours * 3600.0;
+    // Dropouts of 20 s at 1/6, 1/2 and 5/6 of the run; CAN error frames at 1/4 and 3/4.
+    let dropouts: Vec<String> = [1.0 / 6.0, 0.5, 5.0 / 6.0]
+        .iter()
+        .map(|f| format!("{{ start_s = {:.1}, duration_s = 20.0 }}", f * s))
+        .collect();
+    let text = format!(
+        r#"
+seed = 24
+start = "2025-03-01T00:00:00Z"
+duration_s = {s}
+[site]
+latitude_deg = 52.5
+longitude_deg = 13.4
+[errors]
+tracker_cross_arcsec = 15.0
+tracker_roll_arcsec = 100.0
+accel_ug = 100.0
+[rig]
+window_frames = 300
+[[sensor]]
+name = "tracker"
+role = "tracker"
+protocol = "sagitta"
+rate_hz = 10.0
+[sensor.faults]
+garbage_per_s = 0.01
+corrupt_fraction = 0.001
+truncate_fraction = 0.0005
+misidentified_fraction = 0.0005
+dropout = [{}]
+[[sensor]]
+name = "inclinometer"
+role = "inclinometer"
+protocol = "j1939-ssi2"
+rate_hz = 100.0
+[sensor.faults]
+garbage_per_s = 0.01
+corrupt_fraction = 0.0002
+error_frames = [{{ at_s = {:.1}, class = "bus-error" }}, {{ at_s = {:.1}, class = "protocol" }}]
+[[sensor]]
+name = "gnss"
+role = "time"
+protocol = "nmea"
+rate_hz = 1.0
+[sensor.faults]
+corrupt_fraction = 0.001
+"#,
+        dropouts.join(", "),
+        0.25 * s,
+        0.75 * s
+    );
+    sim::Scenario::from_toml(&text, "soak day").expect("scenario")
+}
+
+/// A simulated day (`STARFIX_SOAK_HOURS`, default 24) played through starfixd at
+/// `STARFIX_SOAK_PACE` (default x480: a day in 3 minutes), a poller connecting and leaving
+/// all along. Shows: RSS of the last simulated hour within 10 % of the first; every window
+/// in the fix log as a FIX or a WINDOW, numbered without gaps; the counters agreeing with
+/// the log and the recordings; no client or source state left behind. Prints the figures
+/// (RSS per hour, CPU per simulated hour). Run by .ci/run in release:
+/// `cargo test --release -p starfix-daemon --test service_soak -- --ignored soak_a_simulated_day --nocapture`.
+#[test]
+#[ignore = "minutes in a release build: .ci/run runs it"]
+fn soak_a_simulated_day() {
+    let hours: f64 = std::env::var("STARFIX_SOAK_HOURS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(24.0);
+    let pace: f64 = std::env::var("STARFIX_SOAK_PACE")
+        .ok()
+        .and_then(|s| s.trim_start_matches('x').parse().ok())
+        .unwrap_or(480.0);
+    let dir = scratch("soak-day");
+    let sc = day_scenario(hours);
+    let t_gen = Instant::now();
+    let rec = sim::simulate(&sc).expect("simulate");
+    rec.write(&dir).expect("write recordings");
+    let frames_written: Vec<u64> = rec.truth.sensors.iter().map(|s| s.frames).collect();
+    drop(rec);
+    eprintln!("soak: {hours} h simulated in {:.0} s", t_gen.elapsed().as_secs_f64());
+    let cfg = dir.join("rig.toml");
+    let mut t = std::fs::read_to_string(&cfg).expect("rig.toml");
+    for f in ["tracker.bin", "inclinometer.log", "gnss.nmea"] {
+        let line = format!("replay = \"{f}\"");
+        assert!(t.contains(&line), "{t}");
+        t = t.replace(&line, &format!("{line}\npace = \"x{pace}\""));
+    }
+    let port = free_port();
+    t.push_str(&format!(
+        "\n[publish]\ntcp = \"127.0.0.1:{port}\"\nfile = \"fixes.ndjson\"\nfsync = \"never\"\n"
+    ));
+    std::fs::write(&cfg, t).expect("rig.toml");
+
+    let mut daemon = start(&cfg, &dir);
+    let pid = daemon.child.id();
+    let t0 = Instant::now();
+    let c0 = cpu_ticks(pid);
+    let mut watcher = Client::connect(port);
+    watcher.send("?WATCH={\"enable\":true};\n");
+    // (simulated hour, RSS kB) every 250 ms of wall time; a poller every 2 s.
+    let mut rss: Vec<(usize, u64)> = Vec::new();
+    let mut polls = 0u64;
+    let mut last_poll = Instant::now();
+    let mut finished = 0;
+    let wall_s = hours * 3600.0 / pace;
+    while finished < 3 {
+        assert!(
+            t0.elapsed().as_secs_f64() < wall_s * 3.0 + 60.0,
+            "the day did not play out in 3× its paced time"
+        );
+        match watcher.lines.recv_timeout(Duration::from_millis(250)) {
+            Ok((_, v)) if v["class"] == "SOURCE" && v["state"] == "finished" => finished += 1,
+            _ => {}
+        }
+        let hour = (t0.elapsed().as_secs_f64() * pace / 3600.0) as usize;
+        rss.push((hour, rss_kb(pid)));
+        if last_poll.elapsed() >= Duration::from_secs(2) {
+            last_poll = Instant::now();
+            let mut p = Client::connect(port);
+            p.send("?POLL;\n");
+            p.next_class("POLL", Duration::from_secs(5));
+            polls += 1;
+        }
+    }
+    // Let the last window be solved and logged.
+    std::thread::sleep(Duration::from_secs(2));
+    watcher.send("?STATUS;?DEVICES;\n");
+    let (_, status) = watcher.next_class("STATUS", Duration::from_secs(5));
+    let (_, devices) = watcher.next_class("DEVICES", Duration::from_secs(5));
+    let dt = t0.elapsed().as_secs_f64();
+    let cpu_s = (cpu_ticks(pid) - c0) as f64 / 100.0; // USER_HZ
+    sigterm(pid);
+    let _ = wait_exit(&mut daemon.child, Duration::from_secs(5));
+
+    // RSS by simulated hour: the first and the last full hour.
+    let mean = |h: usize| {
+        let v: Vec<u64> = rss.iter().filter(|(x, _)| *x == h).map(|(_, r)| *r).collect();
+        v.iter().sum::<u64>() as f64 / v.len().max(1) as f64
+    };
+    let last_h = (hours as usize).saturating_sub(1);
+    let (first, last) = (mean(0), mean(last_h));
+    let max = rss.iter().map(|(_, r)| *r).max().unwrap_or(0);
+
+    // The log: every window a FIX or a WINDOW; windows numbered 1..=n without gaps.
+    let log = std::fs::read_to_string(dir.join("fixes.ndjson")).expect("fix log");
+    let objs: Vec<Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("log line is JSON"))
+        .collect();
+    let fixes: Vec<&Value> = objs.iter().filter(|o| o["class"] == "FIX").collect();
+    let windows: Vec<&Value> = objs.iter().filter(|o| o["class"] == "WINDOW").collect();
+    let mut reasons = std::collections::BTreeMap::<String, usize>::new();
+    for w in &windows {
+        *reasons.entry(w["reason"].as_str().unwrap_or("?").into()).or_default() += 1;
+    }
+    eprintln!(
+        "soak: {hours} h at x{pace} in {dt:.0} s wall; CPU {cpu_s:.1} s ({:.2} s per simulated hour); \
+         VmRSS first hour {first:.0} kB, last hour {last:.0} kB, max {max} kB; \
+         {} FIX + {} WINDOW {reasons:?}; {polls} pollers",
+        cpu_s / hours,
+        fixes.len(),
+        windows.len()
+    );
+    // FIX seq 1..=n in order; WINDOW numbers (FIX and WINDOW counted together) cover the
+    // rest: every window number up to the last appears exactly once.
+    for (i, f) in fixes.iter().enumerate() {
+        assert_eq!(f["seq"], i as u64 + 1, "FIX seq");
+    }
+    let total = fixes.len() + windows.len();
+    let mut numbered: Vec<u64> = windows.iter().filter_map(|w| w["window"].as_u64()).collect();
+    numbered.sort_unstable();
+    numbered.dedup();
+    assert_eq!(numbered.len(), windows.len(), "WINDOW numbers repeat");
+    assert!(numbered.last().is_none_or(|&n| n as usize <= total), "a WINDOW past the count");
+    // Windows: one per 300 decoded tracker frames (dropped ones count), ± the partial last.
+    let tracker = &devices["devices"][0];
+    let decoded = tracker["frames"].as_u64().expect("tracker frames");
+    let expected = decoded as f64 / 300.0;
+    assert!(
+        (total as f64 - expected).abs() <= 1.0 + 0.002 * expected,
+        "{total} windows for {decoded} tracker frames"
+    );
+    // Most windows are fixes (faults are sparse).
+    assert!(fixes.len() as f64 >= 0.9 * total as f64, "{reasons:?}");
+    // Counters against the log and the recordings.
+    assert_eq!(status["fixes"], fixes.len() as u64, "{status:#}");
+    assert_eq!(status["sink_dropped"], 0, "{status:#}");
+    for (s, written) in devices["devices"]
+        .as_array()
+        .expect("devices")
+        .iter()
+        .zip(&frames_written)
+    {
+        let got = s["frames"].as_u64().unwrap_or(0);
+        // Every frame written is decoded but for the corrupted and truncated ones (≤ 0.2 %).
+        assert!(
+            got <= *written && got as f64 >= 0.997 * *written as f64,
+            "{}: {got} of {written} frames decoded",
+            s["name"]
+        );
+        assert_eq!(s["dropped"], 0, "{s:#}");
+        assert_eq!(s["state"], "finished", "{s:#}");
+    }
+    // No client state left: only the watcher is connected; every poller was counted.
+    assert_eq!(status["clients"], 1, "{status:#}");
+    assert_eq!(status["clients_total"], polls + 1, "{status:#}");
+    assert_eq!(status["clients_dropped"], 0, "{status:#}");
+    // Memory: the last hour within 10 % of the first.
+    assert!(
+        last <= first * 1.10 && last >= first * 0.90,
+        "VmRSS first hour {first:.0} kB, last hour {last:.0} kB"
+    );
 }
