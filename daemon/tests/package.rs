@@ -16,8 +16,8 @@ fn check_config(path: &Path) -> (i32, String) {
         .arg(path)
         .output()
         .expect("run starfixd");
-    let text = String::from_utf8_lossy(&out.stdout).into_owned()
-        + &String::from_utf8_lossy(&out.stderr);
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
     (out.status.code().unwrap_or(-1), text)
 }
 
@@ -69,13 +69,25 @@ fn the_example_rig_is_accepted_once_the_devices_are_named() {
 fn the_maintainer_scripts_are_posix_shell() {
     for s in ["postinst", "prerm", "postrm"] {
         let p = repo().join("daemon/debian").join(s);
-        let out = Command::new("sh").arg("-n").arg(&p).output().expect("sh -n");
-        assert!(out.status.success(), "{s}: {}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new("sh")
+            .arg("-n")
+            .arg(&p)
+            .output()
+            .expect("sh -n");
+        assert!(
+            out.status.success(),
+            "{s}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         use std::os::unix::fs::PermissionsExt;
         let mode = std::fs::metadata(&p).expect("script").permissions().mode();
         assert_eq!(mode & 0o111, 0o111, "{s} is not executable");
         // dpkg runs them with an action; anything unknown must fail, not pass silently.
-        let out = Command::new("sh").arg(&p).arg("bogus-action").output().expect("run");
+        let out = Command::new("sh")
+            .arg(&p)
+            .arg("bogus-action")
+            .output()
+            .expect("run");
         assert!(!out.status.success(), "{s} accepted an unknown action");
     }
 }

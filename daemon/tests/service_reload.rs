@@ -48,7 +48,10 @@ rate_hz = 1.0
 "#
     );
     let sc = sim::Scenario::from_toml(&text, "reload scenario").expect("scenario");
-    sim::simulate(&sc).expect("simulate").write(dir).expect("write");
+    sim::simulate(&sc)
+        .expect("simulate")
+        .write(dir)
+        .expect("write");
     let path = dir.join("rig.toml");
     let mut t = std::fs::read_to_string(&path).expect("rig.toml");
     for f in ["tracker.bin", "inclinometer.log", "gnss.nmea"] {
@@ -160,7 +163,10 @@ fn a_good_shorter_file_is_loaded_on_sighup_and_later_fixes_are_flagged_expiring(
         if has_flag(&f, "eop-expiring") {
             break;
         }
-        assert!(Instant::now() < deadline, "no eop-expiring FIX after the reload");
+        assert!(
+            Instant::now() < deadline,
+            "no eop-expiring FIX after the reload"
+        );
     }
     stop(d);
     // One warning in the journal: the data spans one UTC day.
@@ -189,7 +195,10 @@ fn a_broken_file_is_refused_on_sighup_and_fixes_continue() {
         why.contains(&file.display().to_string()) && why.contains("line 5"),
         "{why}"
     );
-    assert_eq!(s["eop"]["ends"], "2027-12-02", "the table in use stays: {s:#}");
+    assert_eq!(
+        s["eop"]["ends"], "2027-12-02",
+        "the table in use stays: {s:#}"
+    );
     assert_eq!(s["eop"]["reloads_refused"], 1, "{s:#}");
     // Fixes go on with the table in use.
     for _ in 0..2 {
@@ -213,7 +222,13 @@ fn past_the_end_windows_say_why_and_status_says_what_to_do() {
     c.send("?WATCH={\"enable\":true};\n");
     let (_, w) = c.next_class("WINDOW", Duration::from_secs(60));
     assert_eq!(w["reason"], "eop-expired", "{w:#}");
-    assert!(w["detail"].as_str().unwrap_or_default().contains("2026-05-24"), "{w:#}");
+    assert!(
+        w["detail"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("2026-05-24"),
+        "{w:#}"
+    );
     let s = status_until(&mut c, |e| e["days_left"].as_i64().is_some_and(|d| d < 0));
     let advice = s["eop"]["advice"].as_str().unwrap_or_default();
     assert!(advice.contains("systemctl reload starfixd"), "{s:#}");
@@ -230,9 +245,16 @@ fn idle_clients_are_closed_and_clients_over_the_limit_refused() {
     // A third while two are served: one ERROR, then end of stream.
     let third = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
     let mut lines = BufReader::new(third).lines();
-    let e: Value = serde_json::from_str(&lines.next().expect("a line").expect("read")).expect("json");
+    let e: Value =
+        serde_json::from_str(&lines.next().expect("a line").expect("read")).expect("json");
     assert_eq!(e["class"], "ERROR", "{e:#}");
-    assert!(e["message"].as_str().unwrap_or_default().contains("max_clients"), "{e:#}");
+    assert!(
+        e["message"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("max_clients"),
+        "{e:#}"
+    );
     assert!(lines.next().is_none(), "closed after the ERROR");
     // The silent one is closed after ~1 s; the one asking every 300 ms is not.
     let t0 = Instant::now();
@@ -248,7 +270,10 @@ fn idle_clients_are_closed_and_clients_over_the_limit_refused() {
         }
     }
     assert!(closed, "the silent client was not closed");
-    assert!(t0.elapsed() >= Duration::from_millis(500), "closed too early");
+    assert!(
+        t0.elapsed() >= Duration::from_millis(500),
+        "closed too early"
+    );
     active.send("?STATUS;\n");
     let (_, s) = active.next_class("STATUS", Duration::from_secs(5));
     assert_eq!(s["clients_refused"], 1, "{s:#}");

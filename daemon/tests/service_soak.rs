@@ -150,7 +150,10 @@ fn soak_a_simulated_day() {
     rec.write(&dir).expect("write recordings");
     let frames_written: Vec<u64> = rec.truth.sensors.iter().map(|s| s.frames).collect();
     drop(rec);
-    eprintln!("soak: {hours} h simulated in {:.0} s", t_gen.elapsed().as_secs_f64());
+    eprintln!(
+        "soak: {hours} h simulated in {:.0} s",
+        t_gen.elapsed().as_secs_f64()
+    );
     let cfg = dir.join("rig.toml");
     let mut t = std::fs::read_to_string(&cfg).expect("rig.toml");
     for f in ["tracker.bin", "inclinometer.log", "gnss.nmea"] {
@@ -207,7 +210,11 @@ fn soak_a_simulated_day() {
 
     // RSS by simulated hour: the first and the last full hour.
     let mean = |h: usize| {
-        let v: Vec<u64> = rss.iter().filter(|(x, _)| *x == h).map(|(_, r)| *r).collect();
+        let v: Vec<u64> = rss
+            .iter()
+            .filter(|(x, _)| *x == h)
+            .map(|(_, r)| *r)
+            .collect();
         v.iter().sum::<u64>() as f64 / v.len().max(1) as f64
     };
     let last_h = (hours as usize).saturating_sub(1);
@@ -224,7 +231,9 @@ fn soak_a_simulated_day() {
     let windows: Vec<&Value> = objs.iter().filter(|o| o["class"] == "WINDOW").collect();
     let mut reasons = std::collections::BTreeMap::<String, usize>::new();
     for w in &windows {
-        *reasons.entry(w["reason"].as_str().unwrap_or("?").into()).or_default() += 1;
+        *reasons
+            .entry(w["reason"].as_str().unwrap_or("?").into())
+            .or_default() += 1;
     }
     eprintln!(
         "soak: {hours} h at x{pace} in {dt:.0} s wall; CPU {cpu_s:.1} s ({:.2} s per simulated hour); \
@@ -240,11 +249,17 @@ fn soak_a_simulated_day() {
         assert_eq!(f["seq"], i as u64 + 1, "FIX seq");
     }
     let total = fixes.len() + windows.len();
-    let mut numbered: Vec<u64> = windows.iter().filter_map(|w| w["window"].as_u64()).collect();
+    let mut numbered: Vec<u64> = windows
+        .iter()
+        .filter_map(|w| w["window"].as_u64())
+        .collect();
     numbered.sort_unstable();
     numbered.dedup();
     assert_eq!(numbered.len(), windows.len(), "WINDOW numbers repeat");
-    assert!(numbered.last().is_none_or(|&n| n as usize <= total), "a WINDOW past the count");
+    assert!(
+        numbered.last().is_none_or(|&n| n as usize <= total),
+        "a WINDOW past the count"
+    );
     // Windows: one per 300 decoded tracker frames (dropped ones count), ± the partial last.
     let tracker = &devices["devices"][0];
     let decoded = tracker["frames"].as_u64().expect("tracker frames");

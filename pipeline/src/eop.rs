@@ -188,7 +188,9 @@ mod tests {
         };
         let e = load(&eop, &Refraction::default()).unwrap_err();
         assert_eq!((e.line, e.key), (Some(3), "eop.file"), "{e}");
-        assert!(e.to_string().starts_with(&format!("{} line 3: ", finals.display())));
+        assert!(e
+            .to_string()
+            .starts_with(&format!("{} line 3: ", finals.display())));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -107,11 +107,16 @@ fn a_window_spanning_a_reload_is_solved_with_the_table_it_opened_with() {
     // Reload, before tracker frame 150 (the middle of window 2), a table that ended a week
     // before the data: the windows opened after it cannot be solved.
     let ended = trimmed(day - 7);
-    let out = run("reload-span", &rig, Arc::new(reducer(Refraction::None)), |k, p| {
-        if k == 150 {
-            p.replace_reducer(ended.clone());
-        }
-    });
+    let out = run(
+        "reload-span",
+        &rig,
+        Arc::new(reducer(Refraction::None)),
+        |k, p| {
+            if k == 150 {
+                p.replace_reducer(ended.clone());
+            }
+        },
+    );
     let classes: Vec<&str> = out.iter().filter_map(|o| o["class"].as_str()).collect();
     // Window 1 closed before the reload, window 2 spans it: both fixes from the table they
     // opened with; window 3 opened after it: refused, naming the table's last day.
@@ -119,13 +124,21 @@ fn a_window_spanning_a_reload_is_solved_with_the_table_it_opened_with() {
     assert_eq!(out[2]["reason"], "eop-expired", "{:#}", out[2]);
     let ends = pipeline::eop::mjd_date(day - 8);
     let detail = out[2]["detail"].as_str().expect("detail");
-    assert!(detail.contains(&ends) && detail.contains("reload"), "{detail}");
+    assert!(
+        detail.contains(&ends) && detail.contains("reload"),
+        "{detail}"
+    );
     // The control: the same reload before frame 50 (inside window 1) spares only window 1.
-    let out = run("reload-early", &rig, Arc::new(reducer(Refraction::None)), |k, p| {
-        if k == 50 {
-            p.replace_reducer(ended.clone());
-        }
-    });
+    let out = run(
+        "reload-early",
+        &rig,
+        Arc::new(reducer(Refraction::None)),
+        |k, p| {
+            if k == 50 {
+                p.replace_reducer(ended.clone());
+            }
+        },
+    );
     let classes: Vec<&str> = out.iter().filter_map(|o| o["class"].as_str()).collect();
     assert_eq!(classes, ["FIX", "WINDOW", "WINDOW"], "{out:#?}");
 }
@@ -143,26 +156,35 @@ fn a_table_ending_in_ten_days_flags_every_fix_expiring() {
         assert!(flags.iter().any(|x| x == "eop-expiring"), "{f:#}");
     }
     // The whole bundled table (to 2027) is no reason to warn in 2024.
-    let out = run("not-expiring", &rig, Arc::new(reducer(Refraction::None)), |_, _| {});
+    let out = run(
+        "not-expiring",
+        &rig,
+        Arc::new(reducer(Refraction::None)),
+        |_, _| {},
+    );
     for f in fixes(&out) {
         let flags = f["flags"].as_array().expect("flags");
         assert!(!flags.iter().any(|x| x == "eop-expiring"), "{f:#}");
     }
 }
 
-
 #[test]
 fn a_reload_reaches_the_days_left() {
     let rig = rig();
     let day = mjd_of(rig.start_us);
     let mut seen = Vec::new();
-    run("days-left", &rig, Arc::new(reducer(Refraction::None)), |k, p| {
-        if k == 150 {
-            seen.push(p.eop_days_left());
-            p.replace_reducer(trimmed(day + 11));
-            seen.push(p.eop_days_left());
-        }
-    });
+    run(
+        "days-left",
+        &rig,
+        Arc::new(reducer(Refraction::None)),
+        |k, p| {
+            if k == 150 {
+                seen.push(p.eop_days_left());
+                p.replace_reducer(trimmed(day + 11));
+                seen.push(p.eop_days_left());
+            }
+        },
+    );
     // Before: to the bundled table's last full day, 2027-12-02 (MJD 61741); after: 10.
     assert_eq!(seen, [Some(61_741 - day), Some(10)]);
 }

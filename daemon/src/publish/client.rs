@@ -285,7 +285,10 @@ async fn drive<R: AsyncRead + Unpin>(
 ) -> End {
     let mut lines = LineReader::new(rd, MAX_REQUEST);
     // Far enough away to mean never, without overflowing an Instant.
-    let idle = hub.limits.idle.unwrap_or(Duration::from_secs(100 * 365 * 86_400));
+    let idle = hub
+        .limits
+        .idle
+        .unwrap_or(Duration::from_secs(100 * 365 * 86_400));
     let idle_check = tokio::time::sleep(idle);
     tokio::pin!(idle_check);
     let mut events: Option<broadcast::Receiver<Event>> = None;

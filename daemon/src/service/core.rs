@@ -61,7 +61,9 @@ impl Core for PipelineCore {
     }
 
     fn eop_ends_mjd(&self) -> Option<i64> {
-        Some(pipeline::eop::ends_mjd(self.pipeline.reducer().earth().eop()))
+        Some(pipeline::eop::ends_mjd(
+            self.pipeline.reducer().earth().eop(),
+        ))
     }
 
     fn eop_days_left(&self) -> Option<(i64, i64)> {

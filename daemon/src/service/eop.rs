@@ -44,7 +44,9 @@ fn advice(s: &State) -> Option<String> {
         s.file
     );
     if d < 0 {
-        Some(format!("the IERS table ended {ends}: no fixes until then; {todo}"))
+        Some(format!(
+            "the IERS table ended {ends}: no fixes until then; {todo}"
+        ))
     } else if (d as f64) < s.warn_days {
         Some(format!("the IERS table ends {ends}, {d} days left: {todo}"))
     } else {
@@ -142,10 +144,21 @@ mod tests {
     fn warns_once_a_day_below_the_threshold_and_says_what_to_do() {
         let b = EopBoard::default();
         // MJD 61741 = 2027-12-02 (pipeline::eop's test).
-        b.start("/var/lib/starfix/finals2000A.all".into(), 30.0, Some(61_741));
-        assert_eq!(b.update(31, 61_710), None, "31 days left is not short of 30");
+        b.start(
+            "/var/lib/starfix/finals2000A.all".into(),
+            30.0,
+            Some(61_741),
+        );
+        assert_eq!(
+            b.update(31, 61_710),
+            None,
+            "31 days left is not short of 30"
+        );
         let w = b.update(10, 61_731).expect("10 days left warns");
-        assert!(w.contains("2027-12-02") && w.contains("10 days left"), "{w}");
+        assert!(
+            w.contains("2027-12-02") && w.contains("10 days left"),
+            "{w}"
+        );
         assert_eq!(b.update(10, 61_731), None, "once a day");
         assert!(b.update(9, 61_732).is_some(), "again the next day");
         assert_eq!(b.to_json()["expiring"], true);

@@ -25,8 +25,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use anyhow::Context;
 use ::fusion::correct::Reducer;
+use anyhow::Context;
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use fusion::{Core, Output};
@@ -187,9 +187,11 @@ pub async fn run(
     drop(input_tx);
 
     if let Some(eop) = &cfg.eop {
-        health
-            .eop
-            .start(eop.file.display().to_string(), eop.warn_days, core.eop_ends_mjd());
+        health.eop.start(
+            eop.file.display().to_string(),
+            eop.warn_days,
+            core.eop_ends_mjd(),
+        );
     }
     let (reload_tx, reload_rx) = mpsc::channel(1);
     let fusion = tokio::spawn(fusion::run(fusion::Wiring {

@@ -127,12 +127,20 @@ impl Pace {
                 })?,
             toml::Value::Integer(i) => *i as f64,
             toml::Value::Float(f) => *f,
-            other => return Err(format!("{other} is not \"realtime\", \"fast\" or a multiplier")),
+            other => {
+                return Err(format!(
+                    "{other} is not \"realtime\", \"fast\" or a multiplier"
+                ))
+            }
         };
         if !(n.is_finite() && n > 0.0 && n <= PACE_MAX) {
             return Err(format!("multiplier {n} is out of range (0, {PACE_MAX}]"));
         }
-        Ok(if n == 1.0 { Pace::Realtime } else { Pace::Times(n) })
+        Ok(if n == 1.0 {
+            Pace::Realtime
+        } else {
+            Pace::Times(n)
+        })
     }
 }
 
