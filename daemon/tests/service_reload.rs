@@ -3,6 +3,9 @@
 
 mod service_common;
 
+#[path = "../../pipeline/tests/support/mod.rs"]
+mod recordings;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -53,33 +56,17 @@ rate_hz = 1.0
         .write(dir)
         .expect("write");
     let path = dir.join("rig.toml");
-    let mut t = std::fs::read_to_string(&path).expect("rig.toml");
-    for f in ["tracker.bin", "inclinometer.log", "gnss.nmea"] {
-        let line = format!("replay = \"{f}\"");
-        assert!(t.contains(&line), "{t}");
-        t = t.replace(&line, &format!("{line}\npace = \"x5\""));
-    }
+    let mut t = service_common::paced(
+        &std::fs::read_to_string(&path).expect("rig.toml"),
+        &["tracker.bin", "inclinometer.log", "gnss.nmea"],
+        "x5",
+    );
     let port = free_port();
     t.push_str(&format!(
         "\n[publish]\ntcp = \"127.0.0.1:{port}\"\nfile = \"fixes.ndjson\"\n{publish_extra}\n"
     ));
     std::fs::write(&path, t).expect("rig.toml");
     (path, port)
-}
-
-/// The bundled finals2000A.all with every row after MJD `last` removed (MJD in columns
-/// 8–15, the IERS ReadMe's layout).
-fn trimmed(last: i64) -> String {
-    let finals = std::fs::read_to_string(service_common::eop_file()).expect("finals");
-    finals
-        .lines()
-        .filter(|l| {
-            l.get(7..15)
-                .and_then(|m| m.trim().parse::<f64>().ok())
-                .is_some_and(|m| (m as i64) <= last)
-        })
-        .map(|l| format!("{l}\n"))
-        .collect()
 }
 
 /// Replaces the rig's EOP file as an operator would (write beside it, rename over it).
@@ -149,7 +136,7 @@ fn a_good_shorter_file_is_loaded_on_sighup_and_later_fixes_are_flagged_expiring(
     assert_eq!(s["eop"]["days_left"], 61_741 - DAY, "{s:#}");
     assert_eq!(s["eop"]["error"], Value::Null);
     // A table whose last row is 0h of DAY + 11: it covers to DAY + 10, 10 days left.
-    install(&dir, &trimmed(DAY + 11));
+    install(&dir, &recordings::trimmed_finals(DAY + 11));
     sighup(&d);
     let s = status_until(&mut c, |e| e["ends"] == "2026-06-11");
     assert_eq!(s["eop"]["days_left"], 10, "{s:#}");
@@ -216,7 +203,7 @@ fn past_the_end_windows_say_why_and_status_says_what_to_do() {
     let dir = scratch("reload-expired");
     let (cfg, port) = rig(&dir, 60.0, "");
     // A table whose last row is a week before the data.
-    install(&dir, &trimmed(DAY - 7));
+    install(&dir, &recordings::trimmed_finals(DAY - 7));
     let d = start(&cfg, &dir);
     let mut c = Client::connect(port);
     c.send("?WATCH={\"enable\":true};\n");

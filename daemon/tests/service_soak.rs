@@ -155,12 +155,11 @@ fn soak_a_simulated_day() {
         t_gen.elapsed().as_secs_f64()
     );
     let cfg = dir.join("rig.toml");
-    let mut t = std::fs::read_to_string(&cfg).expect("rig.toml");
-    for f in ["tracker.bin", "inclinometer.log", "gnss.nmea"] {
-        let line = format!("replay = \"{f}\"");
-        assert!(t.contains(&line), "{t}");
-        t = t.replace(&line, &format!("{line}\npace = \"x{pace}\""));
-    }
+    let mut t = paced(
+        &std::fs::read_to_string(&cfg).expect("rig.toml"),
+        &["tracker.bin", "inclinometer.log", "gnss.nmea"],
+        &format!("x{pace}"),
+    );
     let port = free_port();
     t.push_str(&format!(
         "\n[publish]\ntcp = \"127.0.0.1:{port}\"\nfile = \"fixes.ndjson\"\nfsync = \"never\"\n"

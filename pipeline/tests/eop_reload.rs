@@ -11,7 +11,6 @@ use std::sync::Arc;
 use fusion::correct::{Reducer, Refraction};
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
-use pipeline::config::{Config, Input};
 use support::*;
 
 /// MJD of a POSIX time (µs), whole days: 1970-01-01 is MJD 40587.
@@ -19,32 +18,22 @@ fn mjd_of(us: i64) -> i64 {
     40_587 + us.div_euclid(86_400_000_000)
 }
 
-/// The bundled table with every row after MJD `last` removed (MJD in columns 8–15, the
-/// IERS ReadMe's layout).
+/// The bundled table ending with the row of MJD `last`.
 fn trimmed(last: i64) -> Arc<Reducer> {
-    let finals = std::fs::read_to_string(eop_file()).expect("finals");
-    let text: String = finals
-        .lines()
-        .filter(|l| {
-            l.get(7..15)
-                .and_then(|m| m.trim().parse::<f64>().ok())
-                .is_some_and(|m| (m as i64) <= last)
-        })
-        .map(|l| format!("{l}\n"))
-        .collect();
     let leap = std::fs::read_to_string(eop_file().with_file_name("Leap_Second.dat")).ok();
-    let table = EopTable::from_files(&text, leap.as_deref()).expect("trimmed table");
+    let table =
+        EopTable::from_files(&trimmed_finals(last), leap.as_deref()).expect("trimmed table");
     assert_eq!(table.range().1, last, "the trimmed table's last row");
     Arc::new(Reducer::new(Earth::new(table), Refraction::None).expect("reducer"))
 }
 
-/// The rig's recordings through a pipeline; `at(k, pipeline)` is called before the k-th
-/// tracker observation (from 0). Outputs in order.
+/// The rig's recordings (100-frame windows, no refraction) through a pipeline starting on
+/// `first`; `at` as [`run_pipeline`].
 fn run(
     name: &str,
     rig: &Rig,
     first: Arc<Reducer>,
-    mut at: impl FnMut(usize, &mut pipeline::Pipeline),
+    at: impl FnMut(usize, &mut pipeline::Pipeline),
 ) -> Vec<serde_json::Value> {
     let rec = record(rig, &reducer(Refraction::None));
     let dir = scratch(name);
@@ -54,45 +43,7 @@ fn run(
         &rec,
         "[window]\nframes = 100\n[refraction]\nmodel = \"none\"\n",
     );
-    let cfg = Config::load(&path).expect("config");
-    let mut per = Vec::new();
-    for (i, s) in cfg.sources.iter().enumerate() {
-        let mut d =
-            pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
-        let Input::Replay { path, format, .. } = &s.input else {
-            panic!("not a replay source")
-        };
-        let (ev, _) = pipeline::recording::read_file(
-            path,
-            i,
-            *format,
-            s.transport(),
-            &s.filters,
-            first.earth().leaps(),
-            &mut d,
-            &mut |_| {},
-        )
-        .expect("read");
-        per.push(ev);
-    }
-    let mut p = pipeline::Pipeline::new(first, pipeline::Settings::from_config(&cfg));
-    let mut out = Vec::new();
-    let mut k = 0;
-    for e in pipeline::recording::merge(per) {
-        if matches!(e.obs, protocols::Observation::Attitude(_)) {
-            at(k, &mut p);
-            k += 1;
-        }
-        p.handle_observation(e.source, e.receive_us, e.obs);
-        while let Some(o) = p.poll_output() {
-            out.push(serde_json::from_str(&o.to_json()).expect("json"));
-        }
-    }
-    p.finish();
-    while let Some(o) = p.poll_output() {
-        out.push(serde_json::from_str(&o.to_json()).expect("json"));
-    }
-    out
+    run_pipeline(&path, first, at)
 }
 
 /// 300 frames at 5 Hz: three windows of 100 frames (20 s each).

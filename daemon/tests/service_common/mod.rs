@@ -422,3 +422,14 @@ pub fn wait_exit(
     }
     None
 }
+
+/// A `starfix simulate` rig.toml with `pace = PACE` after the `replay` line of each of `files`.
+pub fn paced(rig_toml: &str, files: &[&str], pace: &str) -> String {
+    let mut t = rig_toml.to_string();
+    for f in files {
+        let line = format!("replay = \"{f}\"");
+        assert!(t.contains(&line), "no {line} in {t}");
+        t = t.replace(&line, &format!("{line}\npace = \"{pace}\""));
+    }
+    t
+}

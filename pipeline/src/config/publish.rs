@@ -46,9 +46,10 @@ pub struct Publish {
 /// connection that sends nothing and watches nothing holds a task and a socket for nothing.
 pub const CLIENT_IDLE_S_DEFAULT: f64 = 600.0;
 
-/// Default `[publish] max_clients`: far more than a rig's monitors and loggers, far fewer
+/// Default `[publish] max_clients`: far more than a rig's monitors and loggers (the client
+/// test connects 100 at once), far fewer
 /// than the 1024 file descriptors systemd's default `LimitNOFILE` soft limit allows.
-pub const MAX_CLIENTS_DEFAULT: usize = 64;
+pub const MAX_CLIENTS_DEFAULT: usize = 256;
 
 pub(super) fn parse_publish(file: &str, t: Table, dir: &Path) -> Result<Publish, ConfigError> {
     let mut r = Reader::new(file, "publish", t);

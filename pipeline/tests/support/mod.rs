@@ -406,10 +406,21 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// Runs the in-process solve (config → recordings → pipeline) and returns the outputs.
 pub fn solve(config: &Path) -> Vec<serde_json::Value> {
-    use pipeline::config::{Config, Input};
-    let cfg = Config::load(config).expect("config");
+    let cfg = pipeline::config::Config::load(config).expect("config");
     cfg.for_solve().expect("for solve");
     let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
+    run_pipeline(config, std::sync::Arc::new(reducer), |_, _| {})
+}
+
+/// The configuration's recordings through a pipeline over `reducer`; `at(k, pipeline)` is
+/// called before the k-th tracker observation (from 0). The outputs, in order.
+pub fn run_pipeline(
+    config: &Path,
+    reducer: std::sync::Arc<Reducer>,
+    mut at: impl FnMut(usize, &mut pipeline::Pipeline),
+) -> Vec<serde_json::Value> {
+    use pipeline::config::{Config, Input};
+    let cfg = Config::load(config).expect("config");
     let mut per = Vec::new();
     for (i, s) in cfg.sources.iter().enumerate() {
         let mut d =
@@ -432,7 +443,12 @@ pub fn solve(config: &Path) -> Vec<serde_json::Value> {
     }
     let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
     let mut out = Vec::new();
+    let mut k = 0;
     for e in pipeline::recording::merge(per) {
+        if matches!(e.obs, protocols::Observation::Attitude(_)) {
+            at(k, &mut p);
+            k += 1;
+        }
         p.handle_observation(e.source, e.receive_us, e.obs);
         while let Some(o) = p.poll_output() {
             out.push(serde_json::from_str(&o.to_json()).expect("json"));
@@ -443,6 +459,21 @@ pub fn solve(config: &Path) -> Vec<serde_json::Value> {
         out.push(serde_json::from_str(&o.to_json()).expect("json"));
     }
     out
+}
+
+/// The bundled finals2000A.all with every row after MJD `last` removed (MJD in columns
+/// 8–15, the IERS ReadMe's layout): a table that ends when a test needs it to.
+pub fn trimmed_finals(last: i64) -> String {
+    let finals = std::fs::read_to_string(eop_file()).expect("finals");
+    finals
+        .lines()
+        .filter(|l| {
+            l.get(7..15)
+                .and_then(|m| m.trim().parse::<f64>().ok())
+                .is_some_and(|m| (m as i64) <= last)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect()
 }
 
 pub fn fixes(out: &[serde_json::Value]) -> Vec<&serde_json::Value> {
