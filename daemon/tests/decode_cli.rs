@@ -73,6 +73,10 @@ fn cia410_log() {
     assert_eq!(t["degraded"], false);
     let s = summary(&r);
     assert_eq!(s["frames"], 1);
+    // 0x191 is another node's TPDO: valid, not for us, so not an error.
+    assert_eq!(s["ignored"], 1);
+    assert_eq!(s["errors"], 0);
+    // The deprecated name, kept a release.
     assert_eq!(s["unknown"], 1);
     assert_eq!(s["can_records"], 2);
     assert_eq!(s["log"]["skipped_bytes"], 1);
@@ -121,11 +125,44 @@ fn time_logs() {
     assert_eq!(r.lines[0]["class"], "TIME");
     assert_eq!(r.lines[0]["time"], "2024-06-15T13:45:30.000000Z");
     assert_eq!(r.lines[0]["rx_time"], T0);
-    assert_eq!(summary(&r)["unknown"], 1);
+    assert_eq!(summary(&r)["ignored"], 1);
     let r = decode("canopen-time", &log, &["--cob-id", "0x100"]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     assert_eq!(r.lines[0]["time"], "2024-01-01T12:00:00.000000Z");
     assert_eq!(r.lines[0]["valid"], true);
+}
+
+#[test]
+fn real_receiver_nmea_counts_other_sentences_as_ignored() {
+    // Three epochs of a Furuno GT-88 from gpsd's regression logs
+    // (protocols/src/nmea/testdata/furuno-gt88.md): one $GNRMC and one $GPZDA per second
+    // among 18 or so other well-formed sentences ($GNGGA, $GNGNS, $GLGSV, $PERD…).
+    let file = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../protocols/src/nmea/testdata/furuno-gt88.nmea");
+    let sentences = std::fs::read_to_string(&file)
+        .unwrap()
+        .lines()
+        .filter(|l| l.starts_with('$'))
+        .count() as u64;
+    let r = decode("nmea", &file, &[]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let times: Vec<&str> = r.lines[..r.lines.len() - 1]
+        .iter()
+        .map(|l| {
+            assert_eq!(l["class"], "TIME");
+            assert_eq!(l["valid"], true);
+            l["time"].as_str().unwrap()
+        })
+        .collect();
+    // The log's own times (RMC then ZDA each second, 2022-07-31 12:02:13 to :15).
+    let want: Vec<String> = (13..=15)
+        .flat_map(|s| std::iter::repeat_n(format!("2022-07-31T12:02:{s}.000000Z"), 2))
+        .collect();
+    assert_eq!(times, want);
+    let s = summary(&r);
+    assert_eq!(s["frames"], want.len() as u64);
+    assert_eq!(s["errors"], 0, "{s}");
+    assert_eq!(s["ignored"], sentences - want.len() as u64, "{s}");
 }
 
 #[test]

@@ -262,7 +262,7 @@ enum Kind {
 ///
 /// Serial protocols take bytes ([`SourceDecoder::feed`]), CAN protocols frames
 /// ([`SourceDecoder::handle_can`]); input of the other transport yields nothing and is
-/// counted as `unknown`. Tilts come out with the configured [`Axes`] applied.
+/// counted as `ignored`. Tilts come out with the configured [`Axes`] applied.
 pub struct SourceDecoder {
     protocol: &'static str,
     kind: Kind,
@@ -502,7 +502,7 @@ impl SourceDecoder {
         obs.map(|o| self.orient(o))
     }
 
-    /// The inner decoder's counters (plus input of the wrong transport, as `unknown`).
+    /// The inner decoder's counters (plus input of the wrong transport, as `ignored`).
     pub fn stats(&self) -> &DecodeStats {
         &self.stats
     }
@@ -523,7 +523,7 @@ impl SourceDecoder {
             Kind::CanopenTime(d) => d.stats(),
         };
         let mut s = inner.clone();
-        s.unknown += self.misrouted;
+        s.ignored += self.misrouted;
         self.stats = s;
     }
 
@@ -597,7 +597,7 @@ mod tests {
         assert_eq!(d.stats().frames, 1);
         // Serial bytes into a CAN decoder are counted, not decoded.
         assert!(d.feed(b"junk").is_empty());
-        assert_eq!(d.stats().unknown, 1);
+        assert_eq!(d.stats().ignored, 1);
     }
 
     #[test]

@@ -54,7 +54,7 @@ pub trait CanDecoder {
     /// The typed frame this protocol yields.
     type Frame;
     /// Decodes one CAN frame. `None` when the frame is not for this decoder (counted as
-    /// `unknown`) or is bad (counted by kind).
+    /// `ignored`) or is bad (counted by kind).
     fn handle(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<Self::Frame>;
     /// What was decoded and dropped so far.
     fn stats(&self) -> &DecodeStats;

@@ -132,7 +132,7 @@ fn canopen_time_at_configured_cob_id() {
     assert!(d
         .handle(Id::Standard(StandardId::new(0x101).unwrap()), &data)
         .is_some());
-    assert_eq!(d.stats().unknown, 1);
+    assert_eq!(d.stats().ignored, 1);
 }
 
 #[test]

@@ -91,7 +91,7 @@ proptest! {
         // Every frame is accounted for exactly once by each decoder.
         let n = frames.len() as u64;
         for s in [cia.stats(), ssi2.stats(), ssi.stats(), td.stats(), ct.stats()] {
-            prop_assert_eq!(s.frames + s.errors(), n);
+            prop_assert_eq!(s.frames + s.dropped(), n);
         }
     }
 

@@ -37,7 +37,7 @@ fn nmea_counters() {
     );
     // Proprietary and other sentences.
     assert_eq!(
-        nmea_stats(&nmea_line("PUBX,04,120000.00,010424")).unknown,
+        nmea_stats(&nmea_line("PUBX,04,120000.00,010424")).ignored,
         1
     );
     // Missing checksum.
@@ -63,7 +63,7 @@ fn nivel_stats(bytes: &[u8]) -> DecodeStats {
 
 #[test]
 fn nivel_counters() {
-    assert_eq!(nivel_stats(b"\x16\x02C1N1 E:12\x03\r\n").unknown, 1);
+    assert_eq!(nivel_stats(b"\x16\x02C1N1 E:12\x03\r\n").ignored, 1);
     assert_eq!(nivel_stats(b"\x16\x02C1N1 X:1.2.3 Y:1\x03\r\n").invalid, 1);
     assert_eq!(nivel_stats(b"\x16\x02C1N1 X:inf Y:1\x03\r\n").invalid, 1);
     let mut long = b"\x16\x02".to_vec();
@@ -91,12 +91,12 @@ fn nivel_unit_conversions() {
 
 #[test]
 fn jewell_counters() {
-    // An acknowledgement-style frame (another command) with a good sum: unknown.
+    // An acknowledgement-style frame (another command) with a good sum: ignored (not for us).
     let mut ack = vec![0x68, 0x04, 0x01, 0x8C];
     ack.push(ack[1..].iter().fold(0u8, |s, &b| s.wrapping_add(b)));
     let mut d = jewell::JewellDecoder::new();
     assert!(d.feed(&ack).is_empty());
-    assert_eq!(d.stats().unknown, 1);
+    assert_eq!(d.stats().ignored, 1);
     // A BCD digit 0xA: invalid.
     let mut f = vec![0x68, 0x0D, 0x01, 0x84, 0x0A, 0, 0, 0, 0, 0, 0, 0, 0];
     f.push(f[1..].iter().fold(0u8, |s, &b| s.wrapping_add(b)));

@@ -130,14 +130,14 @@ fn sagitta_hand_built_frame_every_field() {
 }
 
 #[test]
-fn sagitta_counts_checksum_length_unknown() {
+fn sagitta_counts_checksum_length_ignored() {
     let good = sagitta_hand_frame();
     let mut bad_sum = good.clone();
     bad_sum[40] ^= 1;
     let mut short = good[..80].to_vec();
     let h = xxhash_rust::xxh32::xxh32(&short, 1425);
     short.extend(h.to_le_bytes());
-    // A temperature telemetry (id 0x1B in c2a-aobc's list) with a valid hash: unknown.
+    // A temperature telemetry (id 0x1B in c2a-aobc's list) with a valid hash: ignored (not for us).
     let mut other = vec![0x21, 0x84, 0x1B, 0, 1, 2, 3, 4];
     let h = xxhash_rust::xxh32::xxh32(&other, 1425);
     other.extend(h.to_le_bytes());
@@ -149,7 +149,7 @@ fn sagitta_counts_checksum_length_unknown() {
     assert_eq!(d.feed(&wire).len(), 1);
     let s = d.stats();
     assert_eq!(
-        (s.frames, s.bad_checksum, s.bad_length, s.unknown),
+        (s.frames, s.bad_checksum, s.bad_length, s.ignored),
         (1, 1, 1, 1)
     );
 }
@@ -241,7 +241,42 @@ fn nmea_capture_and_counts() {
     let s = d.stats();
     // The GGA line is the widely used example with checksum 0x47: a known sentence type
     // this decoder does not read.
-    assert_eq!((s.frames, s.unknown, s.bad_checksum), (2, 1, 1));
+    assert_eq!((s.frames, s.ignored, s.bad_checksum), (2, 1, 1));
+}
+
+#[test]
+fn nmea_real_receiver_sentences_are_ignored_not_errors() {
+    // Three epochs of a Furuno GT-88, verbatim from gpsd's regression log (provenance in
+    // nmea/testdata/furuno-gt88.md): per second one $GNRMC and one $GPZDA among GNS, GGA,
+    // GSA, GSV of three constellations and proprietary $PERD… sentences, all checksummed.
+    let log = std::fs::read(testdata("nmea/testdata/furuno-gt88.nmea")).unwrap();
+    let sentences = log.split(|&b| b == b'\n').filter(|l| l.starts_with(b"$")).count();
+    let mut d = nmea::NmeaDecoder::new();
+    let out = d.feed(&log);
+    // The log's own epochs: 2022-07-31 (RMC 310722, ZDA 31,07,2022) at 12:02:13, 14 and 15.
+    let got: Vec<_> = out
+        .iter()
+        .map(|s| (s.kind, s.talker, s.mark.second_of_day, s.mark.valid))
+        .collect();
+    let mut want = Vec::new();
+    for sec in 13..=15 {
+        let t = f64::from(12 * 3600 + 2 * 60 + sec);
+        want.push((nmea::SentenceKind::Rmc, *b"GN", t, true));
+        want.push((nmea::SentenceKind::Zda, *b"GP", t, true));
+    }
+    assert_eq!(got, want);
+    assert!(out
+        .iter()
+        .all(|s| (s.mark.year, s.mark.month, s.mark.day) == (2022, 7, 31)));
+    // ZDA's zone "+00,00".
+    assert!(out
+        .iter()
+        .filter(|s| s.kind == nmea::SentenceKind::Zda)
+        .all(|s| s.local_offset_min == Some(0)));
+    let st = d.stats();
+    assert_eq!(st.errors(), 0, "{st:?}");
+    assert_eq!(st.ignored, (sentences - want.len()) as u64, "{st:?}");
+    assert_eq!(st.frames + st.dropped(), sentences as u64);
 }
 
 #[test]
@@ -394,7 +429,7 @@ fn jsonl_line() {
     assert_eq!(s.len(), 1);
     check_native(&s[0]);
     let st = d.stats();
-    assert_eq!((st.frames, st.unknown, st.invalid), (1, 1, 2));
+    assert_eq!((st.frames, st.ignored, st.invalid), (1, 1, 2));
 }
 
 // ---------------------------------------------------------------------------------- stamped

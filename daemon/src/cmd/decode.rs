@@ -20,6 +20,8 @@ use pipeline::config::Transport;
 use pipeline::decoders::SourceDecoder;
 use pipeline::timefmt;
 
+use crate::publish::messages::decode_counts;
+
 /// Arguments of `starfix decode`.
 #[derive(Debug, clap::Args)]
 #[command(
@@ -138,13 +140,6 @@ fn scale_name(s: TimeScale) -> &'static str {
     }
 }
 
-fn counts_json(s: &protocols::DecodeStats) -> Map<String, Value> {
-    s.counts()
-        .iter()
-        .map(|(k, v)| (k.to_string(), Value::from(*v)))
-        .collect()
-}
-
 /// What the CAN log itself contained, beside the protocol's frames.
 #[derive(Default)]
 struct CanTally {
@@ -260,14 +255,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("reading {}", path.display()))?;
             let last: Vec<Record> = log.finish().into_iter().collect();
             on_records(last, &mut dec, &mut emit)?;
-            summary.extend(counts_json(dec.stats()));
+            summary.extend(decode_counts(dec.stats()));
             summary.insert("errors".into(), dec.stats().errors().into());
             summary.insert("can_records".into(), log.stats().frames.into());
             summary.insert("can_remote_frames".into(), tally.remote.into());
             summary.insert("can_fd_frames".into(), tally.fd.into());
             summary.insert("can_error_frames".into(), tally.error_frames.into());
             summary.insert("can_error_classes".into(), json!(tally.error_classes));
-            summary.insert("log".into(), Value::Object(counts_json(log.stats())));
+            summary.insert("log".into(), Value::Object(decode_counts(log.stats())));
         }
         Transport::Serial => {
             let mut first = true;
@@ -301,14 +296,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 Ok(())
             })
             .with_context(|| format!("reading {}", path.display()))?;
-            summary.extend(counts_json(dec.stats()));
+            summary.extend(decode_counts(dec.stats()));
             summary.insert("errors".into(), dec.stats().errors().into());
             summary.insert(
                 "format".into(),
                 if stamped.is_some() { "stamped" } else { "raw" }.into(),
             );
             if let Some(lines) = &stamped {
-                summary.insert("log".into(), Value::Object(counts_json(lines.stats())));
+                summary.insert("log".into(), Value::Object(decode_counts(lines.stats())));
             }
         }
     }

@@ -134,12 +134,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let s = &cfg.sources[*i];
             let d = decoders[*i].stats();
             eprintln!(
-                "  {}: {} ({}), {} frames decoded, {} dropped by the decoder, {} untimed",
+                "  {}: {} ({}), {} frames decoded, {} dropped by the decoder as errors, \
+                 {} ignored (valid, not for this source), {} untimed",
                 s.name,
                 s.protocol,
                 st.format.unwrap_or("?"),
                 d.frames,
                 d.errors(),
+                d.ignored,
                 st.untimed + c.untimed.get(*i).copied().unwrap_or(0)
             );
         }

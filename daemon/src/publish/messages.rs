@@ -8,7 +8,8 @@
 use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use serde_json::{json, Value};
+use protocols::DecodeStats;
+use serde_json::{json, Map, Value};
 
 /// Protocol version of the request/response language (gpsd's `proto_major/minor`).
 pub const PROTO_MAJOR: u32 = 1;
@@ -77,6 +78,19 @@ pub fn version() -> Event {
             "proto_minor": PROTO_MINOR,
         }),
     )
+}
+
+/// A decoder's counters as JSON members (`SOURCE`'s `decode`, `starfix decode`'s `SUMMARY`),
+/// plus `unknown`, the deprecated name of `ignored` (what both carried before 0.2; kept a
+/// release so scripts reading it do not break, per the stream conventions: only add fields).
+pub fn decode_counts(s: &DecodeStats) -> Map<String, Value> {
+    let mut m: Map<String, Value> = s
+        .counts()
+        .iter()
+        .map(|(k, v)| (k.to_string(), Value::from(*v)))
+        .collect();
+    m.insert("unknown".into(), s.ignored.into());
+    m
 }
 
 /// An `ERROR` object for a bad request.

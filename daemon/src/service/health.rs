@@ -10,9 +10,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Instant, SystemTime};
 
 use protocols::DecodeStats;
-use serde_json::{json, Map, Value};
+use serde_json::{json, Value};
 
-use crate::publish::messages::{iso_utc, Event};
+use crate::publish::messages::{decode_counts, iso_utc, Event};
 
 /// Where a source stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -194,10 +194,7 @@ impl SourceHealth {
     /// The `SOURCE` object; `clock` is the pipeline's clock state for this source, if any.
     pub fn to_json(&self, clock: Option<Value>) -> Value {
         let g = self.lock();
-        let mut decode = Map::new();
-        for (k, v) in g.decode.counts() {
-            decode.insert(k.to_string(), json!(v));
-        }
+        let decode = decode_counts(&g.decode);
         let mut o = json!({
             "class": "SOURCE",
             "name": self.info.name,
@@ -211,6 +208,7 @@ impl SourceHealth {
             "fps": (g.fps * 10.0).round() / 10.0,
             "bytes": g.bytes,
             "errors": g.decode.errors(),
+            "ignored": g.decode.ignored,
             "dropped": g.dropped,
             "reconnects": g.reconnects,
             "last_seen": g.last_seen.map(iso_utc),
@@ -369,5 +367,27 @@ mod tests {
         h.record_read(10, 20, SystemTime::now(), &DecodeStats::default());
         h.tick(t0 + std::time::Duration::from_secs(2));
         assert_eq!(h.to_json(None)["fps"], 10.0);
+    }
+
+    #[test]
+    fn source_counts_valid_but_not_for_us_apart_from_errors() {
+        use protocols::Decoder;
+        // A real receiver's output (gpsd's Furuno GT-88 log, three epochs): 6 ZDA/RMC among
+        // 53 other well-formed sentences; then one sentence with a broken checksum (the
+        // protocol-facts.md ZDA whose `*60` should be `*68`).
+        let mut d = protocols::nmea::NmeaDecoder::new();
+        let n = d
+            .feed(include_bytes!("../../../protocols/src/nmea/testdata/furuno-gt88.nmea"))
+            .len();
+        d.feed(b"$GPZDA,201530.18,04,07,2002,01,00*60\r\n");
+        let h = SourceHealth::new(info());
+        h.record_read(0, n, SystemTime::now(), d.stats());
+        let j = h.to_json(None);
+        assert_eq!(j["frames"], 6);
+        assert_eq!(j["ignored"], 53);
+        assert_eq!(j["errors"], 1);
+        assert_eq!(j["decode"]["bad_checksum"], 1);
+        assert_eq!(j["decode"]["ignored"], 53);
+        assert_eq!(j["decode"]["unknown"], 53, "the deprecated name stays a release");
     }
 }

@@ -38,5 +38,5 @@ fuzz_target!(|data: &[u8]| {
         rest = &tail[len..];
     }
     let s = dec.stats();
-    assert_eq!(s.frames + s.errors(), n);
+    assert_eq!(s.frames + s.dropped(), n);
 });

@@ -36,7 +36,7 @@ fuzz_target!(|data: &[u8]| {
         rest = &tail[len..];
     }
     let s = dec.stats();
-    assert_eq!(s.frames + s.errors(), n);
+    assert_eq!(s.frames + s.dropped(), n);
 });
 
 fn cfg() -> protocols::cia410::Cia410Config {

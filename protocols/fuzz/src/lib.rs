@@ -42,5 +42,5 @@ where
         rest = &tail[len..];
     }
     let s = dec.stats();
-    assert_eq!(s.frames + s.errors(), n);
+    assert_eq!(s.frames + s.dropped(), n);
 }

@@ -29,7 +29,7 @@ impl TimeOfDay {
     }
 }
 
-/// Decodes TIME frames at one COB-ID (0x100 by default). Other ids count as `unknown`, a
+/// Decodes TIME frames at one COB-ID (0x100 by default). Other ids count as `ignored`, a
 /// payload other than 6 bytes as `bad_length`, milliseconds ≥ 86 401 000 as `invalid`.
 #[derive(Debug, Clone)]
 pub struct CanopenTimeDecoder {
@@ -59,7 +59,7 @@ impl CanDecoder for CanopenTimeDecoder {
 
     fn handle(&mut self, id: Id, data: &[u8]) -> Option<TimeOfDay> {
         if id != Id::Standard(self.cob_id) {
-            self.stats.unknown += 1;
+            self.stats.ignored += 1;
             return None;
         }
         match TimeOfDay::from_payload(data) {

@@ -5,7 +5,7 @@ use embedded_can::Id;
 use super::frame::{Cia410Config, SlopeWidth, Slopes};
 use crate::{CanDecoder, DecodeStats};
 
-/// Decodes the TPDO of one configured node; every other id counts as `unknown`, a payload
+/// Decodes the TPDO of one configured node; every other id counts as `ignored`, a payload
 /// that is neither 4 nor 8 bytes (or not the configured width) as `bad_length`.
 #[derive(Debug, Clone)]
 pub struct Cia410Decoder {
@@ -61,7 +61,7 @@ impl CanDecoder for Cia410Decoder {
 
     fn handle(&mut self, id: Id, data: &[u8]) -> Option<Slopes> {
         if !matches!(id, Id::Standard(s) if s.as_raw() == self.config.cob_id()) {
-            self.stats.unknown += 1;
+            self.stats.ignored += 1;
             return None;
         }
         match slopes(&self.config, data) {

@@ -188,12 +188,12 @@ pub struct SlopeConfig {
 }
 
 /// Whether `id` is an extended id carrying `pgn` from the configured source; counts
-/// `unknown` otherwise.
+/// `ignored` otherwise.
 fn accept(config: &SlopeConfig, stats: &mut DecodeStats, id: Id, pgn: u32) -> bool {
     let ok = J1939Id::from_can(id)
         .is_some_and(|j| j.pgn == pgn && config.source_address.is_none_or(|sa| sa == j.source));
     if !ok {
-        stats.unknown += 1;
+        stats.ignored += 1;
     }
     ok
 }
@@ -248,7 +248,7 @@ j1939_decoder!(
     Ssi2,
     PGN_SSI2,
     "Decodes SSI2 (PGN 61481). Not-available or error angles, and a figure of merit \"error\", \
-     drop the frame (`not_available`); other PGNs and senders count as `unknown`."
+     drop the frame (`not_available`); other PGNs and senders count as `ignored`."
 );
 j1939_decoder!(
     SsiDecoder,

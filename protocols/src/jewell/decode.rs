@@ -10,7 +10,7 @@ pub const MAX_LEN: u8 = 32;
 /// Decodes Jewell frames into [`Reading`]s.
 ///
 /// Counts: `bad_length` (a LEN under 4 or over [`MAX_LEN`], or a reading whose LEN is not
-/// 13), `bad_checksum`, `unknown` (a checksummed frame of another command, e.g. the
+/// 13), `bad_checksum`, `ignored` (a checksummed frame of another command, e.g. the
 /// acknowledgement of a mode command), `invalid` (a BCD digit above 9),
 /// `resyncs`/`skipped_bytes`. After a bad length or checksum the search restarts one byte
 /// after the false start byte, so a frame inside the rejected span is still found.
@@ -55,7 +55,7 @@ fn step(b: &[u8], stats: &mut DecodeStats) -> Step<Reading> {
         return Step::Skip(1);
     }
     if b[3] != READING_CMD {
-        stats.unknown += 1;
+        stats.ignored += 1;
         return Step::Frame(total, None);
     }
     if len != READING_LEN {

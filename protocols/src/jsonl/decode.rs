@@ -11,7 +11,7 @@ pub const MAX_LINE: usize = 4096;
 /// Decodes JSON lines into [`Solution`]s.
 ///
 /// Counts: `invalid` (not JSON, not an object, a required key missing, a value of the wrong
-/// type or out of range), `unknown` (an object whose `class` is not `"ATTITUDE"`), `overflow`
+/// type or out of range), `ignored` (an object whose `class` is not `"ATTITUDE"`), `overflow`
 /// (a line over [`MAX_LINE`]; the rest of it is skipped). Blank lines are ignored; a final
 /// line without a newline is held until its newline arrives.
 #[derive(Debug, Clone, Default)]
@@ -101,7 +101,7 @@ impl Decoder for JsonlDecoder {
                     stats.frames += 1;
                     out.push(s);
                 }
-                Err(Refusal::Unknown) => stats.unknown += 1,
+                Err(Refusal::Unknown) => stats.ignored += 1,
                 Err(Refusal::Invalid) => stats.invalid += 1,
             }
         });

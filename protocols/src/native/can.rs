@@ -65,7 +65,7 @@ struct Set {
 /// `version | payload (60) | CRC-16 little-endian`. Frames of a set may arrive in any order; a
 /// frame of another counter value abandons the set in progress.
 ///
-/// Counts: `unknown` (another id), `bad_length` (a classic frame not 8 bytes, an FD frame not
+/// Counts: `ignored` (another id), `bad_length` (a classic frame not 8 bytes, an FD frame not
 /// 64, or an incomplete set abandoned), `invalid` (index > 8, version other than 1, a payload
 /// field out of range), `bad_checksum` (set CRC-16).
 #[derive(Debug, Clone)]
@@ -163,7 +163,7 @@ impl CanDecoder for NativeCanDecoder {
             }
             self.payload(data[0], &data[FD_PAYLOAD_AT..])
         } else {
-            self.stats.unknown += 1;
+            self.stats.ignored += 1;
             None
         }
     }

@@ -9,7 +9,7 @@ pub const MAX_TEXT: usize = 128;
 
 /// Decodes Nivel responses into [`Reading`]s.
 ///
-/// Counts: `unknown` (a frame with no `X:` — another reply), `invalid` (a measurement with an
+/// Counts: `ignored` (a frame with no `X:` — another reply), `invalid` (a measurement with an
 /// unreadable id or number), `overflow` (no ETX within [`MAX_TEXT`]), `resyncs`/`skipped_bytes`
 /// (bytes outside frames, except the two trailing bytes after each ETX).
 #[derive(Debug, Clone)]
@@ -89,7 +89,7 @@ impl Decoder for NivelDecoder {
                     self.stats.frames += 1;
                     out.push(r);
                 }
-                Err(true) => self.stats.unknown += 1,
+                Err(true) => self.stats.ignored += 1,
                 Err(false) => self.stats.invalid += 1,
             }
             self.trailer = 2;

@@ -9,10 +9,11 @@ pub const MAX_LINE: usize = 160;
 
 /// Decodes ZDA and RMC sentences into [`TimeSentence`]s.
 ///
-/// Counts: `bad_checksum` (wrong or missing `*hh`), `unknown` (any other sentence, talker or
-/// proprietary), `not_available` (empty time or date: no fix yet), `invalid` (an unreadable
-/// or out-of-range field), `overflow` (no line end within [`MAX_LINE`]),
-/// `resyncs`/`skipped_bytes` (bytes outside sentences; a `$` inside a sentence restarts it).
+/// Counts: `bad_checksum` (wrong or missing `*hh`), `ignored` (any other well-formed sentence,
+/// talker or proprietary: not an error), `not_available` (empty time or date: no fix yet),
+/// `invalid` (an unreadable or out-of-range field), `overflow` (no line end within
+/// [`MAX_LINE`]), `resyncs`/`skipped_bytes` (bytes outside sentences; a `$` inside a
+/// sentence restarts it).
 #[derive(Debug, Clone, Default)]
 pub struct NmeaDecoder {
     line: Vec<u8>,
@@ -68,7 +69,7 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
         [a, b, b'Z', b'D', b'A'] if *a != b'P' => ([*a, *b], SentenceKind::Zda),
         [a, b, b'R', b'M', b'C'] if *a != b'P' => ([*a, *b], SentenceKind::Rmc),
         _ => {
-            stats.unknown += 1;
+            stats.ignored += 1;
             return None;
         }
     };

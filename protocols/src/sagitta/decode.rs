@@ -12,7 +12,7 @@ pub const MAX_FRAME: usize = 1024;
 /// Decodes a Sagitta byte stream into [`Solution`] frames.
 ///
 /// Counts: `bad_checksum` (XXH32 mismatch), `bad_length` (a solution id with the wrong
-/// length, or a frame too short to hold a hash), `unknown` (a well-formed frame of another
+/// length, or a frame too short to hold a hash), `ignored` (a well-formed frame of another
 /// type or telemetry id), `invalid` (a bad SLIP escape), `overflow` (a body over
 /// [`MAX_FRAME`]), `resyncs`/`skipped_bytes` (bytes between delimiters that do not start with
 /// the tracker address — noise, or the tail of a frame whose start was missed).
@@ -54,7 +54,7 @@ fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
     let is_solution = MessageType::from_byte(b[1]).is_some() && b[2] == SOLUTION_ID;
     if !is_solution {
         if sum_ok {
-            stats.unknown += 1;
+            stats.ignored += 1;
         } else {
             stats.bad_checksum += 1;
         }
