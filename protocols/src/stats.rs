@@ -95,7 +95,12 @@ mod tests {
         // The five broken or unusable frames, not the five ignored ones.
         assert_eq!(s.errors(), 5);
         assert_eq!(s.dropped(), 10);
-        let named: u64 = s.counts().iter().filter(|(k, _)| *k == "ignored").map(|c| c.1).sum();
+        let named: u64 = s
+            .counts()
+            .iter()
+            .filter(|(k, _)| *k == "ignored")
+            .map(|c| c.1)
+            .sum();
         assert_eq!(named, 5);
     }
 }

@@ -250,7 +250,10 @@ fn nmea_real_receiver_sentences_are_ignored_not_errors() {
     // nmea/testdata/furuno-gt88.md): per second one $GNRMC and one $GPZDA among GNS, GGA,
     // GSA, GSV of three constellations and proprietary $PERD… sentences, all checksummed.
     let log = std::fs::read(testdata("nmea/testdata/furuno-gt88.nmea")).unwrap();
-    let sentences = log.split(|&b| b == b'\n').filter(|l| l.starts_with(b"$")).count();
+    let sentences = log
+        .split(|&b| b == b'\n')
+        .filter(|l| l.starts_with(b"$"))
+        .count();
     let mut d = nmea::NmeaDecoder::new();
     let out = d.feed(&log);
     // The log's own epochs: 2022-07-31 (RMC 310722, ZDA 31,07,2022) at 12:02:13, 14 and 15.

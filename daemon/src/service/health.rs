@@ -377,7 +377,9 @@ mod tests {
         // protocol-facts.md ZDA whose `*60` should be `*68`).
         let mut d = protocols::nmea::NmeaDecoder::new();
         let n = d
-            .feed(include_bytes!("../../../protocols/src/nmea/testdata/furuno-gt88.nmea"))
+            .feed(include_bytes!(
+                "../../../protocols/src/nmea/testdata/furuno-gt88.nmea"
+            ))
             .len();
         d.feed(b"$GPZDA,201530.18,04,07,2002,01,00*60\r\n");
         let h = SourceHealth::new(info());
@@ -388,6 +390,9 @@ mod tests {
         assert_eq!(j["errors"], 1);
         assert_eq!(j["decode"]["bad_checksum"], 1);
         assert_eq!(j["decode"]["ignored"], 53);
-        assert_eq!(j["decode"]["unknown"], 53, "the deprecated name stays a release");
+        assert_eq!(
+            j["decode"]["unknown"], 53,
+            "the deprecated name stays a release"
+        );
     }
 }
