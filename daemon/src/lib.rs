@@ -6,6 +6,18 @@
 //! host's clock. Decoding, the clock model, windows and the FIX objects live in the pipeline
 //! crate, which cannot reach any of them; here they are driven, never reimplemented.
 
+/// The build's source revision (`daemon/build.rs`): the abbreviated git commit, with
+/// `-dirty` when the checkout had changes, or `unknown` (built outside a checkout).
+pub const REV: &str = env!("STARFIX_REV");
+
+/// What `--version` prints after the program name: the release and the revision.
+pub const LONG_VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (rev ",
+    env!("STARFIX_REV"),
+    ")"
+);
+
 pub mod cmd;
 pub mod exit;
 pub mod logging;

@@ -7,7 +7,7 @@ use daemon::cmd;
 
 /// starfix tools: solve recordings, budget errors, decode, simulate and replay.
 #[derive(Debug, Parser)]
-#[command(name = "starfix", version, about)]
+#[command(name = "starfix", version = daemon::LONG_VERSION, about)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

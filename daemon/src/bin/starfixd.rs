@@ -11,7 +11,7 @@ use pipeline::config::Config;
 /// starfixd: astronomical latitude, longitude and azimuth from a star tracker and an
 /// inclinometer, served as gpsd-style JSON.
 #[derive(Debug, Parser)]
-#[command(name = "starfixd", version)]
+#[command(name = "starfixd", version = daemon::LONG_VERSION)]
 struct Cli {
     /// The rig configuration (TOML).
     #[arg(

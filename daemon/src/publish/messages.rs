@@ -66,14 +66,15 @@ pub fn iso_from_micros(micros: i64) -> String {
     pipeline::timefmt::iso_posix_micros(micros, false)
 }
 
-/// The `VERSION` object sent to every client on connect.
+/// The `VERSION` object sent to every client on connect: `release` is the crate version,
+/// `rev` the build's source revision (as gpsd's).
 pub fn version() -> Event {
     Event::new(
         "VERSION",
         &json!({
             "class": "VERSION",
             "release": env!("CARGO_PKG_VERSION"),
-            "rev": env!("CARGO_PKG_VERSION"),
+            "rev": crate::REV,
             "proto_major": PROTO_MAJOR,
             "proto_minor": PROTO_MINOR,
         }),
