@@ -143,6 +143,117 @@ fn without_monte_carlo_there_are_no_mc_fields_and_plots_are_written() {
     }
 }
 
+/// `(attributes, text)` of every `<text>` element of an SVG written by plotters.
+fn svg_texts(svg: &str) -> Vec<(&str, &str)> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| {
+            let (attrs, rest) = t.split_once('>')?;
+            Some((attrs, rest.split_once("</text>")?.0.trim()))
+        })
+        .collect()
+}
+
+/// The points of every polyline drawn with `stroke-width="w"`.
+fn svg_polylines(svg: &str, w: u32) -> Vec<Vec<(f64, f64)>> {
+    let mark = format!("stroke-width=\"{w}\" points=\"");
+    svg.split("<polyline")
+        .filter_map(|p| {
+            let pts = p.split_once(mark.as_str())?.1.split_once('"')?.0;
+            Some(
+                pts.split_whitespace()
+                    .filter_map(|xy| {
+                        let (x, y) = xy.split_once(',')?;
+                        Some((x.parse().ok()?, y.parse().ok()?))
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_plot_of_a_long_window_shows_the_attitude_dependence() {
+    // Issue 15: over 300 frames the curves sit at ~1.16 km with a few per cent of attitude
+    // dependence; on an axis from 0 they were flat lines under the legend.
+    let cfg = write("rig300.toml", &RIG.replace("frames = 1", "frames = 300"));
+    let svg_path = cfg.with_file_name("fig5-300.svg");
+    let out = budget(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+        "--plot",
+        svg_path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let all = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["source"] == "all")
+        .unwrap();
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    let texts = svg_texts(&svg);
+    // The title says what was evaluated: the window and every [errors] value of RIG.
+    let head = format!("{} {}", texts[0].1, texts[1].1);
+    for want in [
+        "300 frames",
+        "15″ cross",
+        "100″ roll",
+        "accelerometer 100 µg",
+        "alignment 0.01°",
+        "gravity 50 µg",
+        "clock 0.5 s",
+    ] {
+        assert!(head.contains(want), "{want:?} not in {head:?}");
+    }
+    // The y axes are fitted: the roll and pitch panels pass through the configured level
+    // attitude, where σ is the `all` row (≈ 1159 m N, 1174 m E), and an axis from 0 would
+    // have a 0 tick. The y ticks (right-aligned labels) lie above 95 % of that σ and span
+    // less than a tenth of it (the curves move by ~25 m).
+    let lowest = all["sigma_n_m"]
+        .as_f64()
+        .unwrap()
+        .min(all["sigma_e_m"].as_f64().unwrap());
+    let y_ticks: Vec<f64> = texts
+        .iter()
+        .filter(|(a, _)| a.contains("text-anchor=\"end\""))
+        .filter_map(|(_, t)| t.parse().ok())
+        .collect();
+    assert!(!y_ticks.is_empty());
+    let (lo, hi) = y_ticks
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), t| (a.min(*t), b.max(*t)));
+    assert!(
+        lo > 0.95 * lowest && hi - lo < 0.1 * lowest,
+        "y ticks {y_ticks:?}"
+    );
+    // The legend (the 3 px samples) is above every curve (2 px: σN, σE in three panels).
+    let curves = svg_polylines(&svg, 2);
+    assert_eq!(curves.len(), 6);
+    let legend = svg_polylines(&svg, 3);
+    assert_eq!(legend.len(), 2);
+    let legend_low = legend
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .fold(f64::MIN, f64::max);
+    let curve_top = curves
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .fold(f64::MAX, f64::min);
+    assert!(
+        legend_low + 10.0 < curve_top,
+        "legend at y {legend_low}, a curve at {curve_top}"
+    );
+}
+
 #[test]
 fn configuration_errors_exit_78_naming_file_and_key() {
     let no_budget = write("nobudget.toml", RIG.split("[budget]").next().unwrap());

@@ -77,7 +77,10 @@ fn version_over_tcp_names_the_git_revision() {
 
 #[test]
 fn version_flag_names_release_and_revision() {
-    for bin in [env!("CARGO_BIN_EXE_starfixd"), env!("CARGO_BIN_EXE_starfix")] {
+    for bin in [
+        env!("CARGO_BIN_EXE_starfixd"),
+        env!("CARGO_BIN_EXE_starfix"),
+    ] {
         let out = Command::new(bin).arg("--version").output().unwrap();
         assert!(out.status.success());
         let text = String::from_utf8_lossy(&out.stdout);

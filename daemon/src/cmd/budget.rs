@@ -14,7 +14,7 @@ use fusion::solver::Mount;
 use fusion::tilt::Tilt;
 use serde::Serialize;
 
-use crate::plot::{self, Panel};
+use crate::plot::{self, Figure, Panel, PanelRow};
 use pipeline::config::Config;
 use pipeline::ConfigError;
 
@@ -162,8 +162,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
 
     if let Some(path) = &args.plot {
-        let panels = fig5_panels(&s).map_err(as_config)?;
-        plot::fig5(path, &panels)?;
+        let fig = fig5(&s).map_err(as_config)?;
+        plot::fig5(path, &fig)?;
         if !args.json {
             println!("plot: {}", path.display());
         }
@@ -205,6 +205,35 @@ fn print_table(s: &Setup, rows: &[Row], mc: Option<usize>) {
         }
         println!();
     }
+}
+
+/// The figure: its title states the window and the error configuration, so a plot read on
+/// its own says what it is; one row of single-face panels.
+fn fig5(s: &Setup) -> Result<Figure, fusion::Error> {
+    let e = &s.spec;
+    let window = match s.avg.frames {
+        1 => "one frame".to_string(),
+        n => format!("a window of {n} frames"),
+    };
+    Ok(Figure {
+        title: format!("1σ north and east error against attitude (paper Fig. 5), {window}"),
+        subtitle: format!(
+            "[errors] tracker {}″ cross, {}″ roll · accelerometer {} µg · alignment {}° · \
+             gravity {} µg · clock {} s — at φ {:.3}°, λ {:.3}°",
+            e.tracker_cross_arcsec,
+            e.tracker_roll_arcsec,
+            e.accel_ug,
+            e.alignment_deg,
+            e.gravity_ug,
+            e.clock_s,
+            s.rig.lat.to_degrees(),
+            s.rig.lon.to_degrees(),
+        ),
+        rows: vec![PanelRow {
+            label: "single face".into(),
+            panels: fig5_panels(s)?,
+        }],
+    })
 }
 
 /// The paper's three panels: roll at pitch 0 and azimuth 0; pitch at roll 0 and azimuth 0;
