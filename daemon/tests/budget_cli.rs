@@ -55,6 +55,23 @@ fn budget(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// `starfix budget --json --plot PLOT` on `cfg`: must succeed; the JSON it printed.
+fn json_and_plot(cfg: &std::path::Path, plot: &std::path::Path) -> Value {
+    let out = budget(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn check(got: f64, want: f64, rel: f64, what: &str) {
     if want == 0.0 {
         assert!(got.abs() < 1e-3, "{what}: {got}");
@@ -115,19 +132,7 @@ fn without_monte_carlo_there_are_no_mc_fields_and_plots_are_written() {
     let svg = cfg.with_file_name("fig5.svg");
     let png = cfg.with_file_name("fig5.png");
     for plot in [&svg, &png] {
-        let out = budget(&[
-            "--config",
-            cfg.to_str().unwrap(),
-            "--json",
-            "--plot",
-            plot.to_str().unwrap(),
-        ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = json_and_plot(&cfg, plot);
         for row in v["rows"].as_array().unwrap() {
             assert!(row.get("mc_sigma_n_m").is_none() && row.get("mc_sigma_e_m").is_none());
         }
@@ -178,19 +183,7 @@ fn the_plot_of_a_long_window_shows_the_attitude_dependence() {
     // dependence; on an axis from 0 they were flat lines under the legend.
     let cfg = write("rig300.toml", &RIG.replace("frames = 1", "frames = 300"));
     let svg_path = cfg.with_file_name("fig5-300.svg");
-    let out = budget(&[
-        "--config",
-        cfg.to_str().unwrap(),
-        "--json",
-        "--plot",
-        svg_path.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json_and_plot(&cfg, &svg_path);
     let all = v["rows"]
         .as_array()
         .unwrap()

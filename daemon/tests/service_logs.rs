@@ -89,25 +89,29 @@ impl Drop for Running {
     }
 }
 
-#[test]
-fn log_piped_off_a_terminal_has_no_colour() {
-    let (_dir, cfg) = rig("logs-pipe");
-    // TERM says a colour terminal and NO_COLOR is unset: only "stderr is not a terminal"
-    // can keep the escapes out.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_starfixd"))
+/// starfixd on `cfg` with stderr to `stderr` (a pipe, a file). TERM says a colour terminal
+/// and NO_COLOR is unset: only "stderr is not a terminal" can keep the escapes out.
+fn off_a_terminal(cfg: &Path, stderr: Stdio) -> Running {
+    let child = Command::new(env!("CARGO_BIN_EXE_starfixd"))
         .arg("--config")
-        .arg(&cfg)
+        .arg(cfg)
         .env("TERM", "xterm-256color")
         .env_remove("NO_COLOR")
         .env_remove("JOURNAL_STREAM")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(stderr)
         .spawn()
         .expect("spawn starfixd");
-    let err = collect(child.stderr.take().unwrap());
     let pid = Some(child.id());
-    let run = Running { child, pid };
+    Running { child, pid }
+}
+
+#[test]
+fn log_piped_off_a_terminal_has_no_colour() {
+    let (_dir, cfg) = rig("logs-pipe");
+    let mut run = off_a_terminal(&cfg, Stdio::piped());
+    let err = collect(run.child.stderr.take().unwrap());
     let log = wait_for(&err, SERVING);
     run.stop();
     let text = String::from_utf8_lossy(&log);
@@ -119,19 +123,7 @@ fn log_piped_off_a_terminal_has_no_colour() {
 fn log_redirected_to_a_file_has_no_colour() {
     let (dir, cfg) = rig("logs-file");
     let file = dir.join("starfixd.log");
-    let child = Command::new(env!("CARGO_BIN_EXE_starfixd"))
-        .arg("--config")
-        .arg(&cfg)
-        .env("TERM", "xterm-256color")
-        .env_remove("NO_COLOR")
-        .env_remove("JOURNAL_STREAM")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&file).unwrap())
-        .spawn()
-        .expect("spawn starfixd");
-    let pid = Some(child.id());
-    let run = Running { child, pid };
+    let run = off_a_terminal(&cfg, std::fs::File::create(&file).unwrap().into());
     let t0 = Instant::now();
     while !std::fs::read_to_string(&file)
         .unwrap_or_default()
