@@ -15,6 +15,7 @@ pub mod error;
 pub mod fix;
 pub mod karcher;
 pub mod rotation;
+pub mod session;
 pub mod solver;
 pub mod starfield;
 pub mod tilt;

@@ -1,0 +1,497 @@
+//! The session adjustment: the windows of one station, measured in several faces (rig
+//! azimuths), combined into one position while the body-fixed tilt bias is estimated instead
+//! of carried as error.
+//!
+//! **The bias.** The inclinometer's zero offset and the tracker mount's misalignment about the
+//! body's two horizontal axes act alike: both turn the body frame the solve assumes against
+//! the one the tracker sees, by a rotation fixed in the body. Measurement cannot tell them
+//! apart and need not: both are one offset `b = (b_roll, b_pitch)` of the tilt the solve
+//! uses (eq. 12 with `Rx(φb − b_roll)ᵀ Ry(θb − b_pitch)ᵀ`). In the local level frame the same
+//! `b` moves the solved position along a direction that turns with the rig's azimuth, so
+//! windows 180° apart are moved oppositely, and the adjustment separates `b` from the
+//! position.
+//!
+//! **The design is exact for each window's own attitude.** A window is entered by what it
+//! solved: (φ, λ, ψb) and the tilt it used. Its Earth-fixed tracker attitude follows from them
+//! exactly (`solver::forward`, the inverse of `solver::solve`), so the position the window
+//! would have solved with its tilt corrected by `b` is
+//! `q(b) = solve(forward(φ, λ, tilt, ψb), tilt − b)` ([`corrected`]) — the real solve, not a
+//! level-rig approximation. Its Jacobian ([`tilt_design`]) is a central difference of that same
+//! solve. The adjustment is Gauss–Newton on `q_i(b) = p + e_i` over (p, b), relinearised at
+//! each step (46″ of bias converges in two steps to below 1e-9″).
+//!
+//! **Weights and what stays in σ.** Each window is weighted by its white-noise covariance only
+//! (tracker σc, σb and accelerometer σa, averaged over the window): these are independent
+//! between windows. Level-frame biases are common to every window of the session and are not
+//! cancelled by turning the rig: the gravity deflection σg and the clock σT move every window's
+//! position the same way whatever its azimuth. Their covariance (the mean of the windows') is
+//! added to the result. The misalignment about the body's vertical axis moves the azimuth; its
+//! small leak into position on a tilted rig turns with the rig like `b` and is absorbed in it.
+//!
+//! **Modes.** Two or more faces: (p, b) estimated, `2n − 4` degrees of freedom. A known point
+//! (astronomical φ, λ given): `b` estimated from any number of faces, `2n − 2` dof, and the
+//! common level-frame covariance propagated into `b`. One face and no known point: `b` is
+//! not separable from p; the weighted mean with every bias kept in σ, `2n − 2` dof.
+//!
+//! The residual χ² is tested with [`Consistency::test`] (Wilson–Hilferty; a flag when the
+//! upper tail probability is below [`Consistency::ALPHA`] = 1e-3).
+
+use nalgebra::{Matrix2, Matrix3, Matrix4, SMatrix, Vector2, Vector4};
+
+use crate::covariance::{Consistency, Rig, EARTH_RADIUS_M};
+use crate::solver::{self, wrap_pi, Mount, Solution};
+use crate::tilt::Tilt;
+use crate::Error;
+
+/// Step of the central differences, radians (truncation ~h² relative, rounding ~1e-10).
+const H: f64 = 1e-6;
+
+/// One window as the adjustment needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    /// What the window solved: astronomical latitude, longitude and azimuth of body +x.
+    pub solution: Solution,
+    /// The tilt it solved with (after any calibration already applied).
+    pub tilt: Tilt,
+    /// White-noise-only covariance of (north m, east m).
+    pub white: Matrix2<f64>,
+    /// Level-frame bias covariance (gravity, clock) of (north m, east m): common to a session.
+    pub level: Matrix2<f64>,
+    /// Every bias the window's published covariance carries (its covariance less `white`).
+    pub bias: Matrix2<f64>,
+    /// The face the window belongs to (index into the caller's faces).
+    pub face: usize,
+}
+
+/// How the session was adjusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Two or more faces: position and bias estimated.
+    Faces,
+    /// A known point: the bias estimated, the position given.
+    KnownPoint,
+    /// One face, no known point: the weighted mean, biases kept in σ.
+    SingleFace,
+}
+
+/// The adjusted session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adjustment {
+    /// How it was adjusted.
+    pub mode: Mode,
+    /// Astronomical latitude and longitude, radians.
+    pub lat: f64,
+    /// Longitude, radians, (−π, π].
+    pub lon: f64,
+    /// Covariance of (north m, east m), the level-frame biases included.
+    pub cov: Matrix2<f64>,
+    /// The tilt bias found (roll, pitch), radians, relative to the tilt the windows used;
+    /// `None` in [`Mode::SingleFace`].
+    pub bias: Option<Vector2<f64>>,
+    /// Its covariance, radians².
+    pub bias_cov: Option<Matrix2<f64>>,
+    /// Per window, the residual (north m, east m) after the adjustment.
+    pub residuals: Vec<Vector2<f64>>,
+    /// Per window, its χ² contribution `rᵀ W⁻¹ r`.
+    pub chi2_per_window: Vec<f64>,
+    /// Σ rᵀ W⁻¹ r.
+    pub chi2: f64,
+    /// Degrees of freedom.
+    pub dof: usize,
+    /// The χ² test (`None` without degrees of freedom).
+    pub consistency: Option<Consistency>,
+}
+
+/// The position a window would have solved with its tilt corrected by `b` (roll, pitch, rad):
+/// `solve(forward(φ, λ, tilt, ψb), tilt − b)`, exact.
+pub fn corrected(
+    solution: &Solution,
+    tilt: &Tilt,
+    mount: &Mount,
+    b: &Vector2<f64>,
+) -> Result<Solution, Error> {
+    let c_s_e = solver::forward(solution.lat, solution.lon, tilt, solution.azimuth, mount);
+    let t = Tilt {
+        roll: tilt.roll - b.x,
+        pitch: tilt.pitch - b.y,
+    };
+    solver::solve(&c_s_e, &t, mount)
+}
+
+/// (north m, east m, azimuth rad) of `s` relative to `reference` (east at the reference's
+/// latitude, as [`Rig::error`]).
+fn offset(s: &Solution, reference: &Solution) -> nalgebra::Vector3<f64> {
+    nalgebra::Vector3::new(
+        EARTH_RADIUS_M * (s.lat - reference.lat),
+        EARTH_RADIUS_M * reference.lat.cos() * wrap_pi(s.lon - reference.lon),
+        wrap_pi(s.azimuth - reference.azimuth),
+    )
+}
+
+/// `∂(north m, east m, azimuth rad) / ∂(tilt roll, tilt pitch)` of the window's solve, at its
+/// own attitude: the central difference of `solver::solve` with the tilt offset (the sign of
+/// a tilt *added* to the one used: [`corrected`] moves by `−D b`).
+pub fn tilt_design(
+    solution: &Solution,
+    tilt: &Tilt,
+    mount: &Mount,
+) -> Result<SMatrix<f64, 3, 2>, Error> {
+    let mut d = SMatrix::<f64, 3, 2>::zeros();
+    for k in 0..2 {
+        let mut b = Vector2::zeros();
+        b[k] = -H;
+        let plus = corrected(solution, tilt, mount, &b)?;
+        b[k] = H;
+        let minus = corrected(solution, tilt, mount, &b)?;
+        d.set_column(k, &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)));
+    }
+    Ok(d)
+}
+
+/// A fix's covariance once a calibration of 1σ `sigma` (roll, pitch, radians) has been
+/// removed from its tilt: the misalignment about the body's horizontal axes (σe, the
+/// `alignment` source's x and y components) replaced by the calibration's own σ, propagated
+/// through [`tilt_design`]. The misalignment about body z stays.
+pub fn calibrated_covariance(
+    cov: &Matrix3<f64>,
+    rig: &Rig,
+    alignment_rad: f64,
+    sigma: &Vector2<f64>,
+) -> Result<Matrix3<f64>, Error> {
+    let j = rig.jacobian()?;
+    let s = Solution {
+        lat: rig.lat,
+        lon: rig.lon,
+        azimuth: rig.azimuth,
+    };
+    let d = tilt_design(&s, &rig.tilt, &rig.mount)?;
+    let mut out = *cov;
+    for c in [6, 7] {
+        let col = j.column(c);
+        out -= col * col.transpose() * alignment_rad.powi(2);
+    }
+    out += d * Matrix2::from_diagonal(&sigma.component_mul(sigma)) * d.transpose();
+    Ok((out + out.transpose()) * 0.5)
+}
+
+fn invert2(m: &Matrix2<f64>, what: &'static str) -> Result<Matrix2<f64>, Error> {
+    m.try_inverse()
+        .filter(|i| i.iter().all(|v| v.is_finite()))
+        .ok_or(Error::InvalidInput {
+            what,
+            reason: format!("covariance {m:?} is singular"),
+        })
+}
+
+/// Inverts the (p, b) information matrix, refusing a geometry that cannot separate them: with
+/// b scaled to metres (× RE) the unknowns are commensurate, and an eigenvalue below 1e-9 of
+/// the largest (faces within ~0.01° of each other's azimuth) is no information.
+fn invert_separable(info: &Matrix4<f64>) -> Result<Matrix4<f64>, Error> {
+    let s = Matrix4::from_diagonal(&Vector4::new(
+        1.0,
+        1.0,
+        1.0 / EARTH_RADIUS_M,
+        1.0 / EARTH_RADIUS_M,
+    ));
+    let scaled = s * info * s;
+    let e = scaled.symmetric_eigenvalues();
+    let (lo, hi) = (e.min(), e.max());
+    let inv = (hi > 0.0 && lo > 1e-9 * hi)
+        .then(|| info.try_inverse())
+        .flatten()
+        .filter(|m| m.iter().all(|v| v.is_finite()));
+    inv.ok_or(Error::InvalidInput {
+        what: "session",
+        reason: "the faces cannot separate the bias from the position (their azimuths are \
+                 too close)"
+            .into(),
+    })
+}
+
+fn mean_of(ws: &[Window], f: impl Fn(&Window) -> Matrix2<f64>) -> Matrix2<f64> {
+    ws.iter().map(f).sum::<Matrix2<f64>>() / ws.len().max(1) as f64
+}
+
+fn to_position(reference: &Solution, p: &Vector2<f64>) -> (f64, f64) {
+    (
+        reference.lat + p.x / EARTH_RADIUS_M,
+        wrap_pi(reference.lon + p.y / (EARTH_RADIUS_M * reference.lat.cos())),
+    )
+}
+
+/// Adjusts a session (see the module doc). `faces` is how many faces the windows span;
+/// `known` the station's astronomical (latitude, longitude), radians, when known.
+///
+/// Errors: no window, a singular white covariance, two faces whose geometry cannot separate
+/// the bias (azimuths too close), or a solve that fails (a pole).
+pub fn adjust(
+    windows: &[Window],
+    faces: usize,
+    mount: &Mount,
+    known: Option<(f64, f64)>,
+) -> Result<Adjustment, Error> {
+    let Some(first) = windows.first() else {
+        return Err(Error::EmptyWindow("a session needs at least one window"));
+    };
+    let reference = first.solution;
+    let winv = windows
+        .iter()
+        .map(|w| invert2(&w.white, "window white covariance"))
+        .collect::<Result<Vec<_>, _>>()?;
+    let level = mean_of(windows, |w| w.level);
+    let n = windows.len();
+    let mode = match (known, faces) {
+        (Some(_), _) => Mode::KnownPoint,
+        (None, f) if f >= 2 => Mode::Faces,
+        _ => Mode::SingleFace,
+    };
+    let q_of = |w: &Window, b: &Vector2<f64>| -> Result<Vector2<f64>, Error> {
+        let s = corrected(&w.solution, &w.tilt, mount, b)?;
+        Ok(offset(&s, &reference).fixed_rows::<2>(0).into_owned())
+    };
+    let design = |w: &Window, b: &Vector2<f64>| -> Result<Matrix2<f64>, Error> {
+        let s = corrected(&w.solution, &w.tilt, mount, b)?;
+        let t = Tilt {
+            roll: w.tilt.roll - b.x,
+            pitch: w.tilt.pitch - b.y,
+        };
+        // q(b + δ) ≈ q(b) − D δ (D: a tilt added; b is removed).
+        Ok(-tilt_design(&s, &t, mount)?.fixed_rows::<2>(0).into_owned())
+    };
+
+    let mut b = Vector2::zeros();
+    let (p, cov, bias_cov) = match mode {
+        Mode::SingleFace => {
+            let info: Matrix2<f64> = winv.iter().sum();
+            let c = invert2(&info, "session information")?;
+            let mut rhs = Vector2::zeros();
+            for (w, wi) in windows.iter().zip(&winv) {
+                rhs += wi * q_of(w, &b)?;
+            }
+            (c * rhs, c + mean_of(windows, |w| w.bias), None)
+        }
+        Mode::Faces => {
+            let mut p = Vector2::zeros();
+            let mut c = Matrix4::zeros();
+            for _ in 0..6 {
+                let mut info = Matrix4::<f64>::zeros();
+                let mut rhs = Vector4::<f64>::zeros();
+                for (w, wi) in windows.iter().zip(&winv) {
+                    // Unknowns (p, δ) with q_i(b + δ) ≈ q_i(b) + J_i δ = p, J_i = ∂q/∂b:
+                    // the observation q_i(b) = p − J_i δ, the row [I, −J_i].
+                    let j = design(w, &b)?;
+                    let mut a = SMatrix::<f64, 2, 4>::zeros();
+                    a.fixed_view_mut::<2, 2>(0, 0)
+                        .copy_from(&Matrix2::identity());
+                    a.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-j));
+                    info += a.transpose() * wi * a;
+                    rhs += a.transpose() * wi * q_of(w, &b)?;
+                }
+                c = invert_separable(&info)?;
+                let x = c * rhs;
+                p = x.fixed_rows::<2>(0).into_owned();
+                let step = x.fixed_rows::<2>(2).into_owned();
+                b += step;
+                if step.norm() < 1e-13 {
+                    break;
+                }
+            }
+            (
+                p,
+                c.fixed_view::<2, 2>(0, 0).into_owned() + level,
+                Some(c.fixed_view::<2, 2>(2, 2).into_owned()),
+            )
+        }
+        Mode::KnownPoint => {
+            let (klat, klon) = known.unwrap_or((reference.lat, reference.lon));
+            let pk = offset(
+                &Solution {
+                    lat: klat,
+                    lon: klon,
+                    azimuth: reference.azimuth,
+                },
+                &reference,
+            )
+            .fixed_rows::<2>(0)
+            .into_owned();
+            let mut c = Matrix2::zeros();
+            let mut g = Matrix2::zeros();
+            for _ in 0..6 {
+                let mut info = Matrix2::<f64>::zeros();
+                let mut rhs = Vector2::<f64>::zeros();
+                let mut jw = Matrix2::<f64>::zeros();
+                for (w, wi) in windows.iter().zip(&winv) {
+                    // q_i(b) − p_known = −J_i δ: δ = −(Σ JᵀW⁻¹J)⁻¹ Σ JᵀW⁻¹ (q_i − p_known).
+                    let j = design(w, &b)?;
+                    info += j.transpose() * wi * j;
+                    rhs += j.transpose() * wi * (q_of(w, &b)? - pk);
+                    jw += j.transpose() * wi;
+                }
+                c = invert2(&info, "known-point information")?;
+                let step = -(c * rhs);
+                // Error of δ from an error e common to every window: −C Σ JᵀW⁻¹ e.
+                g = -(c * jw);
+                b += step;
+                if step.norm() < 1e-13 {
+                    break;
+                }
+            }
+            (pk, level, Some(c + g * level * g.transpose()))
+        }
+    };
+
+    let mut residuals = Vec::with_capacity(n);
+    let mut chi2_per_window = Vec::with_capacity(n);
+    for (w, wi) in windows.iter().zip(&winv) {
+        let r = q_of(w, &b)? - p;
+        chi2_per_window.push((r.transpose() * wi * r)[(0, 0)]);
+        residuals.push(r);
+    }
+    let chi2: f64 = chi2_per_window.iter().sum();
+    let unknowns = match mode {
+        Mode::Faces => 4,
+        Mode::KnownPoint | Mode::SingleFace => 2,
+    };
+    let dof = (2 * n).saturating_sub(unknowns);
+    let (lat, lon) = to_position(&reference, &p);
+    Ok(Adjustment {
+        mode,
+        lat,
+        lon,
+        cov: (cov + cov.transpose()) * 0.5,
+        bias: (mode != Mode::SingleFace).then_some(b),
+        bias_cov: bias_cov.map(|m| (m + m.transpose()) * 0.5),
+        residuals,
+        chi2_per_window,
+        chi2,
+        dof,
+        consistency: Consistency::test(chi2, dof),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const AS: f64 = std::f64::consts::PI / 648_000.0;
+
+    fn window(lat: f64, lon: f64, az_deg: f64, tilt: Tilt, bias: Vector2<f64>) -> Window {
+        // A noise-free window of a rig at (lat, lon) whose tilt reads `bias` too much: what
+        // it solves is the truth moved by the bias.
+        let mount = Mount::zenith();
+        let truth = Solution {
+            lat,
+            lon,
+            azimuth: az_deg.to_radians(),
+        };
+        let c = solver::forward(lat, lon, &tilt, truth.azimuth, &mount);
+        let read = Tilt {
+            roll: tilt.roll + bias.x,
+            pitch: tilt.pitch + bias.y,
+        };
+        Window {
+            solution: solver::solve(&c, &read, &mount).unwrap(),
+            tilt: read,
+            white: Matrix2::identity() * 900.0,
+            level: Matrix2::zeros(),
+            bias: Matrix2::identity() * 1.2e6,
+            face: usize::from(az_deg >= 90.0),
+        }
+    }
+
+    #[test]
+    fn design_is_the_derivative_of_the_solve() {
+        // A tilted rig 30° off the zenith: the difference of the real solve for a 10″ tilt
+        // offset against the design times the offset; the residual is second order
+        // (10″ = 4.8e-5 rad, squared ~2e-9 rad ~ 0.015 m).
+        let mount = Mount::from_degrees(150.0, 0.0, 0.0);
+        let tilt = Tilt::from_degrees(2.0, -1.5);
+        let s = Solution {
+            lat: 0.6,
+            lon: 0.9,
+            azimuth: 1.1,
+        };
+        let d = tilt_design(&s, &tilt, &mount).unwrap();
+        let b = Vector2::new(10.0 * AS, -7.0 * AS);
+        let moved = corrected(&s, &tilt, &mount, &(-b)).unwrap();
+        let real = offset(&moved, &s);
+        let lin = d * b;
+        assert!((real - lin).fixed_rows::<2>(0).norm() < 0.05, "{real} {lin}");
+        // A level rig: the bias about body x (roll) moves the zenith along body y, and at
+        // azimuth 0 body y is east — ~1 arcsec of tilt is RE·AS = 30.9 m of position.
+        let level = Solution {
+            lat: 0.6,
+            lon: 0.9,
+            azimuth: 0.0,
+        };
+        let d = tilt_design(&level, &Tilt::from_degrees(0.0, 0.0), &Mount::zenith()).unwrap();
+        let m = EARTH_RADIUS_M * AS;
+        assert!((d[(0, 0)] * AS).abs() < 1e-6 * m && ((d[(1, 0)] * AS).abs() - m).abs() < 1e-6 * m);
+        assert!(((d[(0, 1)] * AS).abs() - m).abs() < 1e-6 * m && (d[(1, 1)] * AS).abs() < 1e-6 * m);
+    }
+
+    #[test]
+    fn two_faces_recover_position_and_bias_exactly() {
+        let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
+        let tilt = Tilt::from_degrees(0.4, -0.3);
+        let bias = Vector2::new(45.0 * AS, -5.0 * AS);
+        let ws = [
+            window(lat, lon, 10.0, tilt, bias),
+            window(lat, lon, 190.0, tilt, bias),
+        ];
+        // Each face is ~45″ off.
+        let off = ((ws[0].solution.lat - lat).powi(2)
+            + (lat.cos() * (ws[0].solution.lon - lon)).powi(2))
+        .sqrt()
+            / AS;
+        assert!(off > 40.0, "{off}");
+        let a = adjust(&ws, 2, &Mount::zenith(), None).unwrap();
+        assert_eq!(a.mode, Mode::Faces);
+        assert!((a.lat - lat).abs() < 1e-4 * AS && (a.lon - lon).abs() < 1e-4 * AS);
+        let found = a.bias.unwrap();
+        assert!((found - bias).norm() < 1e-4 * AS, "{found}");
+        // The white covariance of two windows of 900 m² each, halved.
+        assert!((a.cov[(0, 0)] - 450.0).abs() < 1.0, "{}", a.cov);
+        assert_eq!(a.dof, 0);
+    }
+
+    #[test]
+    fn known_point_calibrates_from_one_face_and_single_face_keeps_the_bias() {
+        let (lat, lon) = (48.21f64.to_radians(), 16.37f64.to_radians());
+        let tilt = Tilt::from_degrees(-0.2, 0.6);
+        let bias = Vector2::new(25.0 * AS, -40.0 * AS);
+        let ws = [
+            window(lat, lon, 70.0, tilt, bias),
+            window(lat, lon, 70.0, tilt, bias),
+        ];
+        let k = adjust(&ws, 1, &Mount::zenith(), Some((lat, lon))).unwrap();
+        assert_eq!(k.mode, Mode::KnownPoint);
+        assert!((k.bias.unwrap() - bias).norm() < 1e-4 * AS);
+        assert_eq!(k.dof, 2);
+        let s = adjust(&ws, 1, &Mount::zenith(), None).unwrap();
+        assert_eq!(s.mode, Mode::SingleFace);
+        assert!(s.bias.is_none());
+        // The mean (450 m²) plus the carried bias (1.2e6 m²).
+        assert!((s.cov[(0, 0)] - 1.2e6 - 450.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn faces_too_close_are_an_error_and_disagreeing_faces_fail_chi2() {
+        let (lat, lon) = (0.6, 0.9);
+        let tilt = Tilt::from_degrees(0.0, 0.0);
+        let b = Vector2::new(30.0 * AS, 0.0);
+        let same = [window(lat, lon, 0.0, tilt, b), window(lat, lon, 0.0, tilt, b)];
+        assert!(adjust(&same, 2, &Mount::zenith(), None).is_err());
+        // Four windows, two faces, one window 10″ (~310 m, 10σ of its 30 m white σ) off.
+        let mut ws = vec![
+            window(lat, lon, 0.0, tilt, b),
+            window(lat, lon, 0.0, tilt, b),
+            window(lat, lon, 180.0, tilt, b),
+            window(lat, lon, 180.0, tilt, b),
+        ];
+        ws[3].solution.lat += 10.0 * AS;
+        let a = adjust(&ws, 2, &Mount::zenith(), None).unwrap();
+        assert_eq!(a.dof, 4);
+        assert!(a.consistency.unwrap().flag.is_some(), "{a:?}");
+    }
+}
