@@ -13,12 +13,13 @@
 //!
 //! One file per idea: [`Config`] and what each command needs here; the rig and solve sections
 //! (`[eop]`, `[mount]`, `[window]`, `[refraction]`, `[errors]`, `[site]`, `[clock]`,
-//! `[budget]`) in `rig`; `[[source]]` in `source`; `[publish]` in `publish`; the key-by-key
+//! `[budget]`) in `rig`; `[session]` and `[calibration]` in `session`; `[[source]]` in `source`; `[publish]` in `publish`; the key-by-key
 //! table reader every section uses in `reader`.
 
 mod publish;
 mod reader;
 mod rig;
+mod session;
 mod source;
 #[cfg(test)]
 mod tests;
@@ -36,6 +37,7 @@ pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
     WindowLength,
 };
+pub use session::{Calibration, Session};
 pub use source::{
     CanFilter, FlowControl, Input, Pace, Parity, PpsPairing, ReplayFormat, Role, SerialPort,
     Source, TimeOptions, Timestamps,
@@ -103,6 +105,10 @@ pub struct Config {
     pub publish: Option<Publish>,
     /// `[budget]`, when present.
     pub budget: Option<Budget>,
+    /// `[session]` (defaults when absent).
+    pub session: Session,
+    /// `[calibration]`, when present.
+    pub calibration: Option<Calibration>,
 }
 
 impl Config {
@@ -197,6 +203,14 @@ impl Config {
             None => None,
             Some(t) => Some(rig::parse_budget(file, t)?),
         };
+        let session = match top.opt::<Table>("session")? {
+            None => Session::default(),
+            Some(t) => session::parse_session(file, t)?,
+        };
+        let calibration = match top.opt::<Table>("calibration")? {
+            None => None,
+            Some(t) => Some(session::parse_calibration(file, t)?),
+        };
         top.finish()?;
         Ok(Config {
             file: PathBuf::from(file),
@@ -212,6 +226,8 @@ impl Config {
             sources,
             publish,
             budget,
+            session,
+            calibration,
         })
     }
 
