@@ -354,7 +354,7 @@ pub fn two_face(rig: &Rig, spec: &ErrorSpec, avg: Averaging) -> Result<TwoFace, 
             face_window(rig, &spec, avg, &s, r.tilt, i)
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let a = session::adjust(&ws, 2, &rig.mount, None)?;
+    let a = session::adjust(&ws, 2, &rig.mount, None, &Vector2::zeros())?;
     Ok(TwoFace {
         sigma_n_m: a.cov[(0, 0)].max(0.0).sqrt(),
         sigma_e_m: a.cov[(1, 1)].max(0.0).sqrt(),
@@ -391,7 +391,7 @@ pub fn two_face_monte_carlo(
             let (s, tilt) = window_with(r, &d, &b, avg, &mut rng, &mut frames, &mut samples)?;
             ws.push(face_window(rig, &spec, avg, &s, tilt, i)?);
         }
-        let a = session::adjust(&ws, 2, &rig.mount, None)?;
+        let a = session::adjust(&ws, 2, &rig.mount, None, &Vector2::zeros())?;
         let e = rig.error(&solver::Solution {
             lat: a.lat,
             lon: a.lon,

@@ -51,7 +51,7 @@ const H: f64 = 1e-6;
 pub struct Window {
     /// What the window solved: astronomical latitude, longitude and azimuth of body +x.
     pub solution: Solution,
-    /// The tilt it solved with (after any calibration already applied).
+    /// The tilt it solved with (`solution` is what `solver::solve` gives with it).
     pub tilt: Tilt,
     /// White-noise-only covariance of (north m, east m).
     pub white: Matrix2<f64>,
@@ -220,7 +220,10 @@ fn to_position(reference: &Solution, p: &Vector2<f64>) -> (f64, f64) {
 }
 
 /// Adjusts a session (see the module doc). `faces` is how many faces the windows span;
-/// `known` the station's astronomical (latitude, longitude), radians, when known.
+/// `known` the station's astronomical (latitude, longitude), radians, when known; `prior`
+/// the tilt bias (roll, pitch, radians) already known — a configured calibration: the
+/// starting point of the estimate, and in [`Mode::SingleFace`] the correction applied to every
+/// window. The bias found is the total, relative to the windows' tilts.
 ///
 /// Errors: no window, a singular white covariance, two faces whose geometry cannot separate
 /// the bias (azimuths too close), or a solve that fails (a pole).
@@ -229,6 +232,7 @@ pub fn adjust(
     faces: usize,
     mount: &Mount,
     known: Option<(f64, f64)>,
+    prior: &Vector2<f64>,
 ) -> Result<Adjustment, Error> {
     let Some(first) = windows.first() else {
         return Err(Error::EmptyWindow("a session needs at least one window"));
@@ -259,7 +263,7 @@ pub fn adjust(
         Ok(-tilt_design(&s, &t, mount)?.fixed_rows::<2>(0).into_owned())
     };
 
-    let mut b = Vector2::zeros();
+    let mut b = *prior;
     let (p, cov, bias_cov) = match mode {
         Mode::SingleFace => {
             let info: Matrix2<f64> = winv.iter().sum();
@@ -445,7 +449,7 @@ mod tests {
         .sqrt()
             / AS;
         assert!(off > 40.0, "{off}");
-        let a = adjust(&ws, 2, &Mount::zenith(), None).unwrap();
+        let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(a.mode, Mode::Faces);
         assert!((a.lat - lat).abs() < 1e-4 * AS && (a.lon - lon).abs() < 1e-4 * AS);
         let found = a.bias.unwrap();
@@ -464,11 +468,11 @@ mod tests {
             window(lat, lon, 70.0, tilt, bias),
             window(lat, lon, 70.0, tilt, bias),
         ];
-        let k = adjust(&ws, 1, &Mount::zenith(), Some((lat, lon))).unwrap();
+        let k = adjust(&ws, 1, &Mount::zenith(), Some((lat, lon)), &Vector2::zeros()).unwrap();
         assert_eq!(k.mode, Mode::KnownPoint);
         assert!((k.bias.unwrap() - bias).norm() < 1e-4 * AS);
         assert_eq!(k.dof, 2);
-        let s = adjust(&ws, 1, &Mount::zenith(), None).unwrap();
+        let s = adjust(&ws, 1, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(s.mode, Mode::SingleFace);
         assert!(s.bias.is_none());
         // The mean (450 m²) plus the carried bias (1.2e6 m²).
@@ -481,7 +485,7 @@ mod tests {
         let tilt = Tilt::from_degrees(0.0, 0.0);
         let b = Vector2::new(30.0 * AS, 0.0);
         let same = [window(lat, lon, 0.0, tilt, b), window(lat, lon, 0.0, tilt, b)];
-        assert!(adjust(&same, 2, &Mount::zenith(), None).is_err());
+        assert!(adjust(&same, 2, &Mount::zenith(), None, &Vector2::zeros()).is_err());
         // Four windows, two faces, one window 10″ (~310 m, 10σ of its 30 m white σ) off.
         let mut ws = vec![
             window(lat, lon, 0.0, tilt, b),
@@ -490,7 +494,7 @@ mod tests {
             window(lat, lon, 180.0, tilt, b),
         ];
         ws[3].solution.lat += 10.0 * AS;
-        let a = adjust(&ws, 2, &Mount::zenith(), None).unwrap();
+        let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(a.dof, 4);
         assert!(a.consistency.unwrap().flag.is_some(), "{a:?}");
     }

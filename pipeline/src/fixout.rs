@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::io::Write;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Frames or samples one source contributed to a window.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -82,6 +82,15 @@ pub struct ClockInfo {
     pub steps: u64,
 }
 
+/// A tilt calibration: `[calibration]` as a FIX applied it, or the total a SESSION found.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Removed from the tilt (roll, pitch), arcseconds.
+    pub tilt_offset_arcsec: [f64; 2],
+    /// Its 1σ (roll, pitch), arcseconds.
+    pub sigma_arcsec: [f64; 2],
+}
+
 /// A published fix (CONTRACT fields first).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Fix {
@@ -135,9 +144,16 @@ pub struct Fix {
     pub eop: EopInfo,
     /// Clock.
     pub clock: ClockInfo,
-    /// `partial` (end of recording, shorter than configured), `eop-predicted`,
-    /// `scatter-too-large`, `scatter-too-small`, `tilt-degraded`.
+    /// `partial` (end of recording or a turn, shorter than configured), `eop-predicted`,
+    /// `scatter-too-large`, `scatter-too-small`, `tilt-degraded`, `calibrated`.
     pub flags: Vec<&'static str>,
+    /// The white-noise part of `cov` (tracker σc, σb, accelerometer σa over the window),
+    /// row-major 3×3 like `cov`: what a session weights the window by.
+    pub cov_white: [f64; 9],
+    /// The level-frame bias part of `cov` (gravity σg, clock σT): what two faces do not cancel.
+    pub cov_level: [f64; 9],
+    /// The `[calibration]` removed from this window's tilt (`tilt_deg` is after it), or null.
+    pub calibration: Option<Calibration>,
 }
 
 /// A window that was not published as a fix, and why.
@@ -163,6 +179,69 @@ pub struct Discarded {
     pub detail: String,
     /// As for a fix (`partial`).
     pub flags: Vec<&'static str>,
+}
+
+/// One face of a session: the windows measured at one rig azimuth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionFace {
+    /// Mean solved azimuth of body +x, degrees, [0, 360).
+    pub azimuth: f64,
+    /// Windows in the face.
+    pub windows: usize,
+    /// Tracker frames in them.
+    pub frames: usize,
+    /// First frame of the face's first window, ISO-8601 UTC.
+    pub start: String,
+    /// Last frame of its last window.
+    pub end: String,
+    /// χ² of its windows' residuals after the adjustment (against their white covariance).
+    pub chi2: f64,
+    /// Mean residual (north m, east m) of its windows.
+    pub residual_m: [f64; 2],
+}
+
+/// A session: the windows of one station combined across faces (CONTRACT fields first).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    /// `"SESSION"`.
+    pub class: String,
+    /// Session object counter, from 1.
+    pub seq: u64,
+    /// Mid-time of the span, ISO-8601 UTC.
+    pub time: String,
+    /// First frame of the first window.
+    pub start: String,
+    /// Last frame of the last window.
+    pub end: String,
+    /// Astronomical latitude, degrees.
+    pub lat: f64,
+    /// Astronomical longitude, degrees, east positive.
+    pub lon: f64,
+    /// 1σ north, m.
+    pub sigma_n_m: f64,
+    /// 1σ east, m.
+    pub sigma_e_m: f64,
+    /// Row-major 2×2 covariance of (north m, east m).
+    pub cov: [f64; 4],
+    /// Windows used.
+    pub windows: usize,
+    /// One per face, in the order they were first measured.
+    pub faces: Vec<SessionFace>,
+    /// The total calibration (configured plus found), or null where the session cannot
+    /// separate bias from position (one face, no known point).
+    pub calibration: Option<Calibration>,
+    /// `single-face`, `known-point`, `faces-inconsistent`, `calibrated`.
+    pub flags: Vec<String>,
+    /// Station counter: a new station (a move, or a reset) starts a new one.
+    pub station: u64,
+    /// `faces`, `known-point` or `single-face`.
+    pub mode: String,
+    /// Residual χ² of every window against its white covariance.
+    pub chi2: f64,
+    /// Its degrees of freedom.
+    pub dof: usize,
+    /// Probability of a χ² at least this large if the faces agree (null without dof).
+    pub p_upper: Option<f64>,
 }
 
 /// One pipeline output.
@@ -339,6 +418,9 @@ mod tests {
                 steps: 0,
             },
             flags: vec![],
+            cov_white: [0.0; 9],
+            cov_level: [0.0; 9],
+            calibration: None,
         }
     }
 

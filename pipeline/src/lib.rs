@@ -43,6 +43,7 @@ mod error;
 pub mod fixout;
 mod pipeline;
 pub mod recording;
+pub mod session;
 pub mod solve;
 pub mod timefmt;
 pub mod window;

@@ -3,7 +3,7 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use fusion::correct::Reducer;
-use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas};
+use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas, Source};
 use fusion::fix::FixConfig;
 use fusion::solver::{Deflection, Mount};
 use fusion::tilt::{self, Convention};
@@ -25,6 +25,8 @@ const TILT_KEEP_S: f64 = 10.0;
 
 /// Most tilt samples buffered (a day-long window at 1 kHz would need more; none is that long).
 const TILT_MAX: usize = 4_000_000;
+
+const ARCSEC: f64 = std::f64::consts::PI / 648_000.0;
 
 /// One source as the pipeline sees it.
 #[derive(Debug, Clone, PartialEq)]
@@ -78,6 +80,10 @@ pub struct Settings {
     pub refraction: RefractionModel,
     /// Sources, in configuration order.
     pub sources: Vec<SourceSpec>,
+    /// `[session]`: the turn rules that close a window (faces are the session's).
+    pub session: config::Session,
+    /// `[calibration]`: removed from every window's tilt.
+    pub calibration: Option<config::Calibration>,
 }
 
 impl Settings {
@@ -96,6 +102,8 @@ impl Settings {
             clock: c.clock,
             refraction: c.refraction.model,
             sources: c.sources.iter().map(SourceSpec::from_config).collect(),
+            session: c.session,
+            calibration: c.calibration,
         }
     }
 }
@@ -164,6 +172,10 @@ pub struct Pipeline {
     tilts: VecDeque<Sample>,
     latest_tilt: f64,
     latest_frame: f64,
+    /// Time of the last valid tracker frame (a long silence or invalid run is a turn).
+    last_valid: f64,
+    /// The first tilt of the open window (a swing away from it is a turn).
+    turn_ref: Option<fusion::tilt::Tilt>,
     out: VecDeque<Output>,
     fix_seq: u64,
     window_seq: u64,
@@ -196,6 +208,8 @@ impl Pipeline {
             tilts: VecDeque::new(),
             latest_tilt: f64::NEG_INFINITY,
             latest_frame: f64::NEG_INFINITY,
+            last_valid: f64::NEG_INFINITY,
+            turn_ref: None,
             out: VecDeque::new(),
             fix_seq: 0,
             window_seq: 0,
@@ -261,6 +275,7 @@ impl Pipeline {
                 let [a, b] = t.angles_deg;
                 match tilt::to_tilt(convention, a.to_radians(), b.to_radians()) {
                     Ok(tilt) => {
+                        self.check_swing(stamp.t, &tilt);
                         self.tilts.push_back(Sample {
                             source,
                             t: stamp.t,
@@ -333,8 +348,41 @@ impl Pipeline {
         }
     }
 
+    /// A turn between faces closes the open window, so no window is solved across it: the
+    /// frames before it are published as a `partial` window (or discarded by the usual
+    /// rules). A swing: a tilt sample `[session] turn_tilt_deg` from the open window's first.
+    fn check_swing(&mut self, t: f64, tilt: &fusion::tilt::Tilt) {
+        let open_since = self.current.frames.first().map(|f| f.t);
+        match (open_since, self.turn_ref) {
+            (Some(t0), None) if t >= t0 => self.turn_ref = Some(*tilt),
+            (Some(_), Some(r)) => {
+                let lim = self.settings.session.turn_tilt_deg.to_radians();
+                if (tilt.roll - r.roll).abs() > lim || (tilt.pitch - r.pitch).abs() > lim {
+                    self.close_turn();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn close_turn(&mut self) {
+        if !self.current.frames.is_empty() {
+            let mut w = std::mem::take(&mut self.current);
+            w.partial = true;
+            self.pending.push_back(w);
+        }
+        self.turn_ref = None;
+    }
+
     fn frame(&mut self, source: usize, stamp: Stamp, q: [f64; 4], valid: bool) {
         self.latest_frame = self.latest_frame.max(stamp.t);
+        // A turn: no valid tracker frame for `[session] turn_gap_s` (lost or silent).
+        if valid && stamp.t - self.last_valid >= self.settings.session.turn_gap_s {
+            self.close_turn();
+        }
+        if valid {
+            self.last_valid = stamp.t;
+        }
         if let WindowLength::Seconds(len) = self.settings.window.length {
             if let Some(&first) = self.current.frames.first() {
                 if stamp.t - first.t >= len {
@@ -373,6 +421,7 @@ impl Pipeline {
     fn close(&mut self) {
         let w = std::mem::take(&mut self.current);
         self.pending.push_back(w);
+        self.turn_ref = None;
     }
 
     /// Solves pending windows whose tilt has (or cannot any more) come in.
@@ -452,10 +501,46 @@ impl Pipeline {
             position_passes: 1,
             ..FixConfig::new(self.mount, spec)
         };
-        let solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &samples) {
-            Ok(s) => s,
-            Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
+        // The calibration is removed from every tilt sample before the solve (CONTRACT
+        // `[calibration]`); the session's design (`fusion::session`) uses the same definition.
+        let calibrated: Vec<Sample> = match self.settings.calibration {
+            None => samples.clone(),
+            Some(c) => samples
+                .iter()
+                .map(|s| {
+                    let mut s = *s;
+                    s.tilt.roll -= c.tilt_offset_arcsec[0] * ARCSEC;
+                    s.tilt.pitch -= c.tilt_offset_arcsec[1] * ARCSEC;
+                    s
+                })
+                .collect(),
         };
+        let mut solved =
+            match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &calibrated) {
+                Ok(s) => s,
+                Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
+            };
+        if let Some(c) = self.settings.calibration {
+            // Its σ replaces the misalignment about the body's horizontal axes it removes.
+            let rig = fusion::covariance::Rig::at(
+                &solved.fix.solution,
+                solved.fix.tilt.tilt,
+                self.mount,
+            );
+            let sigma = nalgebra::Vector2::new(c.sigma_arcsec[0], c.sigma_arcsec[1]) * ARCSEC;
+            match fusion::session::calibrated_covariance(
+                &solved.fix.cov,
+                &rig,
+                e.alignment_deg.to_radians(),
+                &sigma,
+            ) {
+                Ok(cov) => {
+                    solved.fix.cov = cov;
+                    solved.fix.sigmas = Sigmas::of(&cov);
+                }
+                Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
+            }
+        }
         if solved.fix.frames < cfg.min_frames as usize {
             let detail = format!(
                 "{} frames left after rejecting {} outliers, minimum {}",
@@ -607,6 +692,22 @@ impl Pipeline {
         if samples.iter().any(|x| x.degraded) {
             flags.push("tilt-degraded");
         }
+        if self.settings.calibration.is_some() {
+            flags.push("calibrated");
+        }
+        let flat = |m: nalgebra::Matrix3<f64>| {
+            let mut c = [0.0; 9];
+            for (i, v) in c.iter_mut().enumerate() {
+                *v = m[(i / 3, i % 3)];
+            }
+            c
+        };
+        let level = s
+            .per_source
+            .iter()
+            .filter(|(src, _)| matches!(src, Source::Gravity | Source::Clock))
+            .map(|(_, m)| *m)
+            .sum::<nalgebra::Matrix3<f64>>();
         let basis = w
             .frames
             .get(w.frames.len() / 2)
@@ -679,6 +780,12 @@ impl Pipeline {
                 steps: self.clock.steps(),
             },
             flags,
+            cov_white: flat(s.scatter.model_white),
+            cov_level: flat(level),
+            calibration: self.settings.calibration.map(|c| crate::fixout::Calibration {
+                tilt_offset_arcsec: c.tilt_offset_arcsec,
+                sigma_arcsec: c.sigma_arcsec,
+            }),
         };
         Output::Fix(Box::new(fix))
     }

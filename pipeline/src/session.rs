@@ -1,0 +1,523 @@
+//! Sessions: the FIX objects of one station grouped into faces by their solved azimuth and
+//! adjusted together ([`fusion::session::adjust`]), so the body-fixed tilt bias is estimated
+//! instead of carried as error. docs/error-model.md §6 has the mathematics.
+//!
+//! A session is fed FIX objects, live ([`WindowRecord::from_fix`]) or from a fix log
+//! ([`WindowRecord::from_json`]): both carry the same fields (solved position and azimuth,
+//! the tilt used, the white-only and level-frame covariances, the calibration applied), so
+//! `starfix session` rebuilds exactly what the service published.
+//!
+//! Rules (defaults in `[session]`, docs/configuration.md):
+//! - **Faces.** A window joins the first face whose mean azimuth is within
+//!   `face_tolerance_deg` (10°) of its own; otherwise it opens a new face.
+//! - **New station.** A window farther from the current session than `new_station_sigma` (5)
+//!   σ — the Mahalanobis distance with the session's and the window's full covariances added —
+//!   starts a new session: the rig has been moved. A reset does the same on request.
+//! - **Calibration.** Windows are taken back to the raw tilt (the calibration they applied
+//!   added back, exactly) and the adjustment starts from the configured calibration, so the
+//!   bias it finds is the total, ready to copy into `[calibration]`.
+
+use fusion::covariance::{Inconsistency, EARTH_RADIUS_M};
+use fusion::session::{self, Adjustment, Mode};
+use fusion::solver::{wrap_pi, Mount, Solution};
+use fusion::tilt::Tilt;
+use nalgebra::{Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::config;
+use crate::fixout::{Calibration, Fix, Session as SessionObject, SessionFace};
+
+const ARCSEC: f64 = std::f64::consts::PI / 648_000.0;
+
+/// What a session takes from a FIX (the same fields live and in a fix log).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowRecord {
+    /// FIX counter.
+    pub seq: u64,
+    /// Mid-time, ISO-8601 UTC.
+    pub time: String,
+    /// First frame.
+    pub start: String,
+    /// Last frame.
+    pub end: String,
+    /// Astronomical latitude, degrees.
+    pub lat: f64,
+    /// Astronomical longitude, degrees.
+    pub lon: f64,
+    /// Azimuth of body +x, degrees.
+    pub azimuth: f64,
+    /// Full covariance (north m, east m, azimuth rad), row-major.
+    pub cov: [f64; 9],
+    /// Its white-noise part.
+    pub cov_white: [f64; 9],
+    /// Its level-frame bias part (gravity, clock).
+    pub cov_level: [f64; 9],
+    /// Tilt used in the solve (after the calibration), degrees.
+    pub tilt_deg: [f64; 2],
+    /// Tracker frames.
+    pub frames: usize,
+    /// The calibration the window applied.
+    #[serde(default)]
+    pub calibration: Option<Calibration>,
+}
+
+impl WindowRecord {
+    /// From a FIX of this process.
+    pub fn from_fix(f: &Fix) -> Self {
+        WindowRecord {
+            seq: f.seq,
+            time: f.time.clone(),
+            start: f.start.clone(),
+            end: f.end.clone(),
+            lat: f.lat,
+            lon: f.lon,
+            azimuth: f.azimuth,
+            cov: f.cov,
+            cov_white: f.cov_white,
+            cov_level: f.cov_level,
+            tilt_deg: f.tilt_deg,
+            frames: f.frames,
+            calibration: f.calibration,
+        }
+    }
+
+    /// From a logged object: `None` unless it is a FIX with every field a session needs
+    /// (a FIX written before sessions existed lacks `cov_white`).
+    pub fn from_json(v: &serde_json::Value) -> Option<Self> {
+        if v.get("class")?.as_str()? != "FIX" {
+            return None;
+        }
+        serde_json::from_value(v.clone()).ok()
+    }
+
+    fn block(m: &[f64; 9]) -> Matrix2<f64> {
+        Matrix2::new(m[0], m[1], m[3], m[4])
+    }
+
+    fn applied(&self) -> Vector2<f64> {
+        self.calibration.map_or_else(Vector2::zeros, |c| {
+            Vector2::new(c.tilt_offset_arcsec[0], c.tilt_offset_arcsec[1]) * ARCSEC
+        })
+    }
+
+    /// The window as the adjustment takes it, at its raw (uncalibrated) tilt.
+    fn to_window(&self, mount: &Mount, face: usize) -> Result<session::Window, fusion::Error> {
+        let solved = Solution {
+            lat: self.lat.to_radians(),
+            lon: self.lon.to_radians(),
+            azimuth: self.azimuth.to_radians(),
+        };
+        let tilt = Tilt::from_degrees(self.tilt_deg[0], self.tilt_deg[1]);
+        let a = self.applied();
+        // Exactly what the window would have solved without its calibration.
+        let solution = session::corrected(&solved, &tilt, mount, &(-a))?;
+        let white = Self::block(&self.cov_white);
+        Ok(session::Window {
+            solution,
+            tilt: Tilt {
+                roll: tilt.roll + a.x,
+                pitch: tilt.pitch + a.y,
+            },
+            white,
+            level: Self::block(&self.cov_level),
+            bias: Self::block(&self.cov) - white,
+            face,
+        })
+    }
+}
+
+/// Settings of a session.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionSettings {
+    /// `[session]`.
+    pub session: config::Session,
+    /// `[mount]`.
+    pub mount: Mount,
+    /// `[calibration]`: the starting bias.
+    pub calibration: Option<config::Calibration>,
+}
+
+impl SessionSettings {
+    /// From a configuration (`[mount]` absent: the zenith mount's 0° would be wrong, so the
+    /// caller must have checked it; identity is used).
+    pub fn from_config(c: &config::Config) -> Self {
+        let m = c.mount.unwrap_or(config::Mount {
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            yaw_deg: 0.0,
+        });
+        SessionSettings {
+            session: c.session,
+            mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
+            calibration: c.calibration,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Face {
+    /// Σ (cos ψ, sin ψ) of its windows: the circular mean.
+    sum: Vector2<f64>,
+}
+
+impl Face {
+    fn azimuth_deg(&self) -> f64 {
+        let a = self.sum.y.atan2(self.sum.x).to_degrees().rem_euclid(360.0);
+        if a >= 360.0 {
+            0.0
+        } else {
+            a
+        }
+    }
+}
+
+/// The session state: windows of the current station, their faces, the latest SESSION.
+#[derive(Debug, Clone)]
+pub struct SessionState {
+    settings: SessionSettings,
+    windows: Vec<(WindowRecord, usize)>,
+    faces: Vec<Face>,
+    seq: u64,
+    station: u64,
+    current: Option<SessionObject>,
+}
+
+impl SessionState {
+    /// An empty session.
+    pub fn new(settings: SessionSettings) -> Self {
+        SessionState {
+            settings,
+            windows: Vec::new(),
+            faces: Vec::new(),
+            seq: 0,
+            station: 1,
+            current: None,
+        }
+    }
+
+    /// The latest SESSION object, if any window has come in.
+    pub fn current(&self) -> Option<&SessionObject> {
+        self.current.as_ref()
+    }
+
+    /// The windows of the current session, in order (for the state file and plots).
+    pub fn windows(&self) -> impl Iterator<Item = &WindowRecord> {
+        self.windows.iter().map(|(w, _)| w)
+    }
+
+    /// The face of each window, in order.
+    pub fn faces_of_windows(&self) -> impl Iterator<Item = usize> + '_ {
+        self.windows.iter().map(|(_, f)| *f)
+    }
+
+    /// Counters to persist: (SESSION seq, station).
+    pub fn counters(&self) -> (u64, u64) {
+        (self.seq, self.station)
+    }
+
+    /// Restores the counters (after a restart, before the windows are fed again).
+    pub fn restore_counters(&mut self, seq: u64, station: u64) {
+        self.seq = seq;
+        self.station = station.max(1);
+    }
+
+    /// Starts a new session (a new station): the windows so far are forgotten.
+    pub fn reset(&mut self) {
+        self.windows.clear();
+        self.faces.clear();
+        self.current = None;
+        self.station += 1;
+    }
+
+    fn face_for(&mut self, azimuth_deg: f64) -> usize {
+        let tol = self.settings.session.face_tolerance_deg;
+        let dir = Vector2::new(
+            azimuth_deg.to_radians().cos(),
+            azimuth_deg.to_radians().sin(),
+        );
+        for (i, f) in self.faces.iter_mut().enumerate() {
+            let d = (azimuth_deg - f.azimuth_deg() + 180.0).rem_euclid(360.0) - 180.0;
+            if d.abs() <= tol {
+                f.sum += dir;
+                return i;
+            }
+        }
+        self.faces.push(Face { sum: dir });
+        self.faces.len() - 1
+    }
+
+    /// Whether `w` lies beyond `new_station_sigma` σ of the current session.
+    fn moved(&self, w: &WindowRecord) -> bool {
+        let Some(s) = &self.current else {
+            return false;
+        };
+        let d = Vector2::new(
+            EARTH_RADIUS_M * (w.lat - s.lat).to_radians(),
+            EARTH_RADIUS_M * s.lat.to_radians().cos() * wrap_pi((w.lon - s.lon).to_radians()),
+        );
+        let c = Matrix2::new(s.cov[0], s.cov[1], s.cov[2], s.cov[3])
+            + WindowRecord::block(&w.cov);
+        let k = self.settings.session.new_station_sigma;
+        match c.try_inverse() {
+            Some(ci) => (d.transpose() * ci * d)[(0, 0)] > k * k,
+            None => false,
+        }
+    }
+
+    /// Adds a window and returns the new SESSION object (`None` only when not even the
+    /// weighted mean can be formed: a singular covariance, which a FIX never has).
+    pub fn handle_fix(&mut self, w: WindowRecord) -> Option<SessionObject> {
+        if self.moved(&w) {
+            self.reset();
+        }
+        let face = self.face_for(w.azimuth);
+        self.windows.push((w, face));
+        self.current = self.adjust();
+        if self.current.is_some() {
+            self.seq += 1;
+            if let Some(c) = self.current.as_mut() {
+                c.seq = self.seq;
+            }
+        }
+        self.current.clone()
+    }
+
+    fn adjust(&self) -> Option<SessionObject> {
+        let mount = self.settings.mount;
+        let ws = self
+            .windows
+            .iter()
+            .map(|(w, f)| w.to_window(&mount, *f))
+            .collect::<Result<Vec<_>, _>>()
+            .ok()?;
+        let prior = self.settings.calibration.map_or_else(Vector2::zeros, |c| {
+            Vector2::new(c.tilt_offset_arcsec[0], c.tilt_offset_arcsec[1]) * ARCSEC
+        });
+        let known = self
+            .settings
+            .session
+            .known
+            .map(|(a, b)| (a.to_radians(), b.to_radians()));
+        let faces = self.faces.len();
+        let mut flags = Vec::new();
+        let a = match session::adjust(&ws, faces, &mount, known, &prior) {
+            Ok(a) => a,
+            Err(_) if faces >= 2 && known.is_none() => {
+                // Faces too close in azimuth to separate the bias: the mean, honestly.
+                flags.push("faces-unseparable".to_string());
+                session::adjust(&ws, 1, &mount, None, &prior).ok()?
+            }
+            Err(_) => return None,
+        };
+        Some(self.object(&a, flags))
+    }
+
+    fn object(&self, a: &Adjustment, mut flags: Vec<String>) -> SessionObject {
+        match a.mode {
+            Mode::SingleFace => flags.push("single-face".into()),
+            Mode::KnownPoint => flags.push("known-point".into()),
+            Mode::Faces => {}
+        }
+        if a.consistency.and_then(|c| c.flag) == Some(Inconsistency::ScatterTooLarge) {
+            flags.push("faces-inconsistent".into());
+        }
+        if self.settings.calibration.is_some() {
+            flags.push("calibrated".into());
+        }
+        let calibration = match (a.bias, a.bias_cov) {
+            (Some(b), Some(c)) => Some(Calibration {
+                tilt_offset_arcsec: [b.x / ARCSEC, b.y / ARCSEC],
+                sigma_arcsec: [
+                    c[(0, 0)].max(0.0).sqrt() / ARCSEC,
+                    c[(1, 1)].max(0.0).sqrt() / ARCSEC,
+                ],
+            }),
+            _ => None,
+        };
+        let faces = self
+            .faces
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let mine: Vec<usize> = (0..self.windows.len())
+                    .filter(|&k| self.windows[k].1 == i)
+                    .collect();
+                let n = mine.len().max(1) as f64;
+                let r = mine
+                    .iter()
+                    .map(|&k| a.residuals[k])
+                    .sum::<Vector2<f64>>()
+                    / n;
+                SessionFace {
+                    azimuth: f.azimuth_deg(),
+                    windows: mine.len(),
+                    frames: mine.iter().map(|&k| self.windows[k].0.frames).sum(),
+                    start: mine
+                        .first()
+                        .map(|&k| self.windows[k].0.start.clone())
+                        .unwrap_or_default(),
+                    end: mine
+                        .last()
+                        .map(|&k| self.windows[k].0.end.clone())
+                        .unwrap_or_default(),
+                    chi2: mine.iter().map(|&k| a.chi2_per_window[k]).sum(),
+                    residual_m: [r.x, r.y],
+                }
+            })
+            .collect();
+        let start = self
+            .windows
+            .first()
+            .map(|(w, _)| w.start.clone())
+            .unwrap_or_default();
+        let end = self
+            .windows
+            .last()
+            .map(|(w, _)| w.end.clone())
+            .unwrap_or_default();
+        let time = match (parse_iso(&start), parse_iso(&end)) {
+            (Some(s), Some(e)) => crate::timefmt::iso_posix_micros(s + (e - s) / 2, false),
+            _ => start.clone(),
+        };
+        SessionObject {
+            class: "SESSION".into(),
+            seq: self.seq,
+            time,
+            start,
+            end,
+            lat: a.lat.to_degrees(),
+            lon: a.lon.to_degrees(),
+            sigma_n_m: a.cov[(0, 0)].max(0.0).sqrt(),
+            sigma_e_m: a.cov[(1, 1)].max(0.0).sqrt(),
+            cov: [a.cov[(0, 0)], a.cov[(0, 1)], a.cov[(1, 0)], a.cov[(1, 1)]],
+            windows: self.windows.len(),
+            faces,
+            calibration,
+            flags,
+            station: self.station,
+            mode: match a.mode {
+                Mode::Faces => "faces",
+                Mode::KnownPoint => "known-point",
+                Mode::SingleFace => "single-face",
+            }
+            .into(),
+            chi2: a.chi2,
+            dof: a.dof,
+            p_upper: a.consistency.map(|c| c.p_upper),
+        }
+    }
+}
+
+impl SessionObject {
+    /// The object as one JSON line (no newline).
+    pub fn to_json(&self) -> String {
+        // Plain numbers and strings: serialising cannot fail (non-finite floats become null).
+        serde_json::to_string(self)
+            .unwrap_or_else(|e| format!("{{\"class\":\"ERROR\",\"message\":\"{e}\"}}"))
+    }
+}
+
+/// POSIX µs of a FIX time string `YYYY-MM-DDThh:mm:ss.ffffffZ` (a leap second's 60 included).
+pub fn parse_iso(s: &str) -> Option<i64> {
+    let s = s.strip_suffix('Z')?;
+    let (date, time) = s.split_once('T')?;
+    let mut d = date.split('-');
+    let y: i32 = d.next()?.parse().ok()?;
+    let m: u8 = d.next()?.parse().ok()?;
+    let day: u8 = d.next()?.parse().ok()?;
+    let mut t = time.split(':');
+    let hh: f64 = t.next()?.parse().ok()?;
+    let mm: f64 = t.next()?.parse().ok()?;
+    let ss: f64 = t.next()?.parse().ok()?;
+    let u = fusion::Utc::from_calendar(y, m, day, hh * 3600.0 + mm * 60.0 + ss).ok()?;
+    Some(u.to_posix_micros().0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A FIX of a noise-free rig at (35°, 50°) whose tilt reads `bias` too much, at azimuth
+    /// `az`: its solved position is the truth moved by the bias (fusion::session's model).
+    fn record(seq: u64, az: f64, bias_arcsec: [f64; 2]) -> WindowRecord {
+        let mount = Mount::zenith();
+        let tilt = Tilt::from_degrees(0.3, -0.2);
+        let c = fusion::solver::forward(
+            35f64.to_radians(),
+            50f64.to_radians(),
+            &tilt,
+            az.to_radians(),
+            &mount,
+        );
+        let read = Tilt {
+            roll: tilt.roll + bias_arcsec[0] * ARCSEC,
+            pitch: tilt.pitch + bias_arcsec[1] * ARCSEC,
+        };
+        let s = fusion::solver::solve(&c, &read, &mount).expect("solve");
+        let diag = |n: f64, e: f64| [n, 0.0, 0.0, 0.0, e, 0.0, 0.0, 0.0, 1e-10];
+        WindowRecord {
+            seq,
+            time: format!("2024-06-15T20:{:02}:30.000000Z", seq),
+            start: format!("2024-06-15T20:{:02}:00.000000Z", seq),
+            end: format!("2024-06-15T20:{:02}:59.800000Z", seq),
+            lat: s.lat.to_degrees(),
+            lon: s.lon.to_degrees(),
+            azimuth: s.azimuth.to_degrees(),
+            cov: diag(1.2e6, 1.2e6),
+            cov_white: diag(2000.0, 2000.0),
+            cov_level: diag(0.0, 0.0),
+            tilt_deg: [read.roll.to_degrees(), read.pitch.to_degrees()],
+            frames: 300,
+            calibration: None,
+        }
+    }
+
+    fn settings() -> SessionSettings {
+        SessionSettings {
+            session: config::Session::default(),
+            mount: Mount::zenith(),
+            calibration: None,
+        }
+    }
+
+    #[test]
+    fn one_face_is_single_face_then_a_second_face_calibrates() {
+        let mut s = SessionState::new(settings());
+        let one = s.handle_fix(record(1, 30.0, [45.0, -5.0])).expect("session");
+        assert_eq!(one.flags, vec!["single-face"]);
+        assert!(one.calibration.is_none());
+        assert!(one.sigma_n_m > 1000.0);
+        let two = s.handle_fix(record(2, 210.0, [45.0, -5.0])).expect("session");
+        assert_eq!(two.faces.len(), 2);
+        assert!(two.flags.is_empty(), "{:?}", two.flags);
+        let cal = two.calibration.expect("calibration");
+        assert!((cal.tilt_offset_arcsec[0] - 45.0).abs() < 1e-3, "{cal:?}");
+        assert!((cal.tilt_offset_arcsec[1] + 5.0).abs() < 1e-3, "{cal:?}");
+        assert!(((two.lat - 35.0) * 3600.0).abs() < 1e-4);
+        // √(2000/2) m: two windows' white variance halved.
+        assert!((two.sigma_n_m - 1000f64.sqrt()).abs() < 0.5, "{}", two.sigma_n_m);
+        assert_eq!(two.seq, 2);
+        assert_eq!(two.start, "2024-06-15T20:01:00.000000Z");
+        assert_eq!(two.time, "2024-06-15T20:01:59.900000Z");
+    }
+
+    #[test]
+    fn a_window_far_away_starts_a_new_station_and_logged_fixes_rebuild_it() {
+        let mut s = SessionState::new(settings());
+        s.handle_fix(record(1, 30.0, [0.0, 0.0]));
+        let mut far = record(2, 30.0, [0.0, 0.0]);
+        // 0.1° = 11 km north: 7σ of two 1.1 km σ added.
+        far.lat += 0.1;
+        let n = s.handle_fix(far).expect("session");
+        assert_eq!(n.station, 2);
+        assert_eq!(n.windows, 1);
+        // JSON round trip: the same record.
+        let r = record(3, 30.0, [1.0, 2.0]);
+        let v = serde_json::to_value(&r).expect("json");
+        let mut v = v.as_object().expect("object").clone();
+        v.insert("class".into(), "FIX".into());
+        let back = WindowRecord::from_json(&serde_json::Value::Object(v)).expect("record");
+        assert_eq!(back, r);
+        assert!(WindowRecord::from_json(&serde_json::json!({"class":"FIX","seq":1})).is_none());
+    }
+}
