@@ -346,6 +346,14 @@ impl<W: Write> Writer<W> {
         }
     }
 
+    /// Writes a SESSION object (NDJSON only: CSV and GeoJSON carry fixes).
+    pub fn write_session(&mut self, s: &Session) -> std::io::Result<()> {
+        match self.format {
+            Format::Ndjson => writeln!(self.out, "{}", s.to_json()),
+            Format::Csv | Format::Geojson => Ok(()),
+        }
+    }
+
     /// Ends the document (GeoJSON is written here) and flushes.
     pub fn finish(mut self) -> std::io::Result<W> {
         match self.format {

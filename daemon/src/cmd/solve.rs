@@ -9,6 +9,7 @@ use pipeline::config::{Config, Input};
 use pipeline::decoders::SourceDecoder;
 use pipeline::fixout::{Format, Writer};
 use pipeline::recording::{self, ReadStats};
+use pipeline::session::{SessionSettings, SessionState, WindowRecord};
 use pipeline::ConfigError;
 use pipeline::{Pipeline, Settings};
 
@@ -112,15 +113,26 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut p = Pipeline::new(reducer, Settings::from_config(&cfg));
     let stdout = std::io::stdout().lock();
     let mut w = Writer::new(std::io::BufWriter::new(stdout), args.format.into());
+    // Every FIX feeds the session; its SESSION is printed once, after the last FIX.
+    let mut session = SessionState::new(SessionSettings::from_config(&cfg));
+    let mut emit = |o: &pipeline::fixout::Output, w: &mut Writer<_>| -> std::io::Result<()> {
+        if let pipeline::fixout::Output::Fix(f) = o {
+            session.handle_fix(WindowRecord::from_fix(f));
+        }
+        w.write(o)
+    };
     for e in events {
         p.handle_observation(e.source, e.receive_us, e.obs);
         while let Some(o) = p.poll_output() {
-            w.write(&o)?;
+            emit(&o, &mut w)?;
         }
     }
     p.finish();
     while let Some(o) = p.poll_output() {
-        w.write(&o)?;
+        emit(&o, &mut w)?;
+    }
+    if let Some(s) = session.current() {
+        w.write_session(s)?;
     }
     w.finish()?;
 

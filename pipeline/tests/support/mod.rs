@@ -73,6 +73,11 @@ pub struct Rig {
     pub azimuth_wobble_arcsec: f64,
     /// Faults in the tracker stream.
     pub faults: Faults,
+    /// Fixed tracker misalignment, arcsec, sensor frame as the simulator draws it
+    /// (`C_s^b = M exp([δe×])`, sim::rig); 0 = the nominal mount exactly.
+    pub misalignment_arcsec: [f64; 3],
+    /// Fixed zero offset of the inclinometer's two angles as sent (slopes), arcsec.
+    pub tilt_offset_arcsec: [f64; 2],
 }
 
 /// Faults injected into the Sagitta stream.
@@ -112,6 +117,8 @@ impl Rig {
             azimuth_rate_arcsec_s: 0.0,
             azimuth_wobble_arcsec: 0.0,
             faults: Faults::default(),
+            misalignment_arcsec: [0.0; 3],
+            tilt_offset_arcsec: [0.0; 2],
         }
     }
 
@@ -123,6 +130,14 @@ impl Rig {
 
     pub fn mount(&self) -> Mount {
         Mount::from_degrees(self.mount_deg[0], self.mount_deg[1], self.mount_deg[2])
+    }
+
+    /// The tracker's true mount: the nominal one times the misalignment (sensor frame).
+    pub fn true_mount(&self) -> Mount {
+        let d = Vector3::from(self.misalignment_arcsec) * AS;
+        Mount {
+            c_s_b: self.mount().c_s_b * rotation::exp(&d),
+        }
     }
 
     pub fn end_us(&self) -> i64 {
@@ -151,7 +166,7 @@ pub fn truth(rig: &Rig) -> (Rotation3<f64>, Site) {
         lon,
         &rig.tilt(),
         rig.azimuth_deg.to_radians(),
-        &rig.mount(),
+        &rig.true_mount(),
     );
     let site = Site {
         lat_rad: lat,
@@ -229,7 +244,7 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
             let az = rig.azimuth_deg.to_radians()
                 + rig.azimuth_rate_arcsec_s * AS * dt
                 + rig.azimuth_wobble_arcsec * AS * (std::f64::consts::PI * dt).sin();
-            solver::forward(lat, lon, &tilt, az, &rig.mount())
+            solver::forward(lat, lon, &tilt, az, &rig.true_mount())
         } else {
             c_s_e
         };
@@ -294,10 +309,12 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
                 a[i] += rig.sigma_accel_ug * rng.sample::<f64, _>(StandardNormal);
             }
         }
-        let m = Tilt::from_specific_force(&a)
+        let mut m = Tilt::from_specific_force(&a)
             .expect("tilt")
             .to_slopes()
             .expect("slopes");
+        m.first += rig.tilt_offset_arcsec[0] * AS;
+        m.second += rig.tilt_offset_arcsec[1] * AS;
         // Received 1 ms after the sample (the latency byte).
         ssi2_candump(&mut can, &m, t_us + 1_000);
         t_us += rig.tilt_period_us;
@@ -668,4 +685,58 @@ pub fn write_across(
         eop_extra,
         extra,
     )
+}
+
+// ---------------------------------------------------------------------------------------
+// Several faces (`session_faces.rs`): the rig measured at several azimuths one after the
+// other, the tracker silent while it turns.
+
+/// Records `rig` once per azimuth in `azimuths_deg`, each face `rig.frames` frames long and
+/// `turn_s` seconds after the previous one ends (no frames, tilt or time marks meanwhile),
+/// and concatenates the recordings into one of each kind.
+pub fn record_faces(rig: &Rig, azimuths_deg: &[f64], turn_s: f64, reducer: &Reducer) -> Recordings {
+    let mut all = Recordings {
+        sagitta: Vec::new(),
+        candump: String::new(),
+        nmea: String::from(NMEA_HEADER),
+    };
+    let mut face = rig.clone();
+    for (i, az) in azimuths_deg.iter().enumerate() {
+        face.azimuth_deg = *az;
+        face.seed = rig.seed + i as u64;
+        let r = record(&face, reducer);
+        all.sagitta.extend_from_slice(&r.sagitta);
+        all.candump.push_str(&r.candump);
+        all.nmea.push_str(r.nmea.strip_prefix(NMEA_HEADER).unwrap_or(&r.nmea));
+        face.start_us = face.end_us() + (turn_s * 1e6) as i64;
+    }
+    all
+}
+
+/// Angular error of an object's `lat`/`lon` from the rig's truth, arcsec (north, east).
+pub fn position_error_arcsec(o: &serde_json::Value, rig: &Rig) -> [f64; 2] {
+    let lat = o["lat"].as_f64().expect("lat");
+    let lon = o["lon"].as_f64().expect("lon");
+    [
+        (lat - rig.lat_deg) * 3600.0,
+        (lon - rig.lon_deg) * 3600.0 * rig.lat_deg.to_radians().cos(),
+    ]
+}
+
+/// The in-process solve of `config` and the session its FIX objects make, as `starfix session`
+/// rebuilds it from a fix log (every FIX through `WindowRecord::from_json`).
+pub fn solve_session(config: &Path) -> (Vec<serde_json::Value>, Option<serde_json::Value>) {
+    use pipeline::session::{SessionSettings, SessionState, WindowRecord};
+    let out = solve(config);
+    let cfg = pipeline::config::Config::load(config).expect("config");
+    let mut s = SessionState::new(SessionSettings::from_config(&cfg));
+    for o in &out {
+        if let Some(w) = WindowRecord::from_json(o) {
+            s.handle_fix(w);
+        }
+    }
+    let session = s
+        .current()
+        .map(|x| serde_json::from_str(&x.to_json()).expect("json"));
+    (out, session)
 }
