@@ -102,7 +102,7 @@ impl Settings {
             clock: c.clock,
             refraction: c.refraction.model,
             sources: c.sources.iter().map(SourceSpec::from_config).collect(),
-            session: c.session,
+            session: c.session.clone(),
             calibration: c.calibration,
         }
     }

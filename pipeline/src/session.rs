@@ -127,7 +127,7 @@ impl WindowRecord {
 }
 
 /// Settings of a session.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SessionSettings {
     /// `[session]`.
     pub session: config::Session,
@@ -147,7 +147,7 @@ impl SessionSettings {
             yaw_deg: 0.0,
         });
         SessionSettings {
-            session: c.session,
+            session: c.session.clone(),
             mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
             calibration: c.calibration,
         }
@@ -229,6 +229,62 @@ impl SessionState {
         self.station += 1;
     }
 
+    /// The open session as text for a state file: one header line
+    /// `{"class":"SESSION-STATE","seq":…,"station":…}`, then one line per window (the FIX
+    /// fields a session needs). [`SessionState::restore`] reads it back.
+    pub fn to_state_text(&self) -> String {
+        let mut out = serde_json::json!({
+            "class": "SESSION-STATE",
+            "seq": self.seq,
+            "station": self.station,
+        })
+        .to_string();
+        out.push('\n');
+        for w in self.windows() {
+            let mut v = serde_json::to_value(w).unwrap_or_default();
+            if let Some(m) = v.as_object_mut() {
+                m.insert("class".into(), "FIX".into());
+            }
+            out.push_str(&v.to_string());
+            out.push('\n');
+        }
+        out
+    }
+
+    /// Restores a session from [`SessionState::to_state_text`]'s text (or any fix log: its
+    /// FIX lines are replayed through the station rule). Lines that are not a usable FIX are
+    /// skipped and counted: returns (windows restored, lines skipped).
+    pub fn restore(&mut self, text: &str) -> (usize, usize) {
+        let (mut ok, mut skipped) = (0, 0);
+        let mut counters = None;
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                skipped += 1;
+                continue;
+            };
+            if v["class"] == "SESSION-STATE" {
+                counters = Some((v["seq"].as_u64().unwrap_or(0), v["station"].as_u64().unwrap_or(1)));
+                continue;
+            }
+            match WindowRecord::from_json(&v) {
+                Some(w) => {
+                    self.handle_fix(w);
+                    ok += 1;
+                }
+                None => skipped += 1,
+            }
+        }
+        if let Some((seq, station)) = counters {
+            self.seq = seq;
+            self.station = station.max(1);
+            if let Some(c) = self.current.as_mut() {
+                c.seq = self.seq;
+                c.station = self.station;
+            }
+        }
+        (ok, skipped)
+    }
+
     fn face_for(&mut self, azimuth_deg: f64) -> usize {
         let tol = self.settings.session.face_tolerance_deg;
         let dir = Vector2::new(
@@ -284,6 +340,11 @@ impl SessionState {
 
     fn adjust(&self) -> Option<SessionObject> {
         let mount = self.settings.mount;
+        let known = self
+            .settings
+            .session
+            .known
+            .map(|(a, b)| (a.to_radians(), b.to_radians()));
         let ws = self
             .windows
             .iter()
@@ -293,11 +354,6 @@ impl SessionState {
         let prior = self.settings.calibration.map_or_else(Vector2::zeros, |c| {
             Vector2::new(c.tilt_offset_arcsec[0], c.tilt_offset_arcsec[1]) * ARCSEC
         });
-        let known = self
-            .settings
-            .session
-            .known
-            .map(|(a, b)| (a.to_radians(), b.to_radians()));
         let faces = self.faces.len();
         let mut flags = Vec::new();
         let a = match session::adjust(&ws, faces, &mount, known, &prior) {
@@ -519,5 +575,22 @@ mod tests {
         let back = WindowRecord::from_json(&serde_json::Value::Object(v)).expect("record");
         assert_eq!(back, r);
         assert!(WindowRecord::from_json(&serde_json::json!({"class":"FIX","seq":1})).is_none());
+    }
+
+    #[test]
+    fn state_text_restores_the_same_session() {
+        let mut s = SessionState::new(settings());
+        s.handle_fix(record(1, 30.0, [45.0, -5.0]));
+        s.reset();
+        s.handle_fix(record(2, 30.0, [45.0, -5.0]));
+        let a = s.handle_fix(record(3, 210.0, [45.0, -5.0])).expect("session");
+        let text = s.to_state_text();
+        let mut back = SessionState::new(settings());
+        assert_eq!(back.restore(&format!("{text}not json\n")), (2, 1));
+        let b = back.current().expect("session");
+        assert_eq!(b, &a);
+        // The next window continues the counters.
+        let c = back.handle_fix(record(4, 30.0, [45.0, -5.0])).expect("session");
+        assert_eq!((c.seq, c.station, c.windows), (a.seq + 1, 2, 3));
     }
 }

@@ -9,6 +9,8 @@
 //!   ?DEVICES;          → DEVICES
 //!   ?STATUS;           → STATUS
 //!   ?VERSION;          → VERSION
+//!   ?SESSION;          → the current SESSION (ERROR while there is none)
+//!   ?SESSION={"reset":true}; → RESET {"what":"session"}; a new session starts (a new station)
 //!   anything else      → ERROR {"message"}
 //! ```
 //!
@@ -113,6 +115,8 @@ pub enum Request {
     Status,
     /// `?VERSION;`
     Version,
+    /// `?SESSION;` (false) or `?SESSION={"reset":true};` (true).
+    Session(bool),
 }
 
 /// Splits a line into requests; each is parsed or explained.
@@ -145,6 +149,15 @@ fn parse_request(s: &str) -> Result<Request, String> {
                 Some(_) => Err("WATCH: \"enable\" must be true or false".into()),
             },
             _ => Err(format!("WATCH: argument is not a JSON object: {}", clip(a))),
+        },
+        ("SESSION", None) => Ok(Request::Session(false)),
+        ("SESSION", Some(a)) => match serde_json::from_str::<Value>(a) {
+            Ok(Value::Object(m)) => match m.get("reset") {
+                None | Some(Value::Bool(false)) => Ok(Request::Session(false)),
+                Some(Value::Bool(true)) => Ok(Request::Session(true)),
+                Some(_) => Err("SESSION: \"reset\" must be true or false".into()),
+            },
+            _ => Err(format!("SESSION: argument is not a JSON object: {}", clip(a))),
         },
         ("POLL", None) => Ok(Request::Poll),
         ("DEVICES", None) => Ok(Request::Devices),
@@ -296,6 +309,7 @@ fn answer(
                 latest.as_ref(),
             ))
         }
+        Ok(Request::Session(reset)) => session_answer(reset, hub, send),
         Ok(Request::Devices) => send(hub.health.devices()),
         Ok(Request::Status) => send(hub.health.status()),
         Ok(Request::Version) => send(messages::version()),
@@ -371,5 +385,23 @@ mod tests {
         assert!(
             matches!(r.next().await.ok().flatten(), Some(Line::Text(t)) if t.len() == MAX_REQUEST)
         );
+    }
+}
+
+/// `?SESSION;` and `?SESSION={"reset":true};`.
+fn session_answer(reset: bool, hub: &Hub, send: &impl Fn(Event) -> bool) -> bool {
+    if reset {
+        return match hub.control.try_send(crate::service::Control::ResetSession) {
+            Ok(()) => send(Event::new(
+                "RESET",
+                &serde_json::json!({"class": "RESET", "what": "session"}),
+            )),
+            Err(_) => send(messages::error("SESSION: the service is busy; reset not done")),
+        };
+    }
+    let latest = hub.latest_session.borrow().clone();
+    match latest {
+        Some(e) => send(e),
+        None => send(messages::error("SESSION: no session yet (no fix published)")),
     }
 }

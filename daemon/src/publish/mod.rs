@@ -31,6 +31,10 @@ pub struct Hub {
     pub events: broadcast::Sender<Event>,
     /// The latest FIX, for `?POLL;`.
     pub latest_fix: watch::Receiver<Option<Event>>,
+    /// The latest SESSION, for `?SESSION;`.
+    pub latest_session: watch::Receiver<Option<Event>>,
+    /// Requests to the fusion task (`?SESSION={"reset":true};`).
+    pub control: tokio::sync::mpsc::Sender<crate::service::Control>,
     /// Sources and counters, for `?DEVICES;` and `STATUS`.
     pub health: Arc<HealthBoard>,
     /// Becomes `true` when the service shuts down.

@@ -1,15 +1,23 @@
 //! The pipeline ([`pipeline::Pipeline`]) as the fusion task's [`Core`].
 
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
 use protocols::Observation;
 use serde_json::{json, Value};
 
-use super::fusion::{Core, Output};
+use super::fusion::{Control, Core, Output};
 use pipeline::fixout;
+use pipeline::session::{SessionSettings, SessionState, WindowRecord};
 use pipeline::Pipeline;
 
-/// The shared sans-I/O pipeline, driven by the service.
+/// The shared sans-I/O pipeline, driven by the service, and the session its fixes make.
 pub struct PipelineCore {
     pipeline: Pipeline,
+    session: SessionState,
+    /// Where the open session is kept across a restart (rewritten after every window).
+    state_file: Option<PathBuf>,
+    queued: VecDeque<Output>,
 }
 
 impl std::fmt::Debug for PipelineCore {
@@ -19,10 +27,55 @@ impl std::fmt::Debug for PipelineCore {
 }
 
 impl PipelineCore {
-    /// Wraps a pipeline built from the configuration.
-    pub fn new(pipeline: Pipeline) -> Self {
-        PipelineCore { pipeline }
+    /// Wraps a pipeline built from the configuration, with a fresh session.
+    pub fn new(pipeline: Pipeline, session: SessionState) -> Self {
+        PipelineCore {
+            pipeline,
+            session,
+            state_file: None,
+            queued: VecDeque::new(),
+        }
     }
+
+    /// Keeps the session in `path` and continues the one it holds (a restart mid-session).
+    /// A missing file is a fresh start; unreadable lines are skipped and logged.
+    pub fn with_state_file(mut self, path: PathBuf) -> Self {
+        match std::fs::read_to_string(&path) {
+            Ok(text) => {
+                let (windows, skipped) = self.session.restore(&text);
+                tracing::info!(
+                    "session continued from {}: {windows} windows ({skipped} lines skipped)",
+                    path.display()
+                );
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => tracing::warn!("session state {} not read: {e}", path.display()),
+        }
+        self.state_file = Some(path);
+        self
+    }
+
+    /// Rewrites the state file (a temporary beside it, then renamed: never half written).
+    fn save(&self) {
+        let Some(path) = &self.state_file else {
+            return;
+        };
+        let tmp = path.with_extension("ndjson.tmp");
+        let r = std::fs::write(&tmp, self.session.to_state_text())
+            .and_then(|()| std::fs::rename(&tmp, path));
+        if let Err(e) = r {
+            tracing::warn!("session state {} not written: {e}", path.display());
+        }
+    }
+}
+
+/// The session state file: `[session] state_file`, else `session.ndjson` in systemd's
+/// `$STATE_DIRECTORY` (StateDirectory=starfix), else none.
+pub fn state_file(cfg: &pipeline::config::Config, state_directory: Option<&Path>) -> Option<PathBuf> {
+    cfg.session
+        .state_file
+        .clone()
+        .or_else(|| state_directory.map(|d| d.join("session.ndjson")))
 }
 
 /// `systemctl status` line of a fix.
@@ -41,15 +94,35 @@ impl Core for PipelineCore {
     }
 
     fn poll_output(&mut self) -> Option<Output> {
+        if let Some(o) = self.queued.pop_front() {
+            return Some(o);
+        }
         let out = self.pipeline.poll_output()?;
         let line = out.to_json();
         Some(match &out {
-            fixout::Output::Fix(f) => Output::Fix {
-                line,
-                summary: summary(f),
-            },
+            fixout::Output::Fix(f) => {
+                // After every window, the session it joins (the same publish path as FIX).
+                if let Some(s) = self.session.handle_fix(WindowRecord::from_fix(f)) {
+                    self.queued.push_back(Output::Other(s.to_json()));
+                }
+                self.save();
+                Output::Fix {
+                    line,
+                    summary: summary(f),
+                }
+            }
             fixout::Output::Discarded(_) => Output::Other(line),
         })
+    }
+
+    fn handle_control(&mut self, c: Control) {
+        match c {
+            Control::ResetSession => {
+                self.session.reset();
+                self.save();
+                tracing::info!("session reset: a new station");
+            }
+        }
     }
 
     fn finish(&mut self) {
@@ -85,5 +158,13 @@ pub fn build(cfg: &pipeline::config::Config) -> anyhow::Result<(Box<dyn Core>, D
     }
     let reducer = pipeline::eop::reducer_from_config(cfg)?;
     let pipeline = Pipeline::new(reducer, pipeline::Settings::from_config(cfg));
-    Ok((Box::new(PipelineCore::new(pipeline)), decoders))
+    let mut core = PipelineCore::new(
+        pipeline,
+        SessionState::new(SessionSettings::from_config(cfg)),
+    );
+    let state_dir = std::env::var_os("STATE_DIRECTORY").map(PathBuf::from);
+    if let Some(p) = state_file(cfg, state_dir.as_deref()) {
+        core = core.with_state_file(p);
+    }
+    Ok((Box::new(core), decoders))
 }

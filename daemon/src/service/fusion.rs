@@ -26,7 +26,21 @@ pub trait Core: Send + 'static {
     fn clock_state(&self, _source: usize) -> Option<Value> {
         None
     }
+    /// A request from a client (`?SESSION={"reset":true};`); outputs follow from
+    /// `poll_output`.
+    fn handle_control(&mut self, _c: Control) {}
 }
+
+/// Requests from clients to the fusion task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// Start a new session (a new station).
+    ResetSession,
+}
+
+/// Capacity of the client → fusion control channel (requests are rare; a full queue
+/// refuses the request rather than blocking the client).
+pub const CONTROL_CAPACITY: usize = 16;
 
 /// What the pipeline yields.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,6 +66,10 @@ pub struct Wiring {
     pub events: broadcast::Sender<Event>,
     /// The latest FIX.
     pub latest: watch::Sender<Option<Event>>,
+    /// The latest SESSION.
+    pub latest_session: watch::Sender<Option<Event>>,
+    /// Requests from clients.
+    pub control: mpsc::Receiver<Control>,
     /// stdout, file log.
     pub sinks: Vec<mpsc::Sender<Event>>,
     /// Health board.
@@ -74,6 +92,7 @@ struct Fusion {
     core: Box<dyn Core>,
     events: broadcast::Sender<Event>,
     latest: watch::Sender<Option<Event>>,
+    latest_session: watch::Sender<Option<Event>>,
     sinks: Vec<mpsc::Sender<Event>>,
     health: Arc<HealthBoard>,
     notifier: Notifier,
@@ -114,11 +133,18 @@ impl Fusion {
                 Output::Other(line) => {
                     let class = if line.starts_with("{\"class\":\"WINDOW\"") {
                         "WINDOW"
+                    } else if line.starts_with("{\"class\":\"SESSION\"") {
+                        "SESSION"
                     } else {
                         "OTHER"
                     };
                     match Event::from_line(class, line) {
-                        Some(e) => self.publish(e, true),
+                        Some(e) => {
+                            if class == "SESSION" {
+                                self.latest_session.send_replace(Some(e.clone()));
+                            }
+                            self.publish(e, true)
+                        }
                         None => tracing::error!("pipeline yielded invalid JSON; dropped"),
                     }
                 }
@@ -153,6 +179,8 @@ pub async fn run(w: Wiring) {
         mut inputs,
         events,
         latest,
+        latest_session,
+        mut control,
         sinks,
         health,
         mut shutdown,
@@ -163,6 +191,7 @@ pub async fn run(w: Wiring) {
         core,
         events,
         latest,
+        latest_session,
         sinks,
         health,
         notifier,
@@ -192,6 +221,13 @@ pub async fn run(w: Wiring) {
                     f.drain();
                 }
             },
+            Some(c) = control.recv() => {
+                if c == Control::ResetSession {
+                    f.latest_session.send_replace(None);
+                }
+                f.core.handle_control(c);
+                f.drain();
+            }
             _ = tick.tick() => {
                 f.notifier.ping();
                 let now = Instant::now();

@@ -27,7 +27,7 @@ use std::time::Duration;
 use anyhow::Context;
 use tokio::sync::{broadcast, mpsc, watch};
 
-pub use fusion::{Core, Output};
+pub use fusion::{Control, Core, Output};
 
 use crate::publish::{self, filelog, stdout, Event, Hub};
 use crate::sources::{self, Decode, SourceCtx};
@@ -103,9 +103,13 @@ pub async fn run(
     let health = Arc::new(HealthBoard::new(source_infos(&cfg)));
     let (events_tx, _) = broadcast::channel::<Event>(publish::BROADCAST_CAPACITY);
     let (latest_tx, latest_rx) = watch::channel::<Option<Event>>(None);
+    let (session_tx, session_rx) = watch::channel::<Option<Event>>(None);
+    let (control_tx, control_rx) = mpsc::channel(fusion::CONTROL_CAPACITY);
     let hub = Hub {
         events: events_tx.clone(),
         latest_fix: latest_rx,
+        latest_session: session_rx,
+        control: control_tx,
         health: health.clone(),
         shutdown: shutdown_rx.clone(),
     };
@@ -188,6 +192,8 @@ pub async fn run(
         inputs: input_rx,
         events: events_tx,
         latest: latest_tx,
+        latest_session: session_tx,
+        control: control_rx,
         sinks,
         health: health.clone(),
         shutdown: shutdown_rx.clone(),

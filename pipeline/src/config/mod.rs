@@ -205,7 +205,7 @@ impl Config {
         };
         let session = match top.opt::<Table>("session")? {
             None => Session::default(),
-            Some(t) => session::parse_session(file, t)?,
+            Some(t) => session::parse_session(file, t, dir)?,
         };
         let calibration = match top.opt::<Table>("calibration")? {
             None => None,

@@ -1,13 +1,15 @@
 //! `[session]` (faces, the known point, the station rule, the state file) and `[calibration]`
 //! (a tilt offset found by a session, removed from every window).
 
+use std::path::{Path, PathBuf};
+
 use toml::Table;
 
 use super::reader::Reader;
 use crate::ConfigError;
 
 /// `[session]`: how windows are grouped into faces and sessions.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Session {
     /// The station's astronomical latitude and longitude, degrees, when known: a single face
     /// then calibrates the tilt bias.
@@ -22,6 +24,9 @@ pub struct Session {
     /// A fix farther from the session than this many σ (of the two covariances together,
     /// Mahalanobis) starts a new session: the rig has moved to another station.
     pub new_station_sigma: f64,
+    /// Where starfixd keeps the open session across a restart (default: `session.ndjson` in
+    /// systemd's `$STATE_DIRECTORY`, when set).
+    pub state_file: Option<PathBuf>,
 }
 
 impl Default for Session {
@@ -32,6 +37,7 @@ impl Default for Session {
             turn_gap_s: 5.0,
             turn_tilt_deg: 2.0,
             new_station_sigma: 5.0,
+            state_file: None,
         }
     }
 }
@@ -46,7 +52,7 @@ pub struct Calibration {
     pub sigma_arcsec: [f64; 2],
 }
 
-pub(super) fn parse_session(file: &str, t: Table) -> Result<Session, ConfigError> {
+pub(super) fn parse_session(file: &str, t: Table, dir: &Path) -> Result<Session, ConfigError> {
     let d = Session::default();
     let mut r = Reader::new(file, "session", t);
     let lat: Option<f64> = r.opt("known_lat_deg")?;
@@ -68,6 +74,7 @@ pub(super) fn parse_session(file: &str, t: Table) -> Result<Session, ConfigError
         turn_gap_s: r.f64_in("turn_gap_s", d.turn_gap_s, 0.01, 86400.0)?,
         turn_tilt_deg: r.f64_in("turn_tilt_deg", d.turn_tilt_deg, 0.001, 90.0)?,
         new_station_sigma: r.f64_in("new_station_sigma", d.new_station_sigma, 1.0, 1e6)?,
+        state_file: r.path("state_file", dir)?,
     };
     r.finish()?;
     Ok(v)
