@@ -25,6 +25,8 @@ enum Command {
     Simulate(cmd::simulate::Args),
     /// Play recordings onto a CAN interface, pty or serial port, paced.
     Replay(cmd::replay::Args),
+    /// A session (faces adjusted, the tilt bias estimated) from logged fixes.
+    Session(cmd::session::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         Command::Decode(a) => cmd::decode::run(a),
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Session(a) => cmd::session::run(a),
     };
     match result {
         Ok(code) => code,

@@ -3,5 +3,6 @@
 pub mod budget;
 pub mod decode;
 pub mod replay;
+pub mod session;
 pub mod simulate;
 pub mod solve;
