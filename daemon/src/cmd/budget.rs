@@ -36,6 +36,24 @@ pub struct Args {
     /// Draw the Fig. 5 curves (σN, σE against roll, pitch and azimuth) to FILE.svg or FILE.png.
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Also what a two-face session buys (one window at the azimuth, one turned 180°, the
+    /// body-fixed bias estimated): a `two_face` object beside `rows` in JSON, with Monte Carlo
+    /// sessions when `--monte-carlo` is given.
+    #[arg(long)]
+    pub two_face: bool,
+}
+
+/// The two-face figures (docs/error-model.md §6).
+#[derive(Debug, Serialize)]
+struct TwoFaceDto {
+    sigma_n_m: f64,
+    sigma_e_m: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mc_sigma_n_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mc_sigma_e_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mc_nees: Option<f64>,
 }
 
 /// A row as printed (CONTRACT: `source`, `sigma_n_m`, `sigma_e_m`, and the `mc_` pair only
@@ -55,6 +73,8 @@ struct RowDto {
 #[derive(Debug, Serialize)]
 struct Output {
     rows: Vec<RowDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    two_face: Option<TwoFaceDto>,
 }
 
 impl From<&Row> for RowDto {
@@ -151,14 +171,44 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => budget::analytic(&s.rig, &s.spec, s.avg),
     }
     .map_err(as_config)?;
+    let two_face = if args.two_face {
+        let a = budget::two_face(&s.rig, &s.spec, s.avg).map_err(as_config)?;
+        let mc = match args.monte_carlo {
+            Some(n) => Some(
+                budget::two_face_monte_carlo(&s.rig, &s.spec, s.avg, n, args.seed)
+                    .map_err(as_config)?,
+            ),
+            None => None,
+        };
+        Some(TwoFaceDto {
+            sigma_n_m: a.sigma_n_m,
+            sigma_e_m: a.sigma_e_m,
+            mc_sigma_n_m: mc.map(|m| m.rms_n_m),
+            mc_sigma_e_m: mc.map(|m| m.rms_e_m),
+            mc_nees: mc.map(|m| m.nees),
+        })
+    } else {
+        None
+    };
 
     if args.json {
         let out = Output {
             rows: rows.iter().map(RowDto::from).collect(),
+            two_face,
         };
         println!("{}", serde_json::to_string(&out)?);
     } else {
         print_table(&s, &rows, args.monte_carlo);
+        if let Some(t) = &two_face {
+            print!(
+                "{:<14} {:>10.1} {:>10.1} {:>10}",
+                "two faces", t.sigma_n_m, t.sigma_e_m, ""
+            );
+            if let (Some(n), Some(e), Some(k)) = (t.mc_sigma_n_m, t.mc_sigma_e_m, t.mc_nees) {
+                print!(" {n:>10.1} {e:>10.1}   (NEES {k:.2}, 2 expected)");
+            }
+            println!();
+        }
     }
 
     if let Some(path) = &args.plot {
