@@ -97,6 +97,7 @@ pub struct Rig {
     mount: Matrix3<f64>,
     c_b_n: Matrix3<f64>,
     sigma_e: f64,
+    fixed_misalignment: Option<[f64; 3]>,
     sigma_g: f64,
     sigma_bias_a: f64,
     sigma_t: f64,
@@ -129,6 +130,10 @@ impl Rig {
                 sc.attitude.azimuth_deg * d,
             ),
             sigma_e: sc.errors.alignment_deg * d,
+            fixed_misalignment: sc
+                .errors
+                .misalignment_arcsec
+                .map(|v| v.map(|x| x * ARCSEC)),
             sigma_g: sc.errors.gravity_ug * 1e-6,
             sigma_bias_a: sc.errors.accel_bias_ug * 1e-6 * GAMMA,
             sigma_t: sc.errors.clock_s,
@@ -161,7 +166,9 @@ impl Rig {
     pub fn epoch(&self, k: u64) -> Epoch {
         let mut rng = stream(self.seed, 1, k);
         let mut n = |s: f64| normal(&mut rng, s);
-        let misalignment_rad = [n(self.sigma_e), n(self.sigma_e), n(self.sigma_e)];
+        // Drawn either way, so a fixed misalignment leaves the other draws unchanged.
+        let drawn_e = [n(self.sigma_e), n(self.sigma_e), n(self.sigma_e)];
+        let misalignment_rad = self.fixed_misalignment.unwrap_or(drawn_e);
         // δg = (δgx, δgy) with σg (eq. 7): the down vector leans by δg/γ, so the zenith —
         // and the astronomical position — moves the other way: ξ = −δgx/γ, η = −δgy/γ.
         let drawn = [-n(self.sigma_g), -n(self.sigma_g)];
@@ -232,6 +239,43 @@ impl Rig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fixed_misalignment_replaces_the_draw_in_every_epoch() {
+        let sc = Scenario::from_toml(
+            r#"
+start = "2025-06-21T20:00:00Z"
+duration_s = 120.0
+bias_epoch_s = 60.0
+[site]
+latitude_deg = 35.0
+longitude_deg = 50.0
+[errors]
+alignment_deg = 0.01
+misalignment_arcsec = [20.0, -35.0, 45.0]
+inclinometer_offset_arcsec = [25.0, -40.0]
+[[sensor]]
+name = "t"
+role = "tracker"
+protocol = "sagitta"
+rate_hz = 5.0
+"#,
+            "t.toml",
+        )
+        .expect("scenario");
+        let rig = Rig::new(&sc, sc.start_us().expect("start"));
+        for k in 0..2 {
+            let m = rig.epoch(k).biases.misalignment_rad.map(|x| x / ARCSEC);
+            for (a, b) in m.iter().zip([20.0, -35.0, 45.0]) {
+                assert!((a - b).abs() < 1e-9, "{m:?}");
+            }
+        }
+        let bad = "start = \"2025-06-21T20:00:00Z\"\nduration_s = 1.0\n[site]\nlatitude_deg = 1.0\n\
+                   longitude_deg = 1.0\n[errors]\ninclinometer_offset_arcsec = [1.0, nan]\n\
+                   [[sensor]]\nname = \"t\"\nrole = \"tracker\"\nprotocol = \"sagitta\"\nrate_hz = 5.0\n";
+        let e = Scenario::from_toml(bad, "t.toml").expect_err("nan offset");
+        assert!(e.to_string().contains("inclinometer_offset_arcsec"), "{e}");
+    }
 
     #[test]
     fn frames_follow_the_paper() {

@@ -182,6 +182,14 @@ pub struct ErrorSpec {
     /// Drift of the tracker's clock, parts per million from the start.
     #[serde(default)]
     pub clock_drift_ppm: f64,
+    /// A fixed tracker misalignment δe, arcseconds, sensor frame (`C_s^b = M exp([δe×])`):
+    /// replaces the per-epoch draw from `alignment_deg` (a rig whose mount is simply off).
+    #[serde(default)]
+    pub misalignment_arcsec: Option<[f64; 3]>,
+    /// A fixed zero offset of the inclinometer's two angles as it sends them (in its
+    /// `angles` convention), arcseconds.
+    #[serde(default)]
+    pub inclinometer_offset_arcsec: Option<[f64; 2]>,
 }
 
 /// Settings of the generated `rig.toml`.
@@ -411,6 +419,12 @@ impl Scenario {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(k, "must be a finite σ ≥ 0".into()));
             }
+        }
+        if e.misalignment_arcsec.is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > 3600.0)) {
+            return Err(bad("errors.misalignment_arcsec", "must be finite, within ±3600″".into()));
+        }
+        if e.inclinometer_offset_arcsec.is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > 3600.0)) {
+            return Err(bad("errors.inclinometer_offset_arcsec", "must be finite, within ±3600″".into()));
         }
         if !(e.clock_offset_s.is_finite() && e.clock_drift_ppm.is_finite()) {
             return Err(bad("errors.clock_offset_s", "must be finite".into()));

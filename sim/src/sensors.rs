@@ -90,6 +90,7 @@ pub struct SensorModel {
     sigma_a: f64,
     clock_offset_s: f64,
     clock_drift: f64,
+    tilt_offset: [f64; 2],
 }
 
 impl SensorModel {
@@ -131,6 +132,10 @@ impl SensorModel {
             sigma_a: sc.errors.accel_ug * 1e-6 * GAMMA,
             clock_offset_s: sc.errors.clock_offset_s,
             clock_drift: sc.errors.clock_drift_ppm * 1e-6,
+            tilt_offset: sc
+                .errors
+                .inclinometer_offset_arcsec
+                .map_or([0.0; 2], |v| v.map(|x| x * ARCSEC)),
             spec,
         })
     }
@@ -282,7 +287,9 @@ impl SensorModel {
                 normal(&mut self.noise, self.sigma_a),
                 normal(&mut self.noise, self.sigma_a),
             );
-        let ang = angles_from_force(self.angles, &a);
+        let mut ang = angles_from_force(self.angles, &a);
+        ang[0] += self.tilt_offset[0];
+        ang[1] += self.tilt_offset[1];
         let faults = SampleFaults {
             moving: rig.moving(t_true),
             ..SampleFaults::default()
