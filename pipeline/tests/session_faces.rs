@@ -83,6 +83,7 @@ fn two_faces_cancel_the_bias_and_the_calibration_carries_to_a_third_azimuth() {
     assert_eq!(f3.len(), 1, "{out3:#?}");
     let e3 = position_error_arcsec(f3[0], &rig);
     assert!(norm(e3) <= 0.4, "calibrated FIX error {e3:?}\" in {:#}", f3[0]);
+    eprintln!("calibrated single face at 120°: {:.4}″", norm(e3));
     assert!(f3[0]["flags"].as_array().expect("flags").iter().any(|x| x == "calibrated"));
     // Its σ: the misalignment about the horizontal axes replaced by the calibration's σ.
     assert!(f3[0]["sigma_n_m"].as_f64().expect("σ") < 0.5 * fs);
@@ -104,6 +105,7 @@ fn four_faces_thirty_degrees_off_zenith() {
     assert_eq!(s["faces"].as_array().map(Vec::len), Some(4), "{s:#}");
     let es = position_error_arcsec(&s, &rig);
     assert!(norm(es) <= 0.3, "session error {es:?}\" in {s:#}");
+    eprintln!("four faces, 30° off the zenith: session {:.4}″", norm(es));
     assert_eq!(s["dof"], 4);
     assert!(!s["flags"].as_array().expect("flags").iter().any(|x| x == "faces-inconsistent"), "{s:#}");
 }
@@ -124,6 +126,7 @@ fn one_face_at_a_known_point_calibrates() {
     assert_eq!(f.len(), 1, "{out:#?}");
     let e = position_error_arcsec(f[0], &rig);
     assert!(norm(e) <= 0.4, "calibrated FIX error {e:?}\" in {:#}", f[0]);
+    eprintln!("known-point calibration applied at 250°: {:.4}″", norm(e));
 }
 
 #[test]
