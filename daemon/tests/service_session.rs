@@ -4,10 +4,10 @@
 //! with it, `?SESSION={"reset":true};` starts a new one, and `starfix session` rebuilds the
 //! same SESSION from the file log.
 
-#[path = "solve_support.rs"]
-mod support;
 #[path = "service_common/mod.rs"]
 mod service;
+#[path = "solve_support.rs"]
+mod support;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -62,9 +62,9 @@ fn run_until(cfg: &Path, dir: &Path, windows: u64) -> (service::Daemon, Value) {
         let log = std::fs::read_to_string(dir.join("fixes.ndjson")).unwrap_or_default();
         let found = log
             .lines()
+            .rev()
             .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-            .filter(|v| v["class"] == "SESSION" && v["windows"] == windows)
-            .last();
+            .find(|v| v["class"] == "SESSION" && v["windows"] == windows);
         if let Some(s) = found {
             return (d, s);
         }
@@ -118,10 +118,18 @@ fn a_restart_continues_the_session_and_clients_can_read_and_reset_it() {
     assert_eq!(ack["what"], "session");
     c.send("?SESSION;\n");
     let (_, err) = c.next_class("ERROR", Duration::from_secs(5));
-    assert!(err["message"].as_str().is_some_and(|m| m.contains("no session")), "{err}");
+    assert!(
+        err["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("no session")),
+        "{err}"
+    );
     c.send("?SESSION={\"reset\":1};\n");
     let (_, err) = c.next_class("ERROR", Duration::from_secs(5));
-    assert!(err["message"].as_str().is_some_and(|m| m.contains("reset")), "{err}");
+    assert!(
+        err["message"].as_str().is_some_and(|m| m.contains("reset")),
+        "{err}"
+    );
     stop(d);
 
     // `starfix session` rebuilds the same SESSION from the two file logs.
@@ -140,7 +148,11 @@ fn a_restart_continues_the_session_and_clients_can_read_and_reset_it() {
         .arg(&svg)
         .output()
         .expect("starfix session");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
         .lines()
         .map(|l| serde_json::from_str(l).expect("json"))

@@ -16,9 +16,9 @@ use rand_distr::StandardNormal;
 use nalgebra::Matrix3;
 
 use crate::covariance::{self, Averaging, ErrorSpec, Rig, Sigmas, Source};
-use crate::{session, solver};
 use crate::tilt::{self, Tilt};
 use crate::{karcher, Error};
+use crate::{session, solver};
 
 /// One row of the budget: a source (or all of them) and its 1σ north/east error.
 #[derive(Debug, Clone, PartialEq)]
@@ -430,7 +430,10 @@ mod tests {
             lat: 35f64.to_radians(),
             lon: 50f64.to_radians(),
             azimuth: 0.0,
-            tilt: Tilt { roll: 0.0, pitch: 0.0 },
+            tilt: Tilt {
+                roll: 0.0,
+                pitch: 0.0,
+            },
             mount: Mount::zenith(),
         }
     }
@@ -467,7 +470,10 @@ mod tests {
         }
         assert!((mc.nees - 2.0).abs() < 0.3, "{mc:?}");
         let an = two_face(&rig, &spec, avg).unwrap();
-        assert!((an.sigma_n_m - mc.reported_n_m).abs() < 0.05 * an.sigma_n_m, "{an:?} {mc:?}");
+        assert!(
+            (an.sigma_n_m - mc.reported_n_m).abs() < 0.05 * an.sigma_n_m,
+            "{an:?} {mc:?}"
+        );
     }
 
     /// With gravity and clock on (Table 1 in full) they stay in σ: the session is then

@@ -143,7 +143,10 @@ pub fn tilt_design(
         let plus = corrected(solution, tilt, mount, &b)?;
         b[k] = H;
         let minus = corrected(solution, tilt, mount, &b)?;
-        d.set_column(k, &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)));
+        d.set_column(
+            k,
+            &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)),
+        );
     }
     Ok(d)
 }
@@ -420,7 +423,10 @@ mod tests {
         let moved = corrected(&s, &tilt, &mount, &(-b)).unwrap();
         let real = offset(&moved, &s);
         let lin = d * b;
-        assert!((real - lin).fixed_rows::<2>(0).norm() < 0.05, "{real} {lin}");
+        assert!(
+            (real - lin).fixed_rows::<2>(0).norm() < 0.05,
+            "{real} {lin}"
+        );
         // A level rig: the bias about body x (roll) moves the zenith along body y, and at
         // azimuth 0 body y is east — ~1 arcsec of tilt is RE·AS = 30.9 m of position.
         let level = Solution {
@@ -468,7 +474,14 @@ mod tests {
             window(lat, lon, 70.0, tilt, bias),
             window(lat, lon, 70.0, tilt, bias),
         ];
-        let k = adjust(&ws, 1, &Mount::zenith(), Some((lat, lon)), &Vector2::zeros()).unwrap();
+        let k = adjust(
+            &ws,
+            1,
+            &Mount::zenith(),
+            Some((lat, lon)),
+            &Vector2::zeros(),
+        )
+        .unwrap();
         assert_eq!(k.mode, Mode::KnownPoint);
         assert!((k.bias.unwrap() - bias).norm() < 1e-4 * AS);
         assert_eq!(k.dof, 2);
@@ -484,7 +497,10 @@ mod tests {
         let (lat, lon) = (0.6, 0.9);
         let tilt = Tilt::from_degrees(0.0, 0.0);
         let b = Vector2::new(30.0 * AS, 0.0);
-        let same = [window(lat, lon, 0.0, tilt, b), window(lat, lon, 0.0, tilt, b)];
+        let same = [
+            window(lat, lon, 0.0, tilt, b),
+            window(lat, lon, 0.0, tilt, b),
+        ];
         assert!(adjust(&same, 2, &Mount::zenith(), None, &Vector2::zeros()).is_err());
         // Four windows, two faces, one window 10″ (~310 m, 10σ of its 30 m white σ) off.
         let mut ws = vec![

@@ -515,18 +515,14 @@ impl Pipeline {
                 })
                 .collect(),
         };
-        let mut solved =
-            match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &calibrated) {
-                Ok(s) => s,
-                Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
-            };
+        let mut solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &calibrated) {
+            Ok(s) => s,
+            Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
+        };
         if let Some(c) = self.settings.calibration {
             // Its σ replaces the misalignment about the body's horizontal axes it removes.
-            let rig = fusion::covariance::Rig::at(
-                &solved.fix.solution,
-                solved.fix.tilt.tilt,
-                self.mount,
-            );
+            let rig =
+                fusion::covariance::Rig::at(&solved.fix.solution, solved.fix.tilt.tilt, self.mount);
             let sigma = nalgebra::Vector2::new(c.sigma_arcsec[0], c.sigma_arcsec[1]) * ARCSEC;
             match fusion::session::calibrated_covariance(
                 &solved.fix.cov,
@@ -782,10 +778,13 @@ impl Pipeline {
             flags,
             cov_white: flat(s.scatter.model_white),
             cov_level: flat(level),
-            calibration: self.settings.calibration.map(|c| crate::fixout::Calibration {
-                tilt_offset_arcsec: c.tilt_offset_arcsec,
-                sigma_arcsec: c.sigma_arcsec,
-            }),
+            calibration: self
+                .settings
+                .calibration
+                .map(|c| crate::fixout::Calibration {
+                    tilt_offset_arcsec: c.tilt_offset_arcsec,
+                    sigma_arcsec: c.sigma_arcsec,
+                }),
         };
         Output::Fix(Box::new(fix))
     }

@@ -263,7 +263,10 @@ impl SessionState {
                 continue;
             };
             if v["class"] == "SESSION-STATE" {
-                counters = Some((v["seq"].as_u64().unwrap_or(0), v["station"].as_u64().unwrap_or(1)));
+                counters = Some((
+                    v["seq"].as_u64().unwrap_or(0),
+                    v["station"].as_u64().unwrap_or(1),
+                ));
                 continue;
             }
             match WindowRecord::from_json(&v) {
@@ -311,8 +314,7 @@ impl SessionState {
             EARTH_RADIUS_M * (w.lat - s.lat).to_radians(),
             EARTH_RADIUS_M * s.lat.to_radians().cos() * wrap_pi((w.lon - s.lon).to_radians()),
         );
-        let c = Matrix2::new(s.cov[0], s.cov[1], s.cov[2], s.cov[3])
-            + WindowRecord::block(&w.cov);
+        let c = Matrix2::new(s.cov[0], s.cov[1], s.cov[2], s.cov[3]) + WindowRecord::block(&w.cov);
         let k = self.settings.session.new_station_sigma;
         match c.try_inverse() {
             Some(ci) => (d.transpose() * ci * d)[(0, 0)] > k * k,
@@ -399,11 +401,7 @@ impl SessionState {
                     .filter(|&k| self.windows[k].1 == i)
                     .collect();
                 let n = mine.len().max(1) as f64;
-                let r = mine
-                    .iter()
-                    .map(|&k| a.residuals[k])
-                    .sum::<Vector2<f64>>()
-                    / n;
+                let r = mine.iter().map(|&k| a.residuals[k]).sum::<Vector2<f64>>() / n;
                 SessionFace {
                     azimuth: f.azimuth_deg(),
                     windows: mine.len(),
@@ -539,11 +537,15 @@ mod tests {
     #[test]
     fn one_face_is_single_face_then_a_second_face_calibrates() {
         let mut s = SessionState::new(settings());
-        let one = s.handle_fix(record(1, 30.0, [45.0, -5.0])).expect("session");
+        let one = s
+            .handle_fix(record(1, 30.0, [45.0, -5.0]))
+            .expect("session");
         assert_eq!(one.flags, vec!["single-face"]);
         assert!(one.calibration.is_none());
         assert!(one.sigma_n_m > 1000.0);
-        let two = s.handle_fix(record(2, 210.0, [45.0, -5.0])).expect("session");
+        let two = s
+            .handle_fix(record(2, 210.0, [45.0, -5.0]))
+            .expect("session");
         assert_eq!(two.faces.len(), 2);
         assert!(two.flags.is_empty(), "{:?}", two.flags);
         let cal = two.calibration.expect("calibration");
@@ -551,7 +553,11 @@ mod tests {
         assert!((cal.tilt_offset_arcsec[1] + 5.0).abs() < 1e-3, "{cal:?}");
         assert!(((two.lat - 35.0) * 3600.0).abs() < 1e-4);
         // √(2000/2) m: two windows' white variance halved.
-        assert!((two.sigma_n_m - 1000f64.sqrt()).abs() < 0.5, "{}", two.sigma_n_m);
+        assert!(
+            (two.sigma_n_m - 1000f64.sqrt()).abs() < 0.5,
+            "{}",
+            two.sigma_n_m
+        );
         assert_eq!(two.seq, 2);
         assert_eq!(two.start, "2024-06-15T20:01:00.000000Z");
         assert_eq!(two.time, "2024-06-15T20:01:59.900000Z");
@@ -583,14 +589,18 @@ mod tests {
         s.handle_fix(record(1, 30.0, [45.0, -5.0]));
         s.reset();
         s.handle_fix(record(2, 30.0, [45.0, -5.0]));
-        let a = s.handle_fix(record(3, 210.0, [45.0, -5.0])).expect("session");
+        let a = s
+            .handle_fix(record(3, 210.0, [45.0, -5.0]))
+            .expect("session");
         let text = s.to_state_text();
         let mut back = SessionState::new(settings());
         assert_eq!(back.restore(&format!("{text}not json\n")), (2, 1));
         let b = back.current().expect("session");
         assert_eq!(b, &a);
         // The next window continues the counters.
-        let c = back.handle_fix(record(4, 30.0, [45.0, -5.0])).expect("session");
+        let c = back
+            .handle_fix(record(4, 30.0, [45.0, -5.0]))
+            .expect("session");
         assert_eq!((c.seq, c.station, c.windows), (a.seq + 1, 2, 3));
     }
 }

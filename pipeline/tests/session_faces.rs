@@ -44,7 +44,10 @@ fn calibration_toml(s: &Value) -> String {
     let c = &s["calibration"];
     format!(
         "[calibration]\ntilt_offset_arcsec = [{}, {}]\nsigma_arcsec = [{}, {}]\n",
-        c["tilt_offset_arcsec"][0], c["tilt_offset_arcsec"][1], c["sigma_arcsec"][0], c["sigma_arcsec"][1]
+        c["tilt_offset_arcsec"][0],
+        c["tilt_offset_arcsec"][1],
+        c["sigma_arcsec"][0],
+        c["sigma_arcsec"][1]
     )
 }
 
@@ -59,22 +62,39 @@ fn two_faces_cancel_the_bias_and_the_calibration_carries_to_a_third_azimuth() {
     for x in &e {
         assert!(norm(*x) > 20.0, "face error {x:?}");
     }
-    assert!(norm([e[0][0] + e[1][0], e[0][1] + e[1][1]]) < 0.1 * norm(e[0]), "{e:?}");
+    assert!(
+        norm([e[0][0] + e[1][0], e[0][1] + e[1][1]]) < 0.1 * norm(e[0]),
+        "{e:?}"
+    );
     let s = session.expect("session");
     assert_eq!(s["class"], "SESSION");
     assert_eq!(s["faces"].as_array().map(Vec::len), Some(2), "{s:#}");
     assert_eq!(s["windows"], 2);
     let es = position_error_arcsec(&s, &rig);
-    assert!(norm(es) <= 0.3, "session error {es:?}\" (faces {e:?}) in {s:#}");
+    assert!(
+        norm(es) <= 0.3,
+        "session error {es:?}\" (faces {e:?}) in {s:#}"
+    );
     assert!(s["calibration"].is_object(), "{s:#}");
-    assert!(!s["flags"].as_array().expect("flags").iter().any(|x| x == "single-face"));
+    assert!(!s["flags"]
+        .as_array()
+        .expect("flags")
+        .iter()
+        .any(|x| x == "single-face"));
     // The window's 1.16 km (misalignment 1112 m and gravity 319 m, Table 2) falls to the
     // level-frame part the faces cannot cancel: gravity's 319 m (σg = 50 µg is in the
     // default [errors]) and the white noise (tens of metres).
     let fs = f[0]["sigma_n_m"].as_f64().expect("σ");
     let ss = s["sigma_n_m"].as_f64().expect("σ");
-    assert!(fs > 1100.0 && ss > 319.0 && ss < 330.0, "window {fs} m, session {ss} m");
-    eprintln!("faces off by {:.1}″ and {:.1}″; session {es:?}″", norm(e[0]), norm(e[1]));
+    assert!(
+        fs > 1100.0 && ss > 319.0 && ss < 330.0,
+        "window {fs} m, session {ss} m"
+    );
+    eprintln!(
+        "faces off by {:.1}″ and {:.1}″; session {es:?}″",
+        norm(e[0]),
+        norm(e[1])
+    );
 
     // The calibration applied to a later single face at a third azimuth.
     let cal = calibration_toml(&s);
@@ -82,9 +102,17 @@ fn two_faces_cancel_the_bias_and_the_calibration_carries_to_a_third_azimuth() {
     let f3 = fixes(&out3);
     assert_eq!(f3.len(), 1, "{out3:#?}");
     let e3 = position_error_arcsec(f3[0], &rig);
-    assert!(norm(e3) <= 0.4, "calibrated FIX error {e3:?}\" in {:#}", f3[0]);
+    assert!(
+        norm(e3) <= 0.4,
+        "calibrated FIX error {e3:?}\" in {:#}",
+        f3[0]
+    );
     eprintln!("calibrated single face at 120°: {:.4}″", norm(e3));
-    assert!(f3[0]["flags"].as_array().expect("flags").iter().any(|x| x == "calibrated"));
+    assert!(f3[0]["flags"]
+        .as_array()
+        .expect("flags")
+        .iter()
+        .any(|x| x == "calibrated"));
     // Its σ: the misalignment about the horizontal axes replaced by the calibration's σ.
     assert!(f3[0]["sigma_n_m"].as_f64().expect("σ") < 0.5 * fs);
     let s3 = s3.expect("session");
@@ -107,7 +135,14 @@ fn four_faces_thirty_degrees_off_zenith() {
     assert!(norm(es) <= 0.3, "session error {es:?}\" in {s:#}");
     eprintln!("four faces, 30° off the zenith: session {:.4}″", norm(es));
     assert_eq!(s["dof"], 4);
-    assert!(!s["flags"].as_array().expect("flags").iter().any(|x| x == "faces-inconsistent"), "{s:#}");
+    assert!(
+        !s["flags"]
+            .as_array()
+            .expect("flags")
+            .iter()
+            .any(|x| x == "faces-inconsistent"),
+        "{s:#}"
+    );
 }
 
 #[test]
@@ -119,7 +154,14 @@ fn one_face_at_a_known_point_calibrates() {
     );
     let (_, s) = run("known-point", &rig, &[30.0], &known);
     let s = s.expect("session");
-    assert!(s["flags"].as_array().expect("flags").iter().any(|x| x == "known-point"), "{s:#}");
+    assert!(
+        s["flags"]
+            .as_array()
+            .expect("flags")
+            .iter()
+            .any(|x| x == "known-point"),
+        "{s:#}"
+    );
     let cal = calibration_toml(&s);
     let (out, _) = run("known-applied", &rig, &[250.0], &cal);
     let f = fixes(&out);
@@ -145,7 +187,14 @@ fn faces_that_disagree_are_flagged() {
     let rec = Recordings {
         sagitta: [first.sagitta, third.sagitta].concat(),
         candump: first.candump + &third.candump,
-        nmea: first.nmea + third.nmea.lines().skip(1).map(|l| format!("{l}\n")).collect::<String>().as_str(),
+        nmea: first.nmea
+            + third
+                .nmea
+                .lines()
+                .skip(1)
+                .map(|l| format!("{l}\n"))
+                .collect::<String>()
+                .as_str(),
     };
     let dir = scratch("disagree");
     let cfg = write(&dir, &rig, &rec, "[window]\nframes = 150\n");
@@ -153,5 +202,12 @@ fn faces_that_disagree_are_flagged() {
     assert_eq!(fixes(&out).len(), 3, "{out:#?}");
     let s = s.expect("session");
     assert_eq!(s["faces"].as_array().map(Vec::len), Some(3), "{s:#}");
-    assert!(s["flags"].as_array().expect("flags").iter().any(|x| x == "faces-inconsistent"), "{s:#}");
+    assert!(
+        s["flags"]
+            .as_array()
+            .expect("flags")
+            .iter()
+            .any(|x| x == "faces-inconsistent"),
+        "{s:#}"
+    );
 }

@@ -130,10 +130,7 @@ impl Rig {
                 sc.attitude.azimuth_deg * d,
             ),
             sigma_e: sc.errors.alignment_deg * d,
-            fixed_misalignment: sc
-                .errors
-                .misalignment_arcsec
-                .map(|v| v.map(|x| x * ARCSEC)),
+            fixed_misalignment: sc.errors.misalignment_arcsec.map(|v| v.map(|x| x * ARCSEC)),
             sigma_g: sc.errors.gravity_ug * 1e-6,
             sigma_bias_a: sc.errors.accel_bias_ug * 1e-6 * GAMMA,
             sigma_t: sc.errors.clock_s,

@@ -420,11 +420,21 @@ impl Scenario {
                 return Err(bad(k, "must be a finite σ ≥ 0".into()));
             }
         }
-        if e.misalignment_arcsec.is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > 3600.0)) {
-            return Err(bad("errors.misalignment_arcsec", "must be finite, within ±3600″".into()));
+        if e.misalignment_arcsec
+            .is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > 3600.0))
+        {
+            return Err(bad(
+                "errors.misalignment_arcsec",
+                "must be finite, within ±3600″".into(),
+            ));
         }
-        if e.inclinometer_offset_arcsec.is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > 3600.0)) {
-            return Err(bad("errors.inclinometer_offset_arcsec", "must be finite, within ±3600″".into()));
+        if e.inclinometer_offset_arcsec
+            .is_some_and(|v| v.iter().any(|x| !x.is_finite() || x.abs() > 3600.0))
+        {
+            return Err(bad(
+                "errors.inclinometer_offset_arcsec",
+                "must be finite, within ±3600″".into(),
+            ));
         }
         if !(e.clock_offset_s.is_finite() && e.clock_drift_ppm.is_finite()) {
             return Err(bad("errors.clock_offset_s", "must be finite".into()));

@@ -111,7 +111,11 @@ fn plot(path: &Path, s: &Session, windows: &[(WindowRecord, usize)]) -> anyhow::
     let size = (640, 600);
     match ext.as_deref() {
         Some("svg") => draw(SVGBackend::new(path, size).into_drawing_area(), s, windows),
-        Some("png") => draw(BitMapBackend::new(path, size).into_drawing_area(), s, windows),
+        Some("png") => draw(
+            BitMapBackend::new(path, size).into_drawing_area(),
+            s,
+            windows,
+        ),
         _ => bail!("{}: the plot must be .svg or .png", path.display()),
     }
     .with_context(|| format!("drawing {}", path.display()))
@@ -134,7 +138,10 @@ fn draw<DB: DrawingBackend>(
         .iter()
         .map(|(w, f)| (ellipse(&block(&w.cov), offset(w)), *f))
         .collect();
-    let own = ellipse(&Matrix2::new(s.cov[0], s.cov[1], s.cov[2], s.cov[3]), (0.0, 0.0));
+    let own = ellipse(
+        &Matrix2::new(s.cov[0], s.cov[1], s.cov[2], s.cov[3]),
+        (0.0, 0.0),
+    );
     let r = shapes
         .iter()
         .flat_map(|(p, _)| p.iter())
@@ -171,14 +178,14 @@ fn draw<DB: DrawingBackend>(
     let colour = |f: usize| Palette99::pick(f).to_rgba();
     for (face, fs) in s.faces.iter().enumerate() {
         let c = colour(face);
-        let mine: Vec<(Vec<(f64, f64)>, usize)> = shapes
-            .iter()
-            .filter(|(_, f)| *f == face)
-            .cloned()
-            .collect();
+        let mine: Vec<(Vec<(f64, f64)>, usize)> =
+            shapes.iter().filter(|(_, f)| *f == face).cloned().collect();
         for (k, (pts, _)) in mine.iter().enumerate() {
             let series = chart
-                .draw_series(std::iter::once(PathElement::new(pts.clone(), c.stroke_width(1))))
+                .draw_series(std::iter::once(PathElement::new(
+                    pts.clone(),
+                    c.stroke_width(1),
+                )))
                 .map_err(e)?;
             if k == 0 {
                 series
@@ -187,19 +194,29 @@ fn draw<DB: DrawingBackend>(
             }
         }
         chart
-            .draw_series(windows.iter().filter(|(_, f)| *f == face).map(|(w, _)| {
-                Circle::new(offset(w), 3, c.filled())
-            }))
+            .draw_series(
+                windows
+                    .iter()
+                    .filter(|(_, f)| *f == face)
+                    .map(|(w, _)| Circle::new(offset(w), 3, c.filled())),
+            )
             .map_err(e)?;
     }
     shapes.clear();
     chart
-        .draw_series(std::iter::once(PathElement::new(own, BLACK.stroke_width(2))))
+        .draw_series(std::iter::once(PathElement::new(
+            own,
+            BLACK.stroke_width(2),
+        )))
         .map_err(e)?
         .label("session 1σ")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
     chart
-        .draw_series(std::iter::once(Cross::new((0.0, 0.0), 6, BLACK.stroke_width(2))))
+        .draw_series(std::iter::once(Cross::new(
+            (0.0, 0.0),
+            6,
+            BLACK.stroke_width(2),
+        )))
         .map_err(e)?;
     chart
         .configure_series_labels()

@@ -157,7 +157,10 @@ fn parse_request(s: &str) -> Result<Request, String> {
                 Some(Value::Bool(true)) => Ok(Request::Session(true)),
                 Some(_) => Err("SESSION: \"reset\" must be true or false".into()),
             },
-            _ => Err(format!("SESSION: argument is not a JSON object: {}", clip(a))),
+            _ => Err(format!(
+                "SESSION: argument is not a JSON object: {}",
+                clip(a)
+            )),
         },
         ("POLL", None) => Ok(Request::Poll),
         ("DEVICES", None) => Ok(Request::Devices),
@@ -339,6 +342,28 @@ async fn write_loop<W: AsyncWrite + Unpin>(mut wr: W, mut rx: mpsc::Receiver<Eve
     let _ = wr.shutdown().await;
 }
 
+/// `?SESSION;` and `?SESSION={"reset":true};`.
+fn session_answer(reset: bool, hub: &Hub, send: &impl Fn(Event) -> bool) -> bool {
+    if reset {
+        return match hub.control.try_send(crate::service::Control::ResetSession) {
+            Ok(()) => send(Event::new(
+                "RESET",
+                &serde_json::json!({"class": "RESET", "what": "session"}),
+            )),
+            Err(_) => send(messages::error(
+                "SESSION: the service is busy; reset not done",
+            )),
+        };
+    }
+    let latest = hub.latest_session.borrow().clone();
+    match latest {
+        Some(e) => send(e),
+        None => send(messages::error(
+            "SESSION: no session yet (no fix published)",
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -385,23 +410,5 @@ mod tests {
         assert!(
             matches!(r.next().await.ok().flatten(), Some(Line::Text(t)) if t.len() == MAX_REQUEST)
         );
-    }
-}
-
-/// `?SESSION;` and `?SESSION={"reset":true};`.
-fn session_answer(reset: bool, hub: &Hub, send: &impl Fn(Event) -> bool) -> bool {
-    if reset {
-        return match hub.control.try_send(crate::service::Control::ResetSession) {
-            Ok(()) => send(Event::new(
-                "RESET",
-                &serde_json::json!({"class": "RESET", "what": "session"}),
-            )),
-            Err(_) => send(messages::error("SESSION: the service is busy; reset not done")),
-        };
-    }
-    let latest = hub.latest_session.borrow().clone();
-    match latest {
-        Some(e) => send(e),
-        None => send(messages::error("SESSION: no session yet (no fix published)")),
     }
 }

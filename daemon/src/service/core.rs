@@ -71,7 +71,10 @@ impl PipelineCore {
 
 /// The session state file: `[session] state_file`, else `session.ndjson` in systemd's
 /// `$STATE_DIRECTORY` (StateDirectory=starfix), else none.
-pub fn state_file(cfg: &pipeline::config::Config, state_directory: Option<&Path>) -> Option<PathBuf> {
+pub fn state_file(
+    cfg: &pipeline::config::Config,
+    state_directory: Option<&Path>,
+) -> Option<PathBuf> {
     cfg.session
         .state_file
         .clone()

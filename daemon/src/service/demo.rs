@@ -117,9 +117,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
     )?;
     let core = Box::new(super::core::PipelineCore::new(
         Pipeline::new(reducer, Settings::from_config(&cfg)),
-        pipeline::session::SessionState::new(pipeline::session::SessionSettings::from_config(
-            &cfg,
-        )),
+        pipeline::session::SessionState::new(pipeline::session::SessionSettings::from_config(&cfg)),
     ));
     tracing::info!(
         "demo: simulated rig at {:.3} N {:.3} E, azimuth {:.1}°; a FIX every 10 s on stdout and tcp {ADDR}",

@@ -85,7 +85,10 @@ fn pair(r: &mut Reader<'_>, k: &str, lo: f64, hi: f64) -> Result<[f64; 2], Confi
     let [a, b] = v[..] else {
         return Err(r.err(
             k,
-            format!("must be [roll, pitch], two numbers (got {} values)", v.len()),
+            format!(
+                "must be [roll, pitch], two numbers (got {} values)",
+                v.len()
+            ),
         ));
     };
     for x in [a, b] {
@@ -141,22 +144,38 @@ mod tests {
     #[test]
     fn bad_calibration_and_known_point_name_the_key() {
         let e = err("[calibration]\ntilt_offset_arcsec = [1.0]\nsigma_arcsec = [1.0, 1.0]\n");
-        assert!(e.contains("calibration.tilt_offset_arcsec") && e.contains("1 values"), "{e}");
-        let e = err("[calibration]\ntilt_offset_arcsec = [1.0, 2.0, 3.0]\nsigma_arcsec = [1.0, 1.0]\n");
+        assert!(
+            e.contains("calibration.tilt_offset_arcsec") && e.contains("1 values"),
+            "{e}"
+        );
+        let e =
+            err("[calibration]\ntilt_offset_arcsec = [1.0, 2.0, 3.0]\nsigma_arcsec = [1.0, 1.0]\n");
         assert!(e.contains("calibration.tilt_offset_arcsec"), "{e}");
         let e = err("[calibration]\ntilt_offset_arcsec = [1.0, nan]\nsigma_arcsec = [1.0, 1.0]\n");
-        assert!(e.contains("calibration.tilt_offset_arcsec") && e.contains("not finite"), "{e}");
+        assert!(
+            e.contains("calibration.tilt_offset_arcsec") && e.contains("not finite"),
+            "{e}"
+        );
         let e = err("[calibration]\ntilt_offset_arcsec = [1.0, 2.0]\nsigma_arcsec = [1.0, -inf]\n");
         assert!(e.contains("calibration.sigma_arcsec"), "{e}");
         let e = err("[calibration]\ntilt_offset_arcsec = [1.0, 2.0]\n");
-        assert!(e.contains("calibration.sigma_arcsec") && e.contains("missing"), "{e}");
+        assert!(
+            e.contains("calibration.sigma_arcsec") && e.contains("missing"),
+            "{e}"
+        );
         let e = err("[session]\nknown_lat_deg = 91.0\nknown_lon_deg = 16.0\n");
-        assert!(e.contains("session.known_lat_deg") && e.contains("out of range"), "{e}");
+        assert!(
+            e.contains("session.known_lat_deg") && e.contains("out of range"),
+            "{e}"
+        );
         let e = err("[session]\nknown_lat_deg = 48.0\nknown_lon_deg = 400.0\n");
         assert!(e.contains("session.known_lon_deg"), "{e}");
         let e = err("[session]\nknown_lat_deg = 48.0\n");
         assert!(e.contains("session.known_lon_deg"), "{e}");
         let e = err("[session]\nface_tolerance = 3.0\n");
-        assert!(e.contains("session.face_tolerance") && e.contains("unknown key"), "{e}");
+        assert!(
+            e.contains("session.face_tolerance") && e.contains("unknown key"),
+            "{e}"
+        );
     }
 }

@@ -707,7 +707,8 @@ pub fn record_faces(rig: &Rig, azimuths_deg: &[f64], turn_s: f64, reducer: &Redu
         let r = record(&face, reducer);
         all.sagitta.extend_from_slice(&r.sagitta);
         all.candump.push_str(&r.candump);
-        all.nmea.push_str(r.nmea.strip_prefix(NMEA_HEADER).unwrap_or(&r.nmea));
+        all.nmea
+            .push_str(r.nmea.strip_prefix(NMEA_HEADER).unwrap_or(&r.nmea));
         face.start_us = face.end_us() + (turn_s * 1e6) as i64;
     }
     all
