@@ -113,17 +113,36 @@ fn a_restart_continues_the_session_and_clients_can_read_and_reset_it() {
     c.send("?SESSION;\n");
     let (_, got) = c.next_class("SESSION", Duration::from_secs(5));
     assert_eq!(got["seq"], s2["seq"]);
+    c.send("?STATUS;\n");
+    let (_, st) = c.next_class("STATUS", Duration::from_secs(5));
+    assert_eq!(st["session"]["faces"], 2, "{st:#}");
+    assert_eq!(st["session"]["seq"], s2["seq"], "{st:#}");
     c.send("?SESSION={\"reset\":true};\n");
     let (_, ack) = c.next_class("RESET", Duration::from_secs(5));
     assert_eq!(ack["what"], "session");
-    c.send("?SESSION;\n");
-    let (_, err) = c.next_class("ERROR", Duration::from_secs(5));
-    assert!(
-        err["message"]
-            .as_str()
-            .is_some_and(|m| m.contains("no session")),
-        "{err}"
-    );
+    // The fusion task takes the reset on its next turn: poll until it has.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        c.send("?SESSION;\n");
+        let (_, v) = c
+            .lines
+            .recv_timeout(Duration::from_secs(5))
+            .expect("an answer to ?SESSION;");
+        if v["class"] == "ERROR" {
+            assert!(
+                v["message"]
+                    .as_str()
+                    .is_some_and(|m| m.contains("no session")),
+                "{v}"
+            );
+            break;
+        }
+        assert!(Instant::now() < deadline, "the reset was not taken: {v}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    c.send("?STATUS;\n");
+    let (_, st) = c.next_class("STATUS", Duration::from_secs(5));
+    assert!(st["session"].is_null(), "{st:#}");
     c.send("?SESSION={\"reset\":1};\n");
     let (_, err) = c.next_class("ERROR", Duration::from_secs(5));
     assert!(

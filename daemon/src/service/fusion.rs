@@ -142,6 +142,7 @@ impl Fusion {
                         Some(e) => {
                             if class == "SESSION" {
                                 self.latest_session.send_replace(Some(e.clone()));
+                                self.health.record_session(Some(&e.line));
                             }
                             self.publish(e, true)
                         }
@@ -224,6 +225,7 @@ pub async fn run(w: Wiring) {
             Some(c) = control.recv() => {
                 if c == Control::ResetSession {
                     f.latest_session.send_replace(None);
+                    f.health.record_session(None);
                 }
                 f.core.handle_control(c);
                 f.drain();

@@ -255,6 +255,8 @@ pub struct HealthBoard {
     pub counters: Counters,
     started: Instant,
     last_fix: Mutex<Option<(SystemTime, String)>>,
+    /// STATUS `session`: a summary of the latest SESSION (`null` before one, or after a reset).
+    session: Mutex<Option<Value>>,
 }
 
 impl HealthBoard {
@@ -268,7 +270,29 @@ impl HealthBoard {
             counters: Counters::default(),
             started: Instant::now(),
             last_fix: Mutex::new(None),
+            session: Mutex::new(None),
         }
+    }
+
+    /// Records the latest SESSION line (its summary goes into STATUS `session`), or clears it.
+    pub fn record_session(&self, line: Option<&str>) {
+        let summary = line
+            .and_then(|l| serde_json::from_str::<Value>(l).ok())
+            .map(|s| {
+                json!({
+                    "station": s["station"],
+                    "seq": s["seq"],
+                    "windows": s["windows"],
+                    "faces": s["faces"].as_array().map_or(0, Vec::len),
+                    "lat": s["lat"],
+                    "lon": s["lon"],
+                    "sigma_n_m": s["sigma_n_m"],
+                    "sigma_e_m": s["sigma_e_m"],
+                    "calibrated": !s["calibration"].is_null(),
+                    "flags": s["flags"],
+                })
+            });
+        *self.session.lock().unwrap_or_else(|p| p.into_inner()) = summary;
     }
 
     /// Updates frame rates; call about once a second.
@@ -329,6 +353,7 @@ impl HealthBoard {
                 "clients_dropped": c.clients_dropped.load(Ordering::Relaxed),
                 "bad_requests": c.bad_requests.load(Ordering::Relaxed),
                 "sink_dropped": c.sink_dropped.load(Ordering::Relaxed),
+                "session": self.session.lock().unwrap_or_else(|p| p.into_inner()).clone(),
             }),
         )
     }
