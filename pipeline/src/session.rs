@@ -429,7 +429,8 @@ impl SessionState {
             .last()
             .map(|(w, _)| w.end.clone())
             .unwrap_or_default();
-        let time = match (parse_iso(&start), parse_iso(&end)) {
+        let parse = crate::timefmt::parse_iso_posix_micros;
+        let time = match (parse(&start), parse(&end)) {
             (Some(s), Some(e)) => crate::timefmt::iso_posix_micros(s + (e - s) / 2, false),
             _ => start.clone(),
         };
@@ -469,22 +470,6 @@ impl SessionObject {
         serde_json::to_string(self)
             .unwrap_or_else(|e| format!("{{\"class\":\"ERROR\",\"message\":\"{e}\"}}"))
     }
-}
-
-/// POSIX µs of a FIX time string `YYYY-MM-DDThh:mm:ss.ffffffZ` (a leap second's 60 included).
-pub fn parse_iso(s: &str) -> Option<i64> {
-    let s = s.strip_suffix('Z')?;
-    let (date, time) = s.split_once('T')?;
-    let mut d = date.split('-');
-    let y: i32 = d.next()?.parse().ok()?;
-    let m: u8 = d.next()?.parse().ok()?;
-    let day: u8 = d.next()?.parse().ok()?;
-    let mut t = time.split(':');
-    let hh: f64 = t.next()?.parse().ok()?;
-    let mm: f64 = t.next()?.parse().ok()?;
-    let ss: f64 = t.next()?.parse().ok()?;
-    let u = fusion::Utc::from_calendar(y, m, day, hh * 3600.0 + mm * 60.0 + ss).ok()?;
-    Some(u.to_posix_micros().0)
 }
 
 #[cfg(test)]

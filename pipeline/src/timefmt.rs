@@ -31,6 +31,29 @@ pub fn iso_posix_micros(micros: i64, leap: bool) -> String {
     format(i64::from(y), u32::from(m), u32::from(d), of_day)
 }
 
+/// Parses `YYYY-MM-DDThh:mm:ss[.ffffff]Z` (what [`iso_posix_micros`] writes without a leap
+/// second; 23:59:60 is refused) to POSIX microseconds.
+pub fn parse_iso_posix_micros(s: &str) -> Option<i64> {
+    let s = s.strip_suffix('Z')?;
+    let (date, time) = s.split_once('T')?;
+    let mut d = date.split('-');
+    let y: i64 = d.next()?.parse().ok()?;
+    let m: u32 = d.next()?.parse().ok()?;
+    let day: u32 = d.next()?.parse().ok()?;
+    if d.next().is_some() || !(1..=12).contains(&m) || !(1..=31).contains(&day) {
+        return None;
+    }
+    let mut t = time.split(':');
+    let hh: i64 = t.next()?.parse().ok()?;
+    let mm: i64 = t.next()?.parse().ok()?;
+    let ss: f64 = t.next()?.parse().ok()?;
+    if t.next().is_some() || hh > 23 || mm > 59 || !(0.0..60.0).contains(&ss) {
+        return None;
+    }
+    let days = protocols::canopen_time::days_from_civil(i32::try_from(y).ok()?, m as u8, day as u8);
+    Some((days * 86400 + hh * 3600 + mm * 60) * 1_000_000 + (ss * 1e6).round() as i64)
+}
+
 /// POSIX microseconds of a UTC time mark; a leap second's 23:59:60.x reads as the next day's
 /// first second, as POSIX time does. `None` for a non-finite second.
 pub fn mark_posix_micros(m: &TimeMark) -> Option<i64> {

@@ -529,26 +529,10 @@ impl Scenario {
     }
 }
 
-/// Parses `YYYY-MM-DDThh:mm:ss[.ffffff]Z` to POSIX microseconds.
+/// Parses `YYYY-MM-DDThh:mm:ss[.ffffff]Z` to POSIX microseconds
+/// ([`pipeline::timefmt::parse_iso_posix_micros`]).
 pub fn parse_iso_utc(s: &str) -> Option<i64> {
-    let s = s.strip_suffix('Z')?;
-    let (date, time) = s.split_once('T')?;
-    let mut d = date.split('-');
-    let y: i64 = d.next()?.parse().ok()?;
-    let m: u32 = d.next()?.parse().ok()?;
-    let day: u32 = d.next()?.parse().ok()?;
-    if d.next().is_some() || !(1..=12).contains(&m) || !(1..=31).contains(&day) {
-        return None;
-    }
-    let mut t = time.split(':');
-    let hh: i64 = t.next()?.parse().ok()?;
-    let mm: i64 = t.next()?.parse().ok()?;
-    let ss: f64 = t.next()?.parse().ok()?;
-    if t.next().is_some() || hh > 23 || mm > 59 || !(0.0..60.0).contains(&ss) {
-        return None;
-    }
-    let days = protocols::canopen_time::days_from_civil(i32::try_from(y).ok()?, m as u8, day as u8);
-    Some((days * 86400 + hh * 3600 + mm * 60) * 1_000_000 + (ss * 1e6).round() as i64)
+    pipeline::timefmt::parse_iso_posix_micros(s)
 }
 
 /// Formats POSIX microseconds as ISO-8601 UTC with microseconds and `Z`.
