@@ -8,7 +8,8 @@
 use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use serde_json::{json, Value};
+use protocols::DecodeStats;
+use serde_json::{json, Map, Value};
 
 /// Protocol version of the request/response language (gpsd's `proto_major/minor`).
 pub const PROTO_MAJOR: u32 = 1;
@@ -65,18 +66,32 @@ pub fn iso_from_micros(micros: i64) -> String {
     pipeline::timefmt::iso_posix_micros(micros, false)
 }
 
-/// The `VERSION` object sent to every client on connect.
+/// The `VERSION` object sent to every client on connect: `release` is the crate version,
+/// `rev` the build's source revision (as gpsd's).
 pub fn version() -> Event {
     Event::new(
         "VERSION",
         &json!({
             "class": "VERSION",
             "release": env!("CARGO_PKG_VERSION"),
-            "rev": env!("CARGO_PKG_VERSION"),
+            "rev": crate::REV,
             "proto_major": PROTO_MAJOR,
             "proto_minor": PROTO_MINOR,
         }),
     )
+}
+
+/// A decoder's counters as JSON members (`SOURCE`'s `decode`, `starfix decode`'s `SUMMARY`),
+/// plus `unknown`, the deprecated name of `ignored` (what both carried before 0.2; kept a
+/// release so scripts reading it do not break, per the stream conventions: only add fields).
+pub fn decode_counts(s: &DecodeStats) -> Map<String, Value> {
+    let mut m: Map<String, Value> = s
+        .counts()
+        .iter()
+        .map(|(k, v)| (k.to_string(), Value::from(*v)))
+        .collect();
+    m.insert("unknown".into(), s.ignored.into());
+    m
 }
 
 /// An `ERROR` object for a bad request.
