@@ -9,6 +9,8 @@
 //!   ?DEVICES;          → DEVICES
 //!   ?STATUS;           → STATUS
 //!   ?VERSION;          → VERSION
+//!   ?SESSION;          → the current SESSION (ERROR while there is none)
+//!   ?SESSION={"reset":true}; → RESET {"what":"session"}; a new session starts (a new station)
 //!   anything else      → ERROR {"message"}
 //! ```
 //!
@@ -120,6 +122,8 @@ pub enum Request {
     Status,
     /// `?VERSION;`
     Version,
+    /// `?SESSION;` (false) or `?SESSION={"reset":true};` (true).
+    Session(bool),
 }
 
 /// Splits a line into requests; each is parsed or explained.
@@ -152,6 +156,18 @@ fn parse_request(s: &str) -> Result<Request, String> {
                 Some(_) => Err("WATCH: \"enable\" must be true or false".into()),
             },
             _ => Err(format!("WATCH: argument is not a JSON object: {}", clip(a))),
+        },
+        ("SESSION", None) => Ok(Request::Session(false)),
+        ("SESSION", Some(a)) => match serde_json::from_str::<Value>(a) {
+            Ok(Value::Object(m)) => match m.get("reset") {
+                None | Some(Value::Bool(false)) => Ok(Request::Session(false)),
+                Some(Value::Bool(true)) => Ok(Request::Session(true)),
+                Some(_) => Err("SESSION: \"reset\" must be true or false".into()),
+            },
+            _ => Err(format!(
+                "SESSION: argument is not a JSON object: {}",
+                clip(a)
+            )),
         },
         ("POLL", None) => Ok(Request::Poll),
         ("DEVICES", None) => Ok(Request::Devices),
@@ -379,6 +395,7 @@ fn answer(
                 latest.as_ref(),
             ))
         }
+        Ok(Request::Session(reset)) => session_answer(reset, hub, send),
         Ok(Request::Devices) => send(hub.health.devices()),
         Ok(Request::Status) => send(hub.health.status()),
         Ok(Request::Version) => send(messages::version()),
@@ -411,6 +428,28 @@ async fn write_loop<W: AsyncWrite + Unpin>(
         activity.touch();
     }
     let _ = wr.shutdown().await;
+}
+
+/// `?SESSION;` and `?SESSION={"reset":true};`.
+fn session_answer(reset: bool, hub: &Hub, send: &impl Fn(Event) -> bool) -> bool {
+    if reset {
+        return match hub.control.try_send(crate::service::Control::ResetSession) {
+            Ok(()) => send(Event::new(
+                "RESET",
+                &serde_json::json!({"class": "RESET", "what": "session"}),
+            )),
+            Err(_) => send(messages::error(
+                "SESSION: the service is busy; reset not done",
+            )),
+        };
+    }
+    let latest = hub.latest_session.borrow().clone();
+    match latest {
+        Some(e) => send(e),
+        None => send(messages::error(
+            "SESSION: no session yet (no fix published)",
+        )),
+    }
 }
 
 #[cfg(test)]

@@ -37,7 +37,21 @@ pub trait Core: Send + 'static {
     fn eop_days_left(&self) -> Option<(i64, i64)> {
         None
     }
+    /// A request from a client (`?SESSION={"reset":true};`); outputs follow from
+    /// `poll_output`.
+    fn handle_control(&mut self, _c: Control) {}
 }
+
+/// Requests from clients to the fusion task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// Start a new session (a new station).
+    ResetSession,
+}
+
+/// Capacity of the client → fusion control channel (requests are rare; a full queue
+/// refuses the request rather than blocking the client).
+pub const CONTROL_CAPACITY: usize = 16;
 
 /// What the pipeline yields.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,6 +77,10 @@ pub struct Wiring {
     pub events: broadcast::Sender<Event>,
     /// The latest FIX.
     pub latest: watch::Sender<Option<Event>>,
+    /// The latest SESSION.
+    pub latest_session: watch::Sender<Option<Event>>,
+    /// Requests from clients.
+    pub control: mpsc::Receiver<Control>,
     /// stdout, file log.
     pub sinks: Vec<mpsc::Sender<Event>>,
     /// Health board.
@@ -87,6 +105,7 @@ struct Fusion {
     core: Box<dyn Core>,
     events: broadcast::Sender<Event>,
     latest: watch::Sender<Option<Event>>,
+    latest_session: watch::Sender<Option<Event>>,
     sinks: Vec<mpsc::Sender<Event>>,
     health: Arc<HealthBoard>,
     notifier: Notifier,
@@ -130,11 +149,19 @@ impl Fusion {
                 Output::Other(line) => {
                     let class = if line.starts_with("{\"class\":\"WINDOW\"") {
                         "WINDOW"
+                    } else if line.starts_with("{\"class\":\"SESSION\"") {
+                        "SESSION"
                     } else {
                         "OTHER"
                     };
                     match Event::from_line(class, line) {
-                        Some(e) => self.publish(e, true),
+                        Some(e) => {
+                            if class == "SESSION" {
+                                self.latest_session.send_replace(Some(e.clone()));
+                                self.health.record_session(Some(&e.line));
+                            }
+                            self.publish(e, true)
+                        }
                         None => tracing::error!("pipeline yielded invalid JSON; dropped"),
                     }
                 }
@@ -189,6 +216,8 @@ pub async fn run(w: Wiring) {
         mut inputs,
         events,
         latest,
+        latest_session,
+        mut control,
         sinks,
         health,
         mut shutdown,
@@ -200,6 +229,7 @@ pub async fn run(w: Wiring) {
         core,
         events,
         latest,
+        latest_session,
         sinks,
         health,
         notifier,
@@ -238,6 +268,14 @@ pub async fn run(w: Wiring) {
                     pipeline::eop::mjd_date(ends)
                 );
                 f.eop_tick();
+            }
+            Some(c) = control.recv() => {
+                if c == Control::ResetSession {
+                    f.latest_session.send_replace(None);
+                    f.health.record_session(None);
+                }
+                f.core.handle_control(c);
+                f.drain();
             }
             _ = tick.tick() => {
                 f.notifier.ping();

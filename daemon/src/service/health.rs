@@ -259,6 +259,8 @@ pub struct HealthBoard {
     pub eop: super::eop::EopBoard,
     started: Instant,
     last_fix: Mutex<Option<(SystemTime, String)>>,
+    /// STATUS `session`: a summary of the latest SESSION (`null` before one, or after a reset).
+    session: Mutex<Option<Value>>,
 }
 
 impl HealthBoard {
@@ -273,7 +275,29 @@ impl HealthBoard {
             eop: super::eop::EopBoard::default(),
             started: Instant::now(),
             last_fix: Mutex::new(None),
+            session: Mutex::new(None),
         }
+    }
+
+    /// Records the latest SESSION line (its summary goes into STATUS `session`), or clears it.
+    pub fn record_session(&self, line: Option<&str>) {
+        let summary = line
+            .and_then(|l| serde_json::from_str::<Value>(l).ok())
+            .map(|s| {
+                json!({
+                    "station": s["station"],
+                    "seq": s["seq"],
+                    "windows": s["windows"],
+                    "faces": s["faces"].as_array().map_or(0, Vec::len),
+                    "lat": s["lat"],
+                    "lon": s["lon"],
+                    "sigma_n_m": s["sigma_n_m"],
+                    "sigma_e_m": s["sigma_e_m"],
+                    "calibrated": !s["calibration"].is_null(),
+                    "flags": s["flags"],
+                })
+            });
+        *self.session.lock().unwrap_or_else(|p| p.into_inner()) = summary;
     }
 
     /// Updates frame rates; call about once a second.
@@ -337,6 +361,7 @@ impl HealthBoard {
                 "clients_idle_closed": c.clients_idle.load(Ordering::Relaxed),
                 "clients_refused": c.clients_refused.load(Ordering::Relaxed),
                 "eop": self.eop.to_json(),
+                "session": self.session.lock().unwrap_or_else(|p| p.into_inner()).clone(),
             }),
         )
     }

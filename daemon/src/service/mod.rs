@@ -29,7 +29,7 @@ use ::fusion::correct::Reducer;
 use anyhow::Context;
 use tokio::sync::{broadcast, mpsc, watch};
 
-pub use fusion::{Core, Output};
+pub use fusion::{Control, Core, Output};
 
 use crate::publish::{self, filelog, stdout, Event, Hub};
 use crate::sources::{self, Decode, SourceCtx};
@@ -105,9 +105,13 @@ pub async fn run(
     let health = Arc::new(HealthBoard::new(source_infos(&cfg)));
     let (events_tx, _) = broadcast::channel::<Event>(publish::BROADCAST_CAPACITY);
     let (latest_tx, latest_rx) = watch::channel::<Option<Event>>(None);
+    let (session_tx, session_rx) = watch::channel::<Option<Event>>(None);
+    let (control_tx, control_rx) = mpsc::channel(fusion::CONTROL_CAPACITY);
     let hub = Hub {
         events: events_tx.clone(),
         latest_fix: latest_rx,
+        latest_session: session_rx,
+        control: control_tx,
         health: health.clone(),
         shutdown: shutdown_rx.clone(),
         limits: publish::Limits::from_config(cfg.publish.as_ref()),
@@ -199,6 +203,8 @@ pub async fn run(
         inputs: input_rx,
         events: events_tx,
         latest: latest_tx,
+        latest_session: session_tx,
+        control: control_rx,
         sinks,
         health: health.clone(),
         shutdown: shutdown_rx.clone(),
