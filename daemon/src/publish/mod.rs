@@ -3,12 +3,15 @@
 //! The fusion task serialises every object once into an [`Event`] and hands it on:
 //! network clients ([`tcp`], [`unix`]) subscribe to a `broadcast` channel, each through its
 //! own bounded queue ([`client`]); the local sinks ([`stdout`], [`filelog`]) get a bounded
-//! `mpsc` each. Nothing here can block the fusion task: a client that does not read is
+//! `mpsc` each; the MQTT sink ([`mqtt`]) gets one too and keeps what it has not delivered
+//! in its on-disk [`spool`]. Nothing here can block the fusion task: a client that does not read is
 //! dropped and counted, a sink that cannot keep up drops and counts.
 
 pub mod client;
 pub mod filelog;
 pub mod messages;
+pub mod mqtt;
+pub mod spool;
 pub mod stdout;
 pub mod tcp;
 pub mod unix;

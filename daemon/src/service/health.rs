@@ -255,6 +255,8 @@ pub struct HealthBoard {
     pub counters: Counters,
     started: Instant,
     last_fix: Mutex<Option<(SystemTime, String)>>,
+    /// The MQTT sink's state (`STATUS.mqtt`), when `[publish.mqtt]` is configured.
+    mqtt: Mutex<Option<Value>>,
 }
 
 impl HealthBoard {
@@ -268,6 +270,7 @@ impl HealthBoard {
             counters: Counters::default(),
             started: Instant::now(),
             last_fix: Mutex::new(None),
+            mqtt: Mutex::new(None),
         }
     }
 
@@ -293,6 +296,11 @@ impl HealthBoard {
             Some((SystemTime::now(), summary));
     }
 
+    /// Records the MQTT sink's state, published as `STATUS.mqtt`.
+    pub fn set_mqtt(&self, state: Value) {
+        *self.mqtt.lock().unwrap_or_else(|p| p.into_inner()) = Some(state);
+    }
+
     /// The `DEVICES` object.
     pub fn devices(&self) -> Event {
         crate::publish::messages::devices(self.sources.iter().map(|s| s.to_json(None)).collect())
@@ -313,24 +321,25 @@ impl HealthBoard {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        Event::new(
-            "STATUS",
-            &json!({
-                "class": "STATUS",
-                "time": iso_utc(SystemTime::now()),
-                "uptime_s": self.started.elapsed().as_secs(),
-                "sources_open": self.active(),
-                "sources": self.sources.len(),
-                "fixes": c.fixes.load(Ordering::Relaxed),
-                "last_fix": last.as_ref().map(|(t, _)| iso_utc(*t)),
-                "last_fix_summary": last.map(|(_, s)| s),
-                "clients": c.clients.load(Ordering::Relaxed),
-                "clients_total": c.clients_total.load(Ordering::Relaxed),
-                "clients_dropped": c.clients_dropped.load(Ordering::Relaxed),
-                "bad_requests": c.bad_requests.load(Ordering::Relaxed),
-                "sink_dropped": c.sink_dropped.load(Ordering::Relaxed),
-            }),
-        )
+        let mut o = json!({
+            "class": "STATUS",
+            "time": iso_utc(SystemTime::now()),
+            "uptime_s": self.started.elapsed().as_secs(),
+            "sources_open": self.active(),
+            "sources": self.sources.len(),
+            "fixes": c.fixes.load(Ordering::Relaxed),
+            "last_fix": last.as_ref().map(|(t, _)| iso_utc(*t)),
+            "last_fix_summary": last.map(|(_, s)| s),
+            "clients": c.clients.load(Ordering::Relaxed),
+            "clients_total": c.clients_total.load(Ordering::Relaxed),
+            "clients_dropped": c.clients_dropped.load(Ordering::Relaxed),
+            "bad_requests": c.bad_requests.load(Ordering::Relaxed),
+            "sink_dropped": c.sink_dropped.load(Ordering::Relaxed),
+        });
+        if let Some(m) = self.mqtt.lock().unwrap_or_else(|p| p.into_inner()).clone() {
+            o["mqtt"] = m;
+        }
+        Event::new("STATUS", &o)
     }
 }
 

@@ -5,6 +5,7 @@
 //!  source task ─┼──────────────────────► fusion task ─► watch<latest FIX>  (each: bounded queue)
 //!  source task ─┘   (try_send: live,       (owns the  ─► mpsc<Event> ─► stdout
 //!                    send: recordings)      Core)     ─► mpsc<Event> ─► file log
+//!                                                     ─► mpsc<Event> ─► MQTT (spool on disk)
 //! ```
 //!
 //! The fusion task owns the pipeline ([`Core`]) and all its state; it `select!`s over its
@@ -135,6 +136,25 @@ pub async fn run(
                 rx,
                 opts.fsync,
                 hup_rx.clone(),
+            )));
+        }
+        if let Some(m) = &p.mqtt {
+            let spool = publish::mqtt::open_spool(m)?;
+            tracing::info!(
+                "publishing to mqtt {}:{} under {} ({} spooled)",
+                m.host,
+                m.port,
+                m.topic_prefix,
+                spool.queue_len()
+            );
+            let (tx, rx) = mpsc::channel(SINK_CAPACITY);
+            sinks.push(tx);
+            sink_tasks.push(tokio::spawn(publish::mqtt::run(
+                m.clone(),
+                spool,
+                rx,
+                health.clone(),
+                opts.status_interval,
             )));
         }
     }

@@ -31,7 +31,7 @@ use toml::Table;
 use crate::ConfigError;
 use reader::{clean, Reader};
 
-pub use publish::{Fsync, Publish};
+pub use publish::{Fsync, Mqtt, Publish, SPOOL_MAX_MB_DEFAULT};
 pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
     WindowLength,

@@ -219,3 +219,74 @@ fn defaults_and_time_options() {
     assert_eq!(c.window.length, WindowLength::Seconds(60.0));
     assert_eq!(c.window.min_frames, 10);
 }
+
+#[test]
+fn mqtt_section_parses_and_names_its_errors() {
+    let mqtt = |body: &str| {
+        parse(&format!(
+            "[publish]\ntcp = \"127.0.0.1:2949\"\n[publish.mqtt]\n{body}"
+        ))
+        .map(|c| c.publish.and_then(|p| p.mqtt))
+    };
+    // CONTRACT's example, relative paths resolved against the file's directory.
+    let m = mqtt(
+        "url = \"mqtt://127.0.0.1:1883\"\nclient_id = \"starfix-rig01\"\n\
+         topic_prefix = \"starfix/rig01\"\nqos = 1\nusername = \"rig01\"\n\
+         password_file = \"mqtt-password\"\nspool_dir = \"spool\"\n",
+    )
+    .expect("valid")
+    .expect("present");
+    assert_eq!(
+        (m.host.as_str(), m.port, m.tls, m.qos),
+        ("127.0.0.1", 1883, false, 1)
+    );
+    assert_eq!(m.password_file, Some(PathBuf::from("/rigs/mqtt-password")));
+    assert_eq!(m.spool_dir, PathBuf::from("/rigs/spool"));
+    // 64 MiB default bound.
+    assert_eq!(m.spool_max_bytes, 64 * 1024 * 1024);
+    let base = "client_id = \"c\"\ntopic_prefix = \"t\"\nspool_dir = \"s\"\n";
+    // mqtts defaults to 8883.
+    let m = mqtt(&format!(
+        "url = \"mqtts://broker.example\"\nca_file = \"ca.pem\"\n{base}"
+    ))
+    .expect("valid")
+    .expect("present");
+    assert_eq!((m.port, m.tls), (8883, true));
+    let key = |body: &str| mqtt(body).expect_err("rejected").key;
+    assert_eq!(
+        key(&format!("url = \"http://x\"\n{base}")),
+        "publish.mqtt.url"
+    );
+    assert_eq!(
+        key(&format!("url = \"mqtt://x:0\"\n{base}")),
+        "publish.mqtt.url"
+    );
+    assert_eq!(
+        key(&format!("url = \"mqtt://x\"\nqos = 2\n{base}")),
+        "publish.mqtt.qos"
+    );
+    assert_eq!(
+        key(&format!("url = \"mqtts://x\"\n{base}")),
+        "publish.mqtt.ca_file"
+    );
+    assert_eq!(
+        key(&format!("url = \"mqtt://x\"\nusername = \"u\"\n{base}")),
+        "publish.mqtt.password_file"
+    );
+    assert_eq!(
+        key("url = \"mqtt://x\"\nclient_id = \"c\"\ntopic_prefix = \"t\"\n"),
+        "publish.mqtt.spool_dir"
+    );
+    assert_eq!(
+        key(&format!("url = \"mqtt://x\"\ntopic_prefix2 = 1\n{base}")),
+        "publish.mqtt.topic_prefix2"
+    );
+    assert_eq!(
+        key("url = \"mqtt://x\"\nclient_id = \"c\"\ntopic_prefix = \"a/#\"\nspool_dir = \"s\"\n"),
+        "publish.mqtt.topic_prefix"
+    );
+    assert_eq!(
+        key(&format!("url = \"mqtt://x\"\nspool_max_mb = -1.0\n{base}")),
+        "publish.mqtt.spool_max_mb"
+    );
+}
