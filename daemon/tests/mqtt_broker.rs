@@ -1,0 +1,432 @@
+//! The MQTT sink against a real mosquitto (Debian's `mosquitto` package): each test starts
+//! its own broker on a free loopback port with its own configuration, and its own
+//! `mosquitto_sub` as the fleet's collector.
+//!
+//! The rig is a simulated recording (`starfix simulate`) replayed by starfixd with
+//! `pace = "realtime"` (a CiA 410 inclinometer: its candump log is paced by its own time
+//! stamps) and windows of 20 tracker frames (2 s at 10 Hz), so fixes arrive
+//! every 2 s while the broker comes and goes.
+
+mod service_common;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use service_common::{free_port, scratch, sigterm, start, wait_exit, Client, Daemon};
+
+/// A mosquitto process, stopped when dropped.
+struct Broker {
+    child: Child,
+    conf: PathBuf,
+    port: u16,
+}
+
+impl Broker {
+    /// Writes `mosquitto.conf` in `dir` (listener on `port`, persistence in `dir`, then
+    /// `extra`) and starts the broker.
+    fn start(dir: &Path, port: u16, extra: &str) -> Broker {
+        let conf = dir.join("mosquitto.conf");
+        std::fs::write(
+            &conf,
+            format!(
+                "listener {port} 127.0.0.1\npersistence true\npersistence_location {}/\n\
+                 user root\n{extra}\n",
+                dir.display()
+            ),
+        )
+        .expect("write mosquitto.conf");
+        Broker::run(conf, port)
+    }
+
+    fn run(conf: PathBuf, port: u16) -> Broker {
+        let log = std::fs::File::create(conf.with_extension("log")).expect("broker log");
+        let child = Command::new("mosquitto")
+            .arg("-c")
+            .arg(&conf)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .expect("mosquitto (apt-get install mosquitto)");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(
+                Instant::now() < deadline,
+                "mosquitto did not listen on {port}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Broker { child, conf, port }
+    }
+
+    /// SIGTERM (mosquitto saves its persistent sessions) and wait.
+    fn stop(mut self) -> (PathBuf, u16) {
+        sigterm(self.child.id());
+        let _ = wait_exit(&mut self.child, Duration::from_secs(10));
+        (self.conf.clone(), self.port)
+    }
+}
+
+impl Drop for Broker {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// `mosquitto_sub` with a persistent QoS 1 session (so what arrives while it is
+/// reconnecting after a broker restart is kept for it): every `topic payload` line, with
+/// the instant it arrived.
+struct Sub {
+    child: Child,
+    lines: Arc<Mutex<Vec<(Instant, String, String)>>>,
+}
+
+impl Sub {
+    fn start(port: u16, args: &[&str]) -> Sub {
+        let mut child = Command::new("mosquitto_sub")
+            .args(["-h", "127.0.0.1", "-p", &port.to_string()])
+            .args([
+                "-t",
+                "starfix/rig/#",
+                "-q",
+                "1",
+                "-v",
+                "-c",
+                "-i",
+                "collector",
+            ])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("mosquitto_sub (apt-get install mosquitto-clients)");
+        let out = child.stdout.take().expect("stdout");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        let l = lines.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines() {
+                let Ok(line) = line else { break };
+                let (topic, payload) = line.split_once(' ').unwrap_or((&line, ""));
+                l.lock().unwrap_or_else(|p| p.into_inner()).push((
+                    Instant::now(),
+                    topic.to_string(),
+                    payload.to_string(),
+                ));
+            }
+        });
+        // Give it time to subscribe before anything is published.
+        std::thread::sleep(Duration::from_millis(300));
+        Sub { child, lines }
+    }
+
+    /// The `seq` of every FIX received, in arrival order.
+    fn fix_seqs(&self) -> Vec<u64> {
+        self.of("starfix/rig/fix")
+            .iter()
+            .filter_map(|v| v["seq"].as_u64())
+            .collect()
+    }
+
+    fn of(&self, topic: &str) -> Vec<Value> {
+        self.lines
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .iter()
+            .filter(|(_, t, _)| t == topic)
+            .filter_map(|(_, _, p)| serde_json::from_str(p).ok())
+            .collect()
+    }
+}
+
+impl Drop for Sub {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A simulated recording of `duration_s` starting at `start` (ISO), and a rig.toml that
+/// replays it in real time with 20-frame windows, TCP on `tcp`, a file log, and `mqtt`.
+fn rig(dir: &Path, name: &str, start: &str, duration_s: f64, tcp: u16, mqtt: &str) -> PathBuf {
+    let rec = dir.join(name);
+    let scenario = dir.join(format!("{name}.scenario.toml"));
+    std::fs::write(
+        &scenario,
+        format!(
+            "seed = 7\nstart = \"{start}\"\nduration_s = {duration_s}\n[site]\n\
+             latitude_deg = 52.5\nlongitude_deg = 13.4\n\
+             [[sensor]]\nname = \"tracker\"\nrole = \"tracker\"\nprotocol = \"sagitta\"\nrate_hz = 10.0\n\
+             [[sensor]]\nname = \"inclinometer\"\nrole = \"inclinometer\"\nprotocol = \"cia410\"\nrate_hz = 100.0\n"
+        ),
+    )
+    .expect("scenario");
+    let ok = Command::new(env!("CARGO_BIN_EXE_starfix"))
+        .args(["simulate", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&rec)
+        .stderr(Stdio::null())
+        .status()
+        .expect("starfix simulate");
+    assert!(ok.success());
+    let text = std::fs::read_to_string(rec.join("rig.toml")).expect("rig.toml");
+    let text = text
+        .replacen("[window]\nframes = 300", "[window]\nframes = 20", 1)
+        .replace(
+            "replay = \"tracker.bin\"",
+            "replay = \"tracker.bin\"\npace = \"realtime\"",
+        )
+        .replace(
+            "replay = \"inclinometer.log\"",
+            "replay = \"inclinometer.log\"\npace = \"realtime\"",
+        );
+    let cfg = format!(
+        "{text}\n[publish]\ntcp = \"127.0.0.1:{tcp}\"\nfile = {:?}\n\n[publish.mqtt]\n{mqtt}\n",
+        rec.join("fixes.ndjson").display().to_string()
+    );
+    let path = rec.join("rig.toml");
+    std::fs::write(&path, cfg).expect("write rig.toml");
+    path
+}
+
+fn mqtt_keys(port: u16, spool: &Path, extra: &str) -> String {
+    format!(
+        "url = \"mqtt://127.0.0.1:{port}\"\nclient_id = \"starfix-rig\"\ntopic_prefix = \"starfix/rig\"\n\
+         qos = 1\nspool_dir = {:?}\n{extra}",
+        spool.display().to_string()
+    )
+}
+
+/// The FIX `seq`s in the file log: everything starfixd published.
+fn logged(rig: &Path) -> Vec<u64> {
+    let log = rig.with_file_name("fixes.ndjson");
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["class"] == "FIX")
+        .filter_map(|v| v["seq"].as_u64())
+        .collect()
+}
+
+/// Arrival order with repeats of what was already seen removed: must be exactly `expected`.
+fn first_arrivals(seqs: &[u64]) -> Vec<u64> {
+    let mut seen = std::collections::BTreeSet::new();
+    seqs.iter().copied().filter(|s| seen.insert(*s)).collect()
+}
+
+fn status(tcp: u16) -> Value {
+    let mut c = Client::connect(tcp);
+    c.send("?STATUS;\n");
+    c.next_class("STATUS", Duration::from_secs(5)).1
+}
+
+fn password_file(dir: &Path, user: &str, password: &str) -> PathBuf {
+    let f = dir.join("passwd");
+    let ok = Command::new("mosquitto_passwd")
+        .args(["-b", "-c"])
+        .arg(&f)
+        .args([user, password])
+        .status()
+        .expect("mosquitto_passwd");
+    assert!(ok.success());
+    f
+}
+
+fn wait_until(what: &str, within: Duration, mut f: impl FnMut() -> bool) {
+    let deadline = Instant::now() + within;
+    while !f() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn stop_daemon(mut d: Daemon) {
+    sigterm(d.child.id());
+    let st = wait_exit(&mut d.child, Duration::from_secs(5)).expect("starfixd exits");
+    assert!(st.0.success());
+}
+
+#[test]
+fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
+    let dir = scratch("mqtt-outage");
+    let port = free_port();
+    let passwd = password_file(&dir, "rig", "s3cret");
+    let broker = Broker::start(
+        &dir,
+        port,
+        &format!("allow_anonymous false\npassword_file {}", passwd.display()),
+    );
+    let sub = Sub::start(port, &["-u", "rig", "-P", "s3cret"]);
+    std::fs::write(dir.join("pw"), "s3cret\nignored second line\n").expect("pw");
+    let tcp = free_port();
+    // 40 s of recording: 20 windows of 2 s.
+    let cfg = rig(
+        &dir,
+        "rec",
+        "2026-03-20T21:00:00Z",
+        40.0,
+        tcp,
+        &mqtt_keys(
+            port,
+            &dir.join("spool"),
+            &format!(
+                "username = \"rig\"\npassword_file = {:?}\n",
+                dir.join("pw").display().to_string()
+            ),
+        ),
+    );
+    let daemon = start(&cfg, &dir);
+    wait_until("three fixes at the broker", Duration::from_secs(30), || {
+        sub.fix_seqs().len() >= 3
+    });
+    // The password was accepted: connected, and the retained online flag is true.
+    let st = status(tcp);
+    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
+    assert!(sub.of("starfix/rig/online").contains(&Value::Bool(true)));
+
+    // The broker goes away for 10 s while fixes keep coming (5 windows).
+    let (conf, port) = broker.stop();
+    std::thread::sleep(Duration::from_secs(5));
+    let st = status(tcp);
+    assert_ne!(st["mqtt"]["state"], "connected", "{st}");
+    assert!(st["mqtt"]["last_error"].is_string(), "{st}");
+    assert!(st["mqtt"]["spooled"].as_u64() >= Some(1), "{st}");
+    std::thread::sleep(Duration::from_secs(5));
+    let _broker = Broker::run(conf, port);
+
+    // The recording plays out; everything logged arrives.
+    wait_until("the recording to play out", Duration::from_secs(60), || {
+        logged(&cfg).len() >= 19
+    });
+    let expected = logged(&cfg);
+    wait_until(
+        "every logged fix at the broker",
+        Duration::from_secs(30),
+        || first_arrivals(&sub.fix_seqs()).len() >= expected.len(),
+    );
+    let got = sub.fix_seqs();
+    assert_eq!(first_arrivals(&got), expected, "arrivals {got:?}");
+    let st = status(tcp);
+    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
+    assert_eq!(st["mqtt"]["spooled"], 0, "{st}");
+    assert_eq!(st["mqtt"]["dropped"], 0, "{st}");
+    // Retained status reached the broker too.
+    assert!(!sub.of("starfix/rig/status").is_empty());
+    stop_daemon(daemon);
+    // A clean stop says so.
+    wait_until("online = false", Duration::from_secs(5), || {
+        sub.of("starfix/rig/online").last() == Some(&Value::Bool(false))
+    });
+}
+
+#[test]
+fn a_wrong_password_is_reported_in_status() {
+    let dir = scratch("mqtt-badpw");
+    let port = free_port();
+    let passwd = password_file(&dir, "rig", "s3cret");
+    let _broker = Broker::start(
+        &dir,
+        port,
+        &format!("allow_anonymous false\npassword_file {}", passwd.display()),
+    );
+    std::fs::write(dir.join("pw"), "wrong\n").expect("pw");
+    let tcp = free_port();
+    let cfg = rig(
+        &dir,
+        "rec",
+        "2026-03-20T21:00:00Z",
+        20.0,
+        tcp,
+        &mqtt_keys(
+            port,
+            &dir.join("spool"),
+            &format!(
+                "username = \"rig\"\npassword_file = {:?}\n",
+                dir.join("pw").display().to_string()
+            ),
+        ),
+    );
+    let daemon = start(&cfg, &dir);
+    let mut st = Value::Null;
+    wait_until("STATUS.mqtt refused", Duration::from_secs(20), || {
+        st = status(tcp);
+        st["mqtt"]["state"] == "refused"
+    });
+    let err = st["mqtt"]["last_error"].as_str().unwrap_or("");
+    // rumqttc's ConnectReturnCode for CONNACK 4 (MQTT 3.1.1 §3.2.2.3) or 5.
+    assert!(
+        err.contains("BadUserNamePassword") || err.contains("NotAuthorized"),
+        "{st}"
+    );
+    stop_daemon(daemon);
+}
+
+#[test]
+fn a_spool_left_by_a_stopped_starfixd_is_delivered_by_the_next() {
+    let dir = scratch("mqtt-restart");
+    let port = free_port();
+    let spool = dir.join("spool");
+    // No broker yet: run 1 spools its fixes and stops.
+    let tcp = free_port();
+    let cfg1 = rig(
+        &dir,
+        "run1",
+        "2026-03-20T21:00:00Z",
+        8.0,
+        tcp,
+        &mqtt_keys(port, &spool, ""),
+    );
+    let d1 = start(&cfg1, &dir);
+    wait_until("run 1's fixes", Duration::from_secs(30), || {
+        logged(&cfg1).len() >= 3
+    });
+    let st = status(tcp);
+    assert!(st["mqtt"]["spooled"].as_u64() >= Some(3), "{st}");
+    stop_daemon(d1);
+    let run1: Vec<String> = std::fs::read_to_string(cfg1.with_file_name("fixes.ndjson"))
+        .expect("log")
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["class"] == "FIX")
+        .filter_map(|v| v["time"].as_str().map(String::from))
+        .collect();
+    assert!(
+        std::fs::read_dir(&spool).expect("spool").count() > 1,
+        "segments and head on disk"
+    );
+
+    // Broker up, then run 2 (another recording, an hour later): run 1's fixes come first.
+    let _broker = Broker::start(&dir, port, "allow_anonymous true");
+    let sub = Sub::start(port, &[]);
+    let cfg2 = rig(
+        &dir,
+        "run2",
+        "2026-03-20T22:00:00Z",
+        8.0,
+        tcp,
+        &mqtt_keys(port, &spool, ""),
+    );
+    let d2 = start(&cfg2, &dir);
+    wait_until("run 1's spooled fixes", Duration::from_secs(30), || {
+        sub.of("starfix/rig/fix").len() > run1.len()
+    });
+    let times: Vec<String> = sub
+        .of("starfix/rig/fix")
+        .iter()
+        .filter_map(|v| v["time"].as_str().map(String::from))
+        .collect();
+    assert_eq!(
+        times[..run1.len()],
+        run1[..],
+        "spooled fixes first, in order"
+    );
+    assert!(times[run1.len()].starts_with("2026-03-20T22"), "{times:?}");
+    stop_daemon(d2);
+}
