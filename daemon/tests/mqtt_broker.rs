@@ -430,3 +430,139 @@ fn a_spool_left_by_a_stopped_starfixd_is_delivered_by_the_next() {
     assert!(times[run1.len()].starts_with("2026-03-20T22"), "{times:?}");
     stop_daemon(d2);
 }
+
+/// A CA and a server certificate for localhost / 127.0.0.1 made with the openssl CLI.
+fn make_ca(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let run = |args: &[&str]| {
+        let ok = Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .expect("openssl");
+        assert!(ok.success(), "openssl {args:?}");
+    };
+    let ec = [
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+    ];
+    run(&[
+        &["req", "-x509"][..],
+        &ec,
+        &["-keyout", "ca.key", "-out", "ca.pem", "-days", "2"],
+        &[
+            "-subj",
+            "/CN=starfix test CA",
+            "-addext",
+            "basicConstraints=critical,CA:TRUE",
+            "-addext",
+            "keyUsage=critical,keyCertSign,cRLSign",
+        ],
+    ]
+    .concat());
+    run(&[
+        &["req"][..],
+        &ec,
+        &[
+            "-keyout",
+            "server.key",
+            "-out",
+            "server.csr",
+            "-subj",
+            "/CN=localhost",
+        ],
+    ]
+    .concat());
+    std::fs::write(
+        dir.join("server.ext"),
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n\
+         keyUsage=digitalSignature\nextendedKeyUsage=serverAuth\n",
+    )
+    .expect("ext");
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "server.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "server.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "server.ext",
+    ]);
+    (
+        dir.join("ca.pem"),
+        dir.join("server.pem"),
+        dir.join("server.key"),
+    )
+}
+
+#[test]
+fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
+    let dir = scratch("mqtt-tls");
+    let (ca, cert, key) = make_ca(&dir);
+    let port = free_port();
+    let _broker = Broker::start(
+        &dir,
+        port,
+        &format!(
+            "allow_anonymous true\ncafile {}\ncertfile {}\nkeyfile {}",
+            ca.display(),
+            cert.display(),
+            key.display()
+        ),
+    );
+    let sub = Sub::start(port, &["--cafile", &ca.display().to_string()]);
+    let tcp = free_port();
+    let keys = format!(
+        "url = \"mqtts://localhost:{port}\"\nca_file = {:?}\nclient_id = \"starfix-rig\"\n\
+         topic_prefix = \"starfix/rig\"\nqos = 1\nspool_dir = {:?}\n",
+        ca.display().to_string(),
+        dir.join("spool").display().to_string()
+    );
+    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
+    let daemon = start(&cfg, &dir);
+    wait_until("a fix over TLS", Duration::from_secs(30), || {
+        !sub.fix_seqs().is_empty()
+    });
+    assert_eq!(
+        status(tcp)["mqtt"]["broker"],
+        format!("mqtts://localhost:{port}")
+    );
+    stop_daemon(daemon);
+
+    // The same broker with a CA starfixd does not trust: refused by the TLS handshake,
+    // reported, nothing delivered, everything kept in the spool.
+    let other = dir.join("other");
+    std::fs::create_dir_all(&other).expect("dir");
+    let (other_ca, _, _) = make_ca(&other);
+    let tcp = free_port();
+    let keys = keys
+        .replace(
+            &format!("{:?}", ca.display().to_string()),
+            &format!("{:?}", other_ca.display().to_string()),
+        )
+        .replace("spool\"", "spool2\"");
+    let cfg = rig(&dir, "rec2", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
+    let daemon = start(&cfg, &dir);
+    let mut st = Value::Null;
+    wait_until("a TLS error in STATUS", Duration::from_secs(30), || {
+        st = status(tcp);
+        st["mqtt"]["last_error"]
+            .as_str()
+            .is_some_and(|e| e.contains("TLS") || e.contains("certificate"))
+    });
+    assert_eq!(st["mqtt"]["state"], "down", "{st}");
+    assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
+    stop_daemon(daemon);
+}
