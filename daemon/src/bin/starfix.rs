@@ -5,7 +5,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use daemon::cmd;
 
-/// starfix tools: solve recordings, budget errors, decode, simulate and replay.
+/// starfix tools: solve recordings, budget errors, decode, simulate, replay, and watch a
+/// running starfixd (pipe, monitor).
 #[derive(Debug, Parser)]
 #[command(name = "starfix", version, about)]
 struct Cli {
@@ -25,6 +26,10 @@ enum Command {
     Simulate(cmd::simulate::Args),
     /// Play recordings onto a CAN interface, pty or serial port, paced.
     Replay(cmd::replay::Args),
+    /// Print a running starfixd's stream as NDJSON on stdout (like gpspipe).
+    Pipe(cmd::pipe::Args),
+    /// A live terminal view of a running starfixd (like cgps).
+    Monitor(cmd::monitor::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +40,8 @@ fn main() -> ExitCode {
         Command::Decode(a) => cmd::decode::run(a),
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Pipe(a) => cmd::pipe::run(a),
+        Command::Monitor(a) => cmd::monitor::run(a),
     };
     match result {
         Ok(code) => code,

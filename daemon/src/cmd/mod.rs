@@ -2,6 +2,8 @@
 
 pub mod budget;
 pub mod decode;
+pub mod monitor;
+pub mod pipe;
 pub mod replay;
 pub mod simulate;
 pub mod solve;
