@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use service_common::{free_port, scratch, sigterm, start, wait_exit, Client, Daemon};
+use service_common::{free_port, replay_rig, scratch, sigterm, start, wait_exit, Client, Daemon};
 
 /// A mosquitto process, stopped when dropped.
 struct Broker {
@@ -151,48 +151,16 @@ impl Drop for Sub {
     }
 }
 
-/// A simulated recording of `duration_s` starting at `start` (ISO), and a rig.toml that
-/// replays it in real time with 20-frame windows, TCP on `tcp`, a file log, and `mqtt`.
+/// The replayed rig with `[publish.mqtt]` keys `mqtt`.
 fn rig(dir: &Path, name: &str, start: &str, duration_s: f64, tcp: u16, mqtt: &str) -> PathBuf {
-    let rec = dir.join(name);
-    let scenario = dir.join(format!("{name}.scenario.toml"));
-    std::fs::write(
-        &scenario,
-        format!(
-            "seed = 7\nstart = \"{start}\"\nduration_s = {duration_s}\n[site]\n\
-             latitude_deg = 52.5\nlongitude_deg = 13.4\n\
-             [[sensor]]\nname = \"tracker\"\nrole = \"tracker\"\nprotocol = \"sagitta\"\nrate_hz = 10.0\n\
-             [[sensor]]\nname = \"inclinometer\"\nrole = \"inclinometer\"\nprotocol = \"cia410\"\nrate_hz = 100.0\n"
-        ),
+    replay_rig(
+        dir,
+        name,
+        start,
+        duration_s,
+        tcp,
+        &format!("\n[publish.mqtt]\n{mqtt}"),
     )
-    .expect("scenario");
-    let ok = Command::new(env!("CARGO_BIN_EXE_starfix"))
-        .args(["simulate", "--scenario"])
-        .arg(&scenario)
-        .arg("--out")
-        .arg(&rec)
-        .stderr(Stdio::null())
-        .status()
-        .expect("starfix simulate");
-    assert!(ok.success());
-    let text = std::fs::read_to_string(rec.join("rig.toml")).expect("rig.toml");
-    let text = text
-        .replacen("[window]\nframes = 300", "[window]\nframes = 20", 1)
-        .replace(
-            "replay = \"tracker.bin\"",
-            "replay = \"tracker.bin\"\npace = \"realtime\"",
-        )
-        .replace(
-            "replay = \"inclinometer.log\"",
-            "replay = \"inclinometer.log\"\npace = \"realtime\"",
-        );
-    let cfg = format!(
-        "{text}\n[publish]\ntcp = \"127.0.0.1:{tcp}\"\nfile = {:?}\n\n[publish.mqtt]\n{mqtt}\n",
-        rec.join("fixes.ndjson").display().to_string()
-    );
-    let path = rec.join("rig.toml");
-    std::fs::write(&path, cfg).expect("write rig.toml");
-    path
 }
 
 fn mqtt_keys(port: u16, spool: &Path, extra: &str) -> String {

@@ -422,3 +422,55 @@ pub fn wait_exit(
     }
     None
 }
+
+/// A simulated recording of `duration_s` starting at `start` (ISO), and a rig.toml that
+/// replays it in real time (a CiA 410 inclinometer: its candump log is paced by its own
+/// time stamps) with 20-frame windows (2 s), TCP on `tcp`, a file log, then `extra`.
+pub fn replay_rig(
+    dir: &Path,
+    name: &str,
+    start: &str,
+    duration_s: f64,
+    tcp: u16,
+    extra: &str,
+) -> PathBuf {
+    let rec = dir.join(name);
+    let scenario = dir.join(format!("{name}.scenario.toml"));
+    std::fs::write(
+        &scenario,
+        format!(
+            "seed = 7\nstart = \"{start}\"\nduration_s = {duration_s}\n[site]\n\
+             latitude_deg = 52.5\nlongitude_deg = 13.4\n\
+             [[sensor]]\nname = \"tracker\"\nrole = \"tracker\"\nprotocol = \"sagitta\"\nrate_hz = 10.0\n\
+             [[sensor]]\nname = \"inclinometer\"\nrole = \"inclinometer\"\nprotocol = \"cia410\"\nrate_hz = 100.0\n"
+        ),
+    )
+    .expect("scenario");
+    let ok = Command::new(env!("CARGO_BIN_EXE_starfix"))
+        .args(["simulate", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&rec)
+        .stderr(Stdio::null())
+        .status()
+        .expect("starfix simulate");
+    assert!(ok.success());
+    let text = std::fs::read_to_string(rec.join("rig.toml")).expect("rig.toml");
+    let text = text
+        .replacen("[window]\nframes = 300", "[window]\nframes = 20", 1)
+        .replace(
+            "replay = \"tracker.bin\"",
+            "replay = \"tracker.bin\"\npace = \"realtime\"",
+        )
+        .replace(
+            "replay = \"inclinometer.log\"",
+            "replay = \"inclinometer.log\"\npace = \"realtime\"",
+        );
+    let cfg = format!(
+        "{text}\n[publish]\ntcp = \"127.0.0.1:{tcp}\"\nfile = {:?}{extra}\n",
+        rec.join("fixes.ndjson").display().to_string()
+    );
+    let path = rec.join("rig.toml");
+    std::fs::write(&path, cfg).expect("write rig.toml");
+    path
+}
