@@ -35,6 +35,9 @@ pub const RESET_SESSION: &str = "?SESSION={\"reset\":true};\n";
 pub const TRACK_LEN: usize = 120;
 /// Delay between connection attempts.
 pub const RETRY: Duration = Duration::from_secs(1);
+/// How often the source table is refreshed with `?DEVICES;` (SOURCE objects come only on
+/// changes, so rates would otherwise stand still).
+pub const DEVICES_EVERY: Duration = Duration::from_secs(2);
 
 /// Arguments of `starfix monitor`.
 #[derive(Debug, clap::Args)]
@@ -178,9 +181,10 @@ fn fix_lines(s: &State) -> Vec<Line<'static>> {
     let lon = f["lon"]
         .as_f64()
         .map_or("—".into(), |x| angle(x, s.dms, 'E', 'W'));
-    let az = f["azimuth"]
-        .as_f64()
-        .map_or("—".into(), |x| format!("{x:.6}°"));
+    // Rounded first, so 359.9999999° reads 0.000000°, not 360.000000°.
+    let az = f["azimuth"].as_f64().map_or("—".into(), |x| {
+        format!("{:.6}°", ((x * 1e6).round() / 1e6).rem_euclid(360.0))
+    });
     let bold = Style::default().add_modifier(Modifier::BOLD);
     let flags = f["flags"]
         .as_array()
@@ -444,8 +448,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     std::thread::spawn(move || reader(ep, tx, w));
     let mut state = State::new(args.endpoint.describe());
     let mut term = ratatui::try_init().context("starting the terminal")?;
+    let mut last_devices = std::time::Instant::now();
     let result = (|| -> anyhow::Result<()> {
         loop {
+            if last_devices.elapsed() >= DEVICES_EVERY {
+                last_devices = std::time::Instant::now();
+                if let Some(w) = writer.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+                    let _ = w.write_all(b"?DEVICES;\n");
+                }
+            }
             while let Ok(m) = rx.try_recv() {
                 match m {
                     Msg::Connected => state.connected = true,
@@ -527,6 +538,8 @@ mod tests {
             "{out}"
         );
         assert!(out.contains("azimuth 359.250000°"), "{out}");
+        s.apply(&FIX.replace("359.25", "359.9999999"));
+        assert!(screen(&s).contains("azimuth 0.000000°"));
         // The SOURCE replaced the DEVICES entry of the same name.
         assert!(out.contains("down") && !out.contains("open "), "{out}");
         s.dms = true;
