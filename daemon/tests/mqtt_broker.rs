@@ -9,6 +9,7 @@
 
 mod service_common;
 
+use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -532,5 +533,68 @@ fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
     });
     assert_eq!(st["mqtt"]["state"], "down", "{st}");
     assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
+    stop_daemon(daemon);
+}
+
+/// The figures for the closing note (run by hand or in release by `.ci/run`:
+/// `cargo test --release -p starfix-daemon --test mqtt_broker -- --ignored --nocapture`):
+/// MQTT delivery latency after the FIX (the instant the FIX reaches a TCP watcher, which the
+/// fusion task serves at the same moment it hands the FIX to the MQTT sink, to the instant
+/// mosquitto_sub prints it), and starfixd's CPU and RSS with MQTT on, 10 Hz tracker and
+/// 100 Hz inclinometer, over 60 s of real-time replay.
+#[test]
+#[ignore = "measurement: 60 s"]
+fn mqtt_latency_and_service_cost() {
+    let dir = scratch("mqtt-figures");
+    let port = free_port();
+    let _broker = Broker::start(&dir, port, "allow_anonymous true");
+    let sub = Sub::start(port, &[]);
+    let tcp = free_port();
+    let cfg = rig(
+        &dir,
+        "rec",
+        "2026-03-20T21:00:00Z",
+        64.0,
+        tcp,
+        &mqtt_keys(port, &dir.join("spool"), ""),
+    );
+    let daemon = start(&cfg, &dir);
+    let pid = daemon.child.id();
+    let mut c = Client::connect(tcp);
+    c.send("?WATCH={\"enable\":true};\n");
+    let ticks0 = service_common::cpu_ticks(pid);
+    let t0 = Instant::now();
+    let mut on_tcp = BTreeMap::new();
+    while t0.elapsed() < Duration::from_secs(60) {
+        let (at, v) = c.next_class("FIX", Duration::from_secs(10));
+        if let Some(seq) = v["seq"].as_u64() {
+            on_tcp.insert(seq, at);
+        }
+    }
+    let cpu_s = (service_common::cpu_ticks(pid) - ticks0) as f64 / 100.0; // USER_HZ = 100
+    let wall = t0.elapsed().as_secs_f64();
+    let rss = service_common::rss_kb(pid);
+    std::thread::sleep(Duration::from_millis(500));
+    let lines = sub.lines.lock().unwrap_or_else(|p| p.into_inner()).clone();
+    let mut lat_ms: Vec<f64> = lines
+        .iter()
+        .filter(|(_, t, _)| t == "starfix/rig/fix")
+        .filter_map(|(at, _, p)| {
+            let v: Value = serde_json::from_str(p).ok()?;
+            let sent = on_tcp.get(&v["seq"].as_u64()?)?;
+            Some(at.saturating_duration_since(*sent).as_secs_f64() * 1e3)
+        })
+        .collect();
+    lat_ms.sort_by(f64::total_cmp);
+    assert!(lat_ms.len() >= 20, "{} fixes measured", lat_ms.len());
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "mqtt latency after the FIX over {} fixes: median {:.2} ms, max {:.2} ms; starfixd CPU {:.2}% of a core over {wall:.0} s, RSS {rss} kB; loadavg {}",
+        lat_ms.len(),
+        lat_ms[lat_ms.len() / 2],
+        lat_ms[lat_ms.len() - 1],
+        100.0 * cpu_s / wall,
+        load.trim()
+    );
     stop_daemon(daemon);
 }
