@@ -538,4 +538,35 @@ mod tests {
         assert_eq!(s.queue().next_unsent().map(|r| r.seq), Some(6));
         let _ = fs::remove_dir_all(&dir);
     }
+
+    #[test]
+    fn a_full_spool_drops_the_oldest_on_disk_too() {
+        let dir = tmpdir("full");
+        let payload = "y".repeat(400 * 1024);
+        let size = Record {
+            seq: 1,
+            topic: t("fix"),
+            payload: Arc::from(payload.as_str()),
+        }
+        .size();
+        // Room for three such records (sequence numbers stay one digit).
+        let mut s = Spool::open(&dir, 3 * size).expect("open");
+        let mut dropped = 0;
+        for _ in 0..5 {
+            dropped += s
+                .append(t("fix"), Arc::from(payload.as_str()))
+                .expect("append");
+        }
+        assert_eq!((dropped, s.queue().dropped()), (2, 2));
+        drop(s);
+        // Reopened, only the three newest are there; the first segment is gone from disk.
+        let mut s = Spool::open(&dir, 3 * size).expect("reopen");
+        let q = s.queue();
+        let left: Vec<u64> = std::iter::from_fn(|| q.next_unsent())
+            .map(|r| r.seq)
+            .collect();
+        assert_eq!(left, [3, 4, 5]);
+        assert!(!dir.join(segment_name(1)).exists());
+        let _ = fs::remove_dir_all(&dir);
+    }
 }
