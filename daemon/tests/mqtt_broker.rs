@@ -536,8 +536,10 @@ fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
     stop_daemon(daemon);
 }
 
-/// The figures for the closing note (run by hand or in release by `.ci/run`:
-/// `cargo test --release -p starfix-daemon --test mqtt_broker -- --ignored --nocapture`):
+/// The figures for the closing note, run by hand:
+/// `cargo build --release -p starfix-daemon --bins` then
+/// `STARFIXD=target/release/starfixd cargo test -p starfix-daemon --test mqtt_broker -- --ignored --nocapture`
+/// (without `STARFIXD`, the debug starfixd of this test build is measured):
 /// MQTT delivery latency after the FIX (the instant the FIX reaches a TCP watcher, which the
 /// fusion task serves at the same moment it hands the FIX to the MQTT sink, to the instant
 /// mosquitto_sub prints it), and starfixd's CPU and RSS with MQTT on, 10 Hz tracker and
@@ -558,7 +560,16 @@ fn mqtt_latency_and_service_cost() {
         tcp,
         &mqtt_keys(port, &dir.join("spool"), ""),
     );
-    let daemon = start(&cfg, &dir);
+    let bin = std::env::var("STARFIXD").unwrap_or_else(|_| env!("CARGO_BIN_EXE_starfixd").into());
+    let log = std::fs::File::create(dir.join("starfixd.log")).expect("log");
+    let child = Command::new(&bin)
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .expect("spawn starfixd");
+    let daemon = Daemon { child };
     let pid = daemon.child.id();
     let mut c = Client::connect(tcp);
     c.send("?WATCH={\"enable\":true};\n");
@@ -588,6 +599,7 @@ fn mqtt_latency_and_service_cost() {
     lat_ms.sort_by(f64::total_cmp);
     assert!(lat_ms.len() >= 20, "{} fixes measured", lat_ms.len());
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("{bin}");
     println!(
         "mqtt latency after the FIX over {} fixes: median {:.2} ms, max {:.2} ms; starfixd CPU {:.2}% of a core over {wall:.0} s, RSS {rss} kB; loadavg {}",
         lat_ms.len(),
