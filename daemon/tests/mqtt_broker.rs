@@ -593,7 +593,12 @@ fn mqtt_latency_and_service_cost() {
         .filter_map(|(at, _, p)| {
             let v: Value = serde_json::from_str(p).ok()?;
             let sent = on_tcp.get(&v["seq"].as_u64()?)?;
-            Some(at.saturating_duration_since(*sent).as_secs_f64() * 1e3)
+            // Signed: the two readers are independent threads, so a sub-millisecond MQTT
+            // delivery may be seen before the TCP watcher's line.
+            Some(match at.checked_duration_since(*sent) {
+                Some(d) => d.as_secs_f64() * 1e3,
+                None => -(sent.duration_since(*at).as_secs_f64() * 1e3),
+            })
         })
         .collect();
     lat_ms.sort_by(f64::total_cmp);
