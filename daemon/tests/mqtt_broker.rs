@@ -208,6 +208,28 @@ fn password_file(dir: &Path, user: &str, password: &str) -> PathBuf {
     f
 }
 
+/// A broker accepting only user `rig` with password `s3cret`, and the `[publish.mqtt]` keys
+/// of a starfixd that logs in with `client_password` (the first line of its password file).
+fn password_broker(dir: &Path, port: u16, client_password: &str) -> (Broker, String) {
+    let passwd = password_file(dir, "rig", "s3cret");
+    let broker = Broker::start(
+        dir,
+        port,
+        &format!("allow_anonymous false\npassword_file {}", passwd.display()),
+    );
+    let pw = dir.join("pw");
+    std::fs::write(&pw, format!("{client_password}\nignored second line\n")).expect("pw");
+    let keys = mqtt_keys(
+        port,
+        &dir.join("spool"),
+        &format!(
+            "username = \"rig\"\npassword_file = {:?}\n",
+            pw.display().to_string()
+        ),
+    );
+    (broker, keys)
+}
+
 fn wait_until(what: &str, within: Duration, mut f: impl FnMut() -> bool) {
     let deadline = Instant::now() + within;
     while !f() {
@@ -226,31 +248,11 @@ fn stop_daemon(mut d: Daemon) {
 fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
     let dir = scratch("mqtt-outage");
     let port = free_port();
-    let passwd = password_file(&dir, "rig", "s3cret");
-    let broker = Broker::start(
-        &dir,
-        port,
-        &format!("allow_anonymous false\npassword_file {}", passwd.display()),
-    );
+    let (broker, keys) = password_broker(&dir, port, "s3cret");
     let sub = Sub::start(port, &["-u", "rig", "-P", "s3cret"]);
-    std::fs::write(dir.join("pw"), "s3cret\nignored second line\n").expect("pw");
     let tcp = free_port();
     // 40 s of recording: 20 windows of 2 s.
-    let cfg = rig(
-        &dir,
-        "rec",
-        "2026-03-20T21:00:00Z",
-        40.0,
-        tcp,
-        &mqtt_keys(
-            port,
-            &dir.join("spool"),
-            &format!(
-                "username = \"rig\"\npassword_file = {:?}\n",
-                dir.join("pw").display().to_string()
-            ),
-        ),
-    );
+    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 40.0, tcp, &keys);
     let daemon = start(&cfg, &dir);
     wait_until("three fixes at the broker", Duration::from_secs(30), || {
         sub.fix_seqs().len() >= 3
@@ -299,29 +301,9 @@ fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
 fn a_wrong_password_is_reported_in_status() {
     let dir = scratch("mqtt-badpw");
     let port = free_port();
-    let passwd = password_file(&dir, "rig", "s3cret");
-    let _broker = Broker::start(
-        &dir,
-        port,
-        &format!("allow_anonymous false\npassword_file {}", passwd.display()),
-    );
-    std::fs::write(dir.join("pw"), "wrong\n").expect("pw");
+    let (_broker, keys) = password_broker(&dir, port, "wrong");
     let tcp = free_port();
-    let cfg = rig(
-        &dir,
-        "rec",
-        "2026-03-20T21:00:00Z",
-        20.0,
-        tcp,
-        &mqtt_keys(
-            port,
-            &dir.join("spool"),
-            &format!(
-                "username = \"rig\"\npassword_file = {:?}\n",
-                dir.join("pw").display().to_string()
-            ),
-        ),
-    );
+    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 20.0, tcp, &keys);
     let daemon = start(&cfg, &dir);
     let mut st = Value::Null;
     wait_until("STATUS.mqtt refused", Duration::from_secs(20), || {

@@ -418,6 +418,13 @@ mod tests {
         Arc::from(s)
     }
 
+    /// Takes everything left to send; its sequence numbers.
+    fn unsent(q: &mut Queue) -> Vec<u64> {
+        std::iter::from_fn(|| q.next_unsent())
+            .map(|r| r.seq)
+            .collect()
+    }
+
     fn tmpdir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("starfix-spool-{name}-{}", std::process::id()));
         let _ = fs::remove_dir_all(&d);
@@ -430,10 +437,7 @@ mod tests {
         for i in 0..4 {
             q.push(t("fix"), t(&format!("{{\"seq\":{i}}}")));
         }
-        let sent: Vec<u64> = std::iter::from_fn(|| q.next_unsent())
-            .map(|r| r.seq)
-            .collect();
-        assert_eq!(sent, [1, 2, 3, 4]);
+        assert_eq!(unsent(&mut q), [1, 2, 3, 4]);
         // 2 acknowledged before 1: the head waits for 1.
         assert!(!q.ack(2));
         assert_eq!(q.head(), 1);
@@ -445,10 +449,7 @@ mod tests {
         assert_eq!(q.next_unsent().map(|r| r.seq), Some(3));
         q.ack(4);
         q.rewind();
-        let again: Vec<u64> = std::iter::from_fn(|| q.next_unsent())
-            .map(|r| r.seq)
-            .collect();
-        assert_eq!(again, [3], "4 is acknowledged, not sent again");
+        assert_eq!(unsent(&mut q), [3], "4 is acknowledged, not sent again");
         assert_eq!((q.len(), q.delivered()), (1, 3));
     }
 
@@ -488,21 +489,13 @@ mod tests {
         drop(f);
         let mut s = Spool::open(&dir, u64::MAX).expect("reopen");
         assert_eq!(s.corrupt, 1);
-        let q = s.queue();
-        let left: Vec<u64> = std::iter::from_fn(|| q.next_unsent())
-            .map(|r| r.seq)
-            .collect();
-        assert_eq!(left, [3, 4, 5]);
+        assert_eq!(unsent(s.queue()), [3, 4, 5]);
         // Numbering continues after what was on disk; the new line starts on a fresh line.
         s.append(t("fix"), t("{\"n\":6}")).expect("append");
         drop(s);
         let mut s = Spool::open(&dir, u64::MAX).expect("reopen");
         assert_eq!(s.corrupt, 0);
-        let q = s.queue();
-        let left: Vec<u64> = std::iter::from_fn(|| q.next_unsent())
-            .map(|r| r.seq)
-            .collect();
-        assert_eq!(left, [3, 4, 5, 6]);
+        assert_eq!(unsent(s.queue()), [3, 4, 5, 6]);
         let _ = fs::remove_dir_all(&dir);
     }
 
@@ -561,11 +554,7 @@ mod tests {
         drop(s);
         // Reopened, only the three newest are there; the first segment is gone from disk.
         let mut s = Spool::open(&dir, 3 * size).expect("reopen");
-        let q = s.queue();
-        let left: Vec<u64> = std::iter::from_fn(|| q.next_unsent())
-            .map(|r| r.seq)
-            .collect();
-        assert_eq!(left, [3, 4, 5]);
+        assert_eq!(unsent(s.queue()), [3, 4, 5]);
         assert!(!dir.join(segment_name(1)).exists());
         let _ = fs::remove_dir_all(&dir);
     }

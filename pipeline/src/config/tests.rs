@@ -252,41 +252,27 @@ fn mqtt_section_parses_and_names_its_errors() {
     .expect("valid")
     .expect("present");
     assert_eq!((m.port, m.tls), (8883, true));
+    // Each bad body (before `base`, which completes the required keys) and the key named.
+    let cases = [
+        ("url = \"http://x\"\n", "url"),
+        ("url = \"mqtt://x:0\"\n", "url"),
+        ("url = \"mqtt://x\"\nqos = 2\n", "qos"),
+        ("url = \"mqtts://x\"\n", "ca_file"),
+        ("url = \"mqtt://x\"\nusername = \"u\"\n", "password_file"),
+        ("url = \"mqtt://x\"\ntopic_prefix2 = 1\n", "topic_prefix2"),
+        ("url = \"mqtt://x\"\nspool_max_mb = -1.0\n", "spool_max_mb"),
+    ];
+    for (body, k) in cases {
+        let e = mqtt(&format!("{body}{base}")).expect_err(body);
+        assert_eq!(e.key, format!("publish.mqtt.{k}"), "{body}");
+    }
     let key = |body: &str| mqtt(body).expect_err("rejected").key;
-    assert_eq!(
-        key(&format!("url = \"http://x\"\n{base}")),
-        "publish.mqtt.url"
-    );
-    assert_eq!(
-        key(&format!("url = \"mqtt://x:0\"\n{base}")),
-        "publish.mqtt.url"
-    );
-    assert_eq!(
-        key(&format!("url = \"mqtt://x\"\nqos = 2\n{base}")),
-        "publish.mqtt.qos"
-    );
-    assert_eq!(
-        key(&format!("url = \"mqtts://x\"\n{base}")),
-        "publish.mqtt.ca_file"
-    );
-    assert_eq!(
-        key(&format!("url = \"mqtt://x\"\nusername = \"u\"\n{base}")),
-        "publish.mqtt.password_file"
-    );
     assert_eq!(
         key("url = \"mqtt://x\"\nclient_id = \"c\"\ntopic_prefix = \"t\"\n"),
         "publish.mqtt.spool_dir"
     );
     assert_eq!(
-        key(&format!("url = \"mqtt://x\"\ntopic_prefix2 = 1\n{base}")),
-        "publish.mqtt.topic_prefix2"
-    );
-    assert_eq!(
         key("url = \"mqtt://x\"\nclient_id = \"c\"\ntopic_prefix = \"a/#\"\nspool_dir = \"s\"\n"),
         "publish.mqtt.topic_prefix"
-    );
-    assert_eq!(
-        key(&format!("url = \"mqtt://x\"\nspool_max_mb = -1.0\n{base}")),
-        "publish.mqtt.spool_max_mb"
     );
 }
