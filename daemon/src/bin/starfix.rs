@@ -5,7 +5,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use daemon::cmd;
 
-/// starfix tools: solve recordings, budget errors, decode, simulate and replay.
+/// starfix tools: solve recordings, budget errors, decode, simulate, replay, and watch a
+/// running starfixd (pipe, monitor).
 #[derive(Debug, Parser)]
 #[command(name = "starfix", version = daemon::LONG_VERSION, about)]
 struct Cli {
@@ -27,6 +28,10 @@ enum Command {
     Replay(cmd::replay::Args),
     /// A session (faces adjusted, the tilt bias estimated) from logged fixes.
     Session(cmd::session::Args),
+    /// Print a running starfixd's stream as NDJSON on stdout (like gpspipe).
+    Pipe(cmd::pipe::Args),
+    /// A live terminal view of a running starfixd (like cgps).
+    Monitor(cmd::monitor::Args),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +43,8 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Session(a) => cmd::session::run(a),
+        Command::Pipe(a) => cmd::pipe::run(a),
+        Command::Monitor(a) => cmd::monitor::run(a),
     };
     match result {
         Ok(code) => code,

@@ -261,6 +261,8 @@ pub struct HealthBoard {
     last_fix: Mutex<Option<(SystemTime, String)>>,
     /// STATUS `session`: a summary of the latest SESSION (`null` before one, or after a reset).
     session: Mutex<Option<Value>>,
+    /// The MQTT sink's state (`STATUS.mqtt`), when `[publish.mqtt]` is configured.
+    mqtt: Mutex<Option<Value>>,
 }
 
 impl HealthBoard {
@@ -276,6 +278,7 @@ impl HealthBoard {
             started: Instant::now(),
             last_fix: Mutex::new(None),
             session: Mutex::new(None),
+            mqtt: Mutex::new(None),
         }
     }
 
@@ -322,6 +325,11 @@ impl HealthBoard {
             Some((SystemTime::now(), summary));
     }
 
+    /// Records the MQTT sink's state, published as `STATUS.mqtt`.
+    pub fn set_mqtt(&self, state: Value) {
+        *self.mqtt.lock().unwrap_or_else(|p| p.into_inner()) = Some(state);
+    }
+
     /// The `DEVICES` object.
     pub fn devices(&self) -> Event {
         crate::publish::messages::devices(self.sources.iter().map(|s| s.to_json(None)).collect())
@@ -342,28 +350,29 @@ impl HealthBoard {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        Event::new(
-            "STATUS",
-            &json!({
-                "class": "STATUS",
-                "time": iso_utc(SystemTime::now()),
-                "uptime_s": self.started.elapsed().as_secs(),
-                "sources_open": self.active(),
-                "sources": self.sources.len(),
-                "fixes": c.fixes.load(Ordering::Relaxed),
-                "last_fix": last.as_ref().map(|(t, _)| iso_utc(*t)),
-                "last_fix_summary": last.map(|(_, s)| s),
-                "clients": c.clients.load(Ordering::Relaxed),
-                "clients_total": c.clients_total.load(Ordering::Relaxed),
-                "clients_dropped": c.clients_dropped.load(Ordering::Relaxed),
-                "bad_requests": c.bad_requests.load(Ordering::Relaxed),
-                "sink_dropped": c.sink_dropped.load(Ordering::Relaxed),
-                "clients_idle_closed": c.clients_idle.load(Ordering::Relaxed),
-                "clients_refused": c.clients_refused.load(Ordering::Relaxed),
-                "eop": self.eop.to_json(),
-                "session": self.session.lock().unwrap_or_else(|p| p.into_inner()).clone(),
-            }),
-        )
+        let mut o = json!({
+            "class": "STATUS",
+            "time": iso_utc(SystemTime::now()),
+            "uptime_s": self.started.elapsed().as_secs(),
+            "sources_open": self.active(),
+            "sources": self.sources.len(),
+            "fixes": c.fixes.load(Ordering::Relaxed),
+            "last_fix": last.as_ref().map(|(t, _)| iso_utc(*t)),
+            "last_fix_summary": last.map(|(_, s)| s),
+            "clients": c.clients.load(Ordering::Relaxed),
+            "clients_total": c.clients_total.load(Ordering::Relaxed),
+            "clients_dropped": c.clients_dropped.load(Ordering::Relaxed),
+            "bad_requests": c.bad_requests.load(Ordering::Relaxed),
+            "sink_dropped": c.sink_dropped.load(Ordering::Relaxed),
+            "clients_idle_closed": c.clients_idle.load(Ordering::Relaxed),
+            "clients_refused": c.clients_refused.load(Ordering::Relaxed),
+            "eop": self.eop.to_json(),
+            "session": self.session.lock().unwrap_or_else(|p| p.into_inner()).clone(),
+        });
+        if let Some(m) = self.mqtt.lock().unwrap_or_else(|p| p.into_inner()).clone() {
+            o["mqtt"] = m;
+        }
+        Event::new("STATUS", &o)
     }
 }
 

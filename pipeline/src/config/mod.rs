@@ -32,7 +32,9 @@ use toml::Table;
 use crate::ConfigError;
 use reader::{clean, Reader};
 
-pub use publish::{Fsync, Publish, CLIENT_IDLE_S_DEFAULT, MAX_CLIENTS_DEFAULT};
+pub use publish::{
+    Fsync, Mqtt, Publish, CLIENT_IDLE_S_DEFAULT, MAX_CLIENTS_DEFAULT, SPOOL_MAX_MB_DEFAULT,
+};
 pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
     WindowLength,
