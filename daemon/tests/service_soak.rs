@@ -219,6 +219,8 @@ fn soak_a_simulated_day() {
     let last_h = (hours as usize).saturating_sub(1);
     let (first, last) = (mean(0), mean(last_h));
     let max = rss.iter().map(|(_, r)| *r).max().unwrap_or(0);
+    let hourly: Vec<u64> = (0..=last_h).map(|h| mean(h) as u64).collect();
+    eprintln!("soak: VmRSS kB by simulated hour {hourly:?}");
 
     // The log: every window a FIX or a WINDOW; windows numbered 1..=n without gaps.
     let log = std::fs::read_to_string(dir.join("fixes.ndjson")).expect("fix log");
