@@ -293,6 +293,12 @@ fn soak_a_simulated_day() {
         .zip(&frames_written)
     {
         let got = s["frames"].as_u64().unwrap_or(0);
+        // The NMEA writer sends a ZDA and an RMC each second: two observations a frame.
+        let written = &if s["protocol"] == "nmea" {
+            2 * *written
+        } else {
+            *written
+        };
         // Every frame written is decoded but for the corrupted and truncated ones (≤ 0.2 %).
         assert!(
             got <= *written && got as f64 >= 0.997 * *written as f64,
