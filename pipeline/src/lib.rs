@@ -48,4 +48,4 @@ pub mod timefmt;
 pub mod window;
 
 pub use error::ConfigError;
-pub use pipeline::{Counters, Pipeline, Settings, SourceSpec};
+pub use pipeline::{Counters, Pipeline, Settings, SourceSpec, WindowDone, WindowJob};

@@ -1,6 +1,7 @@
 //! [`Pipeline`]: observations in, fixes and discarded windows out (the crate docs draw it).
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 use fusion::correct::Reducer;
 use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas};
@@ -154,13 +155,20 @@ fn unsteady(
 /// The pipeline state. See the module doc for the order of calls.
 #[derive(Debug)]
 pub struct Pipeline {
-    reducer: Reducer,
+    /// The reducer new windows capture when they open.
+    reducer: Arc<Reducer>,
     clock: Clock,
-    settings: Settings,
-    mount: Mount,
-    deflection: Option<Deflection>,
+    ctx: Arc<JobContext>,
     current: Closed,
-    pending: VecDeque<Closed>,
+    /// The reducer `current` captured.
+    current_reducer: Arc<Reducer>,
+    pending: VecDeque<(Closed, Arc<Reducer>)>,
+    /// Ready windows not yet taken or solved.
+    jobs: VecDeque<WindowJob>,
+    /// Windows handed back in order so far.
+    completed: u64,
+    /// Windows handed back before one ahead of them.
+    early: BTreeMap<u64, Output>,
     tilts: VecDeque<Sample>,
     latest_tilt: f64,
     latest_frame: f64,
@@ -173,7 +181,8 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// A pipeline over `reducer` (Earth orientation and refraction) with `settings`.
-    pub fn new(reducer: Reducer, settings: Settings) -> Self {
+    pub fn new(reducer: impl Into<Arc<Reducer>>, settings: Settings) -> Self {
+        let reducer: Arc<Reducer> = reducer.into();
         let leaps = reducer.earth().leaps().clone();
         let clock = Clock::new(
             leaps,
@@ -184,15 +193,21 @@ impl Pipeline {
         let [r, p, y] = settings.mount_deg;
         let n = settings.sources.len();
         Pipeline {
+            current_reducer: Arc::clone(&reducer),
             reducer,
             clock,
-            mount: Mount::from_degrees(r, p, y),
-            deflection: settings
-                .site
-                .map(|s| Deflection::from_arcsec(s.deflection_xi_arcsec, s.deflection_eta_arcsec)),
-            settings,
+            ctx: Arc::new(JobContext {
+                mount: Mount::from_degrees(r, p, y),
+                deflection: settings.site.map(|s| {
+                    Deflection::from_arcsec(s.deflection_xi_arcsec, s.deflection_eta_arcsec)
+                }),
+                settings,
+            }),
             current: Closed::default(),
             pending: VecDeque::new(),
+            jobs: VecDeque::new(),
+            completed: 0,
+            early: BTreeMap::new(),
             tilts: VecDeque::new(),
             latest_tilt: f64::NEG_INFINITY,
             latest_frame: f64::NEG_INFINITY,
@@ -233,7 +248,7 @@ impl Pipeline {
     /// Takes one decoded observation of `source`, received at `receive_us` (host POSIX µs;
     /// in a recording the recording's time stamp; `None` in a raw capture).
     pub fn handle_observation(&mut self, source: usize, receive_us: Option<i64>, obs: Observation) {
-        let Some(spec) = self.settings.sources.get(source) else {
+        let Some(spec) = self.ctx.settings.sources.get(source) else {
             return;
         };
         let (role, convention) = (spec.role, spec.convention);
@@ -288,13 +303,21 @@ impl Pipeline {
         if !self.current.frames.is_empty() || !self.current.dropped.is_empty() {
             let mut w = std::mem::take(&mut self.current);
             w.partial = true;
-            self.pending.push_back(w);
+            self.pending
+                .push_back((w, Arc::clone(&self.current_reducer)));
         }
         self.drain(true);
     }
 
-    /// The next output, if any.
+    /// The next output, if any: solved windows in order, the next ready window solved here
+    /// if none is waiting (unless windows taken by [`Pipeline::take_job`] are still out,
+    /// which come first).
     pub fn poll_output(&mut self) -> Option<Output> {
+        if self.out.is_empty() && self.jobs_out() == 0 {
+            if let Some(job) = self.jobs.pop_front() {
+                self.complete(job.solve());
+            }
+        }
         self.out.pop_front()
     }
 
@@ -305,7 +328,7 @@ impl Pipeline {
         let first_open = self
             .pending
             .front()
-            .and_then(|w| w.frames.first())
+            .and_then(|(w, _)| w.frames.first())
             .or_else(|| self.current.frames.first())
             .map(|f| f.t);
         let keep_from = match first_open {
@@ -335,12 +358,16 @@ impl Pipeline {
 
     fn frame(&mut self, source: usize, stamp: Stamp, q: [f64; 4], valid: bool) {
         self.latest_frame = self.latest_frame.max(stamp.t);
-        if let WindowLength::Seconds(len) = self.settings.window.length {
+        if let WindowLength::Seconds(len) = self.ctx.settings.window.length {
             if let Some(&first) = self.current.frames.first() {
                 if stamp.t - first.t >= len {
                     self.close();
                 }
             }
+        }
+        if self.current.frames.is_empty() && self.current.dropped.is_empty() {
+            // The window opens: it is solved with the reducer in effect now.
+            self.current_reducer = Arc::clone(&self.reducer);
         }
         let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
         if !valid {
@@ -363,7 +390,7 @@ impl Pipeline {
                 q,
             });
         }
-        if let WindowLength::Frames(n) = self.settings.window.length {
+        if let WindowLength::Frames(n) = self.ctx.settings.window.length {
             if self.current.frames.len() + self.current.dropped.len() >= n as usize {
                 self.close();
             }
@@ -372,12 +399,13 @@ impl Pipeline {
 
     fn close(&mut self) {
         let w = std::mem::take(&mut self.current);
-        self.pending.push_back(w);
+        self.pending
+            .push_back((w, Arc::clone(&self.current_reducer)));
     }
 
-    /// Solves pending windows whose tilt has (or cannot any more) come in.
+    /// Turns pending windows whose tilt has (or cannot any more) come in into jobs.
     fn drain(&mut self, all: bool) {
-        while let Some(w) = self.pending.front() {
+        while let Some((w, _)) = self.pending.front() {
             let ready = match w.span() {
                 None => true,
                 Some((_, end)) => {
@@ -387,37 +415,139 @@ impl Pipeline {
             if !ready {
                 break;
             }
-            if let Some(w) = self.pending.pop_front() {
-                let o = self.evaluate(w);
-                self.out.push_back(o);
+            if let Some((w, reducer)) = self.pending.pop_front() {
+                let job = self.job(w, reducer);
+                self.jobs.push_back(job);
             }
         }
     }
 
-    fn evaluate(&mut self, w: Closed) -> Output {
+    /// A ready window as a job: its tilt samples taken from the buffer, and what it reads
+    /// of the clock now (so the job's output is the one an inline solve gives here).
+    fn job(&mut self, w: Closed, reducer: Arc<Reducer>) -> WindowJob {
         self.window_seq += 1;
-        let cfg = self.settings.window;
-        let Some((start, end)) = w.span() else {
-            return self.discard(&w, &[], "too-few-frames", "no usable tracker frame".into());
-        };
-        // Tilt samples within the window, widened by half the mean frame interval.
-        let half = if w.frames.len() > 1 {
-            0.5 * (end - start) / (w.frames.len() - 1) as f64
-        } else {
-            0.5
-        };
-        while self.tilts.front().is_some_and(|s| s.t < start - half) {
-            self.tilts.pop_front();
+        let mut samples = Vec::new();
+        let mut utc = [None; 3];
+        if let Some((start, end)) = w.span() {
+            // Tilt samples within the window, widened by half the mean frame interval.
+            let half = if w.frames.len() > 1 {
+                0.5 * (end - start) / (w.frames.len() - 1) as f64
+            } else {
+                0.5
+            };
+            while self.tilts.front().is_some_and(|s| s.t < start - half) {
+                self.tilts.pop_front();
+            }
+            samples = self
+                .tilts
+                .iter()
+                .filter(|s| s.t <= end + half)
+                .copied()
+                .collect();
+            // Samples up to the end are this window's; later windows start after it.
+            while self.tilts.front().is_some_and(|s| s.t <= end) {
+                self.tilts.pop_front();
+            }
+            utc = [start, end, 0.5 * (start + end)].map(|t| self.clock.utc_at(t).ok());
         }
-        let samples: Vec<Sample> = self
-            .tilts
-            .iter()
-            .filter(|s| s.t <= end + half)
-            .copied()
-            .collect();
-        // Samples up to the end are this window's; later windows start after it.
-        while self.tilts.front().is_some_and(|s| s.t <= end) {
-            self.tilts.pop_front();
+        WindowJob {
+            window: self.window_seq,
+            w,
+            samples,
+            reducer,
+            ctx: Arc::clone(&self.ctx),
+            utc,
+            clock_steps: self.clock.steps(),
+        }
+    }
+
+    /// The next window ready to solve, taken out to be solved elsewhere (a worker thread):
+    /// hand its [`WindowJob::solve`] result back with [`Pipeline::complete`]. Windows not
+    /// taken are solved by [`Pipeline::poll_output`] itself.
+    pub fn take_job(&mut self) -> Option<WindowJob> {
+        self.jobs.pop_front()
+    }
+
+    /// Windows taken by [`Pipeline::take_job`] and not yet handed back.
+    pub fn jobs_out(&self) -> u64 {
+        self.window_seq - self.jobs.len() as u64 - self.completed
+    }
+
+    /// A solved window back: numbered and queued for [`Pipeline::poll_output`] in window
+    /// order (one handed back early waits for those before it).
+    pub fn complete(&mut self, done: WindowDone) {
+        self.early.insert(done.window, done.output);
+        while let Some(o) = self.early.remove(&(self.completed + 1)) {
+            self.completed += 1;
+            let o = match o {
+                Output::Fix(mut f) => {
+                    self.fix_seq += 1;
+                    self.counters.fixes += 1;
+                    f.seq = self.fix_seq;
+                    Output::Fix(f)
+                }
+                d @ Output::Discarded(_) => {
+                    self.counters.discarded += 1;
+                    d
+                }
+            };
+            self.out.push_back(o);
+        }
+    }
+}
+
+/// What a window's solve reads besides the window: the settings, fixed for the pipeline's
+/// life, shared by its jobs.
+#[derive(Debug)]
+struct JobContext {
+    settings: Settings,
+    mount: Mount,
+    deflection: Option<Deflection>,
+}
+
+/// A closed window with everything its solve needs, owned (`Send`): its frames and tilt
+/// samples, the settings, the reducer captured when the window opened, and the clock's
+/// reading of its times when it became ready. [`WindowJob::solve`] is a pure function of it.
+#[derive(Debug)]
+pub struct WindowJob {
+    window: u64,
+    w: Closed,
+    samples: Vec<Sample>,
+    reducer: Arc<Reducer>,
+    ctx: Arc<JobContext>,
+    /// UTC of the first frame, the last and the middle.
+    utc: [Option<fusion::Utc>; 3],
+    clock_steps: u64,
+}
+
+/// A solved window, to be handed back with [`Pipeline::complete`].
+#[derive(Debug)]
+pub struct WindowDone {
+    window: u64,
+    output: Output,
+}
+
+impl WindowJob {
+    /// The window's number (1, 2, … in the order windows became ready).
+    pub fn window(&self) -> u64 {
+        self.window
+    }
+
+    /// Solves the window: a FIX (numbered when handed back) or a discarded WINDOW.
+    pub fn solve(self) -> WindowDone {
+        let output = self.evaluate();
+        WindowDone {
+            window: self.window,
+            output,
+        }
+    }
+
+    fn evaluate(&self) -> Output {
+        let (w, samples) = (&self.w, &self.samples);
+        let settings = &self.ctx.settings;
+        let cfg = settings.window;
+        if w.span().is_none() {
+            return self.discard("too-few-frames", "no usable tracker frame".into());
         }
         if w.frames.len() < cfg.min_frames as usize {
             let detail = format!(
@@ -425,7 +555,7 @@ impl Pipeline {
                 w.frames.len(),
                 cfg.min_frames
             );
-            return self.discard(&w, &samples, "too-few-frames", detail);
+            return self.discard("too-few-frames", detail);
         }
         if samples.len() < cfg.min_tilt_samples as usize {
             let detail = format!(
@@ -433,10 +563,10 @@ impl Pipeline {
                 samples.len(),
                 cfg.min_tilt_samples
             );
-            return self.discard(&w, &samples, "too-few-tilt-samples", detail);
+            return self.discard("too-few-tilt-samples", detail);
         }
         let sigma_t = w.frames.iter().map(|f| f.sigma_t).sum::<f64>() / w.frames.len() as f64;
-        let e = self.settings.errors;
+        let e = settings.errors;
         let spec = ErrorSpec {
             tracker_cross_arcsec: e.tracker_cross_arcsec,
             tracker_roll_arcsec: e.tracker_roll_arcsec,
@@ -446,15 +576,15 @@ impl Pipeline {
             clock_s: sigma_t,
         };
         let fcfg = FixConfig {
-            deflection: self.deflection,
+            deflection: self.ctx.deflection,
             // One pass at the solved position, as before `fusion::fix` existed: the default
             // two move the golden fixes by a few mas (kept until they are regenerated).
             position_passes: 1,
-            ..FixConfig::new(self.mount, spec)
+            ..FixConfig::new(self.ctx.mount, spec)
         };
-        let solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &samples) {
+        let solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, samples) {
             Ok(s) => s,
-            Err(err) => return self.discard(&w, &samples, "solve-failed", err.to_string()),
+            Err(err) => return self.discard("solve-failed", err.to_string()),
         };
         if solved.fix.frames < cfg.min_frames as usize {
             let detail = format!(
@@ -463,7 +593,7 @@ impl Pipeline {
                 solved.fix.rejected.len(),
                 cfg.min_frames
             );
-            return self.discard(&w, &samples, "too-few-frames", detail);
+            return self.discard("too-few-frames", detail);
         }
         // Motion: any axis trending beyond the noise.
         let floor = cfg.motion_floor_arcsec * std::f64::consts::PI / 648_000.0;
@@ -476,7 +606,7 @@ impl Pipeline {
                         crate::solve::arcsec(t.change),
                         crate::solve::arcsec(t.sigma)
                     );
-                    return self.discard(&w, &samples, "motion", detail);
+                    return self.discard("motion", detail);
                 }
             }
         }
@@ -488,58 +618,37 @@ impl Pipeline {
                         crate::solve::arcsec(t.change),
                         crate::solve::arcsec(t.sigma)
                     );
-                    return self.discard(&w, &samples, "motion", detail);
+                    return self.discard("motion", detail);
                 }
             }
         }
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
-            return self.discard(&w, &samples, "motion", detail);
+            return self.discard("motion", detail);
         }
-        self.publish(&w, &samples, solved.fix, start, end, sigma_t)
+        self.publish(solved.fix, sigma_t)
     }
 
-    fn iso(&self, t: f64) -> Option<String> {
-        self.clock
-            .utc_at(t)
-            .ok()
-            .map(|u| u.to_calendar().to_string())
-    }
-
-    fn discard(
-        &mut self,
-        w: &Closed,
-        samples: &[Sample],
-        reason: &'static str,
-        detail: String,
-    ) -> Output {
-        self.counters.discarded += 1;
-        let span = w.span();
+    fn discard(&self, reason: &'static str, detail: String) -> Output {
+        let w = &self.w;
+        let [start, end, mid] = self.utc.map(iso);
         Output::Discarded(Box::new(Discarded {
             class: "WINDOW",
-            window: self.window_seq,
-            time: span.and_then(|(a, b)| self.iso(0.5 * (a + b))),
-            start: span.and_then(|(a, _)| self.iso(a)),
-            end: span.and_then(|(_, b)| self.iso(b)),
+            window: self.window,
+            time: mid,
+            start,
+            end,
             frames: w.frames.len() + w.dropped.len(),
-            samples: samples.len(),
+            samples: self.samples.len(),
             reason,
             detail,
             flags: if w.partial { vec!["partial"] } else { vec![] },
         }))
     }
 
-    fn publish(
-        &mut self,
-        w: &Closed,
-        samples: &[Sample],
-        s: fusion::fix::Fix,
-        start: f64,
-        end: f64,
-        sigma_t: f64,
-    ) -> Output {
-        self.fix_seq += 1;
-        self.counters.fixes += 1;
-        let mid = 0.5 * (start + end);
+    fn publish(&self, s: fusion::fix::Fix, sigma_t: f64) -> Output {
+        let (w, samples) = (&self.w, &self.samples);
+        let settings = &self.ctx.settings;
+        let [start, end, mid] = self.utc;
         let sig = Sigmas::of(&s.cov);
         let mut cov = [0.0; 9];
         for (i, c) in cov.iter_mut().enumerate() {
@@ -547,7 +656,7 @@ impl Pipeline {
         }
         // Per-source counts and rejections.
         let mut rejected_by: BTreeMap<String, usize> = BTreeMap::new();
-        let mut rej_per_source = vec![0usize; self.settings.sources.len()];
+        let mut rej_per_source = vec![0usize; settings.sources.len()];
         for d in &w.dropped {
             *rejected_by.entry(d.reason.to_string()).or_default() += 1;
             if let Some(c) = rej_per_source.get_mut(d.source) {
@@ -563,7 +672,7 @@ impl Pipeline {
             }
         }
         let mut sources = Vec::new();
-        for (i, spec) in self.settings.sources.iter().enumerate() {
+        for (i, spec) in settings.sources.iter().enumerate() {
             let (role, count) = match spec.role {
                 Role::Tracker => (
                     "tracker",
@@ -587,11 +696,7 @@ impl Pipeline {
         }
         let mw = Sigmas::of(&s.scatter.model_white);
         let ew = Sigmas::of(&s.scatter.empirical_white);
-        let eop = self
-            .clock
-            .utc_at(mid)
-            .ok()
-            .and_then(|u| self.reducer.earth().eop().at(u).ok());
+        let eop = mid.and_then(|u| self.reducer.earth().eop().at(u).ok());
         let mut flags = Vec::new();
         if w.partial {
             flags.push("partial");
@@ -614,8 +719,9 @@ impl Pipeline {
         let deg = f64::to_degrees;
         let fix = Fix {
             class: "FIX",
-            seq: self.fix_seq,
-            time: self.iso(mid).unwrap_or_default(),
+            // Numbered when handed back, in order (`Pipeline::complete`).
+            seq: 0,
+            time: iso(mid).unwrap_or_default(),
             lat: deg(s.solution.lat),
             lon: deg(s.solution.lon),
             azimuth: {
@@ -636,8 +742,8 @@ impl Pipeline {
             lat_geodetic: s.geodetic.map(|g| deg(g.lat)),
             lon_geodetic: s.geodetic.map(|g| deg(g.lon)),
             samples: samples.len(),
-            start: self.iso(start).unwrap_or_default(),
-            end: self.iso(end).unwrap_or_default(),
+            start: iso(start).unwrap_or_default(),
+            end: iso(end).unwrap_or_default(),
             sources,
             rejected_by,
             tilt_deg: [deg(s.tilt.tilt.roll), deg(s.tilt.tilt.pitch)],
@@ -664,7 +770,7 @@ impl Pipeline {
                 diurnal_aberration_arcsec: s.applied.diurnal_arcsec,
                 refraction_arcsec: s.applied.refraction_arcsec,
                 total_arcsec: s.applied.total_arcsec,
-                refraction_model: match self.settings.refraction {
+                refraction_model: match settings.refraction {
                     RefractionModel::Bennett => "bennett",
                     RefractionModel::None => "none",
                 },
@@ -676,10 +782,15 @@ impl Pipeline {
             clock: ClockInfo {
                 sigma_s: sigma_t,
                 basis,
-                steps: self.clock.steps(),
+                steps: self.clock_steps,
             },
             flags,
         };
         Output::Fix(Box::new(fix))
     }
+}
+
+/// ISO-8601 text of a UTC instant.
+fn iso(u: Option<fusion::Utc>) -> Option<String> {
+    u.map(|u| u.to_calendar().to_string())
 }

@@ -7,11 +7,25 @@
 //!   per line): each frame gets the time of the read that completed it as receive time;
 //! - a **candump -l log** for CAN: the log time is the receive time.
 //!
-//! Every source is read through its own decoder; [`merge`] orders the observations of all
-//! sources by time (receive time where the recording has one, else the frame's own time), on
-//! one TAI count so that stamps of every time scale, and 23:59:60, compare.
+//! A source's recording may be several files read in order as one byte stream ([`Files`]:
+//! rotated logs, `.gz` ones decompressed as they are read), so a file boundary falls like any
+//! chunk boundary. Every source is read in [`CHUNK`]-sized pieces through its own decoder
+//! ([`SourceStream`]); [`Merge`] orders the observations of all sources by time (receive time
+//! where the recording has one, else the frame's own time), on one TAI count so that stamps
+//! of every time scale, and 23:59:60, compare. Memory is one chunk's events per source plus
+//! the look-ahead, whatever the recording's length.
+//!
+//! **Out-of-order stamps.** A source's events are held back until every source has been
+//! read [`LOOKAHEAD_US`] past them, and put in order. An event more than that older than
+//! the newest already read of its source may arrive after later events were handed on: it
+//! is **late**, counted in [`ReadStats::late`], and placed at once (handed on next, where it
+//! arrived, as the service would see it live); the pipeline's clock model and windows take
+//! it from there. Nothing is dropped for being out of order.
 
-use std::path::Path;
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::{self, Read};
+use std::path::PathBuf;
 
 use embedded_can::Id;
 use fusion::time::LeapTable;
@@ -70,6 +84,9 @@ pub struct ReadStats {
     pub not_data: u64,
     /// The container's own counters (stamped lines or candump lines).
     pub container: DecodeStats,
+    /// Events older than the look-ahead when they were read, placed where they arrived
+    /// (see the module doc).
+    pub late: u64,
 }
 
 /// µs per day.
@@ -126,12 +143,204 @@ pub fn own_time_us(obs: &Observation, leaps: &LeapTable) -> Option<i64> {
     }
 }
 
-/// Size of the chunks a raw capture is fed in (any chunking yields the same frames).
-const CHUNK: usize = 64 * 1024;
+/// Size of the chunks a recording is read and fed in (any chunking yields the same frames).
+pub const CHUNK: usize = 64 * 1024;
 
-/// Reads the recording `bytes` of source `source` (protocol transport `transport`) through
-/// `decoder`; `leaps` places the merge keys. `progress` is called with the bytes consumed so
-/// far.
+/// The merge's look-ahead, µs of key: a source's event is handed on once every source has
+/// been read this far past it, so a stamp up to this much older than the newest one read
+/// of its source is still put in order. Five seconds is several frame intervals of the
+/// slowest source (1 Hz time marks) and a typical NTP slew step; the events it holds are
+/// a few hundred per source.
+pub const LOOKAHEAD_US: i64 = 5_000_000;
+
+/// How a recording's bytes are read: the format chosen from the first chunk where it is
+/// `auto`, and the container decoder's state.
+#[derive(Debug)]
+enum Container {
+    /// Not known yet (`auto` on a serial protocol: decided on the first bytes).
+    Undecided,
+    Raw,
+    Stamped(StampedDecoder),
+    Candump(CandumpDecoder),
+}
+
+/// One source's recording as a stream: chunks of bytes in, time-keyed [`Event`]s out,
+/// through the source's protocol decoder `D` (owned; see [`SourceStream::decoder`]).
+#[derive(Debug)]
+pub struct SourceStream<D> {
+    source: usize,
+    container: Container,
+    filters: Vec<CanFilter>,
+    leaps: LeapTable,
+    decoder: D,
+    stats: ReadStats,
+    finished: bool,
+}
+
+impl<D: Decode> SourceStream<D> {
+    /// Source `source` recorded as `format` (its protocol's transport `transport`), CAN
+    /// frames passed through `filters`, merge keys placed with `leaps`.
+    pub fn new(
+        source: usize,
+        format: ReplayFormat,
+        transport: Transport,
+        filters: &[CanFilter],
+        leaps: &LeapTable,
+        decoder: D,
+    ) -> Self {
+        let container = match (format, transport) {
+            (ReplayFormat::Auto, Transport::Can) | (ReplayFormat::Candump, _) => {
+                Container::Candump(CandumpDecoder::new())
+            }
+            (ReplayFormat::Auto, Transport::Serial) => Container::Undecided,
+            (ReplayFormat::Raw, _) => Container::Raw,
+            (ReplayFormat::Stamped, _) => Container::Stamped(StampedDecoder::new()),
+        };
+        SourceStream {
+            source,
+            container,
+            filters: filters.to_vec(),
+            leaps: leaps.clone(),
+            decoder,
+            stats: ReadStats::default(),
+            finished: false,
+        }
+    }
+
+    /// The protocol decoder (its counters).
+    pub fn decoder(&self) -> &D {
+        &self.decoder
+    }
+
+    /// The reader's own counters.
+    pub fn stats(&self) -> &ReadStats {
+        &self.stats
+    }
+
+    /// The next bytes of the recording; each timed observation goes to `out` in the order
+    /// it was decoded.
+    pub fn feed(&mut self, chunk: &[u8], out: &mut dyn FnMut(Event)) {
+        if let Container::Undecided = self.container {
+            // The stamped header is the recording's first line.
+            self.container = if looks_stamped(&chunk[..chunk.len().min(4096)]) {
+                Container::Stamped(StampedDecoder::new())
+            } else {
+                Container::Raw
+            };
+        }
+        self.stats.bytes += chunk.len() as u64;
+        let (source, leaps) = (self.source, &self.leaps);
+        let stats = &mut self.stats;
+        let decoder = &mut self.decoder;
+        match &mut self.container {
+            Container::Undecided | Container::Raw => {
+                stats.format = Some("raw");
+                for obs in decoder.feed(chunk) {
+                    push(source, leaps, stats, obs, None, out);
+                }
+            }
+            Container::Stamped(lines) => {
+                stats.format = Some("stamped");
+                for c in lines.feed(chunk) {
+                    for obs in decoder.feed(&c.bytes) {
+                        push(source, leaps, stats, obs, Some(c.time_us), out);
+                    }
+                }
+                stats.container = lines.stats().clone();
+            }
+            Container::Candump(log) => {
+                stats.format = Some("candump");
+                let filters = &self.filters;
+                log.feed_each(chunk, |r| {
+                    can_record(r, filters, source, leaps, stats, decoder, out)
+                });
+                stats.container = log.stats().clone();
+            }
+        }
+    }
+
+    /// End of the recording: a last line without its newline is read.
+    pub fn finish(&mut self, out: &mut dyn FnMut(Event)) {
+        if std::mem::replace(&mut self.finished, true) {
+            return;
+        }
+        let (source, leaps) = (self.source, &self.leaps);
+        let stats = &mut self.stats;
+        let decoder = &mut self.decoder;
+        match &mut self.container {
+            Container::Undecided | Container::Raw => {}
+            Container::Stamped(lines) => {
+                for c in lines.feed(b"\n") {
+                    for obs in decoder.feed(&c.bytes) {
+                        push(source, leaps, stats, obs, Some(c.time_us), out);
+                    }
+                }
+                stats.container = lines.stats().clone();
+            }
+            Container::Candump(log) => {
+                if let Some(r) = log.finish() {
+                    can_record(r, &self.filters, source, leaps, stats, decoder, out);
+                }
+                stats.container = log.stats().clone();
+            }
+        }
+    }
+}
+
+/// Keys an observation and hands it on, or counts it untimed.
+fn push(
+    source: usize,
+    leaps: &LeapTable,
+    stats: &mut ReadStats,
+    obs: Observation,
+    receive_us: Option<i64>,
+    out: &mut dyn FnMut(Event),
+) {
+    match receive_us
+        .map(|r| receive_key_us(r, leaps))
+        .or_else(|| own_time_us(&obs, leaps))
+    {
+        Some(key_us) => out(Event {
+            source,
+            receive_us,
+            obs,
+            key_us,
+        }),
+        None => stats.untimed += 1,
+    }
+}
+
+/// One candump record: remote and error frames counted, the filters applied, decoded.
+fn can_record(
+    r: protocols::candump::Record,
+    filters: &[CanFilter],
+    source: usize,
+    leaps: &LeapTable,
+    stats: &mut ReadStats,
+    decoder: &mut dyn Decode,
+    out: &mut dyn FnMut(Event),
+) {
+    let Some((id, data)) = r.frame.data() else {
+        stats.not_data += 1;
+        return;
+    };
+    let raw = match id {
+        Id::Standard(s) => u32::from(s.as_raw()),
+        Id::Extended(e) => e.as_raw(),
+    };
+    if !filters.is_empty() && !filters.iter().any(|f| f.matches(raw)) {
+        stats.filtered += 1;
+        return;
+    }
+    let t = r.time.device_time().micros;
+    if let Some(obs) = decoder.handle_can(id, data) {
+        push(source, leaps, stats, obs, Some(t), out);
+    }
+}
+
+/// Reads the whole recording `bytes` of source `source` (see [`SourceStream::new`]) in
+/// [`CHUNK`]s: its events in decoded order, and the counters. For tests and small inputs;
+/// `starfix solve` streams through [`Merge`].
 #[allow(clippy::too_many_arguments)]
 pub fn read_bytes(
     bytes: &[u8],
@@ -141,199 +350,394 @@ pub fn read_bytes(
     filters: &[CanFilter],
     leaps: &LeapTable,
     decoder: &mut dyn Decode,
-    progress: &mut dyn FnMut(u64),
 ) -> (Vec<Event>, ReadStats) {
-    let mut stats = ReadStats {
-        bytes: bytes.len() as u64,
-        ..ReadStats::default()
-    };
-    let format = match (format, transport) {
-        (ReplayFormat::Auto, Transport::Can) => ReplayFormat::Candump,
-        (ReplayFormat::Auto, Transport::Serial) => {
-            if looks_stamped(&bytes[..bytes.len().min(4096)]) {
-                ReplayFormat::Stamped
-            } else {
-                ReplayFormat::Raw
-            }
-        }
-        (f, _) => f,
-    };
+    let mut s = SourceStream::new(source, format, transport, filters, leaps, decoder);
     let mut out = Vec::new();
-    let push =
-        |out: &mut Vec<Event>, obs: Observation, receive_us: Option<i64>, stats: &mut ReadStats| {
-            match receive_us
-                .map(|r| receive_key_us(r, leaps))
-                .or_else(|| own_time_us(&obs, leaps))
-            {
-                Some(key_us) => out.push(Event {
-                    source,
-                    receive_us,
-                    obs,
-                    key_us,
-                }),
-                None => stats.untimed += 1,
-            }
-        };
-    let mut done = 0u64;
-    match format {
-        ReplayFormat::Raw | ReplayFormat::Auto => {
-            stats.format = Some("raw");
-            for (i, chunk) in bytes.chunks(CHUNK).enumerate() {
-                for obs in decoder.feed(chunk) {
-                    push(&mut out, obs, None, &mut stats);
-                }
-                if i == 0 {
-                    presize(&mut out, chunk.len(), bytes.len());
-                }
-                done += chunk.len() as u64;
-                progress(done);
-            }
-        }
-        ReplayFormat::Stamped => {
-            stats.format = Some("stamped");
-            let mut lines = StampedDecoder::new();
-            for (i, chunk) in bytes.chunks(CHUNK).enumerate() {
-                for c in lines.feed(chunk) {
-                    for obs in decoder.feed(&c.bytes) {
-                        push(&mut out, obs, Some(c.time_us), &mut stats);
-                    }
-                }
-                if i == 0 {
-                    presize(&mut out, chunk.len(), bytes.len());
-                }
-                done += chunk.len() as u64;
-                progress(done);
-            }
-            // A last line without its newline.
-            for c in lines.feed(b"\n") {
-                for obs in decoder.feed(&c.bytes) {
-                    push(&mut out, obs, Some(c.time_us), &mut stats);
-                }
-            }
-            stats.container = lines.stats().clone();
-        }
-        ReplayFormat::Candump => {
-            stats.format = Some("candump");
-            let mut log = CandumpDecoder::new();
-            let mut handle =
-                |r: protocols::candump::Record, out: &mut Vec<Event>, stats: &mut ReadStats| {
-                    let Some((id, data)) = r.frame.data() else {
-                        stats.not_data += 1;
-                        return;
-                    };
-                    let raw = match id {
-                        Id::Standard(s) => u32::from(s.as_raw()),
-                        Id::Extended(e) => e.as_raw(),
-                    };
-                    if !filters.is_empty() && !filters.iter().any(|f| f.matches(raw)) {
-                        stats.filtered += 1;
-                        return;
-                    }
-                    let t = r.time.device_time().micros;
-                    if let Some(obs) = decoder.handle_can(id, data) {
-                        push(out, obs, Some(t), stats);
-                    }
-                };
-            for (i, chunk) in bytes.chunks(CHUNK).enumerate() {
-                log.feed_each(chunk, |r| handle(r, &mut out, &mut stats));
-                if i == 0 {
-                    presize(&mut out, chunk.len(), bytes.len());
-                }
-                done += chunk.len() as u64;
-                progress(done);
-            }
-            if let Some(r) = log.finish() {
-                handle(r, &mut out, &mut stats);
-            }
-            stats.container = log.stats().clone();
-        }
+    for chunk in bytes.chunks(CHUNK) {
+        s.feed(chunk, &mut |e| out.push(e));
     }
-    (out, stats)
+    s.finish(&mut |e| out.push(e));
+    (out, s.stats)
 }
 
-/// After the first chunk, reserves room for the whole recording at that chunk's density
-/// (an hour is ~10 MB of events; growing by doubling copied most of them again).
-fn presize(out: &mut Vec<Event>, first: usize, total: usize) {
-    if first > 0 && first < total {
-        let est = out.len().saturating_mul(total / first + 1);
-        out.reserve(est.saturating_sub(out.len()));
+impl<D: Decode + ?Sized> Decode for &mut D {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        (**self).feed(bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        (**self).handle_can(id, data)
     }
 }
 
-/// Reads a recording file; see [`read_bytes`].
-#[allow(clippy::too_many_arguments)]
-pub fn read_file(
-    path: &Path,
-    source: usize,
-    format: ReplayFormat,
-    transport: Transport,
-    filters: &[CanFilter],
-    leaps: &LeapTable,
-    decoder: &mut dyn Decode,
-    progress: &mut dyn FnMut(u64),
-) -> std::io::Result<(Vec<Event>, ReadStats)> {
-    let bytes = std::fs::read(path)?;
-    Ok(read_bytes(
-        &bytes, source, format, transport, filters, leaps, decoder, progress,
-    ))
-}
-
-/// Merges per-source event lists into one stream, ordered by time (ties: source order,
-/// then the order within the source): the order a stable sort of the concatenation by
-/// `(key_us, source)` gives, in O(n) when each list is already in time order (the usual
-/// case; a list that is not is stable-sorted first). Lazy: a merged copy of an hour's
-/// events (~12 MB, page-faulted fresh each time) cost more than the merge itself.
-pub fn merge(per_source: Vec<Vec<Event>>) -> Merge {
-    let key = |e: &Event| (e.key_us, e.source);
-    let left = per_source.iter().map(Vec::len).sum();
-    let lists = per_source
-        .into_iter()
-        .map(|mut v| {
-            if !v.is_sorted_by_key(key) {
-                v.sort_by_key(key);
-            }
-            (v, 0)
-        })
-        .collect();
-    Merge { lists, left }
-}
-
-/// The iterator of [`merge`].
+/// A read error of a recording file, naming it.
 #[derive(Debug)]
-pub struct Merge {
-    /// Each list with the index of its next event.
-    lists: Vec<(Vec<Event>, usize)>,
-    left: usize,
+pub struct FileError {
+    /// The file.
+    pub path: PathBuf,
+    /// What went wrong.
+    pub error: io::Error,
 }
 
-impl Iterator for Merge {
-    type Item = Event;
+impl std::fmt::Display for FileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot read {}: {}", self.path.display(), self.error)
+    }
+}
 
-    fn next(&mut self) -> Option<Event> {
-        // A linear scan of the heads: a rig has a handful of sources. Strict `<` keeps the
-        // earlier list on ties, as the stable sort of the concatenation does.
-        let mut best: Option<(usize, (i64, usize))> = None;
-        for (i, (v, at)) in self.lists.iter().enumerate() {
-            if let Some(e) = v.get(*at) {
-                let k = (e.key_us, e.source);
-                if best.is_none_or(|(_, b)| k < b) {
-                    best = Some((i, k));
+impl std::error::Error for FileError {}
+
+/// The file being read, counting the bytes taken from disk (for progress).
+#[derive(Debug)]
+struct Counted {
+    file: File,
+    bytes: u64,
+}
+
+impl Read for Counted {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let n = self.file.read(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+}
+
+/// The open file: plain, or through a gzip decoder (`flate2`'s multi-member decoder, so a
+/// `cat a.gz b.gz` concatenation reads as gzip does).
+#[derive(Debug)]
+enum Open {
+    Plain(Counted),
+    Gz(Box<flate2::read::MultiGzDecoder<Counted>>),
+}
+
+impl Open {
+    fn disk_bytes(&self) -> u64 {
+        match self {
+            Open::Plain(c) => c.bytes,
+            Open::Gz(g) => g.get_ref().bytes,
+        }
+    }
+}
+
+/// Several files read in order as one byte stream; a name ending in `.gz` is decompressed
+/// as it is read. One file is open at a time (a month of hourly logs is hundreds of files).
+#[derive(Debug)]
+pub struct Files {
+    paths: Vec<PathBuf>,
+    next: usize,
+    open: Option<Open>,
+    done_bytes: u64,
+}
+
+impl Files {
+    /// The files `paths`, each checked to open now, so a missing or unreadable one is
+    /// reported before anything is read (they are opened again in turn).
+    pub fn open(paths: &[PathBuf]) -> Result<Files, FileError> {
+        for p in paths {
+            File::open(p).map_err(|error| FileError {
+                path: p.clone(),
+                error,
+            })?;
+        }
+        Ok(Files {
+            paths: paths.to_vec(),
+            next: 0,
+            open: None,
+            done_bytes: 0,
+        })
+    }
+
+    /// Total size on disk (compressed files count as stored), for progress.
+    pub fn disk_size(&self) -> u64 {
+        self.paths
+            .iter()
+            .filter_map(|p| std::fs::metadata(p).ok())
+            .map(|m| m.len())
+            .sum()
+    }
+
+    /// Bytes read from disk so far.
+    pub fn disk_read(&self) -> u64 {
+        self.done_bytes + self.open.as_ref().map_or(0, Open::disk_bytes)
+    }
+
+    /// Fills `buf` as far as the files go (across file boundaries): the bytes read, 0 at
+    /// the end of the last file.
+    pub fn read_chunk(&mut self, buf: &mut [u8]) -> Result<usize, FileError> {
+        let mut n = 0;
+        while n < buf.len() {
+            if self.open.is_none() {
+                let Some(path) = self.paths.get(self.next) else {
+                    break;
+                };
+                let file = File::open(path).map_err(|error| FileError {
+                    path: path.clone(),
+                    error,
+                })?;
+                let c = Counted { file, bytes: 0 };
+                let gz = path.extension().is_some_and(|e| e == "gz");
+                self.open = Some(if gz {
+                    Open::Gz(Box::new(flate2::read::MultiGzDecoder::new(c)))
+                } else {
+                    Open::Plain(c)
+                });
+            }
+            let Some(open) = self.open.as_mut() else {
+                break;
+            };
+            let rest = buf.get_mut(n..).unwrap_or_default();
+            let got = match open {
+                Open::Plain(c) => c.read(rest),
+                Open::Gz(g) => g.read(rest),
+            };
+            match got {
+                Ok(0) => {
+                    self.done_bytes += open.disk_bytes();
+                    self.open = None;
+                    self.next += 1;
+                }
+                Ok(k) => n += k,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(error) => {
+                    return Err(FileError {
+                        path: self.paths.get(self.next).cloned().unwrap_or_default(),
+                        error,
+                    })
                 }
             }
         }
-        let (v, at) = self.lists.get_mut(best?.0)?;
-        let e = v.get(*at).copied();
-        *at += 1;
-        self.left = self.left.saturating_sub(1);
-        e
-    }
-
-    fn size_hint(&self) -> (usize, Option<usize>) {
-        (self.left, Some(self.left))
+        Ok(n)
     }
 }
 
-impl ExactSizeIterator for Merge {}
+/// What the merge reads from: one source's events, a batch at a time.
+pub trait Lane {
+    /// Appends the next events (in the order read) to `out`; `false` at the end (after the
+    /// last events, if the end yielded any).
+    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError>;
+    /// Counts an event that came in later than the look-ahead (see the module doc).
+    fn count_late(&mut self) {}
+}
+
+/// A source read from its files: [`Files`] through a [`SourceStream`], a [`CHUNK`] a time.
+#[derive(Debug)]
+pub struct FileLane<D> {
+    /// The files.
+    pub files: Files,
+    /// The decoding state.
+    pub stream: SourceStream<D>,
+    buf: Vec<u8>,
+}
+
+impl<D: Decode> FileLane<D> {
+    /// `stream` fed from `files`.
+    pub fn new(files: Files, stream: SourceStream<D>) -> Self {
+        FileLane {
+            files,
+            stream,
+            buf: vec![0; CHUNK],
+        }
+    }
+}
+
+impl<D: Decode> Lane for FileLane<D> {
+    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+        let n = self.files.read_chunk(&mut self.buf)?;
+        if n == 0 {
+            self.stream.finish(out);
+            return Ok(false);
+        }
+        self.stream.feed(self.buf.get(..n).unwrap_or_default(), out);
+        Ok(true)
+    }
+
+    fn count_late(&mut self) {
+        self.stream.stats.late += 1;
+    }
+}
+
+/// A read error of source `source`'s recording.
+#[derive(Debug)]
+pub struct LaneError {
+    /// The source's index.
+    pub source: usize,
+    /// The file error.
+    pub error: FileError,
+}
+
+/// The merge's state of one lane.
+#[derive(Debug)]
+struct Head<L> {
+    lane: L,
+    /// Events read and not yet handed on, in (key, source) order.
+    held: VecDeque<Event>,
+    /// The largest key read so far.
+    high: i64,
+    ended: bool,
+}
+
+/// The k-way merge over per-source lanes, ordered by `(key_us, source)` and, among equal
+/// keys, by lane then read order: the order a stable sort of the concatenation of every
+/// lane's events by `(key_us, source)` gives, as long as no event is late (see the module
+/// doc). Pulls from a lane only when an event cannot be handed on without it.
+#[derive(Debug)]
+pub struct Merge<L> {
+    heads: Vec<Head<L>>,
+    lookahead_us: i64,
+    /// The key of the last event handed on.
+    released: i64,
+    /// Events held across all lanes (for the memory test and reports).
+    max_held: usize,
+}
+
+impl<L: Lane> Merge<L> {
+    /// Merges `lanes` with the look-ahead [`LOOKAHEAD_US`].
+    pub fn new(lanes: Vec<L>) -> Self {
+        Self::with_lookahead(lanes, LOOKAHEAD_US)
+    }
+
+    /// Merges `lanes` holding events `lookahead_us` of key back.
+    pub fn with_lookahead(lanes: Vec<L>, lookahead_us: i64) -> Self {
+        Merge {
+            heads: lanes
+                .into_iter()
+                .map(|lane| Head {
+                    lane,
+                    held: VecDeque::new(),
+                    high: i64::MIN,
+                    ended: false,
+                })
+                .collect(),
+            lookahead_us,
+            released: i64::MIN,
+            max_held: 0,
+        }
+    }
+
+    /// The lanes, in order (their counters).
+    pub fn lanes(&self) -> impl Iterator<Item = &L> {
+        self.heads.iter().map(|h| &h.lane)
+    }
+
+    /// The most events held at once so far (bounded by the chunk size and look-ahead).
+    pub fn max_held(&self) -> usize {
+        self.max_held
+    }
+
+    /// The next event in time order; `None` at the end of every lane.
+    pub fn next_event(&mut self) -> Result<Option<Event>, LaneError> {
+        loop {
+            // The earliest held event (ties: the earlier lane).
+            let mut best: Option<(usize, (i64, usize))> = None;
+            for (i, h) in self.heads.iter().enumerate() {
+                if let Some(e) = h.held.front() {
+                    let k = (e.key_us, e.source);
+                    if best.is_none_or(|(_, b)| k < b) {
+                        best = Some((i, k));
+                    }
+                }
+            }
+            // A lane that may still yield something earlier: not ended and not read
+            // the look-ahead past it. The least read of them is read next.
+            let limit = best.map(|(_, (k, _))| k.saturating_add(self.lookahead_us));
+            let mut need: Option<usize> = None;
+            for (i, h) in self.heads.iter().enumerate() {
+                let blocks = !h.ended && limit.is_none_or(|l| h.high <= l);
+                if blocks && need.is_none_or(|j| h.high < self.heads[j].high) {
+                    need = Some(i);
+                }
+            }
+            match need {
+                None => {
+                    let Some((i, _)) = best else {
+                        return Ok(None);
+                    };
+                    let e = self.heads[i].held.pop_front();
+                    if let Some(e) = &e {
+                        self.released = e.key_us;
+                    }
+                    return Ok(e);
+                }
+                Some(i) => self.pull(i)?,
+            }
+        }
+    }
+
+    /// Reads lane `i` once: its events held in order, a late one placed at the front.
+    fn pull(&mut self, i: usize) -> Result<(), LaneError> {
+        let released = self.released;
+        let Some(h) = self.heads.get_mut(i) else {
+            return Ok(());
+        };
+        let mut late = 0u64;
+        let (held, high) = (&mut h.held, &mut h.high);
+        let more = h
+            .lane
+            .fill(&mut |mut e| {
+                if e.key_us < released {
+                    // Too late to be put in order: handed on next, keyed where it arrived.
+                    late += 1;
+                    e.key_us = released;
+                }
+                *high = (*high).max(e.key_us);
+                let k = (e.key_us, e.source);
+                if held.back().is_none_or(|b| (b.key_us, b.source) <= k) {
+                    held.push_back(e);
+                } else {
+                    let at = held.partition_point(|b| (b.key_us, b.source) <= k);
+                    held.insert(at, e);
+                }
+            })
+            .map_err(|error| LaneError { source: i, error })?;
+        for _ in 0..late {
+            h.lane.count_late();
+        }
+        if !more {
+            h.ended = true;
+        }
+        let held: usize = self.heads.iter().map(|h| h.held.len()).sum();
+        self.max_held = self.max_held.max(held);
+        Ok(())
+    }
+}
+
+impl<L: Lane> Iterator for Merge<L> {
+    type Item = Result<Event, LaneError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_event().transpose()
+    }
+}
+
+/// Every source of `cfg` (all `replay` recordings: [`Config::for_solve`]) as one merged
+/// stream, each through its [`SourceDecoder`]; `leaps` places the keys. A file that cannot
+/// be opened is a configuration error naming it and `source[i].replay`.
+pub fn open_sources(
+    cfg: &crate::config::Config,
+    leaps: &LeapTable,
+) -> Result<Merge<FileLane<SourceDecoder>>, crate::ConfigError> {
+    let file = cfg.file.display().to_string();
+    let mut lanes = Vec::with_capacity(cfg.sources.len());
+    for (i, s) in cfg.sources.iter().enumerate() {
+        let key = format!("source[{i}]");
+        let decoder = SourceDecoder::new(&s.protocol, &s.protocol_keys)
+            .map_err(|e| e.into_config_error(&file, &key))?;
+        let crate::config::Input::Replay { paths, format, .. } = &s.input else {
+            return Err(crate::ConfigError {
+                file: file.clone(),
+                key: format!("{key}.replay"),
+                reason: "missing: every source needs a recording here".into(),
+            });
+        };
+        let files = Files::open(paths).map_err(|e| crate::ConfigError {
+            file: file.clone(),
+            key: format!("{key}.replay"),
+            reason: e.to_string(),
+        })?;
+        let stream = SourceStream::new(i, *format, s.transport(), &s.filters, leaps, decoder);
+        lanes.push(FileLane::new(files, stream));
+    }
+    Ok(Merge::new(lanes))
+}
 
 #[cfg(test)]
 mod tests {
@@ -385,7 +789,6 @@ mod tests {
             &[],
             &LeapTable::builtin(),
             &mut Fake,
-            &mut |_| {},
         );
         assert_eq!(st.format, Some("raw"));
         assert_eq!(st.untimed, 1);
@@ -406,7 +809,6 @@ mod tests {
             &[],
             &LeapTable::builtin(),
             &mut Fake,
-            &mut |_| {},
         );
         assert_eq!(st.format, Some("stamped"));
         assert_eq!(
@@ -431,7 +833,6 @@ mod tests {
             &filters,
             &LeapTable::builtin(),
             &mut Fake,
-            &mut |_| {},
         );
         assert_eq!(st.format, Some("candump"));
         assert_eq!(st.filtered, 1);
@@ -442,17 +843,131 @@ mod tests {
         );
     }
 
-    #[test]
-    fn merge_orders_by_time_then_source() {
-        let e = |source, key_us| Event {
+    /// A lane of given events, handed to the merge `batch` at a time.
+    struct VecLane {
+        events: VecDeque<Event>,
+        batch: usize,
+        late: u64,
+        fills: usize,
+    }
+    impl Lane for VecLane {
+        fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+            self.fills += 1;
+            if self.events.is_empty() {
+                return Ok(false);
+            }
+            for _ in 0..self.batch {
+                if let Some(e) = self.events.pop_front() {
+                    out(e);
+                }
+            }
+            Ok(true)
+        }
+        fn count_late(&mut self) {
+            self.late += 1;
+        }
+    }
+    fn lane(events: Vec<Event>, batch: usize) -> VecLane {
+        VecLane {
+            events: events.into(),
+            batch,
+            late: 0,
+            fills: 0,
+        }
+    }
+    fn merged(m: Merge<VecLane>) -> Vec<Event> {
+        m.map(|e| e.expect("no file")).collect()
+    }
+    fn ev(source: usize, key_us: i64) -> Event {
+        Event {
             source,
             receive_us: None,
             obs: level(None),
             key_us,
-        };
-        let m: Vec<Event> = merge(vec![vec![e(0, 5), e(0, 9)], vec![e(1, 5), e(1, 1)]]).collect();
-        let got: Vec<_> = m.iter().map(|e| (e.source, e.key_us)).collect();
+        }
+    }
+
+    #[test]
+    fn merge_orders_by_time_then_source() {
+        let m = Merge::new(vec![
+            lane(vec![ev(0, 5), ev(0, 9)], 1),
+            lane(vec![ev(1, 5), ev(1, 1)], 1),
+        ]);
+        let got: Vec<_> = merged(m).iter().map(|e| (e.source, e.key_us)).collect();
         assert_eq!(got, [(1, 1), (0, 5), (1, 5), (0, 9)]);
+    }
+
+    #[test]
+    fn merge_reads_lanes_only_as_far_as_the_lookahead() {
+        // Two 10 Hz sources over 100 s (1000 events each, 1 per fill), a 1 s look-ahead:
+        // the merge may hold what is read in 1 s past the event handed on plus one fill per
+        // lane, so ≤ 2 · (10 + 1) + 2 events, however long the recording.
+        let hz10 = |s| (0..1000).map(|i| ev(s, i * 100_000)).collect::<Vec<_>>();
+        let mut m = Merge::with_lookahead(vec![lane(hz10(0), 1), lane(hz10(1), 1)], 1_000_000);
+        let mut n = 0;
+        let mut last = i64::MIN;
+        while let Some(e) = m.next_event().expect("no file") {
+            assert!(e.key_us >= last);
+            last = e.key_us;
+            n += 1;
+        }
+        assert_eq!(n, 2000);
+        assert!(m.max_held() <= 24, "held {}", m.max_held());
+    }
+
+    #[test]
+    fn late_stamps_within_the_lookahead_are_ordered_and_older_ones_counted_and_placed() {
+        // Look-ahead 10 µs, one event per fill. Source 0: 0, 20, 15 (5 behind its newest:
+        // in order), 40, 50, 12 (38 behind: late), 60. Source 1: 30, 45.
+        let a = lane([0, 20, 15, 40, 50, 12, 60].map(|k| ev(0, k)).to_vec(), 1);
+        let b = lane([30, 45].map(|k| ev(1, k)).to_vec(), 1);
+        let mut m = Merge::with_lookahead(vec![a, b], 10);
+        let got: Vec<_> = merged_ref(&mut m);
+        // The late 12 is placed after what had been handed on when it was read (30: lane 1
+        // read past 40 only once 40 was next), keyed at that point.
+        assert_eq!(
+            got,
+            [(0, 0), (0, 15), (0, 20), (1, 30), (0, 30), (0, 40), (1, 45), (0, 50), (0, 60)]
+        );
+        let lanes: Vec<&VecLane> = m.lanes().collect();
+        assert_eq!((lanes[0].late, lanes[1].late), (1, 0));
+    }
+    fn merged_ref(m: &mut Merge<VecLane>) -> Vec<(usize, i64)> {
+        let mut v = Vec::new();
+        while let Some(e) = m.next_event().expect("no file") {
+            v.push((e.source, e.key_us));
+        }
+        v
+    }
+
+    #[test]
+    fn files_read_as_one_stream_across_plain_and_gzip() {
+        use std::io::Write;
+        let dir = std::env::temp_dir().join(format!("starfix-files-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        let (a, b, c) = (dir.join("a.log"), dir.join("b.log.gz"), dir.join("c.log"));
+        std::fs::write(&a, b"hello ").expect("write");
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(b"gzipped ").expect("gz");
+        std::fs::write(&b, gz.finish().expect("gz")).expect("write");
+        std::fs::write(&c, b"world").expect("write");
+        let mut f = Files::open(&[a.clone(), b.clone(), c.clone()]).expect("open");
+        // A 4-byte buffer: every file boundary falls inside a chunk.
+        let mut got = Vec::new();
+        let mut buf = [0u8; 4];
+        loop {
+            let n = f.read_chunk(&mut buf).expect("read");
+            if n == 0 {
+                break;
+            }
+            got.extend_from_slice(&buf[..n]);
+        }
+        assert_eq!(got, b"hello gzipped world");
+        assert_eq!(f.disk_read(), f.disk_size());
+        let missing = dir.join("missing.log");
+        let e = Files::open(&[a, missing.clone()]).expect_err("missing");
+        assert_eq!(e.path, missing);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -536,12 +1051,13 @@ mod tests {
 
         proptest! {
             #[test]
-            fn k_way_merge_is_the_stable_sort(per in lists()) {
-                // The definition: a stable sort of the concatenation by (key, source).
+            fn k_way_merge_is_the_stable_sort(per in lists(), batch in 1usize..8) {
+                // The definition: a stable sort of the concatenation by (key, source). Keys
+                // span 6 µs, within the 5 s look-ahead, so nothing is late.
                 let mut want: Vec<Event> = per.iter().flatten().copied().collect();
                 want.sort_by_key(|e| (e.key_us, e.source));
-                prop_assert_eq!(merge(per.clone()).len(), want.len());
-                prop_assert_eq!(merge(per).collect::<Vec<_>>(), want);
+                let lanes = per.into_iter().map(|v| lane(v, batch)).collect();
+                prop_assert_eq!(merged(Merge::new(lanes)), want);
             }
         }
     }

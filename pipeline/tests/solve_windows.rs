@@ -91,3 +91,73 @@ fn partial_window_meeting_the_minimum_is_published_flagged() {
     assert!(flags(f[1]).contains(&"partial".into()), "{:#}", f[1]);
     assert!(errors_arcsec(f[1], &rig).iter().all(|e| e.abs() <= 0.05));
 }
+
+/// The job API as a worker uses it: ready windows taken out, solved elsewhere and handed
+/// back, here two at a time in reverse order; the outputs are the pipeline's own inline ones.
+fn solve_by_jobs(config: &std::path::Path) -> Vec<String> {
+    fn sendable<T: Send>(_: &T) {}
+    let cfg = pipeline::config::Config::load(config).expect("config");
+    let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
+    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
+    let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
+    let mut taken = Vec::new();
+    let mut out = Vec::new();
+    let hand_back = |p: &mut pipeline::Pipeline, taken: &mut Vec<pipeline::WindowJob>| {
+        let done: Vec<_> = taken.drain(..).map(pipeline::WindowJob::solve).collect();
+        for d in done.into_iter().rev() {
+            p.complete(d);
+        }
+    };
+    for e in events {
+        let e = e.expect("read");
+        p.handle_observation(e.source, e.receive_us, e.obs);
+        while let Some(j) = p.take_job() {
+            sendable(&j);
+            taken.push(j);
+        }
+        if taken.len() >= 2 {
+            hand_back(&mut p, &mut taken);
+        }
+        // Nothing comes out while a taken window is out, however many are ready.
+        if p.jobs_out() > 0 {
+            assert!(p.poll_output().is_none());
+        }
+        while let Some(o) = p.poll_output() {
+            out.push(o.to_json());
+        }
+    }
+    p.finish();
+    while let Some(j) = p.take_job() {
+        taken.push(j);
+    }
+    hand_back(&mut p, &mut taken);
+    while let Some(o) = p.poll_output() {
+        out.push(o.to_json());
+    }
+    out
+}
+
+#[test]
+fn windows_solved_as_jobs_out_of_order_give_the_inline_outputs() {
+    let mut rig = Rig::zenith();
+    // Five 100-frame windows and a 30-frame partial one, discarded (below the default
+    // minimum of half a window): a WINDOW after the FIXes, so both numberings are checked.
+    rig.frames = 530;
+    let red = reducer(Refraction::None);
+    let rec = record(&rig, &red);
+    let dir = scratch("jobs");
+    let cfg = write(
+        &dir,
+        &rig,
+        &rec,
+        "[window]\nframes = 100\n[refraction]\nmodel = \"none\"\n",
+    );
+    let inline: Vec<String> = solve(&cfg).iter().map(|v| v.to_string()).collect();
+    let jobs: Vec<String> = solve_by_jobs(&cfg)
+        .iter()
+        .map(|s| serde_json::from_str::<serde_json::Value>(s).expect("json").to_string())
+        .collect();
+    assert_eq!(inline.len(), 6, "{inline:#?}");
+    assert!(inline.iter().any(|o| o.contains("\"WINDOW\"")));
+    assert_eq!(jobs, inline);
+}

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::Table;
 
-use super::reader::Reader;
+use super::reader::{resolve, Reader};
 use super::{transport_of, Transport, PROTOCOLS};
 use crate::ConfigError;
 
@@ -119,8 +119,9 @@ pub enum Input {
     },
     /// A recording.
     Replay {
-        /// The file (resolved path).
-        path: PathBuf,
+        /// The files, read in this order as one recording (resolved paths; a glob already
+        /// expanded and sorted by name; `.gz` ones are decompressed as they are read).
+        paths: Vec<PathBuf>,
         /// How it is stored.
         format: ReplayFormat,
         /// Pace in the service.
@@ -229,7 +230,7 @@ pub(super) fn parse_source(
 
     let device = r.path("device", dir)?;
     let can: Option<String> = r.opt("can")?;
-    let replay = r.path("replay", dir)?;
+    let replay = replay_paths(&mut r, dir)?;
     let given = [device.is_some(), can.is_some(), replay.is_some()]
         .iter()
         .filter(|b| **b)
@@ -300,7 +301,7 @@ pub(super) fn parse_source(
                 return Err(r.err("can", "empty interface name"));
             }
             Input::Can { iface }
-        } else if let Some(path) = replay {
+        } else if let Some(paths) = replay {
             let format = replay_format.unwrap_or(ReplayFormat::Auto);
             match (transport, format) {
                 (Transport::Can, ReplayFormat::Raw | ReplayFormat::Stamped) => {
@@ -318,7 +319,7 @@ pub(super) fn parse_source(
                 _ => {}
             }
             Input::Replay {
-                path,
+                paths,
                 format,
                 pace: pace.unwrap_or(Pace::Realtime),
             }
@@ -390,4 +391,58 @@ pub(super) fn parse_source(
         // What is left is the protocol's own; its decoder validates it.
         protocol_keys: r.table,
     })
+}
+
+/// Whether a `replay` entry is a glob rather than a path: it has a wildcard or a class.
+fn is_glob(s: &str) -> bool {
+    s.contains(['*', '?', '['])
+}
+
+/// `replay`: one path, a glob (sorted by name) or a list of either, resolved against the
+/// configuration's directory, in order. A glob that matches nothing is an error here; a
+/// named file that is missing is found when it is opened (the service may start first).
+fn replay_paths(r: &mut Reader, dir: &Path) -> Result<Option<Vec<PathBuf>>, ConfigError> {
+    let entries: Vec<String> = match r.table.get("replay") {
+        None => return Ok(None),
+        Some(toml::Value::Array(_)) => r.req("replay")?,
+        Some(_) => vec![r.req("replay")?],
+    };
+    if entries.is_empty() {
+        return Err(r.err("replay", "an empty list: give at least one file"));
+    }
+    let mut paths = Vec::new();
+    for (i, e) in entries.iter().enumerate() {
+        // Errors name the key `replay` and, in a list, the entry.
+        let key = "replay";
+        let at = if entries.len() > 1 {
+            format!("entry {i}: ")
+        } else {
+            String::new()
+        };
+        if e.is_empty() {
+            return Err(r.err(key, format!("{at}empty path")));
+        }
+        let full = resolve(dir, e);
+        if !is_glob(e) {
+            paths.push(full);
+            continue;
+        }
+        let pattern = full.to_string_lossy();
+        // `glob` yields matches in alphabetical order (its documented behaviour), which is
+        // the order of rotated logs named by date or sequence number.
+        let matches = glob::glob(&pattern)
+            .map_err(|err| r.err(key, format!("{at}bad glob {pattern:?}: {err}")))?;
+        let mut found = Vec::new();
+        for m in matches {
+            let p = m.map_err(|err| r.err(key, format!("{at}glob {pattern:?}: {err}")))?;
+            if p.is_file() {
+                found.push(p);
+            }
+        }
+        if found.is_empty() {
+            return Err(r.err(key, format!("{at}glob {pattern:?} matches no file")));
+        }
+        paths.extend(found);
+    }
+    Ok(Some(paths))
 }

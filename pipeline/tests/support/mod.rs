@@ -406,33 +406,15 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// Runs the in-process solve (config → recordings → pipeline) and returns the outputs.
 pub fn solve(config: &Path) -> Vec<serde_json::Value> {
-    use pipeline::config::{Config, Input};
+    use pipeline::config::Config;
     let cfg = Config::load(config).expect("config");
     cfg.for_solve().expect("for solve");
     let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
-    let mut per = Vec::new();
-    for (i, s) in cfg.sources.iter().enumerate() {
-        let mut d =
-            pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
-        let Input::Replay { path, format, .. } = &s.input else {
-            panic!("not a replay source")
-        };
-        let (ev, _) = pipeline::recording::read_file(
-            path,
-            i,
-            *format,
-            s.transport(),
-            &s.filters,
-            reducer.earth().leaps(),
-            &mut d,
-            &mut |_| {},
-        )
-        .expect("read");
-        per.push(ev);
-    }
+    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
     let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
     let mut out = Vec::new();
-    for e in pipeline::recording::merge(per) {
+    for e in events {
+        let e = e.expect("read");
         p.handle_observation(e.source, e.receive_us, e.obs);
         while let Some(o) = p.poll_output() {
             out.push(serde_json::from_str(&o.to_json()).expect("json"));
