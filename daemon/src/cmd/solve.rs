@@ -4,13 +4,14 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::mpsc;
 
-use pipeline::config::{Config, Input};
+use pipeline::config::Config;
 use pipeline::decoders::SourceDecoder;
 use pipeline::fixout::{Format, Writer};
-use pipeline::recording::{self, ReadStats};
+use pipeline::recording;
 use pipeline::ConfigError;
-use pipeline::{Pipeline, Settings};
+use pipeline::{Pipeline, Settings, WindowDone, WindowJob};
 
 /// Arguments of `starfix solve`.
 #[derive(Debug, clap::Args)]
@@ -24,6 +25,10 @@ pub struct Args {
     /// No progress bar and no summary on stderr.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Solve the windows on the reading thread (by default a second thread solves them
+    /// while reading goes on; the output is the same).
+    #[arg(long)]
+    pub serial: bool,
 }
 
 /// `--format`: the command line's names of [`Format`] (the pipeline crate knows no clap).
@@ -52,29 +57,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let cfg = Config::load(&args.config)?;
     cfg.for_solve()?;
     let file = cfg.file.display().to_string();
-    let mut decoders = Vec::with_capacity(cfg.sources.len());
-    for (i, s) in cfg.sources.iter().enumerate() {
-        let d = SourceDecoder::new(&s.protocol, &s.protocol_keys)
-            .map_err(|e| e.into_config_error(&file, &format!("source[{i}]")))?;
-        decoders.push(d);
-    }
     let reducer = pipeline::eop::reducer_from_config(&cfg)?;
-
-    // Read every recording (the progress bar counts bytes over all of them).
-    let mut files = Vec::with_capacity(cfg.sources.len());
-    for (i, s) in cfg.sources.iter().enumerate() {
-        let Input::Replay { path, format, .. } = &s.input else {
-            // for_solve() checked that every source is a recording.
-            continue;
-        };
-        let bytes = std::fs::read(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            key: format!("source[{i}].replay"),
-            reason: format!("cannot read {}: {e}", path.display()),
-        })?;
-        files.push((i, *format, bytes));
-    }
-    let total: u64 = files.iter().map(|f| f.2.len() as u64).sum();
+    // Every recording opened (a missing file is exit 78 before anything is read), read as
+    // one time-ordered stream, a chunk at a time: memory does not grow with the length.
+    let mut events = recording::open_sources(&cfg, reducer.earth().leaps())?;
+    let total: u64 = events.lanes().map(|l| l.files.disk_size()).sum();
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         indicatif::ProgressBar::hidden()
     } else {
@@ -86,42 +73,32 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut per_source = Vec::with_capacity(files.len());
-    let mut read_stats: Vec<(usize, ReadStats)> = Vec::new();
-    let mut done = 0u64;
-    for (i, format, bytes) in &files {
-        let s = &cfg.sources[*i];
-        let base = done;
-        let (events, st) = recording::read_bytes(
-            bytes,
-            *i,
-            *format,
-            s.transport(),
-            &s.filters,
-            reducer.earth().leaps(),
-            &mut decoders[*i],
-            &mut |n| bar.set_position(base + n),
-        );
-        done += bytes.len() as u64;
-        per_source.push(events);
-        read_stats.push((*i, st));
-    }
-    bar.finish_and_clear();
-    let events = recording::merge(per_source);
 
     let mut p = Pipeline::new(reducer, Settings::from_config(&cfg));
     let stdout = std::io::stdout().lock();
     let mut w = Writer::new(std::io::BufWriter::new(stdout), args.format.into());
-    for e in events {
-        p.handle_observation(e.source, e.receive_us, e.obs);
+    let read_error = |e: recording::LaneError| ConfigError {
+        file: file.clone(),
+        key: format!("source[{}].replay", e.source),
+        reason: e.error.to_string(),
+    };
+    if args.serial {
+        let mut n = 0u32;
+        while let Some(e) = events.next_event().map_err(read_error)? {
+            p.handle_observation(e.source, e.receive_us, e.obs);
+            while let Some(o) = p.poll_output() {
+                w.write(&o)?;
+            }
+            n = progress(&bar, &events, n);
+        }
+        p.finish();
         while let Some(o) = p.poll_output() {
             w.write(&o)?;
         }
+    } else {
+        solve_on_worker(&mut p, &mut events, &mut w, &bar, &read_error)?;
     }
-    p.finish();
-    while let Some(o) = p.poll_output() {
-        w.write(&o)?;
-    }
+    bar.finish_and_clear();
     w.finish()?;
 
     if !args.quiet {
@@ -130,19 +107,103 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "starfix solve: {} fixes, {} windows discarded",
             c.fixes, c.discarded
         );
-        for (i, st) in &read_stats {
-            let s = &cfg.sources[*i];
-            let d = decoders[*i].stats();
+        for (i, lane) in events.lanes().enumerate() {
+            let s = &cfg.sources[i];
+            let st = lane.stream.stats();
+            let d = lane.stream.decoder().stats();
             eprintln!(
-                "  {}: {} ({}), {} frames decoded, {} dropped by the decoder, {} untimed",
+                "  {}: {} ({}), {} frames decoded, {} dropped by the decoder, {} untimed{}",
                 s.name,
                 s.protocol,
                 st.format.unwrap_or("?"),
                 d.frames,
                 d.errors(),
-                st.untimed + c.untimed.get(*i).copied().unwrap_or(0)
+                st.untimed + c.untimed.get(i).copied().unwrap_or(0),
+                if st.late > 0 {
+                    format!(", {} out of order beyond the look-ahead", st.late)
+                } else {
+                    String::new()
+                }
             );
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Moves the progress bar every 4096 events (reading the position costs little, drawing
+/// does; the bar rate-limits its own drawing).
+fn progress(bar: &indicatif::ProgressBar, events: &Events, n: u32) -> u32 {
+    if n % 4096 == 0 && !bar.is_hidden() {
+        bar.set_position(events.lanes().map(|l| l.files.disk_read()).sum());
+    }
+    n.wrapping_add(1)
+}
+
+/// The merged recordings of `starfix solve`.
+type Events = recording::Merge<recording::FileLane<SourceDecoder>>;
+
+/// Windows in flight to the solver thread at most: it keeps the reader from running far
+/// ahead (each is a window's frames and samples, a few tens of kB).
+const JOBS_IN_FLIGHT: usize = 4;
+
+/// Reads and decodes on this thread while a second one solves the closed windows
+/// ([`pipeline::WindowJob::solve`], a pure function of the job), handed back in order: the
+/// output is byte for byte the serial one (`--serial`; tested in `daemon/tests/solve_cli.rs`).
+fn solve_on_worker<W: std::io::Write>(
+    p: &mut Pipeline,
+    events: &mut Events,
+    w: &mut Writer<W>,
+    bar: &indicatif::ProgressBar,
+    read_error: &dyn Fn(recording::LaneError) -> ConfigError,
+) -> anyhow::Result<()> {
+    let (job_tx, job_rx) = mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
+    // Unbounded back: at most JOBS_IN_FLIGHT + 1 results exist at once, and the solver
+    // must never wait on the reader (which may be waiting on it to take a job).
+    let (done_tx, done_rx) = mpsc::channel::<WindowDone>();
+    let solver = std::thread::Builder::new()
+        .name("solve".into())
+        .spawn(move || {
+            for job in job_rx {
+                if done_tx.send(job.solve()).is_err() {
+                    break;
+                }
+            }
+        })?;
+    let result = (|| -> anyhow::Result<()> {
+        let mut n = 0u32;
+        let send = |p: &mut Pipeline| -> anyhow::Result<()> {
+            while let Some(job) = p.take_job() {
+                job_tx
+                    .send(job)
+                    .map_err(|_| anyhow::anyhow!("the solver thread stopped"))?;
+            }
+            Ok(())
+        };
+        while let Some(e) = events.next_event().map_err(read_error)? {
+            p.handle_observation(e.source, e.receive_us, e.obs);
+            send(p)?;
+            while let Ok(d) = done_rx.try_recv() {
+                p.complete(d);
+            }
+            while let Some(o) = p.poll_output() {
+                w.write(&o)?;
+            }
+            n = progress(bar, events, n);
+        }
+        p.finish();
+        send(p)?;
+        Ok(())
+    })();
+    // The solver ends when the last job is taken; its results follow in order.
+    drop(job_tx);
+    for d in done_rx {
+        p.complete(d);
+        while let Some(o) = p.poll_output() {
+            w.write(&o)?;
+        }
+    }
+    if solver.join().is_err() {
+        anyhow::bail!("the solver thread panicked");
+    }
+    result
 }

@@ -56,6 +56,14 @@ impl Core for PipelineCore {
         self.pipeline.finish();
     }
 
+    fn take_job(&mut self) -> Option<pipeline::WindowJob> {
+        self.pipeline.take_job()
+    }
+
+    fn complete(&mut self, done: pipeline::WindowDone) {
+        self.pipeline.complete(done);
+    }
+
     fn clock_state(&self, _source: usize) -> Option<Value> {
         let clock = self.pipeline.clock();
         let (marks, rejected) = clock.mark_counts();

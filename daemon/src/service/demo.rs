@@ -16,13 +16,13 @@ use pipeline::config::Config;
 use pipeline::{Pipeline, Settings};
 
 /// The bundled IERS Bulletin A file (data/eop/), so the demo needs no files.
-const FINALS: &str = include_str!("../../../data/eop/finals2000A.all");
+pub(crate) const FINALS: &str = include_str!("../../../data/eop/finals2000A.all");
 /// The bundled leap-second table.
-const LEAP: &str = include_str!("../../../data/eop/Leap_Second.dat");
+pub(crate) const LEAP: &str = include_str!("../../../data/eop/Leap_Second.dat");
 /// The demo's TCP address.
 pub const ADDR: &str = "127.0.0.1:2949";
 
-fn scenario(start_us: i64) -> anyhow::Result<Scenario> {
+pub(crate) fn scenario(start_us: i64) -> anyhow::Result<Scenario> {
     let text = format!(
         r#"
 seed = 2949
@@ -61,7 +61,7 @@ rate_hz = 1.0
 }
 
 /// The demo's rig configuration, with the sources' protocol keys as the simulator writes them.
-fn config(sc: &Scenario, keys: &[toml::Table]) -> anyhow::Result<Config> {
+pub(crate) fn config(sc: &Scenario, keys: &[toml::Table]) -> anyhow::Result<Config> {
     let mut t = format!(
         "[eop]\nfile = \"<built-in>\"\n\n[mount]\nroll_deg = 180.0\npitch_deg = 0.0\nyaw_deg = 0.0\n\n\
          [window]\nframes = 100\n\n[refraction]\nmodel = \"bennett\"\npressure_kpa = {:?}\ntemperature_c = {:?}\n",
@@ -89,6 +89,20 @@ fn config(sc: &Scenario, keys: &[toml::Table]) -> anyhow::Result<Config> {
     )?)
 }
 
+/// The demo rig's pipeline, over the bundled EOP files.
+pub(crate) fn pipeline(cfg: &Config) -> anyhow::Result<Pipeline> {
+    let table =
+        fusion::eop::EopTable::from_files(FINALS, Some(LEAP)).context("the bundled EOP file")?;
+    let reducer = fusion::correct::Reducer::new(
+        fusion::earth::Earth::new(table),
+        fusion::correct::Refraction::Bennett {
+            pressure_kpa: cfg.refraction.pressure_kpa,
+            temperature_c: cfg.refraction.temperature_c,
+        },
+    )?;
+    Ok(Pipeline::new(reducer, Settings::from_config(cfg)))
+}
+
 /// Runs the demo until SIGTERM/SIGINT.
 pub fn run() -> anyhow::Result<ExitCode> {
     crate::logging::init();
@@ -106,19 +120,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
             .map_err(|e| e.into_config_error("<built-in demo>", &format!("source[{i}]")))?;
         decoders.push(Box::new(d));
     }
-    let table =
-        fusion::eop::EopTable::from_files(FINALS, Some(LEAP)).context("the bundled EOP file")?;
-    let reducer = fusion::correct::Reducer::new(
-        fusion::earth::Earth::new(table),
-        fusion::correct::Refraction::Bennett {
-            pressure_kpa: cfg.refraction.pressure_kpa,
-            temperature_c: cfg.refraction.temperature_c,
-        },
-    )?;
-    let core = Box::new(super::core::PipelineCore::new(Pipeline::new(
-        reducer,
-        Settings::from_config(&cfg),
-    )));
+    let core = Box::new(super::core::PipelineCore::new(pipeline(&cfg)?));
     tracing::info!(
         "demo: simulated rig at {:.3} N {:.3} E, azimuth {:.1}°; a FIX every 10 s on stdout and tcp {ADDR}",
         sc.site.latitude_deg,

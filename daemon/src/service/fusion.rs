@@ -1,9 +1,15 @@
 //! The fusion task: the only owner of the pipeline state.
+//!
+//! Window solves do not run here: a closed window is taken from the core as a job
+//! ([`Core::take_job`]) and solved on a dedicated thread, and its result handed back in
+//! order ([`Core::complete`]). The task, on the runtime's one thread with the sources, keeps
+//! taking observations while a window solves, so a slow solve never stalls a device read.
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use pipeline::{WindowDone, WindowJob};
 use protocols::Observation;
 use serde_json::Value;
 use tokio::sync::{broadcast, mpsc, watch};
@@ -26,6 +32,22 @@ pub trait Core: Send + 'static {
     fn clock_state(&self, _source: usize) -> Option<Value> {
         None
     }
+    /// The next closed window to solve off this thread, if any (a core that solves inline
+    /// has none).
+    fn take_job(&mut self) -> Option<WindowJob> {
+        None
+    }
+    /// A solved window back, in the order the jobs were taken.
+    fn complete(&mut self, _done: WindowDone) {}
+}
+
+/// How a window job is solved on the solver thread: [`WindowJob::solve`], or a stand-in in
+/// tests (a slow solve).
+pub type Solver = Arc<dyn Fn(WindowJob) -> WindowDone + Send + Sync>;
+
+/// The default [`Solver`].
+pub fn solver() -> Solver {
+    Arc::new(WindowJob::solve)
 }
 
 /// What the pipeline yields.
@@ -62,6 +84,8 @@ pub struct Wiring {
     pub notifier: Notifier,
     /// How often watchers get `STATUS`.
     pub status_interval: Duration,
+    /// How the solver thread solves a window ([`solver`]).
+    pub solver: Solver,
 }
 
 impl std::fmt::Debug for Wiring {
@@ -72,6 +96,10 @@ impl std::fmt::Debug for Wiring {
 
 struct Fusion {
     core: Box<dyn Core>,
+    /// To the solver thread.
+    jobs: Option<std::sync::mpsc::Sender<WindowJob>>,
+    /// How a window is solved (here, if the thread is gone).
+    solver: Solver,
     events: broadcast::Sender<Event>,
     latest: watch::Sender<Option<Event>>,
     sinks: Vec<mpsc::Sender<Event>>,
@@ -95,7 +123,25 @@ impl Fusion {
         let _ = self.events.send(e);
     }
 
+    /// Hands the windows the core has closed to the solver thread (solved here if it is
+    /// gone, which only a panic in a solve does).
+    fn send_jobs(&mut self) {
+        while let Some(job) = self.core.take_job() {
+            let back = match &self.jobs {
+                Some(tx) => tx.send(job).err().map(|e| e.0),
+                None => Some(job),
+            };
+            if let Some(job) = back {
+                if self.jobs.take().is_some() {
+                    tracing::error!("the solver thread is gone; solving on the I/O thread");
+                }
+                self.core.complete((self.solver)(job));
+            }
+        }
+    }
+
     fn drain(&mut self) {
+        self.send_jobs();
         while let Some(out) = self.core.poll_output() {
             match out {
                 Output::Fix { line, summary } => {
@@ -158,9 +204,32 @@ pub async fn run(w: Wiring) {
         mut shutdown,
         notifier,
         status_interval,
+        solver,
     } = w;
+    // The solver thread: jobs in, results out to this task in the order taken.
+    let (job_tx, job_rx) = std::sync::mpsc::channel::<WindowJob>();
+    let (done_tx, mut done_rx) = mpsc::unbounded_channel::<WindowDone>();
+    let on_worker = Arc::clone(&solver);
+    let worker = std::thread::Builder::new()
+        .name("solve".into())
+        .spawn(move || {
+            for job in job_rx {
+                if done_tx.send(on_worker(job)).is_err() {
+                    return;
+                }
+            }
+        });
+    let jobs = match worker {
+        Ok(_) => Some(job_tx),
+        Err(e) => {
+            tracing::error!("cannot start the solver thread ({e}); solving on the I/O thread");
+            None
+        }
+    };
     let mut f = Fusion {
         core,
+        jobs,
+        solver,
         events,
         latest,
         sinks,
@@ -183,6 +252,11 @@ pub async fn run(w: Wiring) {
         tokio::select! {
             biased;
             _ = shutdown.changed() => break,
+            // Before the inputs: a fast replay keeps them always ready.
+            Some(done) = done_rx.recv() => {
+                f.core.complete(done);
+                f.drain();
+            }
             msg = inputs.recv(), if inputs_open => match msg {
                 Some(input) => f.handle(input),
                 None => {
@@ -210,5 +284,123 @@ pub async fn run(w: Wiring) {
     if inputs_open {
         f.core.finish();
         f.drain();
+    }
+    // The windows still solving, and those just closed, are published before the end.
+    f.jobs = None;
+    while let Some(done) = done_rx.recv().await {
+        f.core.complete(done);
+        f.drain();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::service::demo;
+    use ::sim::writers::Wire;
+    use ::sim::{Generator, StarSky};
+    use pipeline::decoders::SourceDecoder;
+
+    /// The demo rig's first `secs` seconds as decoded observations (source, receive time).
+    fn observations(secs: i64) -> (pipeline::config::Config, Vec<Input>) {
+        // 2026-01-01T00:00:00Z: inside the bundled EOP file.
+        let start = 1_767_225_600_000_000;
+        let sc = demo::scenario(start).expect("scenario");
+        let sky = StarSky::from_text(&sc, demo::FINALS, Some(demo::LEAP)).expect("sky");
+        let generator = Generator::new(&sc, &sky).expect("generator");
+        let cfg = demo::config(&sc, &generator.source_keys()).expect("config");
+        let mut decoders: Vec<SourceDecoder> = cfg
+            .sources
+            .iter()
+            .map(|s| SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder"))
+            .collect();
+        let mut out = Vec::new();
+        for e in generator {
+            let e = e.expect("event");
+            if e.time_us >= start + secs * 1_000_000 {
+                break;
+            }
+            let d = &mut decoders[e.sensor];
+            let obs = match e.wire {
+                Wire::Bytes(b) => d.feed(&b),
+                Wire::Can { id, data } => d.handle_can(id, &data).into_iter().collect(),
+                _ => Vec::new(),
+            };
+            out.extend(obs.into_iter().map(|obs| Input::Observation {
+                source: e.sensor,
+                received_us: Some(e.time_us),
+                obs,
+            }));
+        }
+        (cfg, out)
+    }
+
+    #[tokio::test]
+    async fn a_slow_solve_drops_no_observation_of_a_live_source() {
+        // 30 s of the demo rig: 10 Hz tracker in 100-frame windows, so 3 windows.
+        let (cfg, inputs) = observations(30);
+        let n = inputs.len();
+        // A live source's queue: a device read that finds it full drops what it read
+        // (`SourceCtx::deliver_live`). 64 places, filled every 0.5 ms: a fusion task
+        // that stalled for a 1 s solve would find ~2000 reads waiting and drop all but 64.
+        let (tx, rx) = mpsc::channel(64);
+        let (sink_tx, mut sink_rx) = mpsc::channel(64);
+        let (shutdown_tx, shutdown_rx) = watch::channel(false);
+        let (events, _) = broadcast::channel(16);
+        let (latest, _) = watch::channel(None);
+        let slow: Solver = Arc::new(|job: WindowJob| {
+            std::thread::sleep(Duration::from_secs(1));
+            job.solve()
+        });
+        let core = Box::new(super::super::core::PipelineCore::new(
+            demo::pipeline(&cfg).expect("pipeline"),
+        ));
+        let fusion = tokio::spawn(run(Wiring {
+            core,
+            inputs: rx,
+            events,
+            latest,
+            sinks: vec![sink_tx],
+            health: Arc::new(HealthBoard::new(super::super::source_infos(&cfg))),
+            shutdown: shutdown_rx,
+            notifier: Notifier::disabled(),
+            status_interval: Duration::from_secs(3600),
+            solver: slow,
+        }));
+        // The device: its own thread, as a kernel buffer fills whatever the runtime does.
+        let device = std::thread::spawn(move || {
+            let mut dropped = 0;
+            for input in inputs {
+                if tx.try_send(input).is_err() {
+                    dropped += 1;
+                }
+                std::thread::sleep(Duration::from_micros(500));
+            }
+            dropped
+        });
+        let dropped = tokio::task::spawn_blocking(move || device.join().expect("device"))
+            .await
+            .expect("join");
+        assert_eq!(dropped, 0, "of {n} observations");
+        let mut fixes = Vec::new();
+        while fixes.len() < 3 {
+            let e = tokio::time::timeout(Duration::from_secs(60), sink_rx.recv())
+                .await
+                .expect("the three fixes within a minute")
+                .expect("sink open");
+            if e.class == "FIX" {
+                fixes.push(e);
+            }
+        }
+        let seqs: Vec<u64> = fixes
+            .iter()
+            .map(|e| {
+                let v: Value = serde_json::from_str(e.line.trim()).expect("json");
+                v["seq"].as_u64().expect("seq")
+            })
+            .collect();
+        assert_eq!(seqs, [1, 2, 3]);
+        let _ = shutdown_tx.send(true);
+        fusion.await.expect("fusion task");
     }
 }

@@ -65,6 +65,15 @@ impl Default for Options {
 }
 
 /// The `SourceInfo` of each configured source.
+/// SOURCE `path` of a recording: its file, or the first of several and how many follow.
+fn replay_path(paths: &[std::path::PathBuf]) -> String {
+    match paths {
+        [one] => one.display().to_string(),
+        [first, rest @ ..] => format!("{} (+{} more)", first.display(), rest.len()),
+        [] => String::new(),
+    }
+}
+
 pub fn source_infos(cfg: &Config) -> Vec<SourceInfo> {
     cfg.sources
         .iter()
@@ -72,7 +81,7 @@ pub fn source_infos(cfg: &Config) -> Vec<SourceInfo> {
             let (transport, path) = match &s.input {
                 SourceInput::Serial(p) => ("serial", p.device.display().to_string()),
                 SourceInput::Can { iface } => ("can", iface.clone()),
-                SourceInput::Replay { path, .. } => ("replay", path.display().to_string()),
+                SourceInput::Replay { paths, .. } => ("replay", replay_path(paths)),
             };
             SourceInfo {
                 name: s.name.clone(),
@@ -168,8 +177,12 @@ pub async fn run(
             SourceInput::Can { iface } => {
                 tokio::spawn(sources::can::run(iface.clone(), src.filters.clone(), ctx))
             }
-            SourceInput::Replay { path, format, pace } => tokio::spawn(sources::replay::run(
-                path.clone(),
+            SourceInput::Replay {
+                paths,
+                format,
+                pace,
+            } => tokio::spawn(sources::replay::run(
+                paths.clone(),
                 *format,
                 *pace,
                 src.transport() == Transport::Can,
@@ -193,6 +206,7 @@ pub async fn run(
         shutdown: shutdown_rx.clone(),
         notifier: notifier.clone(),
         status_interval: opts.status_interval,
+        solver: fusion::solver(),
     }));
 
     // READY once every source has made its first attempt (open or down), at most 2 s.

@@ -1,4 +1,9 @@
-//! Recordings played as live sources: `replay = "FILE"` with `pace = "realtime" | "fast"`.
+//! Recordings played as live sources: `replay = "FILE"` (or several files, a glob, `.gz`:
+//! [`pipeline::recording::Files`]) with `pace = "realtime" | "fast"`.
+//!
+//! The files are read on a thread of their own, a chunk at a time, into a short queue (the
+//! service's runtime has one thread; a gzip stream or a slow disk must not hold it): memory
+//! stays flat however long the recording.
 //!
 //! - candump logs (CAN protocols) are paced by their own receive time stamps, which are also
 //!   the receive times handed to the pipeline;
@@ -15,7 +20,8 @@ use std::time::{Duration, SystemTime};
 
 use protocols::candump::CandumpDecoder;
 use protocols::{Decoder, Observation, TimeScale};
-use tokio::io::AsyncReadExt;
+use pipeline::recording::{Files, CHUNK};
+use tokio::sync::mpsc;
 
 use super::{posix_us, SourceCtx};
 use crate::service::health::SourceState;
@@ -69,16 +75,51 @@ fn obs_time_us(obs: &Observation) -> Option<i64> {
     })
 }
 
+/// Chunks read ahead of the source task.
+const CHUNKS_AHEAD: usize = 4;
+
+/// Reads `files` on a thread of its own into a queue of [`CHUNKS_AHEAD`] chunks; a read
+/// error ends the queue with its message. The thread stops when the queue is dropped.
+fn read_ahead(mut files: Files) -> std::io::Result<mpsc::Receiver<Result<Vec<u8>, String>>> {
+    let (tx, rx) = mpsc::channel(CHUNKS_AHEAD);
+    std::thread::Builder::new()
+        .name("replay-read".into())
+        .spawn(move || loop {
+            let mut buf = vec![0u8; CHUNK];
+            let msg = match files.read_chunk(&mut buf) {
+                Ok(0) => return,
+                Ok(n) => {
+                    buf.truncate(n);
+                    Ok(buf)
+                }
+                Err(e) => Err(e.to_string()),
+            };
+            let last = msg.is_err();
+            if tx.blocking_send(msg).is_err() || last {
+                return;
+            }
+        })?;
+    Ok(rx)
+}
+
 /// Plays a recording once, then reports `finished`.
-pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut ctx: SourceCtx) {
+pub async fn run(
+    paths: Vec<PathBuf>,
+    format: ReplayFormat,
+    pace: Pace,
+    can: bool,
+    mut ctx: SourceCtx,
+) {
     ctx.health.set_timestamps("recording");
-    let mut file = match tokio::fs::File::open(&path).await {
-        Ok(f) => f,
+    let mut chunks = match Files::open(&paths).and_then(|f| {
+        read_ahead(f).map_err(|error| pipeline::recording::FileError {
+            path: paths.first().cloned().unwrap_or_default(),
+            error,
+        })
+    }) {
+        Ok(rx) => rx,
         Err(e) => {
-            ctx.set_state(
-                SourceState::Down,
-                Some(format!("cannot open {}: {e}", path.display())),
-            );
+            ctx.set_state(SourceState::Down, Some(e.to_string()));
             return;
         }
     };
@@ -98,22 +139,20 @@ pub async fn run(path: PathBuf, format: ReplayFormat, pace: Pace, can: bool, mut
     let mut pacer = Pacer::new(pace);
     let mut lines = CandumpDecoder::new();
     let mut last_t: Option<i64> = None;
-    let mut buf = vec![0u8; 8192];
     loop {
-        let n = tokio::select! {
-            r = file.read(&mut buf) => match r {
-                Ok(n) => n,
-                Err(e) => {
+        let buf = tokio::select! {
+            r = chunks.recv() => match r {
+                Some(Ok(b)) => b,
+                Some(Err(e)) => {
                     ctx.set_state(SourceState::Down, Some(format!("read failed: {e}")));
                     return;
                 }
+                None => break,
             },
             _ = ctx.shutdown.changed() => return,
         };
-        if n == 0 {
-            break;
-        }
-        let chunk = buf.get(..n).unwrap_or_default();
+        let n = buf.len();
+        let chunk = buf.as_slice();
         if candump {
             let records = lines.feed(chunk);
             for rec in records {
