@@ -1,7 +1,8 @@
 //! Throughput of the offline solve: a one-hour recording (5 Hz Sagitta tracker, 20 Hz SSI2
 //! inclinometer, 1 Hz NMEA time) from bytes to FIX JSON — decoders, time-ordered merge,
 //! clock model, windows, reduction, Karcher mean, solve, covariance — as `starfix solve`
-//! runs it (file reading excluded).
+//! runs it serially, streamed from the files (in the page cache). The whole process, with
+//! the windows solved on a second thread, is `scripts/bench_solve.sh` (docs/performance.md).
 //!
 //! Measured (2-core VM shared with other builds, release): 273 ms with fusion's 4-s knots,
 //! 113 ms with the pipeline's 60-s knots, 42.9 ms after the I/O cuts (lazy k-way merge,
@@ -20,40 +21,23 @@ mod support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use fusion::correct::Refraction;
-use pipeline::config::{Config, Input};
-use pipeline::decoders::SourceDecoder;
+use pipeline::config::Config;
 use pipeline::recording;
 use pipeline::{Pipeline, Settings};
 
-/// Decodes every recording: the per-source event lists.
-fn read_all(cfg: &Config, files: &[Vec<u8>]) -> Vec<Vec<recording::Event>> {
-    let mut per = Vec::new();
-    for (i, s) in cfg.sources.iter().enumerate() {
-        let mut d = SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
-        let Input::Replay { format, .. } = &s.input else {
-            continue;
-        };
-        let (ev, _) = recording::read_bytes(
-            &files[i],
-            i,
-            *format,
-            s.transport(),
-            &s.filters,
-            &fusion::time::LeapTable::builtin(),
-            &mut d,
-            &mut |_| {},
-        );
-        per.push(ev);
-    }
-    per
+/// Reads and merges every recording (from the page cache): the number of events.
+fn read_all(cfg: &Config) -> usize {
+    let leaps = fusion::time::LeapTable::builtin();
+    recording::open_sources(cfg, &leaps).expect("open").count()
 }
 
-fn solve_all(cfg: &Config, files: &[Vec<u8>]) -> usize {
+fn solve_all(cfg: &Config) -> usize {
     let reducer = pipeline::eop::reducer_from_config(cfg).expect("reducer");
-    let per = read_all(cfg, files);
+    let events = recording::open_sources(cfg, reducer.earth().leaps()).expect("open");
     let mut p = Pipeline::new(reducer, Settings::from_config(cfg));
     let mut bytes = 0;
-    for e in recording::merge(per) {
+    for e in events {
+        let e = e.expect("read");
         p.handle_observation(e.source, e.receive_us, e.obs);
         while let Some(o) = p.poll_output() {
             bytes += o.to_json().len();
@@ -80,28 +64,17 @@ fn bench(c: &mut Criterion) {
     let dir = support::scratch("bench-hour");
     let path = support::write(&dir, &rig, &rec, "[window]\nframes = 300\n");
     let cfg = Config::load(&path).expect("config");
-    let files: Vec<Vec<u8>> = cfg
-        .sources
-        .iter()
-        .map(|s| match &s.input {
-            Input::Replay { path, .. } => std::fs::read(path).expect("read"),
-            _ => Vec::new(),
-        })
-        .collect();
     let mut g = c.benchmark_group("solve");
     g.sample_size(10);
     g.bench_function("one_hour_5hz_tracker_20hz_tilt_1hz_time", |b| {
-        b.iter(|| solve_all(&cfg, &files))
+        b.iter(|| solve_all(&cfg))
     });
     // The fixed cost inside the figure above: reading the EOP table (finals2000A.all).
     g.bench_function("eop_table_load", |b| {
         b.iter(|| pipeline::eop::reducer_from_config(&cfg).expect("reducer"))
     });
-    // The stages inside it: decoding the recordings, and their merge.
-    g.bench_function("read_recordings", |b| b.iter(|| read_all(&cfg, &files)));
-    g.bench_function("read_and_merge", |b| {
-        b.iter(|| recording::merge(read_all(&cfg, &files)).count())
-    });
+    // The stage inside it: reading, decoding and merging the recordings (streamed).
+    g.bench_function("read_and_merge", |b| b.iter(|| read_all(&cfg)));
     g.finish();
 }
 

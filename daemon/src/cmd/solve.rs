@@ -156,10 +156,10 @@ fn solve_on_worker<W: std::io::Write>(
     bar: &indicatif::ProgressBar,
     read_error: &dyn Fn(recording::LaneError) -> ConfigError,
 ) -> anyhow::Result<()> {
+    // Both queues hold JOBS_IN_FLIGHT, the most ever sent and not yet back: neither side
+    // waits on a full queue while the other waits on it.
     let (job_tx, job_rx) = mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
-    // Unbounded back: at most JOBS_IN_FLIGHT + 1 results exist at once, and the solver
-    // must never wait on the reader (which may be waiting on it to take a job).
-    let (done_tx, done_rx) = mpsc::channel::<WindowDone>();
+    let (done_tx, done_rx) = mpsc::sync_channel::<WindowDone>(JOBS_IN_FLIGHT);
     let solver = std::thread::Builder::new()
         .name("solve".into())
         .spawn(move || {
@@ -171,27 +171,37 @@ fn solve_on_worker<W: std::io::Write>(
         })?;
     let result = (|| -> anyhow::Result<()> {
         let mut n = 0u32;
-        let send = |p: &mut Pipeline| -> anyhow::Result<()> {
-            while let Some(job) = p.take_job() {
-                job_tx
-                    .send(job)
-                    .map_err(|_| anyhow::anyhow!("the solver thread stopped"))?;
+        let mut in_flight = 0usize;
+        let stopped = || anyhow::anyhow!("the solver thread stopped");
+        let send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
+            loop {
+                // At the limit the reader waits for the solver (it is the slower one).
+                while *in_flight >= JOBS_IN_FLIGHT {
+                    p.complete(done_rx.recv().map_err(|_| stopped())?);
+                    *in_flight -= 1;
+                }
+                let Some(job) = p.take_job() else {
+                    break;
+                };
+                job_tx.send(job).map_err(|_| stopped())?;
+                *in_flight += 1;
+            }
+            while let Ok(d) = done_rx.try_recv() {
+                p.complete(d);
+                *in_flight -= 1;
             }
             Ok(())
         };
         while let Some(e) = events.next_event().map_err(read_error)? {
             p.handle_observation(e.source, e.receive_us, e.obs);
-            send(p)?;
-            while let Ok(d) = done_rx.try_recv() {
-                p.complete(d);
-            }
+            send(p, &mut in_flight)?;
             while let Some(o) = p.poll_output() {
                 w.write(&o)?;
             }
             n = progress(bar, events, n);
         }
         p.finish();
-        send(p)?;
+        send(p, &mut in_flight)?;
         Ok(())
     })();
     // The solver ends when the last job is taken; its results follow in order.

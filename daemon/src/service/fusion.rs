@@ -45,6 +45,10 @@ pub trait Core: Send + 'static {
 /// tests (a slow solve).
 pub type Solver = Arc<dyn Fn(WindowJob) -> WindowDone + Send + Sync>;
 
+/// Window jobs sent to the solver thread and not yet back, at most: a window closes every
+/// few seconds or more, so the limit is reached only by a solver that cannot keep up.
+const JOBS_IN_FLIGHT: usize = 8;
+
 /// The default [`Solver`].
 pub fn solver() -> Solver {
     Arc::new(WindowJob::solve)
@@ -97,7 +101,9 @@ impl std::fmt::Debug for Wiring {
 struct Fusion {
     core: Box<dyn Core>,
     /// To the solver thread.
-    jobs: Option<std::sync::mpsc::Sender<WindowJob>>,
+    jobs: Option<std::sync::mpsc::SyncSender<WindowJob>>,
+    /// Jobs sent and not yet back (at most [`JOBS_IN_FLIGHT`]).
+    in_flight: usize,
     /// How a window is solved (here, if the thread is gone).
     solver: Solver,
     events: broadcast::Sender<Event>,
@@ -126,9 +132,20 @@ impl Fusion {
     /// Hands the windows the core has closed to the solver thread (solved here if it is
     /// gone, which only a panic in a solve does).
     fn send_jobs(&mut self) {
-        while let Some(job) = self.core.take_job() {
+        // Beyond the limit, closed windows wait in the core (the channels stay bounded and
+        // this task never blocks on the solver).
+        while self.in_flight < JOBS_IN_FLIGHT || self.jobs.is_none() {
+            let Some(job) = self.core.take_job() else {
+                break;
+            };
             let back = match &self.jobs {
-                Some(tx) => tx.send(job).err().map(|e| e.0),
+                Some(tx) => match tx.try_send(job) {
+                    Ok(()) => {
+                        self.in_flight += 1;
+                        None
+                    }
+                    Err(std::sync::mpsc::TrySendError::Full(j) | std::sync::mpsc::TrySendError::Disconnected(j)) => Some(j),
+                },
                 None => Some(job),
             };
             if let Some(job) = back {
@@ -206,15 +223,16 @@ pub async fn run(w: Wiring) {
         status_interval,
         solver,
     } = w;
-    // The solver thread: jobs in, results out to this task in the order taken.
-    let (job_tx, job_rx) = std::sync::mpsc::channel::<WindowJob>();
-    let (done_tx, mut done_rx) = mpsc::unbounded_channel::<WindowDone>();
+    // The solver thread: jobs in, results out to this task in the order taken. Both queues
+    // hold JOBS_IN_FLIGHT, the most ever sent and not yet back, so neither side waits.
+    let (job_tx, job_rx) = std::sync::mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
+    let (done_tx, mut done_rx) = mpsc::channel::<WindowDone>(JOBS_IN_FLIGHT);
     let on_worker = Arc::clone(&solver);
     let worker = std::thread::Builder::new()
         .name("solve".into())
         .spawn(move || {
             for job in job_rx {
-                if done_tx.send(on_worker(job)).is_err() {
+                if done_tx.blocking_send(on_worker(job)).is_err() {
                     return;
                 }
             }
@@ -229,6 +247,7 @@ pub async fn run(w: Wiring) {
     let mut f = Fusion {
         core,
         jobs,
+        in_flight: 0,
         solver,
         events,
         latest,
@@ -254,6 +273,7 @@ pub async fn run(w: Wiring) {
             _ = shutdown.changed() => break,
             // Before the inputs: a fast replay keeps them always ready.
             Some(done) = done_rx.recv() => {
+                f.in_flight = f.in_flight.saturating_sub(1);
                 f.core.complete(done);
                 f.drain();
             }
@@ -286,11 +306,17 @@ pub async fn run(w: Wiring) {
         f.drain();
     }
     // The windows still solving, and those just closed, are published before the end.
-    f.jobs = None;
-    while let Some(done) = done_rx.recv().await {
+    while f.in_flight > 0 {
+        let Some(done) = done_rx.recv().await else {
+            break;
+        };
+        f.in_flight -= 1;
         f.core.complete(done);
         f.drain();
     }
+    // Any left (the solver thread gone) are solved here.
+    f.jobs = None;
+    f.drain();
 }
 
 #[cfg(test)]

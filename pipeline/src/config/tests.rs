@@ -82,7 +82,7 @@ fn contract_example_parses() {
     assert_eq!(
         c.sources[2].input,
         Input::Replay {
-            path: PathBuf::from("/rigs/rec/nmea.bin"),
+            paths: vec![PathBuf::from("/rigs/rec/nmea.bin")],
             format: ReplayFormat::Auto,
             pace: Pace::Fast
         }
@@ -218,4 +218,49 @@ fn defaults_and_time_options() {
     let c = parse("[window]\nseconds = 60.0\n").expect("ok");
     assert_eq!(c.window.length, WindowLength::Seconds(60.0));
     assert_eq!(c.window.min_frames, 10);
+}
+
+#[test]
+fn replay_takes_a_list_or_a_glob_sorted_by_name() {
+    let dir = std::env::temp_dir().join(format!("starfix-replay-glob-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("logs")).expect("mkdir");
+    // Written out of order: the glob's order is the names'.
+    for name in ["t-03.log", "t-01.log.gz", "t-02.log", "other.txt"] {
+        std::fs::write(dir.join("logs").join(name), b"").expect("write");
+    }
+    let source = |replay: &str| {
+        format!("[[source]]\nname = \"t\"\nrole = \"tracker\"\nprotocol = \"sagitta\"\nreplay = {replay}\n")
+    };
+    let paths = |text: &str| match Config::parse(text, "rig.toml", &dir) {
+        Ok(c) => match &c.sources[0].input {
+            Input::Replay { paths, .. } => Ok(paths.clone()),
+            other => panic!("{other:?}"),
+        },
+        Err(e) => Err(e),
+    };
+    let logs = |names: &[&str]| -> Vec<PathBuf> {
+        names.iter().map(|n| dir.join("logs").join(n)).collect()
+    };
+    assert_eq!(
+        paths(&source("\"logs/t-*.log*\"")).expect("glob"),
+        logs(&["t-01.log.gz", "t-02.log", "t-03.log"])
+    );
+    // A list keeps its order; its entries may be globs; a missing named file is left for
+    // whoever opens it.
+    assert_eq!(
+        paths(&source("[\"logs/t-03.log\", \"logs/t-0[12]*\", \"later.log\"]")).expect("list"),
+        [
+            logs(&["t-03.log", "t-01.log.gz", "t-02.log"]),
+            vec![dir.join("later.log")]
+        ]
+        .concat()
+    );
+    let e = paths(&source("\"logs/none-*.log\"")).expect_err("no match");
+    assert_eq!(e.key, "source[0].replay");
+    assert!(e.reason.contains("none-*.log") && e.reason.contains("matches no file"), "{e}");
+    let e = paths(&source("[]")).expect_err("empty");
+    assert_eq!(e.key, "source[0].replay");
+    let e = paths(&source("[\"a.log\", 3]")).expect_err("not a string");
+    assert_eq!(e.key, "source[0].replay");
+    let _ = std::fs::remove_dir_all(&dir);
 }

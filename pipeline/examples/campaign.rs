@@ -1,0 +1,37 @@
+//! Writes a campaign recording for the whole-process benchmark (`scripts/bench_solve.sh`):
+//! the pipeline bench's rig (5 Hz Sagitta tracker, 20 Hz J1939 SSI2 inclinometer, 1 Hz
+//! stamped NMEA, the paper's noise, Bennett refraction, 300-frame windows) for N hours.
+//!
+//!     cargo run --release -p starfix-pipeline --example campaign -- HOURS DIR
+//!
+//! DIR gets `rig.toml` and `rec/` (as the solve tests write them); `starfix solve --config
+//! DIR/rig.toml` then gives 60 windows per hour.
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use fusion::correct::Refraction;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let (Some(hours), Some(dir)) = (
+        args.first().and_then(|h| h.parse::<usize>().ok()),
+        args.get(1),
+    ) else {
+        eprintln!("usage: campaign HOURS DIR");
+        std::process::exit(2);
+    };
+    let mut rig = support::Rig::zenith();
+    rig.frames = hours * 18_000; // 5 Hz
+    rig.sigma_cross_arcsec = 15.0;
+    rig.sigma_roll_arcsec = 100.0;
+    rig.sigma_accel_ug = 100.0;
+    let red = support::reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    });
+    let rec = support::record(&rig, &red);
+    let dir = std::path::Path::new(dir);
+    let cfg = support::write(dir, &rig, &rec, "[window]\nframes = 300\n");
+    println!("{}", cfg.display());
+}

@@ -1,0 +1,33 @@
+#!/bin/sh
+# Whole-process benchmark of `starfix solve` (issue 13): one-hour and twelve-hour campaign
+# recordings (5 Hz tracker, 20 Hz SSI2, 1 Hz NMEA; 60 windows per hour), timed with
+# hyperfine in one run beside the numpy + pyerfa baselines, and the peak RSS of each
+# length from /usr/bin/time -v. Figures go to docs/performance.md.
+#
+#   scripts/bench_solve.sh [RUNS]        (default 10; needs hyperfine, python3 numpy pyerfa)
+#
+# The recordings are written once into target/campaign/ by the `campaign` example.
+set -eu
+runs=${1:-10}
+root=$(cd "$(dirname "$0")/.." && pwd)
+cd "$root"
+cargo build --release -q -p starfix-daemon --bin starfix
+cargo build --release -q -p starfix-pipeline --example campaign
+bin=target/release/starfix
+for h in 1 12; do
+    [ -f "target/campaign/h$h/rig.toml" ] || target/release/examples/campaign "$h" "target/campaign/h$h" >/dev/null
+done
+echo "host: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)"
+hyperfine --warmup 2 --runs "$runs" -N \
+    -n "starfix solve 1 h" "$bin solve --quiet --config target/campaign/h1/rig.toml" \
+    -n "starfix solve 1 h --serial" "$bin solve --quiet --serial --config target/campaign/h1/rig.toml" \
+    -n "numpy_minimal.py" "python3 scripts/numpy_minimal.py" \
+    -n "numpy_reference.py" "python3 scripts/numpy_reference.py"
+hyperfine --warmup 1 --runs "$(( (runs + 1) / 2 ))" -N \
+    -n "starfix solve 1 h" "$bin solve --quiet --config target/campaign/h1/rig.toml" \
+    -n "starfix solve 12 h" "$bin solve --quiet --config target/campaign/h12/rig.toml"
+for h in 1 12; do
+    /usr/bin/time -f "peak RSS, $h h: %M KiB (%e s wall, %U s user, %S s sys)" \
+        "$bin" solve --quiet --config "target/campaign/h$h/rig.toml" >/dev/null
+done
+echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
