@@ -927,7 +927,17 @@ mod tests {
         // read past 40 only once 40 was next), keyed at that point.
         assert_eq!(
             got,
-            [(0, 0), (0, 15), (0, 20), (1, 30), (0, 30), (0, 40), (1, 45), (0, 50), (0, 60)]
+            [
+                (0, 0),
+                (0, 15),
+                (0, 20),
+                (1, 30),
+                (0, 30),
+                (0, 40),
+                (1, 45),
+                (0, 50),
+                (0, 60)
+            ]
         );
         let lanes: Vec<&VecLane> = m.lanes().collect();
         assert_eq!((lanes[0].late, lanes[1].late), (1, 0));

@@ -155,7 +155,11 @@ fn windows_solved_as_jobs_out_of_order_give_the_inline_outputs() {
     let inline: Vec<String> = solve(&cfg).iter().map(|v| v.to_string()).collect();
     let jobs: Vec<String> = solve_by_jobs(&cfg)
         .iter()
-        .map(|s| serde_json::from_str::<serde_json::Value>(s).expect("json").to_string())
+        .map(|s| {
+            serde_json::from_str::<serde_json::Value>(s)
+                .expect("json")
+                .to_string()
+        })
         .collect();
     assert_eq!(inline.len(), 6, "{inline:#?}");
     assert!(inline.iter().any(|o| o.contains("\"WINDOW\"")));

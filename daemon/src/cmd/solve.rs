@@ -133,7 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Moves the progress bar every 4096 events (reading the position costs little, drawing
 /// does; the bar rate-limits its own drawing).
 fn progress(bar: &indicatif::ProgressBar, events: &Events, n: u32) -> u32 {
-    if n % 4096 == 0 && !bar.is_hidden() {
+    if n.is_multiple_of(4096) && !bar.is_hidden() {
         bar.set_position(events.lanes().map(|l| l.files.disk_read()).sum());
     }
     n.wrapping_add(1)

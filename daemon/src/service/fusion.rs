@@ -144,7 +144,10 @@ impl Fusion {
                         self.in_flight += 1;
                         None
                     }
-                    Err(std::sync::mpsc::TrySendError::Full(j) | std::sync::mpsc::TrySendError::Disconnected(j)) => Some(j),
+                    Err(
+                        std::sync::mpsc::TrySendError::Full(j)
+                        | std::sync::mpsc::TrySendError::Disconnected(j),
+                    ) => Some(j),
                 },
                 None => Some(job),
             };

@@ -18,9 +18,9 @@
 use std::path::PathBuf;
 use std::time::{Duration, SystemTime};
 
+use pipeline::recording::{Files, CHUNK};
 use protocols::candump::CandumpDecoder;
 use protocols::{Decoder, Observation, TimeScale};
-use pipeline::recording::{Files, CHUNK};
 use tokio::sync::mpsc;
 
 use super::{posix_us, SourceCtx};

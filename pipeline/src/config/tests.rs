@@ -248,7 +248,10 @@ fn replay_takes_a_list_or_a_glob_sorted_by_name() {
     // A list keeps its order; its entries may be globs; a missing named file is left for
     // whoever opens it.
     assert_eq!(
-        paths(&source("[\"logs/t-03.log\", \"logs/t-0[12]*\", \"later.log\"]")).expect("list"),
+        paths(&source(
+            "[\"logs/t-03.log\", \"logs/t-0[12]*\", \"later.log\"]"
+        ))
+        .expect("list"),
         [
             logs(&["t-03.log", "t-01.log.gz", "t-02.log"]),
             vec![dir.join("later.log")]
@@ -257,7 +260,10 @@ fn replay_takes_a_list_or_a_glob_sorted_by_name() {
     );
     let e = paths(&source("\"logs/none-*.log\"")).expect_err("no match");
     assert_eq!(e.key, "source[0].replay");
-    assert!(e.reason.contains("none-*.log") && e.reason.contains("matches no file"), "{e}");
+    assert!(
+        e.reason.contains("none-*.log") && e.reason.contains("matches no file"),
+        "{e}"
+    );
     let e = paths(&source("[]")).expect_err("empty");
     assert_eq!(e.key, "source[0].replay");
     let e = paths(&source("[\"a.log\", 3]")).expect_err("not a string");
