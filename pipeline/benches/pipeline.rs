@@ -20,7 +20,6 @@
 mod support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use fusion::correct::Refraction;
 use pipeline::config::Config;
 use pipeline::recording;
 use pipeline::{Pipeline, Settings};
@@ -51,18 +50,7 @@ fn solve_all(cfg: &Config) -> usize {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut rig = support::Rig::zenith();
-    rig.frames = 18_000; // one hour at 5 Hz
-    rig.sigma_cross_arcsec = 15.0;
-    rig.sigma_roll_arcsec = 100.0;
-    rig.sigma_accel_ug = 100.0;
-    let red = support::reducer(Refraction::Bennett {
-        pressure_kpa: 101.0,
-        temperature_c: 10.0,
-    });
-    let rec = support::record(&rig, &red);
-    let dir = support::scratch("bench-hour");
-    let path = support::write(&dir, &rig, &rec, "[window]\nframes = 300\n");
+    let path = support::campaign(1, &support::scratch("bench-hour"));
     let cfg = Config::load(&path).expect("config");
     let mut g = c.benchmark_group("solve");
     g.sample_size(10);

@@ -10,8 +10,6 @@
 #[path = "../tests/support/mod.rs"]
 mod support;
 
-use fusion::correct::Refraction;
-
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let (Some(hours), Some(dir)) = (
@@ -21,17 +19,6 @@ fn main() {
         eprintln!("usage: campaign HOURS DIR");
         std::process::exit(2);
     };
-    let mut rig = support::Rig::zenith();
-    rig.frames = hours * 18_000; // 5 Hz
-    rig.sigma_cross_arcsec = 15.0;
-    rig.sigma_roll_arcsec = 100.0;
-    rig.sigma_accel_ug = 100.0;
-    let red = support::reducer(Refraction::Bennett {
-        pressure_kpa: 101.0,
-        temperature_c: 10.0,
-    });
-    let rec = support::record(&rig, &red);
-    let dir = std::path::Path::new(dir);
-    let cfg = support::write(dir, &rig, &rec, "[window]\nframes = 300\n");
+    let cfg = support::campaign(hours, std::path::Path::new(dir));
     println!("{}", cfg.display());
 }

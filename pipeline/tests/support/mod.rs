@@ -396,6 +396,22 @@ time_latency_s = 0.05
     path
 }
 
+/// The benchmarks' campaign rig (the paper's noise, Bennett refraction, 300-frame
+/// windows) for `hours` at 5 Hz, written into `dir`: the config path.
+pub fn campaign(hours: usize, dir: &Path) -> PathBuf {
+    let mut rig = Rig::zenith();
+    rig.frames = hours * 18_000;
+    rig.sigma_cross_arcsec = 15.0;
+    rig.sigma_roll_arcsec = 100.0;
+    rig.sigma_accel_ug = 100.0;
+    let red = reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    });
+    let rec = record(&rig, &red);
+    write(dir, &rig, &rec, "[window]\nframes = 300\n")
+}
+
 /// A fresh scratch directory under the target dir.
 pub fn scratch(name: &str) -> PathBuf {
     // Set for tests and benches; the campaign example (no such variable) uses the system's.
