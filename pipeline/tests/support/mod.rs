@@ -413,9 +413,28 @@ time_latency_s = 0.05
     path
 }
 
+/// The benchmarks' campaign rig (the paper's noise, Bennett refraction, 300-frame
+/// windows) for `hours` at 5 Hz, written into `dir`: the config path.
+pub fn campaign(hours: usize, dir: &Path) -> PathBuf {
+    let mut rig = Rig::zenith();
+    rig.frames = hours * 18_000;
+    rig.sigma_cross_arcsec = 15.0;
+    rig.sigma_roll_arcsec = 100.0;
+    rig.sigma_accel_ug = 100.0;
+    let red = reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    });
+    let rec = record(&rig, &red);
+    write(dir, &rig, &rec, "[window]\nframes = 300\n")
+}
+
 /// A fresh scratch directory under the target dir.
 pub fn scratch(name: &str) -> PathBuf {
-    let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    // Set for tests and benches; the campaign example (no such variable) uses the system's.
+    let base = option_env!("CARGO_TARGET_TMPDIR")
+        .map_or_else(std::env::temp_dir, PathBuf::from)
+        .join(name);
     let _ = std::fs::remove_dir_all(&base);
     std::fs::create_dir_all(&base).expect("mkdir");
     base
@@ -436,32 +455,14 @@ pub fn run_pipeline(
     reducer: std::sync::Arc<Reducer>,
     mut at: impl FnMut(usize, &mut pipeline::Pipeline),
 ) -> Vec<serde_json::Value> {
-    use pipeline::config::{Config, Input};
+    use pipeline::config::Config;
     let cfg = Config::load(config).expect("config");
-    let mut per = Vec::new();
-    for (i, s) in cfg.sources.iter().enumerate() {
-        let mut d =
-            pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys).expect("decoder");
-        let Input::Replay { path, format, .. } = &s.input else {
-            panic!("not a replay source")
-        };
-        let (ev, _) = pipeline::recording::read_file(
-            path,
-            i,
-            *format,
-            s.transport(),
-            &s.filters,
-            reducer.earth().leaps(),
-            &mut d,
-            &mut |_| {},
-        )
-        .expect("read");
-        per.push(ev);
-    }
+    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
     let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
     let mut out = Vec::new();
     let mut k = 0;
-    for e in pipeline::recording::merge(per) {
+    for e in events {
+        let e = e.expect("read");
         if matches!(e.obs, protocols::Observation::Attitude(_)) {
             at(k, &mut p);
             k += 1;
