@@ -939,12 +939,10 @@ impl WindowJob {
             flags,
             cov_white: flat(s.scatter.model_white),
             cov_level: flat(level),
-            calibration: settings
-                .calibration
-                .map(|c| crate::fixout::Calibration {
-                    tilt_offset_arcsec: c.tilt_offset_arcsec,
-                    sigma_arcsec: c.sigma_arcsec,
-                }),
+            calibration: settings.calibration.map(|c| crate::fixout::Calibration {
+                tilt_offset_arcsec: c.tilt_offset_arcsec,
+                sigma_arcsec: c.sigma_arcsec,
+            }),
         };
         Output::Fix(Box::new(fix))
     }
