@@ -248,6 +248,55 @@ fn the_plot_of_a_long_window_shows_the_attitude_dependence() {
 }
 
 #[test]
+fn with_two_faces_the_plot_has_the_session_row_on_its_own_axes() {
+    // Issue 15 (once sessions exist): the two-face curves beside the single-face ones.
+    let cfg = write("rig300-2f.toml", &RIG.replace("frames = 1", "frames = 300"));
+    let svg_path = cfg.with_file_name("fig5-300-2f.svg");
+    let out = budget(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+        "--two-face",
+        "--plot",
+        svg_path.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).expect("json");
+    let single = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["source"] == "all")
+        .unwrap()["sigma_n_m"]
+        .as_f64()
+        .unwrap();
+    let two = v["two_face"]["sigma_n_m"].as_f64().expect("two_face σN");
+    // The session removes the body-fixed bias: well under a window's σ (error-model §6).
+    assert!(two < 0.5 * single, "{two} vs {single}");
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    let texts = svg_texts(&svg);
+    assert!(
+        texts.iter().any(|(_, t)| t.contains("two faces")),
+        "no two-face row"
+    );
+    // Six curves a row, and the second row's y axes fitted to the session's σ: some y tick
+    // lies below half the single-face σ (on a shared axis the first row would be flat).
+    assert_eq!(svg_polylines(&svg, 2).len(), 12);
+    let low_ticks = texts
+        .iter()
+        .filter(|(a, _)| a.contains("text-anchor=\"end\""))
+        .filter_map(|(_, t)| t.parse::<f64>().ok())
+        .filter(|t| *t < 0.5 * single)
+        .count();
+    assert!(low_ticks > 0, "no y tick of the two-face row");
+}
+
+#[test]
 fn configuration_errors_exit_78_naming_file_and_key() {
     let no_budget = write("nobudget.toml", RIG.split("[budget]").next().unwrap());
     let out = budget(&["--config", no_budget.to_str().unwrap(), "--json"]);

@@ -260,13 +260,7 @@ pub fn sweep(
     angles_deg
         .iter()
         .map(|&a| {
-            let mut r = *rig;
-            match axis {
-                Axis::Roll => r.tilt.roll = a.to_radians(),
-                Axis::Pitch => r.tilt.pitch = a.to_radians(),
-                Axis::Azimuth => r.azimuth = a.to_radians(),
-            }
-            let s = Sigmas::of(&covariance::propagate(&r, spec, avg)?.total);
+            let s = Sigmas::of(&covariance::propagate(&at_angle(rig, axis, a), spec, avg)?.total);
             Ok(SweepPoint {
                 angle_deg: a,
                 sigma_n_m: s.north_m,
@@ -274,6 +268,39 @@ pub fn sweep(
             })
         })
         .collect()
+}
+
+/// [`sweep`] for a two-face session ([`two_face`]): at each angle, one window at that
+/// attitude and one turned 180° in azimuth, adjusted.
+pub fn sweep_two_face(
+    rig: &Rig,
+    spec: &ErrorSpec,
+    avg: Averaging,
+    axis: Axis,
+    angles_deg: &[f64],
+) -> Result<Vec<SweepPoint>, Error> {
+    angles_deg
+        .iter()
+        .map(|&a| {
+            let t = two_face(&at_angle(rig, axis, a), spec, avg)?;
+            Ok(SweepPoint {
+                angle_deg: a,
+                sigma_n_m: t.sigma_n_m,
+                sigma_e_m: t.sigma_e_m,
+            })
+        })
+        .collect()
+}
+
+/// `rig` with the swept angle set to `a` degrees.
+fn at_angle(rig: &Rig, axis: Axis, a: f64) -> Rig {
+    let mut r = *rig;
+    match axis {
+        Axis::Roll => r.tilt.roll = a.to_radians(),
+        Axis::Pitch => r.tilt.pitch = a.to_radians(),
+        Axis::Azimuth => r.azimuth = a.to_radians(),
+    }
+    r
 }
 
 /// What a two-face session buys: one window at the rig's azimuth and one turned 180°,

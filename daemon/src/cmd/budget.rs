@@ -33,7 +33,8 @@ pub struct Args {
     /// Seed of the Monte Carlo generator (the same seed gives the same numbers).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Draw the Fig. 5 curves (σN, σE against roll, pitch and azimuth) to FILE.svg or FILE.png.
+    /// Draw the Fig. 5 curves (σN, σE against roll, pitch and azimuth) to FILE.svg or FILE.png;
+    /// with `--two-face`, the two-face session's curves in a second row.
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
     /// Also what a two-face session buys (one window at the azimuth, one turned 180°, the
@@ -212,7 +213,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
 
     if let Some(path) = &args.plot {
-        let fig = fig5(&s).map_err(as_config)?;
+        let fig = fig5(&s, args.two_face).map_err(as_config)?;
         plot::fig5(path, &fig)?;
         if !args.json {
             println!("plot: {}", path.display());
@@ -259,7 +260,9 @@ fn print_table(s: &Setup, rows: &[Row], mc: Option<usize>) {
 
 /// The figure: its title states the window and the error configuration, so a plot read on
 /// its own says what it is; one row of single-face panels.
-fn fig5(s: &Setup) -> Result<Figure, fusion::Error> {
+/// The figure: the single-face row, and with `--two-face` the two-face session's row under it
+/// (its own y axes: its σ is a fraction of a window's, which would flatten the first row).
+fn fig5(s: &Setup, two_face: bool) -> Result<Figure, fusion::Error> {
     let e = &s.spec;
     let window = match s.avg.frames {
         1 => "one frame".to_string(),
@@ -279,17 +282,30 @@ fn fig5(s: &Setup) -> Result<Figure, fusion::Error> {
             s.rig.lat.to_degrees(),
             s.rig.lon.to_degrees(),
         ),
-        rows: vec![PanelRow {
-            label: "single face".into(),
-            panels: fig5_panels(s)?,
-        }],
+        rows: {
+            let mut rows = vec![PanelRow {
+                label: "single face".into(),
+                panels: fig5_panels(s, budget::sweep)?,
+            }];
+            if two_face {
+                rows.push(PanelRow {
+                    label: "two faces (180° apart, bias estimated)".into(),
+                    panels: fig5_panels(s, budget::sweep_two_face)?,
+                });
+            }
+            rows
+        },
     })
 }
+
+/// A sweep of the σ over one angle ([`budget::sweep`] or [`budget::sweep_two_face`]).
+type Sweep =
+    fn(&Rig, &ErrorSpec, Averaging, Axis, &[f64]) -> Result<Vec<budget::SweepPoint>, fusion::Error>;
 
 /// The paper's three panels: roll at pitch 0 and azimuth 0; pitch at roll 0 and azimuth 0;
 /// azimuth at roll 10° and pitch 15° (Fig. 5, lower panel). Position, mount, errors and frames
 /// from the configuration.
-fn fig5_panels(s: &Setup) -> Result<Vec<Panel>, fusion::Error> {
+fn fig5_panels(s: &Setup, sweep: Sweep) -> Result<Vec<Panel>, fusion::Error> {
     let tilt_axis: Vec<f64> = (-60..=60).map(f64::from).collect();
     let az_axis: Vec<f64> = (-90..=90).map(|a| f64::from(a) * 2.0).collect();
     let mut level = s.rig;
@@ -301,7 +317,7 @@ fn fig5_panels(s: &Setup) -> Result<Vec<Panel>, fusion::Error> {
         Ok(Panel {
             title: title.into(),
             x_label: x.into(),
-            points: budget::sweep(rig, &s.spec, s.avg, axis, angles)?,
+            points: sweep(rig, &s.spec, s.avg, axis, angles)?,
         })
     };
     Ok(vec![
