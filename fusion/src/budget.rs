@@ -257,17 +257,10 @@ pub fn sweep(
     axis: Axis,
     angles_deg: &[f64],
 ) -> Result<Vec<SweepPoint>, Error> {
-    angles_deg
-        .iter()
-        .map(|&a| {
-            let s = Sigmas::of(&covariance::propagate(&at_angle(rig, axis, a), spec, avg)?.total);
-            Ok(SweepPoint {
-                angle_deg: a,
-                sigma_n_m: s.north_m,
-                sigma_e_m: s.east_m,
-            })
-        })
-        .collect()
+    sweep_with(rig, axis, angles_deg, |r| {
+        let s = Sigmas::of(&covariance::propagate(r, spec, avg)?.total);
+        Ok((s.north_m, s.east_m))
+    })
 }
 
 /// [`sweep`] for a two-face session ([`two_face`]): at each angle, one window at that
@@ -279,14 +272,27 @@ pub fn sweep_two_face(
     axis: Axis,
     angles_deg: &[f64],
 ) -> Result<Vec<SweepPoint>, Error> {
+    sweep_with(rig, axis, angles_deg, |r| {
+        let t = two_face(r, spec, avg)?;
+        Ok((t.sigma_n_m, t.sigma_e_m))
+    })
+}
+
+/// `sigma(rig at angle)` → (σN, σE) over the swept angles.
+fn sweep_with(
+    rig: &Rig,
+    axis: Axis,
+    angles_deg: &[f64],
+    sigma: impl Fn(&Rig) -> Result<(f64, f64), Error>,
+) -> Result<Vec<SweepPoint>, Error> {
     angles_deg
         .iter()
         .map(|&a| {
-            let t = two_face(&at_angle(rig, axis, a), spec, avg)?;
+            let (n, e) = sigma(&at_angle(rig, axis, a))?;
             Ok(SweepPoint {
                 angle_deg: a,
-                sigma_n_m: t.sigma_n_m,
-                sigma_e_m: t.sigma_e_m,
+                sigma_n_m: n,
+                sigma_e_m: e,
             })
         })
         .collect()
