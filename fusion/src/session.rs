@@ -180,7 +180,8 @@ pub fn calibrated_covariance(
 fn invert2(m: &Matrix2<f64>, what: &'static str) -> Result<Matrix2<f64>, Error> {
     m.try_inverse()
         .filter(|i| i.iter().all(|v| v.is_finite()))
-        .ok_or(Error::InvalidInput {
+        // Lazily: the message is built only on failure (eagerly it was most of a session's cost).
+        .ok_or_else(|| Error::InvalidInput {
             what,
             reason: format!("covariance {m:?} is singular"),
         })
@@ -211,10 +212,6 @@ fn invert_separable(info: &Matrix4<f64>) -> Result<Matrix4<f64>, Error> {
     })
 }
 
-fn mean_of(ws: &[Window], f: impl Fn(&Window) -> Matrix2<f64>) -> Matrix2<f64> {
-    ws.iter().map(f).sum::<Matrix2<f64>>() / ws.len().max(1) as f64
-}
-
 fn to_position(reference: &Solution, p: &Vector2<f64>) -> (f64, f64) {
     (
         reference.lat + p.x / EARTH_RADIUS_M,
@@ -237,143 +234,211 @@ pub fn adjust(
     known: Option<(f64, f64)>,
     prior: &Vector2<f64>,
 ) -> Result<Adjustment, Error> {
-    let Some(first) = windows.first() else {
-        return Err(Error::EmptyWindow("a session needs at least one window"));
-    };
-    let reference = first.solution;
-    let winv = windows
-        .iter()
-        .map(|w| invert2(&w.white, "window white covariance"))
-        .collect::<Result<Vec<_>, _>>()?;
-    let level = mean_of(windows, |w| w.level);
-    let n = windows.len();
-    let mode = match (known, faces) {
-        (Some(_), _) => Mode::KnownPoint,
-        (None, f) if f >= 2 => Mode::Faces,
-        _ => Mode::SingleFace,
-    };
-    let q_of = |w: &Window, b: &Vector2<f64>| -> Result<Vector2<f64>, Error> {
-        let s = corrected(&w.solution, &w.tilt, mount, b)?;
-        Ok(offset(&s, &reference).fixed_rows::<2>(0).into_owned())
-    };
-    let design = |w: &Window, b: &Vector2<f64>| -> Result<Matrix2<f64>, Error> {
-        let s = corrected(&w.solution, &w.tilt, mount, b)?;
-        let t = Tilt {
-            roll: w.tilt.roll - b.x,
-            pitch: w.tilt.pitch - b.y,
-        };
-        // q(b + δ) ≈ q(b) − D δ (D: a tilt added; b is removed).
-        Ok(-tilt_design(&s, &t, mount)?.fixed_rows::<2>(0).into_owned())
-    };
-
-    let mut b = *prior;
-    let (p, cov, bias_cov) = match mode {
-        Mode::SingleFace => {
-            let info: Matrix2<f64> = winv.iter().sum();
-            let c = invert2(&info, "session information")?;
-            let mut rhs = Vector2::zeros();
-            for (w, wi) in windows.iter().zip(&winv) {
-                rhs += wi * q_of(w, &b)?;
-            }
-            (c * rhs, c + mean_of(windows, |w| w.bias), None)
-        }
-        Mode::Faces => {
-            let mut p = Vector2::zeros();
-            let mut c = Matrix4::zeros();
-            for _ in 0..6 {
-                let mut info = Matrix4::<f64>::zeros();
-                let mut rhs = Vector4::<f64>::zeros();
-                for (w, wi) in windows.iter().zip(&winv) {
-                    // Unknowns (p, δ) with q_i(b + δ) ≈ q_i(b) + J_i δ = p, J_i = ∂q/∂b:
-                    // the observation q_i(b) = p − J_i δ, the row [I, −J_i].
-                    let j = design(w, &b)?;
-                    let mut a = SMatrix::<f64, 2, 4>::zeros();
-                    a.fixed_view_mut::<2, 2>(0, 0)
-                        .copy_from(&Matrix2::identity());
-                    a.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-j));
-                    info += a.transpose() * wi * a;
-                    rhs += a.transpose() * wi * q_of(w, &b)?;
-                }
-                c = invert_separable(&info)?;
-                let x = c * rhs;
-                p = x.fixed_rows::<2>(0).into_owned();
-                let step = x.fixed_rows::<2>(2).into_owned();
-                b += step;
-                if step.norm() < 1e-13 {
-                    break;
-                }
-            }
-            (
-                p,
-                c.fixed_view::<2, 2>(0, 0).into_owned() + level,
-                Some(c.fixed_view::<2, 2>(2, 2).into_owned()),
-            )
-        }
-        Mode::KnownPoint => {
-            let (klat, klon) = known.unwrap_or((reference.lat, reference.lon));
-            let pk = offset(
-                &Solution {
-                    lat: klat,
-                    lon: klon,
-                    azimuth: reference.azimuth,
-                },
-                &reference,
-            )
-            .fixed_rows::<2>(0)
-            .into_owned();
-            let mut c = Matrix2::zeros();
-            let mut g = Matrix2::zeros();
-            for _ in 0..6 {
-                let mut info = Matrix2::<f64>::zeros();
-                let mut rhs = Vector2::<f64>::zeros();
-                let mut jw = Matrix2::<f64>::zeros();
-                for (w, wi) in windows.iter().zip(&winv) {
-                    // q_i(b) − p_known = −J_i δ: δ = −(Σ JᵀW⁻¹J)⁻¹ Σ JᵀW⁻¹ (q_i − p_known).
-                    let j = design(w, &b)?;
-                    info += j.transpose() * wi * j;
-                    rhs += j.transpose() * wi * (q_of(w, &b)? - pk);
-                    jw += j.transpose() * wi;
-                }
-                c = invert2(&info, "known-point information")?;
-                let step = -(c * rhs);
-                // Error of δ from an error e common to every window: −C Σ JᵀW⁻¹ e.
-                g = -(c * jw);
-                b += step;
-                if step.norm() < 1e-13 {
-                    break;
-                }
-            }
-            (pk, level, Some(c + g * level * g.transpose()))
-        }
-    };
-
-    let mut residuals = Vec::with_capacity(n);
-    let mut chi2_per_window = Vec::with_capacity(n);
-    for (w, wi) in windows.iter().zip(&winv) {
-        let r = q_of(w, &b)? - p;
-        chi2_per_window.push((r.transpose() * wi * r)[(0, 0)]);
-        residuals.push(r);
+    let mut session = Session::new(*mount, *prior);
+    for w in windows {
+        session.push(*w)?;
     }
-    let chi2: f64 = chi2_per_window.iter().sum();
-    let unknowns = match mode {
-        Mode::Faces => 4,
-        Mode::KnownPoint | Mode::SingleFace => 2,
-    };
-    let dof = (2 * n).saturating_sub(unknowns);
-    let (lat, lon) = to_position(&reference, &p);
-    Ok(Adjustment {
-        mode,
-        lat,
-        lon,
-        cov: (cov + cov.transpose()) * 0.5,
-        bias: (mode != Mode::SingleFace).then_some(b),
-        bias_cov: bias_cov.map(|m| (m + m.transpose()) * 0.5),
-        residuals,
-        chi2_per_window,
-        chi2,
-        dof,
-        consistency: Consistency::test(chi2, dof),
-    })
+    session.adjust(faces, known)
+}
+
+/// A session's windows with what every later adjustment of it needs computed once, as each
+/// window arrives: its inverse white covariance, its position at the prior bias, and the
+/// running sums of the single-face mean. A session that gains a window each minute for
+/// months is re-adjusted after every window; [`Mode::SingleFace`] then costs no solve per
+/// window already in ([`adjust`] over n windows n times was quadratic in solves). The
+/// other modes relinearise at a moving bias and re-solve every window (their sessions are
+/// a few faces of minutes each).
+#[derive(Debug, Clone)]
+pub struct Session {
+    mount: Mount,
+    prior: Vector2<f64>,
+    windows: Vec<Window>,
+    /// Per window, W⁻¹.
+    winv: Vec<Matrix2<f64>>,
+    /// Per window, `q(prior)` against the first window's solution.
+    q_prior: Vec<Vector2<f64>>,
+    /// Σ W⁻¹, Σ W⁻¹ q(prior), Σ level, Σ bias (summed in window order, as [`adjust`] did).
+    info: Matrix2<f64>,
+    rhs: Vector2<f64>,
+    level: Matrix2<f64>,
+    bias: Matrix2<f64>,
+}
+
+impl Session {
+    /// An empty session of a rig with `mount` and the known tilt bias `prior` (see [`adjust`]).
+    pub fn new(mount: Mount, prior: Vector2<f64>) -> Self {
+        Session {
+            mount,
+            prior,
+            windows: Vec::new(),
+            winv: Vec::new(),
+            q_prior: Vec::new(),
+            info: Matrix2::zeros(),
+            rhs: Vector2::zeros(),
+            level: Matrix2::zeros(),
+            bias: Matrix2::zeros(),
+        }
+    }
+
+    /// The windows so far, in order.
+    pub fn windows(&self) -> &[Window] {
+        &self.windows
+    }
+
+    /// Adds a window. Errors (the session unchanged): a singular white covariance, or a
+    /// solve that fails at the prior bias.
+    pub fn push(&mut self, w: Window) -> Result<(), Error> {
+        let wi = invert2(&w.white, "window white covariance")?;
+        let reference = self.windows.first().unwrap_or(&w).solution;
+        let s = corrected(&w.solution, &w.tilt, &self.mount, &self.prior)?;
+        let q = offset(&s, &reference).fixed_rows::<2>(0).into_owned();
+        self.info += wi;
+        self.rhs += wi * q;
+        self.level += w.level;
+        self.bias += w.bias;
+        self.windows.push(w);
+        self.winv.push(wi);
+        self.q_prior.push(q);
+        Ok(())
+    }
+
+    /// Adjusts the session as [`adjust`] does.
+    pub fn adjust(&self, faces: usize, known: Option<(f64, f64)>) -> Result<Adjustment, Error> {
+        let windows = &self.windows[..];
+        let Some(first) = windows.first() else {
+            return Err(Error::EmptyWindow("a session needs at least one window"));
+        };
+        let (mount, prior) = (&self.mount, &self.prior);
+        let reference = first.solution;
+        let winv = &self.winv;
+        let n = windows.len();
+        let level = self.level / n as f64;
+        let mode = match (known, faces) {
+            (Some(_), _) => Mode::KnownPoint,
+            (None, f) if f >= 2 => Mode::Faces,
+            _ => Mode::SingleFace,
+        };
+        let q_of = |i: usize, w: &Window, b: &Vector2<f64>| -> Result<Vector2<f64>, Error> {
+            if b == prior {
+                return Ok(self.q_prior[i]);
+            }
+            let s = corrected(&w.solution, &w.tilt, mount, b)?;
+            Ok(offset(&s, &reference).fixed_rows::<2>(0).into_owned())
+        };
+        let design = |w: &Window, b: &Vector2<f64>| -> Result<Matrix2<f64>, Error> {
+            let s = corrected(&w.solution, &w.tilt, mount, b)?;
+            let t = Tilt {
+                roll: w.tilt.roll - b.x,
+                pitch: w.tilt.pitch - b.y,
+            };
+            // q(b + δ) ≈ q(b) − D δ (D: a tilt added; b is removed).
+            Ok(-tilt_design(&s, &t, mount)?.fixed_rows::<2>(0).into_owned())
+        };
+
+        let mut b = *prior;
+        let (p, cov, bias_cov) = match mode {
+            Mode::SingleFace => {
+                let c = invert2(&self.info, "session information")?;
+                (c * self.rhs, c + self.bias / n as f64, None)
+            }
+            Mode::Faces => {
+                let mut p = Vector2::zeros();
+                let mut c = Matrix4::zeros();
+                for _ in 0..6 {
+                    let mut info = Matrix4::<f64>::zeros();
+                    let mut rhs = Vector4::<f64>::zeros();
+                    for (i, (w, wi)) in windows.iter().zip(winv).enumerate() {
+                        // Unknowns (p, δ) with q_i(b + δ) ≈ q_i(b) + J_i δ = p, J_i = ∂q/∂b:
+                        // the observation q_i(b) = p − J_i δ, the row [I, −J_i].
+                        let j = design(w, &b)?;
+                        let mut a = SMatrix::<f64, 2, 4>::zeros();
+                        a.fixed_view_mut::<2, 2>(0, 0)
+                            .copy_from(&Matrix2::identity());
+                        a.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-j));
+                        info += a.transpose() * wi * a;
+                        rhs += a.transpose() * wi * q_of(i, w, &b)?;
+                    }
+                    c = invert_separable(&info)?;
+                    let x = c * rhs;
+                    p = x.fixed_rows::<2>(0).into_owned();
+                    let step = x.fixed_rows::<2>(2).into_owned();
+                    b += step;
+                    if step.norm() < 1e-13 {
+                        break;
+                    }
+                }
+                (
+                    p,
+                    c.fixed_view::<2, 2>(0, 0).into_owned() + level,
+                    Some(c.fixed_view::<2, 2>(2, 2).into_owned()),
+                )
+            }
+            Mode::KnownPoint => {
+                let (klat, klon) = known.unwrap_or((reference.lat, reference.lon));
+                let pk = offset(
+                    &Solution {
+                        lat: klat,
+                        lon: klon,
+                        azimuth: reference.azimuth,
+                    },
+                    &reference,
+                )
+                .fixed_rows::<2>(0)
+                .into_owned();
+                let mut c = Matrix2::zeros();
+                let mut g = Matrix2::zeros();
+                for _ in 0..6 {
+                    let mut info = Matrix2::<f64>::zeros();
+                    let mut rhs = Vector2::<f64>::zeros();
+                    let mut jw = Matrix2::<f64>::zeros();
+                    for (i, (w, wi)) in windows.iter().zip(winv).enumerate() {
+                        // q_i(b) − p_known = −J_i δ: δ = −(Σ JᵀW⁻¹J)⁻¹ Σ JᵀW⁻¹ (q_i − p_known).
+                        let j = design(w, &b)?;
+                        info += j.transpose() * wi * j;
+                        rhs += j.transpose() * wi * (q_of(i, w, &b)? - pk);
+                        jw += j.transpose() * wi;
+                    }
+                    c = invert2(&info, "known-point information")?;
+                    let step = -(c * rhs);
+                    // Error of δ from an error e common to every window: −C Σ JᵀW⁻¹ e.
+                    g = -(c * jw);
+                    b += step;
+                    if step.norm() < 1e-13 {
+                        break;
+                    }
+                }
+                (pk, level, Some(c + g * level * g.transpose()))
+            }
+        };
+
+        let mut residuals = Vec::with_capacity(n);
+        let mut chi2_per_window = Vec::with_capacity(n);
+        for (i, (w, wi)) in windows.iter().zip(winv).enumerate() {
+            let r = q_of(i, w, &b)? - p;
+            chi2_per_window.push((r.transpose() * wi * r)[(0, 0)]);
+            residuals.push(r);
+        }
+        let chi2: f64 = chi2_per_window.iter().sum();
+        let unknowns = match mode {
+            Mode::Faces => 4,
+            Mode::KnownPoint | Mode::SingleFace => 2,
+        };
+        let dof = (2 * n).saturating_sub(unknowns);
+        let (lat, lon) = to_position(&reference, &p);
+        Ok(Adjustment {
+            mode,
+            lat,
+            lon,
+            cov: (cov + cov.transpose()) * 0.5,
+            bias: (mode != Mode::SingleFace).then_some(b),
+            bias_cov: bias_cov.map(|m| (m + m.transpose()) * 0.5),
+            residuals,
+            chi2_per_window,
+            chi2,
+            dof,
+            consistency: Consistency::test(chi2, dof),
+        })
+    }
 }
 
 #[cfg(test)]

@@ -52,20 +52,37 @@ impl LoadError {
 /// Reads `[eop]`'s files and builds the reducer with `refraction` (what a SIGHUP reload calls;
 /// blocking file I/O and a parse of ~0.1 s, so off the service's async threads).
 pub fn load(eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
-    let cannot = |p: &std::path::Path, key, e: std::io::Error| LoadError {
+    load_with(load_leaps(eop)?, eop, refraction)
+}
+
+fn cannot(p: &std::path::Path, key: &'static str, e: std::io::Error) -> LoadError {
+    LoadError {
         file: p.to_path_buf(),
         key,
         line: None,
         reason: format!("cannot read: {e}"),
-    };
-    let leaps = match &eop.leap_seconds {
+    }
+}
+
+/// The leap-second table `[eop] leap_seconds` names (the built-in one without it): all a
+/// recording's time keys need, small and quick to read, so `starfix solve` starts reading
+/// while [`load_with`] parses the larger EOP file on another thread.
+pub fn load_leaps(eop: &Eop) -> Result<fusion::time::LeapTable, LoadError> {
+    match &eop.leap_seconds {
         Some(p) => {
             let t = std::fs::read_to_string(p).map_err(|e| cannot(p, "eop.leap_seconds", e))?;
-            fusion::time::LeapTable::parse(&t)
-                .map_err(|e| LoadError::of(p, "eop.leap_seconds", e))?
+            fusion::time::LeapTable::parse(&t).map_err(|e| LoadError::of(p, "eop.leap_seconds", e))
         }
-        None => fusion::time::LeapTable::builtin(),
-    };
+        None => Ok(fusion::time::LeapTable::builtin()),
+    }
+}
+
+/// [`load`] with the leap-second table already read ([`load_leaps`]).
+pub fn load_with(
+    leaps: fusion::time::LeapTable,
+    eop: &Eop,
+    refraction: &Refraction,
+) -> Result<Reducer, LoadError> {
     let mut finals =
         std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
     // Through a small buffer: a fresh 3.8 MB one cost more in page faults than the parse.
@@ -104,11 +121,18 @@ pub fn load(eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
 /// `eop.leap_seconds`), the path and the line.
 pub fn reducer_from_config(c: &Config) -> Result<Reducer, ConfigError> {
     let eop = c.need_eop()?;
-    load(eop, &c.refraction).map_err(|e| ConfigError {
-        file: c.file.display().to_string(),
-        key: e.key.to_string(),
-        reason: e.to_string(),
-    })
+    load(eop, &c.refraction).map_err(|e| e.into_config_error(c))
+}
+
+impl LoadError {
+    /// As a configuration error of `c` naming this error's key (exit 78).
+    pub fn into_config_error(self, c: &Config) -> ConfigError {
+        ConfigError {
+            file: c.file.display().to_string(),
+            key: self.key.to_string(),
+            reason: self.to_string(),
+        }
+    }
 }
 
 /// Knot spacing of the reducer, seconds. For a static rig diurnal aberration and refraction

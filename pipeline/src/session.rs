@@ -177,6 +177,9 @@ pub struct SessionState {
     settings: SessionSettings,
     windows: Vec<(WindowRecord, usize)>,
     faces: Vec<Face>,
+    /// The windows as the adjustment takes them, entered once each; `None` once one could
+    /// not be entered (then no SESSION until the next station, as a singular window has).
+    fit: Option<session::Session>,
     seq: u64,
     station: u64,
     current: Option<SessionObject>,
@@ -186,6 +189,7 @@ impl SessionState {
     /// An empty session.
     pub fn new(settings: SessionSettings) -> Self {
         SessionState {
+            fit: Some(Self::empty_fit(&settings)),
             settings,
             windows: Vec::new(),
             faces: Vec::new(),
@@ -225,6 +229,7 @@ impl SessionState {
     pub fn reset(&mut self) {
         self.windows.clear();
         self.faces.clear();
+        self.fit = Some(Self::empty_fit(&self.settings));
         self.current = None;
         self.station += 1;
     }
@@ -329,6 +334,11 @@ impl SessionState {
             self.reset();
         }
         let face = self.face_for(w.azimuth);
+        let mount = self.settings.mount;
+        self.fit = self.fit.take().and_then(|mut fit| {
+            fit.push(w.to_window(&mount, face).ok()?).ok()?;
+            Some(fit)
+        });
         self.windows.push((w, face));
         self.current = self.adjust();
         if self.current.is_some() {
@@ -340,30 +350,28 @@ impl SessionState {
         self.current.clone()
     }
 
+    fn empty_fit(settings: &SessionSettings) -> session::Session {
+        let prior = settings.calibration.map_or_else(Vector2::zeros, |c| {
+            Vector2::new(c.tilt_offset_arcsec[0], c.tilt_offset_arcsec[1]) * ARCSEC
+        });
+        session::Session::new(settings.mount, prior)
+    }
+
     fn adjust(&self) -> Option<SessionObject> {
-        let mount = self.settings.mount;
         let known = self
             .settings
             .session
             .known
             .map(|(a, b)| (a.to_radians(), b.to_radians()));
-        let ws = self
-            .windows
-            .iter()
-            .map(|(w, f)| w.to_window(&mount, *f))
-            .collect::<Result<Vec<_>, _>>()
-            .ok()?;
-        let prior = self.settings.calibration.map_or_else(Vector2::zeros, |c| {
-            Vector2::new(c.tilt_offset_arcsec[0], c.tilt_offset_arcsec[1]) * ARCSEC
-        });
+        let fit = self.fit.as_ref()?;
         let faces = self.faces.len();
         let mut flags = Vec::new();
-        let a = match session::adjust(&ws, faces, &mount, known, &prior) {
+        let a = match fit.adjust(faces, known) {
             Ok(a) => a,
             Err(_) if faces >= 2 && known.is_none() => {
                 // Faces too close in azimuth to separate the bias: the mean, honestly.
                 flags.push("faces-unseparable".to_string());
-                session::adjust(&ws, 1, &mount, None, &prior).ok()?
+                fit.adjust(1, None).ok()?
             }
             Err(_) => return None,
         };

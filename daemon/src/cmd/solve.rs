@@ -58,24 +58,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let cfg = Config::load(&args.config)?;
     cfg.for_solve()?;
     let file = cfg.file.display().to_string();
-    let reducer = pipeline::eop::reducer_from_config(&cfg)?;
-    // Every recording opened (a missing file is exit 78 before anything is read), read as
-    // one time-ordered stream, a chunk at a time: memory does not grow with the length.
-    let mut events = recording::open_sources(&cfg, reducer.earth().leaps())?;
-    let total: u64 = events.lanes().map(|l| l.files.disk_size()).sum();
-    let bar = if args.quiet || !std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(total)
+    let eop = cfg.need_eop()?;
+    let cfg_error = |e: pipeline::eop::LoadError| e.into_config_error(&cfg);
+    // The leap seconds are all the recordings' time keys need; the EOP file (a parse of some
+    // milliseconds) is read on a thread of its own while reading starts.
+    let leaps = pipeline::eop::load_leaps(eop).map_err(cfg_error)?;
+    let bar = |total: u64| {
+        let bar = if args.quiet || !std::io::stderr().is_terminal() {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::new(total)
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} reading {bytes}/{total_bytes} [{bar:30}] {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
     };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} reading {bytes}/{total_bytes} [{bar:30}] {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-
-    let mut p = Pipeline::new(reducer, Settings::from_config(&cfg));
     let stdout = std::io::stdout().lock();
     // Every FIX feeds the session; its SESSION is printed once, after the last FIX.
     let mut w = Out {
@@ -87,7 +88,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         key: format!("source[{}].replay", e.source),
         reason: e.error.to_string(),
     };
-    if args.serial {
+    let (p, events, bar) = if args.serial {
+        let reducer = pipeline::eop::load_with(leaps.clone(), eop, &cfg.refraction)
+            .map_err(cfg_error)?;
+        // Every recording opened (a missing file is exit 78 before anything is read), read
+        // as one time-ordered stream, a chunk at a time: memory does not grow with the length.
+        let mut events = recording::open_sources(&cfg, &leaps)?;
+        let bar = bar(events.lanes().map(|l| l.files.disk_size()).sum());
+        let mut p = Pipeline::new(reducer, Settings::from_config(&cfg));
         let mut n = 0u32;
         while let Some(e) = events.next_event().map_err(read_error)? {
             p.handle_observation(e.source, e.receive_us, e.obs);
@@ -100,9 +108,52 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         while let Some(o) = p.poll_output() {
             w.write(&o)?;
         }
+        (p, events, bar)
     } else {
-        solve_on_worker(&mut p, &mut events, &mut w, &bar, &read_error)?;
-    }
+        std::thread::scope(|s| -> anyhow::Result<_> {
+            let loading = std::thread::Builder::new()
+                .name("eop".into())
+                .spawn_scoped(s, || {
+                    pipeline::eop::load_with(leaps.clone(), eop, &cfg.refraction)
+                })?;
+            type Loading<'a> = std::thread::ScopedJoinHandle<
+                'a,
+                Result<fusion::correct::Reducer, pipeline::eop::LoadError>,
+            >;
+            let reducer = |loading: Loading<'_>| -> anyhow::Result<fusion::correct::Reducer> {
+                loading
+                    .join()
+                    .map_err(|_| anyhow::anyhow!("the EOP loading thread panicked"))?
+                    .map_err(|e| cfg_error(e).into())
+            };
+            // A bad EOP file is reported before a bad recording, as on the serial path.
+            let events = match recording::open_sources(&cfg, &leaps) {
+                Ok(events) => events,
+                Err(e) => {
+                    reducer(loading)?;
+                    return Err(e.into());
+                }
+            };
+            let bar = bar(events.lanes().map(|l| l.files.disk_size()).sum());
+            let (batches, reader) = read_on_worker(s, events, bar.clone())?;
+            let mut p = match reducer(loading) {
+                Ok(r) => Pipeline::new(r, Settings::from_config(&cfg)),
+                Err(e) => {
+                    drop(batches);
+                    let _ = reader.join();
+                    return Err(e);
+                }
+            };
+            let solved = solve_on_worker(&mut p, &batches, &mut w, &read_error);
+            // The reader stops at its next batch once `batches` is gone.
+            drop(batches);
+            let events = reader
+                .join()
+                .map_err(|_| anyhow::anyhow!("the reading thread panicked"))?;
+            solved?;
+            Ok((p, events, bar))
+        })?
+    };
     bar.finish_and_clear();
     if let Some(s) = w.session.current() {
         w.writer.write_session(s)?;
@@ -167,18 +218,77 @@ impl<W: std::io::Write> Out<W> {
 /// The merged recordings of `starfix solve`.
 type Events = recording::Merge<recording::FileLane<SourceDecoder>>;
 
+/// Events handed from the reading thread to the pipeline at a time: a channel operation per
+/// event would cost more than the event.
+const BATCH: usize = 1024;
+
+/// Batches in flight from the reader at most (bounds memory: a batch is ~100 kB).
+const BATCHES_IN_FLIGHT: usize = 4;
+
+/// What the reading thread hands on: a batch of events in time order, or the read error
+/// that ended it.
+type Batch = Result<Vec<recording::Event>, recording::LaneError>;
+
+/// Reads, decodes and merges the recordings on a thread of their own, handing on batches
+/// of [`BATCH`] events; the thread gives the merge back (its counters) when the recordings
+/// end or the receiver is dropped.
+fn read_on_worker<'scope>(
+    s: &'scope std::thread::Scope<'scope, '_>,
+    mut events: Events,
+    bar: indicatif::ProgressBar,
+) -> std::io::Result<(
+    mpsc::Receiver<Batch>,
+    std::thread::ScopedJoinHandle<'scope, Events>,
+)> {
+    let (tx, rx) = mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
+    let reader = std::thread::Builder::new()
+        .name("read".into())
+        .spawn_scoped(s, move || {
+            let mut n = 0u32;
+            loop {
+                let mut batch = Vec::with_capacity(BATCH);
+                let end = loop {
+                    match events.next_event() {
+                        Ok(Some(e)) => {
+                            batch.push(e);
+                            n = progress(&bar, &events, n);
+                            if batch.len() == BATCH {
+                                break None;
+                            }
+                        }
+                        Ok(None) => break Some(Ok(())),
+                        Err(e) => break Some(Err(e)),
+                    }
+                };
+                let gone = (!batch.is_empty() && tx.send(Ok(batch)).is_err())
+                    || match end {
+                        None => false,
+                        Some(Ok(())) => true,
+                        Some(Err(e)) => {
+                            let _ = tx.send(Err(e));
+                            true
+                        }
+                    };
+                if gone {
+                    return events;
+                }
+            }
+        })?;
+    Ok((rx, reader))
+}
+
 /// Windows in flight to the solver thread at most: it keeps the reader from running far
 /// ahead (each is a window's frames and samples, a few tens of kB).
 const JOBS_IN_FLIGHT: usize = 4;
 
-/// Reads and decodes on this thread while a second one solves the closed windows
-/// ([`pipeline::WindowJob::solve`], a pure function of the job), handed back in order: the
-/// output is byte for byte the serial one (`--serial`; tested in `daemon/tests/solve_cli.rs`).
+/// Runs the pipeline on this thread over the reader's batches while a further one solves
+/// the closed windows ([`pipeline::WindowJob::solve`], a pure function of the job), handed
+/// back in order: the output is byte for byte the serial one (`--serial`; tested in
+/// `daemon/tests/solve_scale.rs`).
 fn solve_on_worker<W: std::io::Write>(
     p: &mut Pipeline,
-    events: &mut Events,
+    batches: &mpsc::Receiver<Batch>,
     w: &mut Out<W>,
-    bar: &indicatif::ProgressBar,
     read_error: &dyn Fn(recording::LaneError) -> ConfigError,
 ) -> anyhow::Result<()> {
     // Both queues hold JOBS_IN_FLIGHT, the most ever sent and not yet back: neither side
@@ -195,7 +305,6 @@ fn solve_on_worker<W: std::io::Write>(
             }
         })?;
     let result = (|| -> anyhow::Result<()> {
-        let mut n = 0u32;
         let mut in_flight = 0usize;
         let stopped = || anyhow::anyhow!("the solver thread stopped");
         let send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
@@ -217,13 +326,14 @@ fn solve_on_worker<W: std::io::Write>(
             }
             Ok(())
         };
-        while let Some(e) = events.next_event().map_err(read_error)? {
-            p.handle_observation(e.source, e.receive_us, e.obs);
-            send(p, &mut in_flight)?;
-            while let Some(o) = p.poll_output() {
-                w.write(&o)?;
+        for batch in batches {
+            for e in batch.map_err(read_error)? {
+                p.handle_observation(e.source, e.receive_us, e.obs);
+                send(p, &mut in_flight)?;
+                while let Some(o) = p.poll_output() {
+                    w.write(&o)?;
+                }
             }
-            n = progress(bar, events, n);
         }
         p.finish();
         send(p, &mut in_flight)?;
