@@ -111,6 +111,9 @@ pub struct Fix {
     pub consistency: Option<Consistency>,
     /// Corrections applied to the middle frame in the last pass.
     pub applied: Applied,
+    /// Every frame, in input order, as the first pass reduced it (annual aberration only,
+    /// no site): what a residual trend needs, so a caller need not reduce the frames again.
+    pub site_less: Vec<UnitQuaternion<f64>>,
 }
 
 fn reduce_all(
@@ -162,9 +165,10 @@ pub fn solve_prepared(
         gate: cfg.gate,
         ..karcher::Config::default()
     };
+    let mut site_less = Vec::with_capacity(frames.len());
+    reduce_all(reducer, frames, None, &mut site_less)?;
+    let mut mean = karcher::mean(&site_less, &kcfg)?;
     let mut qs = Vec::with_capacity(frames.len());
-    reduce_all(reducer, frames, None, &mut qs)?;
-    let mut mean = karcher::mean(&qs, &kcfg)?;
     let mut solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
     let site_of = |s: &Solution| Site {
         lat_rad: s.lat,
@@ -230,5 +234,6 @@ pub fn solve_prepared(
         consistency,
         applied,
         tilt: tm,
+        site_less,
     })
 }

@@ -46,18 +46,17 @@ pub fn solve(
     let fix = fix::solve_prepared(reducer, cfg, &input, &tilts)?;
 
     // Motion: trends of the used frames' residuals in the sensor frame. The site-less
-    // reduction (annual aberration only; its knots are still cached from the first pass of
-    // the solve) suffices: for a static rig diurnal aberration and refraction are
-    // constant in the Earth frame, so they shift the residuals by a constant and leave the
-    // slopes alone.
+    // reduction (annual aberration only: the solve's first pass, kept in the fix) suffices:
+    // for a static rig diurnal aberration and refraction are constant in the Earth frame, so
+    // they shift the residuals by a constant and leave the slopes alone.
     let rejected: HashSet<usize> = fix.rejected.iter().map(|r| r.index).collect();
     let mut used = Vec::with_capacity(frames.len());
     let mut qs = Vec::with_capacity(frames.len());
-    for (i, (f, x)) in frames.iter().zip(&input).enumerate() {
+    for (i, (f, q)) in frames.iter().zip(&fix.site_less).enumerate() {
         if rejected.contains(&i) {
             continue;
         }
-        qs.push(reducer.reduce_prepared(x, None)?);
+        qs.push(*q);
         used.push(f.t);
     }
     let inv = karcher::chordal(&qs)?.inverse();

@@ -89,8 +89,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         reason: e.error.to_string(),
     };
     let (p, events, bar) = if args.serial {
-        let reducer = pipeline::eop::load_with(leaps.clone(), eop, &cfg.refraction)
-            .map_err(cfg_error)?;
+        let reducer =
+            pipeline::eop::load_with(leaps.clone(), eop, &cfg.refraction).map_err(cfg_error)?;
         // Every recording opened (a missing file is exit 78 before anything is read), read
         // as one time-ordered stream, a chunk at a time: memory does not grow with the length.
         let mut events = recording::open_sources(&cfg, &leaps)?;
@@ -222,7 +222,9 @@ type Events = recording::Merge<recording::FileLane<SourceDecoder>>;
 /// event would cost more than the event.
 const BATCH: usize = 1024;
 
-/// Batches in flight from the reader at most (bounds memory: a batch is ~100 kB).
+/// Batches in flight from the reader at most (bounds memory: a batch is ~100 kB). Emptied
+/// batches go back to the reader to be filled again: a fresh one per batch was a page
+/// fault per 4 kB (above glibc's mmap threshold), freed on the other thread's arena.
 const BATCHES_IN_FLIGHT: usize = 4;
 
 /// What the reading thread hands on: a batch of events in time order, or the read error
@@ -236,17 +238,17 @@ fn read_on_worker<'scope>(
     s: &'scope std::thread::Scope<'scope, '_>,
     mut events: Events,
     bar: indicatif::ProgressBar,
-) -> std::io::Result<(
-    mpsc::Receiver<Batch>,
-    std::thread::ScopedJoinHandle<'scope, Events>,
-)> {
+) -> std::io::Result<(Batches, std::thread::ScopedJoinHandle<'scope, Events>)> {
     let (tx, rx) = mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
+    let (empty_tx, empty_rx) = mpsc::channel::<Vec<recording::Event>>();
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
             let mut n = 0u32;
             loop {
-                let mut batch = Vec::with_capacity(BATCH);
+                let mut batch = empty_rx
+                    .try_recv()
+                    .unwrap_or_else(|_| Vec::with_capacity(BATCH));
                 let end = loop {
                     match events.next_event() {
                         Ok(Some(e)) => {
@@ -274,7 +276,20 @@ fn read_on_worker<'scope>(
                 }
             }
         })?;
-    Ok((rx, reader))
+    Ok((
+        Batches {
+            full: rx,
+            empty: empty_tx,
+        },
+        reader,
+    ))
+}
+
+/// The pipeline's end of the reader's channels.
+struct Batches {
+    full: mpsc::Receiver<Batch>,
+    /// Emptied batches, back to the reader.
+    empty: mpsc::Sender<Vec<recording::Event>>,
 }
 
 /// Windows in flight to the solver thread at most: it keeps the reader from running far
@@ -287,7 +302,7 @@ const JOBS_IN_FLIGHT: usize = 4;
 /// `daemon/tests/solve_scale.rs`).
 fn solve_on_worker<W: std::io::Write>(
     p: &mut Pipeline,
-    batches: &mpsc::Receiver<Batch>,
+    batches: &Batches,
     w: &mut Out<W>,
     read_error: &dyn Fn(recording::LaneError) -> ConfigError,
 ) -> anyhow::Result<()> {
@@ -307,33 +322,39 @@ fn solve_on_worker<W: std::io::Write>(
     let result = (|| -> anyhow::Result<()> {
         let mut in_flight = 0usize;
         let stopped = || anyhow::anyhow!("the solver thread stopped");
+        // Every closed window goes to the solver at once (else `poll_output` would solve it
+        // here); solved ones are collected once a batch (a channel poll per event cost more
+        // than the pipeline's bookkeeping of it).
         let send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
-            loop {
+            while let Some(job) = p.take_job() {
                 // At the limit the reader waits for the solver (it is the slower one).
                 while *in_flight >= JOBS_IN_FLIGHT {
                     p.complete(done_rx.recv().map_err(|_| stopped())?);
                     *in_flight -= 1;
                 }
-                let Some(job) = p.take_job() else {
-                    break;
-                };
                 job_tx.send(job).map_err(|_| stopped())?;
                 *in_flight += 1;
             }
+            Ok(())
+        };
+        let collect = |p: &mut Pipeline, in_flight: &mut usize| {
             while let Ok(d) = done_rx.try_recv() {
                 p.complete(d);
                 *in_flight -= 1;
             }
-            Ok(())
         };
-        for batch in batches {
-            for e in batch.map_err(read_error)? {
+        for batch in &batches.full {
+            let mut batch = batch.map_err(read_error)?;
+            for e in batch.drain(..) {
                 p.handle_observation(e.source, e.receive_us, e.obs);
                 send(p, &mut in_flight)?;
                 while let Some(o) = p.poll_output() {
                     w.write(&o)?;
                 }
             }
+            collect(p, &mut in_flight);
+            // The reader may have ended: then the batch is dropped here.
+            let _ = batches.empty.send(batch);
         }
         p.finish();
         send(p, &mut in_flight)?;
