@@ -90,3 +90,70 @@ fn binary_solves_recordings_and_reports_config_errors() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("source[1].source_adress"), "{err}");
 }
+
+/// The EOP file is parsed on a thread of its own while reading starts (issue 13): its errors
+/// are still exit 78 naming `eop.file` and the line, before any FIX, on both paths; a bad
+/// EOP file is reported before a missing recording, as when the two were read in turn.
+#[test]
+fn eop_errors_are_reported_whichever_thread_reads_the_file() {
+    let rig = Rig::zenith();
+    let red = reducer(Refraction::None);
+    let rec = record(&rig, &red);
+    let dir = scratch("cli-eop");
+    let cfg = write(&dir, &rig, &rec, "[window]\nframes = 300\n");
+    let text = std::fs::read_to_string(&cfg).expect("read");
+
+    // finals2000A.all with its third line's MJD garbled.
+    let finals = std::fs::read_to_string(support::eop_file()).expect("finals");
+    let mut lines: Vec<String> = finals.lines().map(str::to_owned).collect();
+    lines[2].replace_range(7..15, "  4x1686");
+    let broken = dir.join("broken-finals.all");
+    std::fs::write(&broken, lines.join("\n") + "\n").expect("write");
+    let eop_line = text
+        .lines()
+        .find(|l| l.starts_with("file = "))
+        .expect("[eop] file")
+        .to_owned();
+    let bad_eop = text.replace(
+        &eop_line,
+        &format!("file = {:?}", broken.display().to_string()),
+    );
+    let missing_rec = text.replace("rec/tilt.log", "rec/no-such-tilt.log");
+    let both = bad_eop.replace("rec/tilt.log", "rec/no-such-tilt.log");
+
+    for args in [&[][..], &["--serial"][..]] {
+        let run = |name: &str, toml: &str| {
+            let path = dir.join(name);
+            std::fs::write(&path, toml).expect("write");
+            let out = starfix()
+                .arg("solve")
+                .args(args)
+                .arg("--config")
+                .arg(&path)
+                .output()
+                .expect("run starfix");
+            let err = String::from_utf8_lossy(&out.stderr).into_owned();
+            (out.status.code(), out.stdout.is_empty(), err)
+        };
+        let (code, silent, err) = run("bad-eop.toml", &bad_eop);
+        assert_eq!(code, Some(78), "{args:?}: {err}");
+        assert!(silent, "{args:?}: no FIX before the EOP error");
+        assert!(
+            err.contains("eop.file") && err.contains("broken-finals.all") && err.contains("line 3"),
+            "{args:?}: {err}"
+        );
+        let (code, silent, err) = run("missing-rec.toml", &missing_rec);
+        assert_eq!(code, Some(78), "{args:?}: {err}");
+        assert!(silent);
+        assert!(
+            err.contains("source[1].replay") && err.contains("no-such-tilt.log"),
+            "{args:?}: {err}"
+        );
+        let (code, _, err) = run("both.toml", &both);
+        assert_eq!(code, Some(78), "{args:?}: {err}");
+        assert!(
+            err.contains("eop.file") && !err.contains("source[1]"),
+            "{args:?}: the EOP error first: {err}"
+        );
+    }
+}

@@ -72,7 +72,8 @@ const FILE: &str = "finals2000A.all";
 
 /// `str::trim`'s whitespace, restricted to ASCII (the lines are checked to be ASCII).
 fn is_ws(b: u8) -> bool {
-    matches!(b, b' ' | b'\t' | b'\n' | 0x0B | 0x0C | b'\r')
+    // ' ', and '\t' '\n' VT FF '\r' (0x09..=0x0D): two compares, not six.
+    b == b' ' || b.wrapping_sub(0x09) < 5
 }
 
 fn trim(mut s: &[u8]) -> &[u8] {
@@ -120,20 +121,19 @@ fn decimal(s: &[u8]) -> Option<f64> {
     };
     let (mut m, mut digits, mut frac, mut point) = (0u64, 0usize, 0usize, false);
     for &c in s {
-        match c {
-            b'0'..=b'9' => {
-                m = m * 10 + u64::from(c - b'0');
-                digits += 1;
-                frac += usize::from(point);
-                if digits > 15 {
-                    return None;
-                }
-            }
-            b'.' if !point => point = true,
-            _ => return None,
+        let d = c.wrapping_sub(b'0');
+        if d < 10 {
+            // Wrapping: past 15 digits the value is discarded below, never used.
+            m = m.wrapping_mul(10).wrapping_add(u64::from(d));
+            digits += 1;
+            frac += usize::from(point);
+        } else if c == b'.' && !point {
+            point = true;
+        } else {
+            return None;
         }
     }
-    if digits == 0 {
+    if digits == 0 || digits > 15 {
         return None;
     }
     // ≤ 15 digits: m < 10^15 < 2^53, and frac ≤ 15.

@@ -222,10 +222,12 @@ type Events = recording::Merge<recording::FileLane<SourceDecoder>>;
 /// event would cost more than the event.
 const BATCH: usize = 1024;
 
-/// Batches in flight from the reader at most (bounds memory: a batch is ~100 kB). Emptied
-/// batches go back to the reader to be filled again: a fresh one per batch was a page
-/// fault per 4 kB (above glibc's mmap threshold), freed on the other thread's arena.
-const BATCHES_IN_FLIGHT: usize = 4;
+/// Batches in flight from the reader at most: enough for the reader to go on through the
+/// few milliseconds the EOP parse takes before the pipeline can start, few enough to bound
+/// memory (a batch is ~100 kB). Emptied batches go back to the reader to be filled again: a
+/// fresh one per batch was a page fault per 4 kB (above glibc's mmap threshold), freed on
+/// the other thread's arena.
+const BATCHES_IN_FLIGHT: usize = 16;
 
 /// What the reading thread hands on: a batch of events in time order, or the read error
 /// that ended it.
