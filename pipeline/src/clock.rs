@@ -80,6 +80,17 @@ pub struct Stamp {
     pub basis: TimeBasis,
 }
 
+/// A [`Stamp`] without its UTC instant ([`Clock::seconds`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seconds {
+    /// Continuous seconds since the clock's epoch.
+    pub t: f64,
+    /// 1σ against true UTC, seconds.
+    pub sigma_s: f64,
+    /// How it was obtained.
+    pub basis: TimeBasis,
+}
+
 /// Why a frame could not be placed in time.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -489,6 +500,38 @@ impl Clock {
         receive_us: Option<i64>,
         device: Option<DeviceTime>,
     ) -> Result<Stamp, ClockError> {
+        let s = self.seconds(src, receive_us, device)?;
+        Ok(Stamp {
+            utc: self.utc_at(s.t)?,
+            t: s.t,
+            sigma_s: s.sigma_s,
+            basis: s.basis,
+        })
+    }
+
+    /// [`Clock::stamp`] without the UTC instant: what an inclinometer sample needs (its
+    /// continuous seconds place it in a window; the conversion back to UTC was a third of
+    /// the clock's cost at 100 Hz). Errors as `stamp`, and a time that is not finite.
+    pub fn seconds(
+        &mut self,
+        src: usize,
+        receive_us: Option<i64>,
+        device: Option<DeviceTime>,
+    ) -> Result<Seconds, ClockError> {
+        let s = self.seconds_unchecked(src, receive_us, device)?;
+        if s.t.is_finite() {
+            Ok(s)
+        } else {
+            Err(ClockError::NoTime)
+        }
+    }
+
+    fn seconds_unchecked(
+        &mut self,
+        src: usize,
+        receive_us: Option<i64>,
+        device: Option<DeviceTime>,
+    ) -> Result<Seconds, ClockError> {
         let sc = self.sources.get(src).copied();
         let latency = sc.map_or(0.0, |s| s.latency_s);
         let use_device = sc.is_none_or(|s| s.timestamps == Timestamps::Device);
@@ -514,23 +557,20 @@ impl Clock {
                         // `add` keeps the line current; its prediction at x is the error.
                         let p = fit.predict(x).unwrap_or(Predicted { y: 0.0, sigma: su });
                         let t = x - p.y;
-                        Ok(Stamp {
-                            utc: self.utc_at(t)?,
+                        Ok(Seconds {
                             t,
                             sigma_s: (p.sigma * p.sigma + su * su).sqrt(),
                             basis: TimeBasis::DeviceFitted,
                         })
                     }
-                    _ => Ok(Stamp {
-                        utc: self.utc_at(x)?,
+                    _ => Ok(Seconds {
                         t: x,
                         sigma_s: self.clock_s,
                         basis: TimeBasis::Device,
                     }),
                 }
             }
-            (None, Some((u, su, measured))) => Ok(Stamp {
-                utc: self.utc_at(u)?,
+            (None, Some((u, su, measured))) => Ok(Seconds {
                 t: u,
                 sigma_s: if measured { su } else { self.clock_s },
                 basis: if measured {

@@ -306,7 +306,7 @@ impl Pipeline {
                 self.frame(source, stamp, a.q, a.valid);
             }
             (Role::Inclinometer, Observation::Tilt(t)) => {
-                let stamp = match self.clock.stamp(source, receive_us, t.time) {
+                let stamp = match self.clock.seconds(source, receive_us, t.time) {
                     Ok(s) => s,
                     Err(_) => return self.count_untimed(source),
                 };
