@@ -1,8 +1,9 @@
 #!/bin/sh
 # Whole-process benchmark of `starfix solve` (issue 13): one-hour and twelve-hour campaign
 # recordings (5 Hz tracker, 20 Hz SSI2, 1 Hz NMEA; 60 windows per hour), timed with
-# hyperfine in one run beside the numpy + pyerfa baselines, and the peak RSS of each
-# length from /usr/bin/time -v. Figures go to docs/performance.md.
+# scripts/interleave.py (in turn, round after round) and hyperfine in one run beside the
+# numpy + pyerfa baselines, and the peak RSS of each length from /usr/bin/time.
+# Figures go to docs/performance.md.
 #
 #   scripts/bench_solve.sh [RUNS]        (default 10; needs hyperfine, python3 numpy pyerfa)
 #
@@ -18,6 +19,12 @@ for h in 1 12; do
     [ -f "target/campaign/h$h/rig.toml" ] || target/release/examples/campaign "$h" "target/campaign/h$h" >/dev/null
 done
 echo "host: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)"
+# The ratio: the commands in turn, round after round, so load drift falls on both sides.
+python3 scripts/interleave.py "$runs" \
+    "starfix solve 1 h=$bin solve --quiet --config target/campaign/h1/rig.toml" \
+    "starfix solve 1 h --serial=$bin solve --quiet --serial --config target/campaign/h1/rig.toml" \
+    "numpy_minimal.py=python3 scripts/numpy_minimal.py" \
+    "numpy_reference.py=python3 scripts/numpy_reference.py"
 hyperfine --warmup 2 --runs "$runs" -N \
     -n "starfix solve 1 h" "$bin solve --quiet --config target/campaign/h1/rig.toml" \
     -n "starfix solve 1 h --serial" "$bin solve --quiet --serial --config target/campaign/h1/rig.toml" \
