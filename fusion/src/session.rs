@@ -252,6 +252,10 @@ pub fn adjust(
 pub struct Session {
     mount: Mount,
     prior: Vector2<f64>,
+    /// The first window's solution: the origin of the local metres every window's `q` is
+    /// taken in. It stays when that window is removed ([`Session::remove`]), so the windows
+    /// kept need no new solve.
+    reference: Option<Solution>,
     windows: Vec<Window>,
     /// Per window, W⁻¹.
     winv: Vec<Matrix2<f64>>,
@@ -270,6 +274,7 @@ impl Session {
         Session {
             mount,
             prior,
+            reference: None,
             windows: Vec::new(),
             winv: Vec::new(),
             q_prior: Vec::new(),
@@ -289,9 +294,10 @@ impl Session {
     /// solve that fails at the prior bias.
     pub fn push(&mut self, w: Window) -> Result<(), Error> {
         let wi = invert2(&w.white, "window white covariance")?;
-        let reference = self.windows.first().unwrap_or(&w).solution;
+        let reference = self.reference.unwrap_or(w.solution);
         let s = corrected(&w.solution, &w.tilt, &self.mount, &self.prior)?;
         let q = offset(&s, &reference).fixed_rows::<2>(0).into_owned();
+        self.reference = Some(reference);
         self.info += wi;
         self.rhs += wi * q;
         self.level += w.level;
@@ -302,14 +308,33 @@ impl Session {
         Ok(())
     }
 
+    /// Removes window `i` (a bounded session dropping its oldest): the sums are formed again
+    /// from the windows kept, in order (arithmetic only; no window is solved again). Out of
+    /// range: nothing.
+    pub fn remove(&mut self, i: usize) {
+        if i >= self.windows.len() {
+            return;
+        }
+        self.windows.remove(i);
+        self.winv.remove(i);
+        self.q_prior.remove(i);
+        self.info = self.winv.iter().sum();
+        self.rhs = self
+            .winv
+            .iter()
+            .zip(&self.q_prior)
+            .fold(Vector2::zeros(), |acc, (wi, q)| acc + wi * q);
+        self.level = self.windows.iter().map(|w| w.level).sum();
+        self.bias = self.windows.iter().map(|w| w.bias).sum();
+    }
+
     /// Adjusts the session as [`adjust`] does.
     pub fn adjust(&self, faces: usize, known: Option<(f64, f64)>) -> Result<Adjustment, Error> {
         let windows = &self.windows[..];
-        let Some(first) = windows.first() else {
+        let (Some(reference), false) = (self.reference, windows.is_empty()) else {
             return Err(Error::EmptyWindow("a session needs at least one window"));
         };
         let (mount, prior) = (&self.mount, &self.prior);
-        let reference = first.solution;
         let winv = &self.winv;
         let n = windows.len();
         let level = self.level / n as f64;
@@ -528,6 +553,59 @@ mod tests {
         // The white covariance of two windows of 900 m² each, halved.
         assert!((a.cov[(0, 0)] - 450.0).abs() < 1.0, "{}", a.cov);
         assert_eq!(a.dof, 0);
+    }
+
+    #[test]
+    fn a_removed_window_leaves_the_session_of_the_windows_kept() {
+        // Windows of two stations 0.1″ apart, the first two at the other: once they are
+        // removed, the session is that of the kept ones (adjusted fresh: same position to
+        // well below a millimetre, same covariance and χ²), though its reference, the first
+        // window's solution, stays.
+        let tilt = Tilt::from_degrees(0.4, -0.3);
+        let bias = Vector2::new(45.0 * AS, -5.0 * AS);
+        let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
+        let mut ws: Vec<Window> = [10.0, 190.0]
+            .iter()
+            .map(|&az| window(lat + 0.1 * AS, lon, az, tilt, bias))
+            .collect();
+        for az in [10.0, 190.0, 12.0, 188.0] {
+            ws.push(window(lat, lon, az, tilt, bias));
+        }
+        for faces in [1, 2] {
+            let mut s = Session::new(Mount::zenith(), Vector2::zeros());
+            for w in &ws {
+                s.push(*w).unwrap();
+            }
+            s.remove(0);
+            s.remove(0);
+            s.remove(99); // out of range: nothing
+            assert_eq!(s.windows(), &ws[2..]);
+            let kept = s.adjust(faces, None).unwrap();
+            let fresh = adjust(&ws[2..], faces, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
+            let metres = |a: &Adjustment, b: &Adjustment| {
+                EARTH_RADIUS_M * ((a.lat - b.lat).hypot(a.lat.cos() * (a.lon - b.lon)))
+            };
+            assert!(
+                metres(&kept, &fresh) < 1e-6,
+                "{faces}: {}",
+                metres(&kept, &fresh)
+            );
+            assert!(
+                (kept.cov - fresh.cov).norm() < 1e-9 * fresh.cov.norm(),
+                "{faces}"
+            );
+            assert!(
+                (kept.chi2 - fresh.chi2).abs() < 1e-6 * (1.0 + fresh.chi2),
+                "{faces}"
+            );
+            // And not the session of all six: the first two moved it by ~0.1″/3 (1 m).
+            let all = adjust(&ws, faces, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
+            assert!(
+                metres(&all, &fresh) > 0.5,
+                "{faces}: {}",
+                metres(&all, &fresh)
+            );
+        }
     }
 
     #[test]
