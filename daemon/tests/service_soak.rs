@@ -65,6 +65,11 @@ fn soak_cpu_and_memory() {
     let _ = wait_exit(&mut daemon.child, Duration::from_secs(3));
 }
 
+/// When the day's tracker dropouts start, seconds from the scenario start (20 s each).
+fn dropout_starts_s(hours: f64) -> [f64; 3] {
+    [1.0 / 6.0, 0.5, 5.0 / 6.0].map(|f: f64| (f * hours * 3600.0 * 10.0).round() / 10.0)
+}
+
 /// The day's scenario: a level rig (Sagitta 10 Hz, a J1939 SSI2 inclinometer 100 Hz on CAN —
 /// the service plays candump logs, not stamped serial —, NMEA 1 Hz) with faults sprinkled
 /// over the day: garbage and corrupt frames on every line, misidentified star fields, CAN
@@ -72,9 +77,9 @@ fn soak_cpu_and_memory() {
 fn day_scenario(hours: f64) -> sim::Scenario {
     let s = hours * 3600.0;
     // Dropouts of 20 s at 1/6, 1/2 and 5/6 of the run; CAN error frames at 1/4 and 3/4.
-    let dropouts: Vec<String> = [1.0 / 6.0, 0.5, 5.0 / 6.0]
+    let dropouts: Vec<String> = dropout_starts_s(hours)
         .iter()
-        .map(|f| format!("{{ start_s = {:.1}, duration_s = 20.0 }}", f * s))
+        .map(|t| format!("{{ start_s = {t:.1}, duration_s = 20.0 }}"))
         .collect();
     let text = format!(
         r#"
@@ -125,26 +130,115 @@ corrupt_fraction = 0.001
     sim::Scenario::from_toml(&text, "soak day").expect("scenario")
 }
 
+/// POSIX µs of an ISO-8601 UTC time in a FIX or WINDOW.
+fn posix_us(v: &Value) -> Option<i64> {
+    pipeline::timefmt::parse_iso_posix_micros(v.as_str()?)
+}
+
+/// What the inclinometer's recording holds beyond its noise: SSI2 carries no checksum, so a
+/// corrupted angle byte (the scenario's `corrupt_fraction`) decodes as a valid sample up to
+/// hundreds of degrees off. Decoded with the service's own decoder, measured from the
+/// median of the first 1001 samples (the rig is static).
+struct TiltFaults {
+    /// Time stamps (POSIX µs) of samples beyond 6 σ of the accelerometer noise: at 6 σ a
+    /// normal sample does so with probability 2·10⁻⁹ per axis, ~0.03 times in a day at 100 Hz.
+    outliers: Vec<i64>,
+    /// Samples beyond `[session] turn_tilt_deg`: each closes the open window as a turn.
+    swings: usize,
+}
+
+fn tilt_faults(cfg: &pipeline::config::Config, source: usize) -> TiltFaults {
+    use pipeline::decoders::SourceDecoder;
+    use protocols::candump::CandumpDecoder;
+    use protocols::Observation;
+    use std::io::Read;
+    let src = &cfg.sources[source];
+    let pipeline::config::Input::Replay { paths, .. } = &src.input else {
+        panic!("source {source} is not a recording");
+    };
+    let mut dec = SourceDecoder::new(&src.protocol, &src.protocol_keys).expect("decoder");
+    let six_sigma = 6.0 * cfg.errors.accel_ug * 1e-6_f64.to_degrees();
+    let swing = cfg.session.turn_tilt_deg;
+    let (mut first, mut reference) = (Vec::new(), None::<[f64; 2]>);
+    let mut faults = TiltFaults {
+        outliers: Vec::new(),
+        swings: 0,
+    };
+    let mut lines = CandumpDecoder::new();
+    let mut f = std::fs::File::open(&paths[0]).expect("inclinometer log");
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).expect("read");
+        if n == 0 {
+            break;
+        }
+        lines.feed_each(&buf[..n], |rec| {
+            let Some((id, data)) = rec.frame.data() else {
+                return;
+            };
+            let Some(Observation::Tilt(t)) = dec.handle_can(id, data) else {
+                return;
+            };
+            let Some(r) = reference else {
+                first.push(t.angles_deg);
+                if first.len() == 1001 {
+                    let median = |k: usize| {
+                        let mut v: Vec<f64> = first.iter().map(|a| a[k]).collect();
+                        v.sort_by(f64::total_cmp);
+                        v[500]
+                    };
+                    reference = Some([median(0), median(1)]);
+                }
+                return;
+            };
+            let off = (t.angles_deg[0] - r[0])
+                .abs()
+                .max((t.angles_deg[1] - r[1]).abs());
+            if off > six_sigma {
+                faults.outliers.push(rec.time.device_time().micros);
+            }
+            if off > swing {
+                faults.swings += 1;
+            }
+        });
+    }
+    faults
+}
+
 /// A simulated day (`STARFIX_SOAK_HOURS`, default 24) played through starfixd at
 /// `STARFIX_SOAK_PACE` (default x480: a day in 3 minutes), a poller connecting and leaving
 /// all along. Shows: RSS of the last simulated hour within 10 % of the first; every window
-/// in the fix log as a FIX or a WINDOW, numbered without gaps; the counters agreeing with
-/// the log and the recordings; no client or source state left behind. Prints the figures
-/// (RSS per hour, CPU per simulated hour). Run by hand in release (not in .ci/run while its
-/// RSS check fails, issue 14):
+/// in the fix log as a FIX or a WINDOW, numbered without gaps; every discarded window
+/// explained by a corrupted tilt sample the recording holds; the counters agreeing with the
+/// log and the recordings; no client or source state left behind. Prints the figures (RSS
+/// per hour, CPU per simulated hour). Run by .ci/run in release:
 /// `cargo test --release -p starfix-daemon --test service_soak -- --ignored soak_a_simulated_day --nocapture`.
 #[test]
-#[ignore = "minutes in a release build; run by hand until the RSS growth of issue 14 is fixed"]
+#[ignore = "minutes in a release build; .ci/run runs it"]
 fn soak_a_simulated_day() {
     let hours: f64 = std::env::var("STARFIX_SOAK_HOURS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(24.0);
-    let pace: f64 = std::env::var("STARFIX_SOAK_PACE")
+    let pace = std::env::var("STARFIX_SOAK_PACE").unwrap_or_else(|_| "x480".into());
+    soak(hours, &pace);
+}
+
+/// Twelve simulated hours (`STARFIX_FAST_HOURS`) at `pace = "fast"`: the three recordings
+/// stay together in recorded time (a shared watermark), so every window is published as a
+/// FIX or a WINDOW, with the day soak's checks (flat RSS included). Issue 13 item 5.
+#[test]
+#[ignore = "a minute or two in a release build; .ci/run runs it"]
+fn soak_twelve_hours_fast() {
+    let hours: f64 = std::env::var("STARFIX_FAST_HOURS")
         .ok()
-        .and_then(|s| s.trim_start_matches('x').parse().ok())
-        .unwrap_or(480.0);
-    let dir = scratch("soak-day");
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(12.0);
+    soak(hours, "fast");
+}
+
+fn soak(hours: f64, pace: &str) {
+    let dir = scratch(&format!("soak-{pace}"));
     let sc = day_scenario(hours);
     let t_gen = Instant::now();
     let rec = sim::simulate(&sc).expect("simulate");
@@ -159,13 +253,15 @@ fn soak_a_simulated_day() {
     let mut t = paced(
         &std::fs::read_to_string(&cfg).expect("rig.toml"),
         &["tracker.bin", "inclinometer.log", "gnss.nmea"],
-        &format!("x{pace}"),
+        pace,
     );
     let port = free_port();
     t.push_str(&format!(
         "\n[publish]\ntcp = \"127.0.0.1:{port}\"\nfile = \"fixes.ndjson\"\nfsync = \"never\"\n"
     ));
     std::fs::write(&cfg, t).expect("rig.toml");
+    let config = pipeline::config::Config::load(&cfg).expect("config");
+    let start_us = posix_us(&Value::from(sc.start.clone())).expect("scenario start");
 
     let mut daemon = start(&cfg, &dir);
     let pid = daemon.child.id();
@@ -173,28 +269,43 @@ fn soak_a_simulated_day() {
     let c0 = cpu_ticks(pid);
     let mut watcher = Client::connect(port);
     watcher.send("?WATCH={\"enable\":true};\n");
-    // (simulated hour, RSS kB) every 250 ms of wall time; a poller every 2 s.
+    // (simulated hour, RSS kB) every 100 ms of wall time, the hour that of the latest window
+    // published (recorded time, whatever the pace); a poller every 2 s.
     let mut rss: Vec<(usize, u64)> = Vec::new();
+    let mut hour = 0usize;
     let mut polls = 0u64;
-    let mut last_poll = Instant::now();
+    let (mut last_poll, mut last_rss) = (Instant::now(), Instant::now());
     let mut finished = 0;
-    let wall_s = hours * 3600.0 / pace;
+    // x480: a day in 3 minutes; `fast` has no paced time: 10 minutes is far beyond it.
+    let limit_s = match pace.trim_start_matches('x').parse::<f64>() {
+        Ok(n) => hours * 3600.0 / n * 3.0 + 60.0,
+        Err(_) => 600.0,
+    };
     while finished < 3 {
         assert!(
-            t0.elapsed().as_secs_f64() < wall_s * 3.0 + 60.0,
-            "the day did not play out in 3× its paced time"
+            t0.elapsed().as_secs_f64() < limit_s,
+            "the recording did not play out in {limit_s:.0} s"
         );
-        match watcher.lines.recv_timeout(Duration::from_millis(250)) {
+        match watcher.lines.recv_timeout(Duration::from_millis(50)) {
             Ok((_, v)) if v["class"] == "SOURCE" && v["state"] == "finished" => finished += 1,
+            Ok((_, v)) if v["class"] == "FIX" || v["class"] == "WINDOW" => {
+                if let Some(t) = posix_us(&v["time"]) {
+                    hour = ((t - start_us).max(0) / 3_600_000_000) as usize;
+                }
+            }
             _ => {}
         }
-        let hour = (t0.elapsed().as_secs_f64() * pace / 3600.0) as usize;
-        rss.push((hour, rss_kb(pid)));
+        if last_rss.elapsed() >= Duration::from_millis(100) {
+            last_rss = Instant::now();
+            rss.push((hour, rss_kb(pid)));
+        }
         if last_poll.elapsed() >= Duration::from_secs(2) {
             last_poll = Instant::now();
             let mut p = Client::connect(port);
             p.send("?POLL;\n");
             p.next_class("POLL", Duration::from_secs(5));
+            // Closed for good: the reader thread's clone would keep the socket open.
+            let _ = p.stream.shutdown(std::net::Shutdown::Both);
             polls += 1;
         }
     }
@@ -237,13 +348,17 @@ fn soak_a_simulated_day() {
             .entry(w["reason"].as_str().unwrap_or("?").into())
             .or_default() += 1;
     }
+    let faults = tilt_faults(&config, 1);
     eprintln!(
-        "soak: {hours} h at x{pace} in {dt:.0} s wall; CPU {cpu_s:.1} s ({:.2} s per simulated hour); \
+        "soak: {hours} h at {pace} in {dt:.0} s wall; CPU {cpu_s:.1} s ({:.2} s per simulated hour); \
          VmRSS first hour {first:.0} kB, last hour {last:.0} kB, max {max} kB; \
-         {} FIX + {} WINDOW {reasons:?}; {polls} pollers",
+         {} FIX + {} WINDOW {reasons:?}; {polls} pollers; the tilt log: {} samples beyond 6 σ, \
+         {} beyond the turn threshold",
         cpu_s / hours,
         fixes.len(),
-        windows.len()
+        windows.len(),
+        faults.outliers.len(),
+        faults.swings
     );
     // FIX seq 1..=n in order; WINDOW numbers (FIX and WINDOW counted together) cover the
     // rest: every window number up to the last appears exactly once.
@@ -262,14 +377,55 @@ fn soak_a_simulated_day() {
         numbered.last().is_none_or(|&n| n as usize <= total),
         "a WINDOW past the count"
     );
-    // Windows: one per 300 decoded tracker frames (dropped ones count), ± the partial last.
+    // Windows: one per 300 decoded tracker frames (dropped ones count), but for those a turn
+    // closed early (`partial`: a swing sample, or a dropout of more than turn_gap_s), and
+    // ± the partial last. A FIX counts its rejected frames apart.
     let tracker = &devices["devices"][0];
     let decoded = tracker["frames"].as_u64().expect("tracker frames");
-    let expected = decoded as f64 / 300.0;
+    let frames_of = |o: &Value| {
+        o["frames"].as_u64().unwrap_or(0) + o["rejected"].as_array().map_or(0, |r| r.len() as u64)
+    };
+    let partial: Vec<&Value> = objs
+        .iter()
+        .filter(|o| {
+            (o["class"] == "FIX" || o["class"] == "WINDOW")
+                && o["flags"]
+                    .as_array()
+                    .is_some_and(|f| f.iter().any(|x| x == "partial"))
+        })
+        .collect();
+    let in_partial: u64 = partial.iter().map(|o| frames_of(o)).sum();
+    let expected = partial.len() as f64 + decoded.saturating_sub(in_partial) as f64 / 300.0;
     assert!(
         (total as f64 - expected).abs() <= 1.0 + 0.002 * expected,
-        "{total} windows for {decoded} tracker frames"
+        "{total} windows for {decoded} tracker frames, {} partial windows holding {in_partial}",
+        partial.len()
     );
+    // Turns: the swing samples the recording holds and the three 20 s tracker dropouts.
+    assert!(
+        partial.len() <= faults.swings + dropout_starts_s(hours).len() + 1,
+        "{} partial windows, {} swing samples",
+        partial.len(),
+        faults.swings
+    );
+    // Every discarded window is an injected fault: it holds a corrupted tilt sample (or the
+    // one that closed it lies just past it: a second either side of its span), or a tracker
+    // dropout began within a second after it (the turn gap closed it short); or it is the
+    // last, cut short by the end of the recording.
+    let dropouts_us = dropout_starts_s(hours).map(|t| start_us + (t * 1e6) as i64);
+    for w in &windows {
+        let (Some(a), Some(b)) = (posix_us(&w["start"]), posix_us(&w["end"])) else {
+            panic!("WINDOW without start/end: {w}");
+        };
+        let i = faults.outliers.partition_point(|&t| t < a - 1_000_000);
+        let corrupted = faults.outliers.get(i).is_some_and(|&t| t <= b + 1_000_000);
+        let dropout = dropouts_us.iter().any(|&d| d >= b && d <= b + 1_000_000);
+        let last = w["window"].as_u64() == Some(total as u64);
+        assert!(
+            corrupted || dropout || last,
+            "discarded without a fault: {w}"
+        );
+    }
     // Every discarded window says why, with a reason the docs list.
     for r in reasons.keys() {
         assert!(
@@ -283,7 +439,7 @@ fn soak_a_simulated_day() {
             "WINDOW reason {r}"
         );
     }
-    assert!(!fixes.is_empty(), "no fix in a day");
+    assert!(!fixes.is_empty(), "no fix");
     // Counters against the log and the recordings.
     assert_eq!(status["fixes"], fixes.len() as u64, "{status:#}");
     assert_eq!(status["sink_dropped"], 0, "{status:#}");

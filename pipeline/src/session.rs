@@ -16,6 +16,9 @@
 //! - **Calibration.** Windows are taken back to the raw tilt (the calibration they applied
 //!   added back, exactly) and the adjustment starts from the configured calibration, so the
 //!   bias it finds is the total, ready to copy into `[calibration]`.
+//! - **Bounded.** A face keeps its last [`MAX_WINDOWS_PER_FACE`] windows; older ones drop
+//!   out (a rig runs for months: every window kept, and re-adjusted on every FIX, grew
+//!   memory ~0.5 kB and the adjustment's work by one window per FIX without end).
 
 use fusion::covariance::{Inconsistency, EARTH_RADIUS_M};
 use fusion::session::{self, Adjustment, Mode};
@@ -28,6 +31,13 @@ use crate::config;
 use crate::fixout::{Calibration, Fix, Session as SessionObject, SessionFace};
 
 const ARCSEC: f64 = std::f64::consts::PI / 648_000.0;
+
+/// Windows a face keeps: two hours of 30 s windows. Their white-noise part of the session
+/// σ is then σ_window/√240 (29 m → 1.9 m for the Table 1 tracker and inclinometer), far
+/// below the level-frame part that no number of windows averages away (gravity and clock,
+/// ~300 m with the Table 1 defaults). Every FIX re-adjusts them all on the service's I/O
+/// thread, and their transient buffers fragment the heap in proportion (issue 14's soak).
+pub const MAX_WINDOWS_PER_FACE: usize = 240;
 
 /// What a session takes from a FIX (the same fields live and in a fix log).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -135,6 +145,8 @@ pub struct SessionSettings {
     pub mount: Mount,
     /// `[calibration]`: the starting bias.
     pub calibration: Option<config::Calibration>,
+    /// Windows a face keeps ([`MAX_WINDOWS_PER_FACE`]).
+    pub max_windows_per_face: usize,
 }
 
 impl SessionSettings {
@@ -150,6 +162,7 @@ impl SessionSettings {
             session: c.session.clone(),
             mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
             calibration: c.calibration,
+            max_windows_per_face: MAX_WINDOWS_PER_FACE,
         }
     }
 }
@@ -330,6 +343,14 @@ impl SessionState {
         }
         let face = self.face_for(w.azimuth);
         self.windows.push((w, face));
+        let kept = self.settings.max_windows_per_face.max(1);
+        if self.windows.iter().filter(|(_, f)| *f == face).count() > kept {
+            if let Some(i) = self.windows.iter().position(|(_, f)| *f == face) {
+                let (old, _) = self.windows.remove(i);
+                let a = old.azimuth.to_radians();
+                self.faces[face].sum -= Vector2::new(a.cos(), a.sin());
+            }
+        }
         self.current = self.adjust();
         if self.current.is_some() {
             self.seq += 1;
@@ -516,6 +537,7 @@ mod tests {
             session: config::Session::default(),
             mount: Mount::zenith(),
             calibration: None,
+            max_windows_per_face: MAX_WINDOWS_PER_FACE,
         }
     }
 
@@ -546,6 +568,41 @@ mod tests {
         assert_eq!(two.seq, 2);
         assert_eq!(two.start, "2024-06-15T20:01:00.000000Z");
         assert_eq!(two.time, "2024-06-15T20:01:59.900000Z");
+    }
+
+    #[test]
+    fn a_face_keeps_its_last_windows_only() {
+        // Three kept per face: face A gets windows 1–5 (azimuths 28–32°), face B 6–7, then
+        // A gets 8 (33°): A keeps 4, 5 and 8, B both of its own.
+        let mut s = SessionState::new(SessionSettings {
+            max_windows_per_face: 3,
+            ..settings()
+        });
+        for seq in 1..=5 {
+            s.handle_fix(record(seq, 27.0 + seq as f64, [45.0, -5.0]));
+        }
+        s.handle_fix(record(6, 210.0, [45.0, -5.0]));
+        s.handle_fix(record(7, 211.0, [45.0, -5.0]));
+        let last = s
+            .handle_fix(record(8, 33.0, [45.0, -5.0]))
+            .expect("session");
+        let seqs: Vec<u64> = s.windows().map(|w| w.seq).collect();
+        assert_eq!(seqs, vec![4, 5, 6, 7, 8]);
+        assert_eq!(last.windows, 5);
+        assert_eq!(last.faces[0].windows, 3);
+        assert_eq!(last.faces[0].start, "2024-06-15T20:04:00.000000Z");
+        assert_eq!(last.faces[1].windows, 2);
+        // The face's mean azimuth is of the windows kept: (31 + 32 + 33) / 3, not 30.5 of
+        // all six (the solved azimuths differ from these by the same small bias term).
+        assert!(
+            (last.faces[0].azimuth - 32.0).abs() < 0.05,
+            "{:?}",
+            last.faces[0]
+        );
+        // Noise-free windows: any subset of two faces recovers the bias exactly.
+        let cal = last.calibration.expect("calibration");
+        assert!((cal.tilt_offset_arcsec[0] - 45.0).abs() < 1e-3, "{cal:?}");
+        assert!((cal.tilt_offset_arcsec[1] + 5.0).abs() < 1e-3, "{cal:?}");
     }
 
     #[test]

@@ -121,6 +121,10 @@ pub struct Wiring {
     pub reloads: mpsc::Receiver<Arc<Reducer>>,
     /// How the solver thread solves a window ([`solver`]).
     pub solver: Solver,
+    /// Every source plays a recording: while [`JOBS_IN_FLIGHT`] windows are out solving, the
+    /// inputs wait (a recording can wait; a live device would drop). At `pace = "fast"`
+    /// closed windows would otherwise pile up in the core, each with its frames and tilt.
+    pub recordings_only: bool,
 }
 
 impl std::fmt::Debug for Wiring {
@@ -291,6 +295,7 @@ pub async fn run(w: Wiring) {
         status_interval,
         mut reloads,
         solver,
+        recordings_only,
     } = w;
     // The solver thread: jobs in, results out to this task in the order taken. Both queues
     // hold JOBS_IN_FLIGHT, the most ever sent and not yet back, so neither side waits.
@@ -347,7 +352,8 @@ pub async fn run(w: Wiring) {
                 f.core.complete(done);
                 f.drain();
             }
-            msg = inputs.recv(), if inputs_open => match msg {
+            msg = inputs.recv(), if inputs_open
+                && !(recordings_only && f.in_flight >= JOBS_IN_FLIGHT) => match msg {
                 Some(input) => f.handle(input),
                 None => {
                     // Every source has ended (recordings played out): close the window.
@@ -490,6 +496,8 @@ mod tests {
             latest_session,
             control,
             reloads,
+            // A live device: it must not wait for the slow solver.
+            recordings_only: false,
         }));
         // The device: its own thread, as a kernel buffer fills whatever the runtime does.
         let device = std::thread::spawn(move || {

@@ -180,7 +180,15 @@ pub async fn run(
         sink_tasks.push(tokio::spawn(stdout::run(rx, stdout::Select::Fixes)));
     }
 
-    // Sources.
+    // Sources. Recordings keep together in recorded time (one watermark).
+    let replays: Vec<usize> = cfg
+        .sources
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| matches!(s.input, SourceInput::Replay { .. }))
+        .map(|(i, _)| i)
+        .collect();
+    let watermark = (replays.len() > 1).then(|| sources::replay::Watermark::new(replays.len()));
     let (input_tx, input_rx) = mpsc::channel(sources::INPUT_CAPACITY);
     let mut source_tasks = Vec::new();
     let mut sim_ctxs = Vec::new();
@@ -213,6 +221,10 @@ pub async fn run(
                 *format,
                 *pace,
                 src.transport() == Transport::Can,
+                watermark.as_ref().and_then(|m| {
+                    let slot = replays.iter().position(|&r| r == i)?;
+                    Some(sources::replay::Slot::new(m.clone(), slot))
+                }),
                 ctx,
             )),
         };
@@ -245,6 +257,7 @@ pub async fn run(
         status_interval: opts.status_interval,
         reloads: reload_rx,
         solver: fusion::solver(),
+        recordings_only: opts.sim.is_none() && replays.len() == cfg.sources.len(),
     }));
 
     // READY once every source has made its first attempt (open or down), at most 2 s.

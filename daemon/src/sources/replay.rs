@@ -14,25 +14,127 @@
 //! `realtime` keeps the recorded spacing from the first record on, `"x100"` (or `100`) that
 //! spacing divided by 100 (a soak of a day in 14.4 minutes); `fast` plays as fast as
 //! the fusion task consumes (the source waits for room in the channel, so nothing is dropped).
-//! At the end of the file the source reports `finished`; it is not replayed again.
+//! Several recordings share a [`Watermark`]: none runs more than [`LOOKAHEAD_US`] of
+//! recorded time ahead of the slowest, so a window finds its tilt however the files' read
+//! and decode speeds differ (`fast`), and however long the runtime was held (at `x480` a
+//! 6 ms stall is 3 s of recording, and the sources catching up would interleave at random). At the end of the file the source reports `finished`; it is not
+//! replayed again.
 
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime};
 
 use pipeline::recording::{Files, CHUNK};
 use protocols::candump::CandumpDecoder;
 use protocols::{Decoder, Observation, TimeScale};
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, watch, Notify};
 
-use super::{posix_us, SourceCtx};
+use super::SourceCtx;
 use crate::service::health::SourceState;
 use pipeline::config::{Pace, ReplayFormat};
 
-/// The pacing clock: recording time → wall time, anchored at the first record.
+/// How far, in recorded time, a recording may run ahead of the slowest one: well
+/// inside the pipeline's 2 s (`TILT_WAIT_S`: a window is solved that long after its end,
+/// tilt or not) and its 10 s of tilt kept before the open window; 50 tilt samples at 100 Hz.
+pub const LOOKAHEAD_US: i64 = 500_000;
+
+/// Where each recording of the process is, in recorded time (POSIX µs): a source
+/// plays a record only while it is at most [`LOOKAHEAD_US`] ahead of every other. A source
+/// announces a record's time before it waits, so the slowest always may go on (no
+/// deadlock); one that ends (finished, down, stopped) no longer holds the others.
+#[derive(Debug)]
+pub struct Watermark {
+    /// Per slot: the time of the record the source plays or waits to play; `i64::MIN` before
+    /// its first, `i64::MAX` once it has ended.
+    at: Mutex<Vec<i64>>,
+    moved: Notify,
+}
+
+impl Watermark {
+    /// A watermark for `n` recordings.
+    pub fn new(n: usize) -> Arc<Self> {
+        Arc::new(Watermark {
+            at: Mutex::new(vec![i64::MIN; n]),
+            moved: Notify::new(),
+        })
+    }
+
+    fn set(&self, slot: usize, t_us: i64) {
+        if let Ok(mut at) = self.at.lock() {
+            if let Some(a) = at.get_mut(slot) {
+                // Time stamps that go backwards play at once and do not move the mark back.
+                if t_us <= *a {
+                    return;
+                }
+                *a = t_us;
+            }
+        }
+        self.moved.notify_waiters();
+    }
+
+    fn may_play(&self, slot: usize, t_us: i64) -> bool {
+        let Ok(at) = self.at.lock() else {
+            return true;
+        };
+        let slowest = at
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != slot)
+            .map(|(_, a)| *a)
+            .min()
+            .unwrap_or(i64::MAX);
+        t_us <= slowest.saturating_add(LOOKAHEAD_US)
+    }
+
+    /// Waits until slot `slot` may play a record at `t_us`; `false` on shutdown.
+    async fn wait(&self, slot: usize, t_us: i64, shutdown: &mut watch::Receiver<bool>) -> bool {
+        self.set(slot, t_us);
+        loop {
+            // Registered before the check, so a move between the check and the await wakes it.
+            let moved = self.moved.notified();
+            tokio::pin!(moved);
+            moved.as_mut().enable();
+            if *shutdown.borrow() {
+                return false;
+            }
+            if self.may_play(slot, t_us) {
+                return true;
+            }
+            tokio::select! {
+                _ = &mut moved => {}
+                _ = shutdown.changed() => return false,
+            }
+        }
+    }
+}
+
+/// A recording's place in a [`Watermark`]; released when the source ends, however it ends.
+#[derive(Debug)]
+pub struct Slot {
+    mark: Arc<Watermark>,
+    slot: usize,
+}
+
+impl Slot {
+    /// Slot `slot` of `mark`.
+    pub fn new(mark: Arc<Watermark>, slot: usize) -> Self {
+        Slot { mark, slot }
+    }
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        self.mark.set(self.slot, i64::MAX);
+    }
+}
+
+/// The pacing clock: recording time → wall time, anchored at the first record (`realtime`,
+/// `xN`), then the shared watermark (several recordings).
 #[derive(Debug)]
 struct Pacer {
     pace: Pace,
     origin: Option<(i64, tokio::time::Instant)>,
+    slot: Option<Slot>,
 }
 
 /// The anchor every paced recording of the process shares: the first record any of them
@@ -45,12 +147,32 @@ fn shared_origin(t_us: i64) -> (i64, tokio::time::Instant) {
 }
 
 impl Pacer {
-    fn new(pace: Pace) -> Self {
-        Pacer { pace, origin: None }
+    fn new(pace: Pace, slot: Option<Slot>) -> Self {
+        Pacer {
+            pace,
+            origin: None,
+            slot,
+        }
     }
 
-    /// Waits until recording time `t_us` is due; `false` on shutdown.
+    /// Waits until recording time `t_us` is due, and the other recordings are near it;
+    /// `false` on shutdown.
     async fn wait(&mut self, t_us: i64, ctx: &mut SourceCtx) -> bool {
+        // Announced before sleeping: a source waiting out a gap in its file holds no one.
+        if let Some(s) = &self.slot {
+            s.mark.set(s.slot, t_us);
+        }
+        if !self.due(t_us, ctx).await {
+            return false;
+        }
+        match &self.slot {
+            Some(s) => s.mark.wait(s.slot, t_us, &mut ctx.shutdown).await,
+            None => !ctx.stopping(),
+        }
+    }
+
+    /// Waits until recording time `t_us` is due by the pace alone.
+    async fn due(&mut self, t_us: i64, ctx: &mut SourceCtx) -> bool {
         if self.pace == Pace::Fast {
             return !ctx.stopping();
         }
@@ -114,12 +236,14 @@ fn read_ahead(mut files: Files) -> std::io::Result<mpsc::Receiver<Result<Vec<u8>
     Ok(rx)
 }
 
-/// Plays a recording once, then reports `finished`.
+/// Plays a recording once, then reports `finished`. `slot`: its place among the
+/// recordings of the process (`None`: plays alone).
 pub async fn run(
     paths: Vec<PathBuf>,
     format: ReplayFormat,
     pace: Pace,
     can: bool,
+    slot: Option<Slot>,
     mut ctx: SourceCtx,
 ) {
     ctx.health.set_timestamps("recording");
@@ -148,7 +272,7 @@ pub async fn run(
             return;
         }
     };
-    let mut pacer = Pacer::new(pace);
+    let mut pacer = Pacer::new(pace, slot);
     let mut lines = CandumpDecoder::new();
     let mut last_t: Option<i64> = None;
     loop {
@@ -207,11 +331,15 @@ pub async fn run(
             ctx.health
                 .record_read(n, obs.len(), SystemTime::now(), &ctx.decoder.stats());
             for o in obs {
-                let t = obs_time_us(&o)
-                    .or(last_t)
-                    .unwrap_or_else(|| posix_us(SystemTime::now()));
-                last_t = Some(t);
-                if !pacer.wait(t, &mut ctx).await {
+                let t = obs_time_us(&o).or(last_t);
+                last_t = t;
+                // Before the first time stamp: at once (the host clock says nothing of the
+                // recording's time, and as a watermark it would hold back the others).
+                if let Some(t) = t {
+                    if !pacer.wait(t, &mut ctx).await {
+                        return;
+                    }
+                } else if ctx.stopping() {
                     return;
                 }
                 if !ctx.deliver_wait(o, None).await {
@@ -233,4 +361,49 @@ pub async fn run(
         }
     }
     ctx.set_state(SourceState::Finished, None);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_recording_waits_for_the_slowest_and_one_that_ended_holds_no_one() {
+        let m = Watermark::new(2);
+        let (stop, rx) = watch::channel(false);
+        // Slot 1 has announced nothing yet: slot 0 may not start.
+        assert!(!m.may_play(0, 0));
+        m.set(1, 0);
+        assert!(m.may_play(0, LOOKAHEAD_US));
+        assert!(!m.may_play(0, LOOKAHEAD_US + 1));
+        // Slot 0 at 2 s waits until slot 1 is within the look-ahead of it.
+        let waiter = {
+            let (m, mut rx) = (m.clone(), rx.clone());
+            tokio::spawn(async move { m.wait(0, 2_000_000, &mut rx).await })
+        };
+        tokio::task::yield_now().await;
+        m.set(1, 2_000_000 - LOOKAHEAD_US - 1);
+        tokio::task::yield_now().await;
+        assert!(!waiter.is_finished());
+        // A time stamp going backwards does not move the mark back.
+        m.set(1, 0);
+        m.set(1, 2_000_000 - LOOKAHEAD_US);
+        assert!(waiter.await.expect("join"));
+        // Slot 1 is now held by slot 0 (at 2 s) …
+        assert!(!m.may_play(1, 2_000_000 + LOOKAHEAD_US + 1));
+        // … until slot 0 ends: then it plays anything.
+        drop(Slot::new(m.clone(), 0));
+        assert!(m.may_play(1, i64::MAX));
+        // A waiter is released by shutdown, answering false.
+        let m = Watermark::new(2);
+        m.set(0, 0);
+        let waiter = {
+            let (m, mut rx) = (m.clone(), rx.clone());
+            tokio::spawn(async move { m.wait(1, 10_000_000, &mut rx).await })
+        };
+        tokio::task::yield_now().await;
+        assert!(!waiter.is_finished());
+        stop.send_replace(true);
+        assert!(!waiter.await.expect("join"));
+    }
 }
