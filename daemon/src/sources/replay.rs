@@ -45,10 +45,14 @@ pub const LOOKAHEAD_US: i64 = 500_000;
 #[derive(Debug)]
 pub struct Watermark {
     /// Per slot: the time of the record the source plays or waits to play; `i64::MIN` before
-    /// its first, `i64::MAX` once it has ended.
+    /// its first, [`UNTIMED`] while what it played carried no time, `i64::MAX` once ended.
     at: Mutex<Vec<i64>>,
     moved: Notify,
 }
+
+/// A slot whose records so far carried no time (a raw capture of a protocol without device
+/// time, NMEA before its first dated sentence): it plays at once and holds no one.
+const UNTIMED: i64 = i64::MAX - 1;
 
 impl Watermark {
     /// A watermark for `n` recordings.
@@ -63,7 +67,7 @@ impl Watermark {
         if let Ok(mut at) = self.at.lock() {
             if let Some(a) = at.get_mut(slot) {
                 // Time stamps that go backwards play at once and do not move the mark back.
-                if t_us <= *a {
+                if t_us <= *a && *a != UNTIMED {
                     return;
                 }
                 *a = t_us;
@@ -84,6 +88,19 @@ impl Watermark {
             .min()
             .unwrap_or(i64::MAX);
         t_us <= slowest.saturating_add(LOOKAHEAD_US)
+    }
+
+    /// Slot `slot` played a record without a time: until it has one, it holds no one.
+    fn untimed(&self, slot: usize) {
+        let changed = self.at.lock().is_ok_and(|mut at| {
+            at.get_mut(slot)
+                .filter(|a| **a == i64::MIN)
+                .map(|a| *a = UNTIMED)
+                .is_some()
+        });
+        if changed {
+            self.moved.notify_waiters();
+        }
     }
 
     /// Waits until slot `slot` may play a record at `t_us`; `false` on shutdown.
@@ -341,6 +358,8 @@ pub async fn run(
                     }
                 } else if ctx.stopping() {
                     return;
+                } else if let Some(s) = &pacer.slot {
+                    s.mark.untimed(s.slot);
                 }
                 if !ctx.deliver_wait(o, None).await {
                     return;
@@ -394,6 +413,12 @@ mod tests {
         // … until slot 0 ends: then it plays anything.
         drop(Slot::new(m.clone(), 0));
         assert!(m.may_play(1, i64::MAX));
+        // A slot that has played only untimed records holds no one, until it has a time.
+        let m = Watermark::new(2);
+        m.untimed(1);
+        assert!(m.may_play(0, 1_000_000_000));
+        m.set(1, 0);
+        assert!(!m.may_play(0, 1_000_000_000));
         // A waiter is released by shutdown, answering false.
         let m = Watermark::new(2);
         m.set(0, 0);
