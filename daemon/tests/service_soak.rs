@@ -2,7 +2,8 @@
 //!
 //! `soak_cpu_and_memory`: CPU and memory of starfixd on a 10 Hz tracker and a 100 Hz
 //! inclinometer over ptys in real time for `STARFIX_SOAK_S` seconds (default 180).
-//! `soak_a_simulated_day`: 24 simulated hours with faults, replayed at x480.
+//! `soak_a_simulated_day`: 24 simulated hours with faults, replayed at x480;
+//! `soak_twelve_hours_fast`: 12 of them at `pace = "fast"` (both run by .ci/run).
 //! Run with `cargo test --release -p starfix-daemon --test service_soak -- --ignored --nocapture`.
 
 mod service_common;
