@@ -475,4 +475,6 @@ fn soak(hours: f64, pace: &str) {
         last <= first * 1.10 && last >= first * 0.90,
         "VmRSS first hour {first:.0} kB, last hour {last:.0} kB"
     );
+    // Passed: the recordings (0.25 GB per 12 h) go; a failure keeps them to look at.
+    let _ = std::fs::remove_dir_all(&dir);
 }
