@@ -17,8 +17,8 @@
 //! Several recordings share a [`Watermark`]: none runs more than [`LOOKAHEAD_US`] of
 //! recorded time ahead of the slowest, so a window finds its tilt however the files' read
 //! and decode speeds differ (`fast`), and however long the runtime was held (at `x480` a
-//! 6 ms stall is 3 s of recording, and the sources catching up would interleave at random). At the end of the file the source reports `finished`; it is not
-//! replayed again.
+//! 6 ms stall is 3 s of recording, and the sources catching up would interleave at random).
+//! At the end of the file the source reports `finished`; it is not replayed again.
 
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
