@@ -343,21 +343,31 @@ impl Session {
             (None, f) if f >= 2 => Mode::Faces,
             _ => Mode::SingleFace,
         };
+        let q_at = |s: &Solution| offset(s, &reference).fixed_rows::<2>(0).into_owned();
         let q_of = |i: usize, w: &Window, b: &Vector2<f64>| -> Result<Vector2<f64>, Error> {
             if b == prior {
                 return Ok(self.q_prior[i]);
             }
-            let s = corrected(&w.solution, &w.tilt, mount, b)?;
-            Ok(offset(&s, &reference).fixed_rows::<2>(0).into_owned())
+            Ok(q_at(&corrected(&w.solution, &w.tilt, mount, b)?))
         };
-        let design = |w: &Window, b: &Vector2<f64>| -> Result<Matrix2<f64>, Error> {
+        // q(b) and its design D from one solve of the window at b.
+        let linearised = |i: usize,
+                          w: &Window,
+                          b: &Vector2<f64>|
+         -> Result<(Vector2<f64>, Matrix2<f64>), Error> {
             let s = corrected(&w.solution, &w.tilt, mount, b)?;
             let t = Tilt {
                 roll: w.tilt.roll - b.x,
                 pitch: w.tilt.pitch - b.y,
             };
             // q(b + δ) ≈ q(b) − D δ (D: a tilt added; b is removed).
-            Ok(-tilt_design(&s, &t, mount)?.fixed_rows::<2>(0).into_owned())
+            let d = -tilt_design(&s, &t, mount)?.fixed_rows::<2>(0).into_owned();
+            let q = if b == prior {
+                self.q_prior[i]
+            } else {
+                q_at(&s)
+            };
+            Ok((q, d))
         };
 
         let mut b = *prior;
@@ -375,13 +385,13 @@ impl Session {
                     for (i, (w, wi)) in windows.iter().zip(winv).enumerate() {
                         // Unknowns (p, δ) with q_i(b + δ) ≈ q_i(b) + J_i δ = p, J_i = ∂q/∂b:
                         // the observation q_i(b) = p − J_i δ, the row [I, −J_i].
-                        let j = design(w, &b)?;
+                        let (q, j) = linearised(i, w, &b)?;
                         let mut a = SMatrix::<f64, 2, 4>::zeros();
                         a.fixed_view_mut::<2, 2>(0, 0)
                             .copy_from(&Matrix2::identity());
                         a.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-j));
                         info += a.transpose() * wi * a;
-                        rhs += a.transpose() * wi * q_of(i, w, &b)?;
+                        rhs += a.transpose() * wi * q;
                     }
                     c = invert_separable(&info)?;
                     let x = c * rhs;
@@ -418,9 +428,9 @@ impl Session {
                     let mut jw = Matrix2::<f64>::zeros();
                     for (i, (w, wi)) in windows.iter().zip(winv).enumerate() {
                         // q_i(b) − p_known = −J_i δ: δ = −(Σ JᵀW⁻¹J)⁻¹ Σ JᵀW⁻¹ (q_i − p_known).
-                        let j = design(w, &b)?;
+                        let (q, j) = linearised(i, w, &b)?;
                         info += j.transpose() * wi * j;
-                        rhs += j.transpose() * wi * (q_of(i, w, &b)? - pk);
+                        rhs += j.transpose() * wi * (q - pk);
                         jw += j.transpose() * wi;
                     }
                     c = invert2(&info, "known-point information")?;
