@@ -213,6 +213,19 @@ fn nmea_rmc_vector() {
 }
 
 #[test]
+fn nmea_fields_past_the_ones_read_change_nothing() {
+    // The decoder keeps the first 16 fields on the stack; a receiver appending fields (the
+    // NMEA 4.1 RMC has 13) to a sentence must decode as the classic one does.
+    let body = "GPRMC,123519,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W";
+    let long = format!("{body}{}", ",X".repeat(40));
+    let line = |b: &str| format!("${b}*{:02X}", nmea::checksum(b.as_bytes()));
+    let (short, _) = nmea_one(&line(body));
+    let (long, st) = nmea_one(&line(&long));
+    assert_eq!(st.frames, 1, "{st:?}");
+    assert_eq!(long, short);
+}
+
+#[test]
 fn nmea_widely_copied_zda_has_wrong_checksum() {
     // protocol-facts.md: `*60` is wrong, the XOR is 0x68.
     let (s, st) = nmea_one("$GPZDA,201530.18,04,07,2002,01,00*60");

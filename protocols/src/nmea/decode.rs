@@ -64,7 +64,16 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
     let body = &line[..star];
     let mut fields = body.split(|&b| b == b',');
     let addr = fields.next().unwrap_or_default();
-    let fields: Vec<&[u8]> = fields.collect();
+    // On the stack: `zda` and `rmc` read no field past the ninth, so the fields past
+    // `ON_STACK` (a sentence may have up to MAX_LINE commas) change nothing.
+    const ON_STACK: usize = 16;
+    let mut stack: [&[u8]; ON_STACK] = [&[]; ON_STACK];
+    let mut n = 0;
+    for (slot, f) in stack.iter_mut().zip(fields) {
+        *slot = f;
+        n += 1;
+    }
+    let fields = &stack[..n];
     let (talker, kind) = match addr {
         [a, b, b'Z', b'D', b'A'] if *a != b'P' => ([*a, *b], SentenceKind::Zda),
         [a, b, b'R', b'M', b'C'] if *a != b'P' => ([*a, *b], SentenceKind::Rmc),
@@ -74,8 +83,8 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
         }
     };
     let r = match kind {
-        SentenceKind::Zda => zda(&fields),
-        SentenceKind::Rmc => rmc(&fields).map(|mark| (mark, None)),
+        SentenceKind::Zda => zda(fields),
+        SentenceKind::Rmc => rmc(fields).map(|mark| (mark, None)),
     };
     match r {
         Ok((mark, local_offset_min)) => {

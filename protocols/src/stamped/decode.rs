@@ -62,10 +62,11 @@ fn parse(line: &[u8]) -> Option<Chunk> {
     if data.len() % 2 != 0 {
         return None;
     }
-    let bytes = data
-        .chunks(2)
-        .map(|p| Some(hex(p[0])? << 4 | hex(p[1])?))
-        .collect::<Option<Vec<u8>>>()?;
+    // Sized once: collecting an `Option` iterator grows the vector from nothing.
+    let mut bytes = Vec::with_capacity(data.len() / 2);
+    for p in data.chunks_exact(2) {
+        bytes.push(hex(p[0])? << 4 | hex(p[1])?);
+    }
     Some(Chunk { time_us, bytes })
 }
 
