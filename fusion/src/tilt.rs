@@ -188,10 +188,11 @@ pub fn average(samples: &[Tilt]) -> Result<TiltMean, Error> {
         return Err(Error::EmptyWindow("no tilt samples"));
     }
     // Each sample's direction once (two sincos): the residual pass below reuses them.
-    let forces = samples
-        .iter()
-        .map(|s| Ok(s.validated()?.specific_force()))
-        .collect::<Result<Vec<_>, Error>>()?;
+    // Sized once (collecting `Result`s grows the vector from nothing).
+    let mut forces = Vec::with_capacity(samples.len());
+    for s in samples {
+        forces.push(s.validated()?.specific_force());
+    }
     let sum: Vector3<f64> = forces.iter().sum();
     let mean = Tilt::from_specific_force(&sum)?;
     let m = mean.specific_force();

@@ -495,6 +495,33 @@ impl LeapTable {
         Ok((db - a.day) as f64 * DAY_S + (sb - a.tai_s))
     }
 
+    /// [`LeapTable::seconds_since`] for a caller that measures many instants of the same
+    /// UTC day (a clock's samples, 100 a second): `day` keeps that day's TAI − UTC and
+    /// length, so an instant of it skips the table. The same arithmetic, so the same bits;
+    /// anything else (another day, a second of day out of range, an error) takes the full
+    /// path. `day` must be reset when the table changes.
+    pub fn seconds_since_on(
+        &self,
+        a: &TaiOrigin,
+        b: Utc,
+        day: &mut Option<UtcDay>,
+    ) -> Result<f64, Error> {
+        if let Some(d) = day.filter(|d| d.mjd == b.mjd) {
+            // `check`'s test, with the length it would compute.
+            if b.sod.is_finite() && b.sod >= 0.0 && b.sod < d.length {
+                let sb = b.sod + d.tai_minus_utc;
+                return Ok((b.mjd - a.day) as f64 * DAY_S + (sb - a.tai_s));
+            }
+        }
+        let s = self.seconds_since(a, b)?;
+        *day = Some(UtcDay {
+            mjd: b.mjd,
+            tai_minus_utc: self.tai_minus_utc(b.mjd)?,
+            length: self.day_length(b.mjd)?,
+        });
+        Ok(s)
+    }
+
     /// `t` plus `dt` SI seconds (may be negative), across leap seconds.
     pub fn add_seconds(&self, t: Utc, dt: f64) -> Result<Utc, Error> {
         // The offset is checked first, as before origins existed.
@@ -545,6 +572,14 @@ fn not_finite(dt: f64) -> Error {
         what: "time offset",
         reason: format!("{dt} is not finite"),
     }
+}
+
+/// One UTC day's TAI − UTC and length, kept by [`LeapTable::seconds_since_on`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UtcDay {
+    mjd: i64,
+    tai_minus_utc: f64,
+    length: f64,
 }
 
 /// A UTC instant as a TAI day and seconds, from [`LeapTable::origin`].
@@ -668,6 +703,30 @@ mod tests {
                 let _ = (l.check(t), l.tai(t), l.tt(t), l.ut1(t, dt), t.to_calendar(), t.to_posix_micros());
                 let _ = (l.add_seconds(t, dt), l.seconds_between(t, t), t.quasi_jd(&l), t.mjd_f64(&l));
                 let _ = Utc::from_posix_micros(mjd, true);
+            }
+
+            /// The day memo gives `seconds_since`'s bits and errors for any run of instants:
+            /// days around the 2016-12-31 leap second (MJD 57753, 86 401 s long) and before
+            /// the table, seconds of day past the end or not finite.
+            #[test]
+            fn seconds_since_on_is_seconds_since(
+                origin in (57740i64..57760, 0.0f64..86400.0),
+                run in prop::collection::vec(
+                    (prop_oneof![57750i64..57756, Just(41316i64)],
+                     prop_oneof![0.0f64..86401.5, Just(86400.0), Just(f64::NAN), Just(-0.5)]),
+                    1..40),
+            ) {
+                let l = LeapTable::builtin();
+                let a = l.origin(Utc { mjd: origin.0, sod: origin.1 }).unwrap();
+                let mut day = None;
+                for (mjd, sod) in run {
+                    let b = Utc { mjd, sod };
+                    match (l.seconds_since(&a, b), l.seconds_since_on(&a, b, &mut day)) {
+                        (Ok(x), Ok(y)) => prop_assert_eq!(x.to_bits(), y.to_bits()),
+                        (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
+                        (x, y) => prop_assert!(false, "{:?} vs {:?} at {:?}", x, y, b),
+                    }
+                }
             }
 
             #[test]

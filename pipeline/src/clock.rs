@@ -21,9 +21,10 @@
 //! time inside a leap second is read as the following second (an error of at most 1 s for
 //! that second only, caught by the fit's outlier gate).
 
+use std::cell::Cell;
 use std::collections::VecDeque;
 
-use fusion::time::{LeapTable, TaiOrigin};
+use fusion::time::{LeapTable, TaiOrigin, UtcDay};
 use fusion::Utc;
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
@@ -134,6 +135,23 @@ struct LineFit {
     refused: VecDeque<(f64, f64)>,
     /// Times the fit was restarted on a step.
     steps: u64,
+    /// The line of the current points, computed at the first prediction after they changed
+    /// (a clock predicts every sample, 100 a second, and its points change once a second).
+    line: Cell<Option<Line>>,
+}
+
+/// The parts of [`LineFit::predict`] that do not depend on `x`, exactly as it computes them.
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    x0: f64,
+    /// `y0 + ȳ`.
+    y0_ym: f64,
+    xm: f64,
+    slope: f64,
+    cxx: f64,
+    s2: f64,
+    /// `1 / Σ1`.
+    inv_s1: f64,
 }
 
 /// A prediction of the line and its 1σ.
@@ -154,10 +172,12 @@ impl LineFit {
             sums: [0.0; 6],
             refused: VecDeque::new(),
             steps: 0,
+            line: Cell::new(None),
         }
     }
 
     fn accumulate(&mut self, x: f64, y: f64, sign: f64) {
+        self.line.set(None);
         let (x0, y0) = self.origin.unwrap_or((x, y));
         let (u, v) = (x - x0, y - y0);
         let s = &mut self.sums;
@@ -231,6 +251,7 @@ impl LineFit {
         if self.pts.is_empty() {
             self.origin = None;
             self.sums = [0.0; 6];
+            self.line.set(None);
         }
     }
 
@@ -241,6 +262,28 @@ impl LineFit {
     /// Ordinary least squares; with fewer than three points (or all at one x) the offset
     /// only.
     fn predict(&self, x: f64) -> Option<Predicted> {
+        let l = match self.line.get() {
+            Some(l) => l,
+            None => {
+                let l = self.fit_line()?;
+                self.line.set(Some(l));
+                l
+            }
+        };
+        let u = x - l.x0;
+        let lever = if l.slope != 0.0 {
+            (u - l.xm).powi(2) / l.cxx
+        } else {
+            0.0
+        };
+        let var = l.s2 * (l.inv_s1 + lever);
+        Some(Predicted {
+            y: l.y0_ym + l.slope * (u - l.xm),
+            sigma: var.sqrt(),
+        })
+    }
+
+    fn fit_line(&self) -> Option<Line> {
         let (x0, y0) = self.origin?;
         let n = self.pts.len();
         if n == 0 {
@@ -265,17 +308,14 @@ impl LineFit {
             (n - 1, cyy)
         };
         let s2_emp = if dof > 0 { rss / dof as f64 } else { 0.0 };
-        let s2 = s2_emp.max(self.sigma0 * self.sigma0);
-        let u = x - x0;
-        let lever = if slope != 0.0 {
-            (u - xm).powi(2) / cxx
-        } else {
-            0.0
-        };
-        let var = s2 * (1.0 / s1 + lever);
-        Some(Predicted {
-            y: y0 + ym + slope * (u - xm),
-            sigma: var.sqrt(),
+        Some(Line {
+            x0,
+            y0_ym: y0 + ym,
+            xm,
+            slope,
+            cxx,
+            s2: s2_emp.max(self.sigma0 * self.sigma0),
+            inv_s1: 1.0 / s1,
         })
     }
 }
@@ -292,6 +332,9 @@ pub struct Clock {
     /// The epoch's TAI split, when it is a valid instant (saves two of the four leap-table
     /// conversions per frame).
     origin: Option<TaiOrigin>,
+    /// The UTC day of the latest conversion from `origin` (see
+    /// [`LeapTable::seconds_since_on`]); reset with the table.
+    day: Option<UtcDay>,
     /// UTC − host (s) against host time (continuous s).
     host: LineFit,
     /// Per source: device − UTC (s) against device time (continuous s).
@@ -322,6 +365,7 @@ impl Clock {
             clock_s,
             epoch: None,
             origin: None,
+            day: None,
             host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
             devices: (0..n)
                 .map(|_| LineFit::new(cfg.fit_span_s, cfg.outlier_s, 1e-6))
@@ -366,6 +410,8 @@ impl Clock {
         self.leaps = leaps.clone();
         // The epoch's TAI split is recomputed against the new table (same value, by the above).
         self.origin = self.epoch.and_then(|e| self.leaps.origin(e).ok());
+        // A new step may end the day in use with a leap second: its length is read again.
+        self.day = None;
         true
     }
 
@@ -383,7 +429,7 @@ impl Clock {
             }
         };
         match &self.origin {
-            Some(o) => Self::conv(self.leaps.seconds_since(o, u)),
+            Some(o) => Self::conv(self.leaps.seconds_since_on(o, u, &mut self.day)),
             // An epoch that is no valid instant: the conversion's own error.
             None => Self::conv(self.leaps.seconds_between(epoch, u)),
         }
@@ -602,6 +648,33 @@ mod tests {
             mark_latency_s: 0.0,
             pps,
         }
+    }
+
+    /// The kept line is the line of the current points: after every step of a run of
+    /// points (outliers, a step restart, points leaving the span) a prediction equals that
+    /// of the same fit with nothing kept.
+    #[test]
+    fn kept_line_follows_the_points() {
+        let mut f = LineFit::new(20.0, 0.01, 1e-6);
+        let mut x = 0.0;
+        for i in 0..200u32 {
+            x += 0.5 + f64::from(i % 3) * 0.25;
+            // A slope, jitter, an outlier every 17th point and a step at point 120.
+            let jitter = f64::from((i * 7919) % 13) * 1e-4;
+            let y = 2e-5 * x
+                + jitter
+                + if i % 17 == 5 { 0.5 } else { 0.0 }
+                + if i >= 120 { 0.2 } else { 0.0 };
+            f.add(x, y);
+            for probe in [x - 3.0, x, x + 0.7] {
+                let fresh = LineFit {
+                    line: Cell::new(None),
+                    ..f.clone()
+                };
+                assert_eq!(f.predict(probe), fresh.predict(probe), "point {i}");
+            }
+        }
+        assert!(f.steps >= 1, "the step restarted the fit");
     }
 
     fn clock(n: usize) -> Clock {

@@ -35,13 +35,11 @@ pub fn solve(
     frames: &[Frame],
     samples: &[Sample],
 ) -> Result<Solved, fusion::Error> {
-    let input = frames
-        .iter()
-        .map(|f| {
-            let x = fix::Frame::from_quaternion(f.utc, f.q)?;
-            reducer.prepare(x.time, &x.c_s_i)
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut input = Vec::with_capacity(frames.len());
+    for f in frames {
+        let x = fix::Frame::from_quaternion(f.utc, f.q)?;
+        input.push(reducer.prepare(x.time, &x.c_s_i)?);
+    }
     let tilts: Vec<Tilt> = samples.iter().map(|s| s.tilt).collect();
     let fix = fix::solve_prepared(reducer, cfg, &input, &tilts)?;
 
