@@ -19,7 +19,7 @@ use crate::correct::{Applied, Prepared, Reducer, Site};
 use crate::covariance::{self, Averaging, Consistency, ErrorSpec, Propagated, Rig, Sigmas, Source};
 use crate::karcher::{self, Gate, Rejection};
 use crate::solver::{self, Deflection, Geodetic, Mount, Solution};
-use crate::tilt::{self, Tilt, TiltMean};
+use crate::tilt::{self, Sensed, Tilt, TiltMean};
 use crate::{rotation, Error, Utc};
 
 /// How to turn a window into a fix.
@@ -144,22 +144,33 @@ pub fn solve_window(
         .iter()
         .map(|f| reducer.prepare(f.time, &f.c_s_i))
         .collect::<Result<Vec<_>, _>>()?;
-    solve_prepared(reducer, cfg, &prepared, tilts)
+    solve_with(reducer, cfg, &prepared, || tilt::average(tilts))
 }
 
 /// As [`solve_window`], from frames already rotated into the Earth frame
-/// ([`Reducer::prepare`]): for a caller that reduces the window again afterwards.
+/// ([`Reducer::prepare`]) and samples whose forces are known ([`tilt::to_sensed`]): for a
+/// caller that reduces the window again afterwards.
 pub fn solve_prepared(
     reducer: &Reducer,
     cfg: &FixConfig,
     frames: &[Prepared],
-    tilts: &[Tilt],
+    tilts: &[Sensed],
+) -> Result<Fix, Error> {
+    solve_with(reducer, cfg, frames, || tilt::average_sensed(tilts))
+}
+
+/// The solve, with the tilt average taken where its errors are reported.
+fn solve_with(
+    reducer: &Reducer,
+    cfg: &FixConfig,
+    frames: &[Prepared],
+    average: impl FnOnce() -> Result<TiltMean, Error>,
 ) -> Result<Fix, Error> {
     if frames.is_empty() {
         return Err(Error::EmptyWindow("no tracker frames"));
     }
     let spec = cfg.errors.validated()?;
-    let tm = tilt::average(tilts)?;
+    let tm = average()?;
     let kcfg = karcher::Config {
         sigma: Some(spec.tracker_sigma_rad()).filter(|s| s.min() > 0.0),
         gate: cfg.gate,

@@ -47,6 +47,27 @@ pub struct Slopes {
     pub second: f64,
 }
 
+/// An inclinometer sample as the window average takes it: the tilt and the unit
+/// specific-force direction it implies (what is summed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensed {
+    /// The tilt.
+    pub tilt: Tilt,
+    /// `A^b/|A|` of the tilt ([`Tilt::specific_force`]).
+    pub force: Vector3<f64>,
+}
+
+impl Sensed {
+    /// A tilt's sample. Errors as [`Tilt::validated`].
+    pub fn of(tilt: Tilt) -> Result<Sensed, Error> {
+        let tilt = tilt.validated()?;
+        Ok(Sensed {
+            tilt,
+            force: tilt.specific_force(),
+        })
+    }
+}
+
 fn beyond(reason: String) -> Error {
     Error::InvalidInput {
         what: "tilt",
@@ -132,6 +153,11 @@ impl Slopes {
     /// The exact Euler tilt of these slopes. Slopes whose directions cannot belong to one
     /// rig tilted below 90° (`sin²s₁ + sin²s₂ ≥ 1`) are an error.
     pub fn to_tilt(&self) -> Result<Tilt, Error> {
+        self.to_sensed().map(|s| s.tilt)
+    }
+
+    /// [`Slopes::to_tilt`] with the specific force it passes through. Errors as `to_tilt`.
+    pub fn to_sensed(&self) -> Result<Sensed, Error> {
         if !self.first.is_finite() || !self.second.is_finite() {
             return Err(beyond(format!("non-finite slopes {self:?}")));
         }
@@ -147,23 +173,33 @@ impl Slopes {
         }
         // The unit specific force is (ax, −my, −√z2) for a tilt below 90°; of
         // `from_specific_force`, θb = asin(ax) is the first slope itself (|s₁| < 90°), and
-        // φb = atan2(−Ay, −Az) = atan2(my, √z2). Per inclinometer sample, hence no detour.
-        Ok(Tilt {
-            roll: my.atan2(z2.sqrt()),
-            pitch: self.first,
+        // φb = atan2(−Ay, −Az) = atan2(my, √z2). Per inclinometer sample, hence no detour,
+        // and the force is the one derived here, not `specific_force` of the angles (two
+        // sincos more per sample, and rounded twice more).
+        let z = z2.sqrt();
+        Ok(Sensed {
+            tilt: Tilt {
+                roll: my.atan2(z),
+                pitch: self.first,
+            },
+            force: Vector3::new(ax, -my, -z),
         })
     }
 }
 
 /// Converts an inclinometer pair `(first, second)`, radians, in `convention`, to the tilt.
 pub fn to_tilt(convention: Convention, first: f64, second: f64) -> Result<Tilt, Error> {
+    to_sensed(convention, first, second).map(|s| s.tilt)
+}
+
+/// [`to_tilt`] with the sample's specific force.
+pub fn to_sensed(convention: Convention, first: f64, second: f64) -> Result<Sensed, Error> {
     match convention {
-        Convention::Slopes => Slopes { first, second }.to_tilt(),
-        Convention::Euler => Tilt {
+        Convention::Slopes => Slopes { first, second }.to_sensed(),
+        Convention::Euler => Sensed::of(Tilt {
             roll: first,
             pitch: second,
-        }
-        .validated(),
+        }),
     }
 }
 
@@ -184,22 +220,25 @@ pub struct TiltMean {
 /// Averages tilt samples: the mean of their unit specific-force directions, renormalised
 /// (exact for any spread; the angles themselves do not average linearly).
 pub fn average(samples: &[Tilt]) -> Result<TiltMean, Error> {
+    let mut sensed = Vec::with_capacity(samples.len());
+    for s in samples {
+        sensed.push(Sensed::of(*s)?);
+    }
+    average_sensed(&sensed)
+}
+
+/// [`average`] of samples whose forces are known ([`to_sensed`]).
+pub fn average_sensed(samples: &[Sensed]) -> Result<TiltMean, Error> {
     if samples.is_empty() {
         return Err(Error::EmptyWindow("no tilt samples"));
     }
-    // Each sample's direction once (two sincos): the residual pass below reuses them.
-    // Sized once (collecting `Result`s grows the vector from nothing).
-    let mut forces = Vec::with_capacity(samples.len());
-    for s in samples {
-        forces.push(s.validated()?.specific_force());
-    }
-    let sum: Vector3<f64> = forces.iter().sum();
+    let sum: Vector3<f64> = samples.iter().map(|s| s.force).sum();
     let mean = Tilt::from_specific_force(&sum)?;
     let m = mean.specific_force();
     // Residuals in the body x-y plane of the mean direction (small-angle tilt errors).
     let (mut sx, mut sy) = (0.0, 0.0);
-    for f in &forces {
-        let r = f - m;
+    for s in samples {
+        let r = s.force - m;
         sx += r.x * r.x;
         sy += r.y * r.y;
     }
@@ -257,5 +296,38 @@ mod tests {
         assert!(Slopes::from_degrees(60.0, 40.0).to_tilt().is_err());
         assert!(Tilt::from_specific_force(&Vector3::new(0.0, 0.0, 1.0)).is_err());
         assert!(average(&[]).is_err());
+    }
+
+    mod props {
+        use super::super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            /// The force a slopes sample carries is the specific force of its tilt, and a
+            /// window of them averages as their tilts do, to rounding (the direct force is
+            /// rounded fewer times than the one through the angles).
+            #[test]
+            fn slopes_force_is_the_tilts_force(
+                run in prop::collection::vec((-1.2f64..1.2, -1.2f64..1.2), 1..50),
+            ) {
+                let sensed: Vec<Sensed> = run
+                    .iter()
+                    .filter_map(|&(a, b)| to_sensed(Convention::Slopes, a, b).ok())
+                    .collect();
+                prop_assume!(!sensed.is_empty());
+                for s in &sensed {
+                    prop_assert!((s.force - s.tilt.specific_force()).norm() < 4e-16);
+                    prop_assert!((s.force.norm() - 1.0).abs() < 4e-16);
+                }
+                let tilts: Vec<Tilt> = sensed.iter().map(|s| s.tilt).collect();
+                let (a, b) = (average_sensed(&sensed).unwrap(), average(&tilts).unwrap());
+                prop_assert!((a.tilt.roll - b.tilt.roll).abs() < 1e-15);
+                prop_assert!((a.tilt.pitch - b.tilt.pitch).abs() < 1e-15);
+                for k in 0..2 {
+                    prop_assert!((a.scatter[k] - b.scatter[k]).abs() < 1e-15);
+                }
+                prop_assert_eq!(a.samples, b.samples);
+            }
+        }
     }
 }

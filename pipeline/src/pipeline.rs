@@ -311,13 +311,14 @@ impl Pipeline {
                     Err(_) => return self.count_untimed(source),
                 };
                 let [a, b] = t.angles_deg;
-                match tilt::to_tilt(convention, a.to_radians(), b.to_radians()) {
-                    Ok(tilt) => {
+                match tilt::to_sensed(convention, a.to_radians(), b.to_radians()) {
+                    Ok(tilt::Sensed { tilt, force }) => {
                         self.check_swing(stamp.t, &tilt);
                         self.tilts.push_back(Sample {
                             source,
                             t: stamp.t,
                             tilt,
+                            force,
                             degraded: t.degraded,
                         });
                         self.latest_tilt = self.latest_tilt.max(stamp.t);

@@ -9,7 +9,7 @@ use fusion::correct::Reducer;
 use fusion::fix::{self, FixConfig};
 use fusion::karcher;
 use fusion::rotation::log_quat;
-use fusion::tilt::Tilt;
+use fusion::tilt::Sensed;
 use nalgebra::Vector3;
 
 use crate::window::{trend, Frame, Sample, Trend};
@@ -40,7 +40,13 @@ pub fn solve(
         let x = fix::Frame::from_quaternion(f.utc, f.q)?;
         input.push(reducer.prepare(x.time, &x.c_s_i)?);
     }
-    let tilts: Vec<Tilt> = samples.iter().map(|s| s.tilt).collect();
+    let tilts: Vec<Sensed> = samples
+        .iter()
+        .map(|s| Sensed {
+            tilt: s.tilt,
+            force: s.force,
+        })
+        .collect();
     let fix = fix::solve_prepared(reducer, cfg, &input, &tilts)?;
 
     // Motion: trends of the used frames' residuals in the sensor frame. The site-less

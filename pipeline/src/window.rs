@@ -47,6 +47,8 @@ pub struct Sample {
     pub t: f64,
     /// Body tilt.
     pub tilt: fusion::tilt::Tilt,
+    /// The unit specific force of the sample (what the window average sums).
+    pub force: nalgebra::Vector3<f64>,
     /// Flagged degraded by the sender.
     pub degraded: bool,
 }
