@@ -74,6 +74,47 @@ fn arr(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
     ]
 }
 
+/// ERFA `era00` with its three `fmod`s taken without `fmod`'s bit-by-bit division loop
+/// (per frame, a fifth of the cached chain's cost): the same operations otherwise, so the
+/// same bits (tested against `era00`). The remainders are exact either way: `x mod 1` is
+/// `x − trunc(x)`, the fraction bits of `x`; `a mod 2π` is `a − n·2π` for the right `n`,
+/// representable, hence exact when a fused multiply-add rounds it once.
+fn era(dj1: f64, dj2: f64) -> f64 {
+    use sofars::consts::{D2PI, DJ00};
+    let (d1, d2) = if dj1 < dj2 { (dj1, dj2) } else { (dj2, dj1) };
+    let t = d1 + (d2 - DJ00);
+    let f = rem_exact(d1, 1.0) + rem_exact(d2, 1.0);
+    // `anp`.
+    let mut w = rem_exact(D2PI * (f + 0.7790572732640 + 0.00273781191135448 * t), D2PI);
+    if w < 0.0 {
+        w += D2PI;
+    }
+    w
+}
+
+/// `x % y` (C `fmod`: the sign of `x`, `|r| < y`) for `y > 0`, through one to three fused
+/// multiply-adds; quotients past 2⁵² and non-finite `x` take `%` itself.
+fn rem_exact(x: f64, y: f64) -> f64 {
+    let n = (x / y).trunc();
+    if n.is_nan() || n.abs() >= 4_503_599_627_370_496.0 {
+        return x % y;
+    }
+    // The quotient rounded up to the next integer (rounding is monotonic, so never down
+    // past one) leaves a remainder of the wrong sign; the integer below is the one.
+    let mut r = (-n).mul_add(y, x);
+    if x >= 0.0 && r < 0.0 {
+        r = (-(n - 1.0)).mul_add(y, x);
+    } else if x < 0.0 && r > 0.0 {
+        r = (-(n + 1.0)).mul_add(y, x);
+    }
+    // An exact multiple: `fmod` gives a zero of the sign of `x`.
+    if r == 0.0 {
+        0.0f64.copysign(x)
+    } else {
+        r
+    }
+}
+
 /// X, Y, s of IAU 2006/2000A straight from `xys06a` (no dX, dY), radians.
 pub fn xys_direct(tt: Tt) -> [f64; 3] {
     let (x, y, s) = xys06a(tt.0.hi, tt.0.lo);
@@ -221,7 +262,7 @@ impl Earth {
         let ut1 = tai.ut1(eop.ut1_minus_tai_s);
         let q = a.q + (b.q - a.q) * f;
         let w = a.w + (b.w - a.w) * f;
-        let era = era00(ut1.0.hi, ut1.0.lo);
+        let era = era(ut1.0.hi, ut1.0.lo);
         let c2t = mat(&c2tcio(&arr(&q), era, &arr(&w)));
         Ok(EarthState {
             c_e_i: Rotation3::from_matrix_unchecked(c2t.transpose()),
@@ -307,6 +348,60 @@ pub struct EarthState {
 
 #[cfg(test)]
 mod tests {
+    /// The Earth rotation angle of the cached chain is ERFA's `era00`, bit for bit: UT1 as
+    /// the chain splits it (day + fraction), the other way round, JD-zero splits, and days
+    /// across two centuries; and the remainder at the edges (multiples of 2π, negatives).
+    #[test]
+    fn era_is_era00_bit_for_bit() {
+        use sofars::consts::D2PI;
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            // xorshift64*: deterministic, no dependency.
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..200_000 {
+            let day = 2_415_020.5 + (next() * 73_050.0).floor();
+            let frac = next() - 0.25;
+            for (a, b) in [
+                (day, frac),
+                (frac, day),
+                (day + frac, 0.0),
+                (0.0, day + frac),
+            ] {
+                assert_eq!(era(a, b).to_bits(), era00(a, b).to_bits(), "{a} {b}");
+            }
+        }
+        for k in -5..=300i32 {
+            let m = f64::from(k) * D2PI;
+            for x in [
+                m,
+                m.next_up(),
+                m.next_down(),
+                -m,
+                -m.next_up(),
+                0.5 * m,
+                -0.0,
+            ] {
+                assert_eq!(rem_exact(x, D2PI).to_bits(), (x % D2PI).to_bits(), "{x}");
+                assert_eq!(rem_exact(x, 1.0).to_bits(), (x % 1.0).to_bits(), "{x}");
+            }
+        }
+        for x in [
+            f64::NAN,
+            f64::INFINITY,
+            -f64::INFINITY,
+            1e300,
+            -1e300,
+            4.5e15,
+            1e-310,
+        ] {
+            assert_eq!(rem_exact(x, D2PI).to_bits(), (x % D2PI).to_bits(), "{x}");
+        }
+    }
+
     use super::*;
 
     #[test]
