@@ -232,7 +232,13 @@ pub fn average_sensed(samples: &[Sensed]) -> Result<TiltMean, Error> {
     if samples.is_empty() {
         return Err(Error::EmptyWindow("no tilt samples"));
     }
-    let sum: Vector3<f64> = samples.iter().map(|s| s.force).sum();
+    // Each tilt validated, as `average` does: a caller's sample (a calibrated one, say) may
+    // not come from `to_sensed`.
+    let mut sum = Vector3::zeros();
+    for s in samples {
+        s.tilt.validated()?;
+        sum += s.force;
+    }
     let mean = Tilt::from_specific_force(&sum)?;
     let m = mean.specific_force();
     // Residuals in the body x-y plane of the mean direction (small-angle tilt errors).

@@ -1,5 +1,6 @@
 //! [`Pipeline`]: observations in, fixes and discarded windows out (the crate docs draw it).
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
@@ -680,14 +681,17 @@ impl WindowJob {
         }
         // The calibration is removed from every tilt sample before the solve (CONTRACT
         // `[calibration]`); the session's design (`fusion::session`) uses the same definition.
-        let calibrated: Vec<Sample> = match settings.calibration {
-            None => samples.clone(),
+        // Without one the samples are solved as they are (not copied: a window holds a
+        // thousand); a calibrated sample's force is that of its calibrated tilt.
+        let calibrated: Cow<'_, [Sample]> = match settings.calibration {
+            None => Cow::Borrowed(samples),
             Some(c) => samples
                 .iter()
                 .map(|s| {
                     let mut s = *s;
                     s.tilt.roll -= c.tilt_offset_arcsec[0] * ARCSEC;
                     s.tilt.pitch -= c.tilt_offset_arcsec[1] * ARCSEC;
+                    s.force = s.tilt.specific_force();
                     s
                 })
                 .collect(),
