@@ -242,26 +242,39 @@ impl Earth {
         let x = tai_s / NODE_S;
         let n = x.floor();
         let f = x - n;
-        let nodes = self.nodes(n as i64, t, n * NODE_S - tai_s);
-        let (a, b) = match nodes {
-            Ok(ab) => ab,
-            Err(Error::OutsideEop { .. }) => return self.state_exact(t),
-            Err(e) => return Err(e),
+        let between = |a: &Node, b: &Node| {
+            let lerp = |u: f64, v: f64| u + (v - u) * f;
+            let eop = EopSample {
+                xp: lerp(a.eop.xp, b.eop.xp),
+                yp: lerp(a.eop.yp, b.eop.yp),
+                dx: lerp(a.eop.dx, b.eop.dx),
+                dy: lerp(a.eop.dy, b.eop.dy),
+                ut1_minus_tai_s: lerp(a.eop.ut1_minus_tai_s, b.eop.ut1_minus_tai_s),
+                predicted: a.eop.predicted || b.eop.predicted,
+                age_days: lerp(a.eop.age_days, b.eop.age_days),
+            };
+            (eop, a.q + (b.q - a.q) * f, a.w + (b.w - a.w) * f)
         };
-        let lerp = |u: f64, v: f64| u + (v - u) * f;
-        let eop = EopSample {
-            xp: lerp(a.eop.xp, b.eop.xp),
-            yp: lerp(a.eop.yp, b.eop.yp),
-            dx: lerp(a.eop.dx, b.eop.dx),
-            dy: lerp(a.eop.dy, b.eop.dy),
-            ut1_minus_tai_s: lerp(a.eop.ut1_minus_tai_s, b.eop.ut1_minus_tai_s),
-            predicted: a.eop.predicted || b.eop.predicted,
-            age_days: lerp(a.eop.age_days, b.eop.age_days),
+        // Interpolated under the lock when both nodes are there (every frame but a node's
+        // first): a node is ~200 bytes, not worth copying out twice.
+        let hit = {
+            let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
+            let find = |n| nodes.iter().find(|m: &&Node| m.n == n);
+            match (find(n as i64), find(n as i64 + 1)) {
+                (Some(a), Some(b)) => Some(between(a, b)),
+                _ => None,
+            }
+        };
+        let (eop, q, w) = match hit {
+            Some(x) => x,
+            None => match self.nodes(n as i64, t, n * NODE_S - tai_s) {
+                Ok((a, b)) => between(&a, &b),
+                Err(Error::OutsideEop { .. }) => return self.state_exact(t),
+                Err(e) => return Err(e),
+            },
         };
         let tt = tai.tt();
         let ut1 = tai.ut1(eop.ut1_minus_tai_s);
-        let q = a.q + (b.q - a.q) * f;
-        let w = a.w + (b.w - a.w) * f;
         let era = era(ut1.0.hi, ut1.0.lo);
         let c2t = mat(&c2tcio(&arr(&q), era, &arr(&w)));
         Ok(EarthState {

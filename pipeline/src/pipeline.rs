@@ -513,12 +513,10 @@ impl Pipeline {
             while self.tilts.front().is_some_and(|s| s.t < start - half) {
                 self.tilts.pop_front();
             }
-            samples = self
-                .tilts
-                .iter()
-                .filter(|s| s.t <= end + half)
-                .copied()
-                .collect();
+            // Sized for the whole buffer, the most it can take (grown, a thousand samples
+            // took a dozen reallocations).
+            samples = Vec::with_capacity(self.tilts.len());
+            samples.extend(self.tilts.iter().filter(|s| s.t <= end + half).copied());
             // Samples up to the end are this window's; later windows start after it.
             while self.tilts.front().is_some_and(|s| s.t <= end) {
                 self.tilts.pop_front();
