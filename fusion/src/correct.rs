@@ -291,7 +291,21 @@ impl Sky {
     /// aberration (`ab`) for the observer velocity, then refraction lifting it along its
     /// vertical circle. Errors: with refraction, a star below the horizon.
     pub fn apparent(&self, u: &Vector3<f64>, effects: Effects) -> Result<Vector3<f64>, Error> {
-        self.apparent_from(u, effects, &mut StarRefraction::default(), false)
+        let ob = self.observer(effects);
+        self.apparent_from(u, &ob, effects, &mut StarRefraction::default(), false)
+    }
+
+    /// The observer's velocity for `effects` and its `sqrt(1 − v²)`: the same for every star
+    /// of a fit, so computed once per fit, not per star.
+    fn observer(&self, effects: Effects) -> Observer {
+        let v = match effects {
+            Effects::Annual => self.v_earth,
+            _ => self.v_earth + self.v_site,
+        };
+        Observer {
+            v: [v.x, v.y, v.z],
+            bm1: (1.0 - v.norm_squared()).sqrt(),
+        }
     }
 
     /// As [`Sky::apparent`], remembering the star's refraction in `star`: a later call for a
@@ -300,16 +314,12 @@ impl Sky {
     fn apparent_from(
         &self,
         u: &Vector3<f64>,
+        ob: &Observer,
         effects: Effects,
         star: &mut StarRefraction,
         linear: bool,
     ) -> Result<Vector3<f64>, Error> {
-        let v = match effects {
-            Effects::Annual => self.v_earth,
-            _ => self.v_earth + self.v_site,
-        };
-        let bm1 = (1.0 - v.norm_squared()).sqrt();
-        let p = ab(&[u.x, u.y, u.z], &[v.x, v.y, v.z], self.sun_au, bm1);
+        let p = ab(&[u.x, u.y, u.z], &ob.v, self.sun_au, ob.bm1);
         let a = Vector3::new(p[0], p[1], p[2]);
         if effects != Effects::All {
             return Ok(a);
@@ -357,6 +367,14 @@ impl Sky {
         let (s, c) = small_sin_cos(dr);
         Ok(a * c + toward_zenith * (s / n))
     }
+}
+
+/// The observer of a fit's aberration ([`Sky::observer`]).
+struct Observer {
+    /// Velocity / c.
+    v: [f64; 3],
+    /// `sqrt(1 − |v|²)`, the reciprocal Lorentz factor `ab` takes.
+    bm1: f64,
 }
 
 /// How a star-field fit iterates.
@@ -655,6 +673,7 @@ impl Reducer {
         // length of every `stars` array here.
         debug_assert_eq!(self.field.len(), stars.len());
         let mut pairs = [(Vector3::zeros(), Vector3::zeros()); RINGS * PER_RING];
+        let ob = sky.observer(effects);
         for i in 0..max_iterations {
             // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
             // iteration to the second, so both solve eq. (2); from the third on they move by
@@ -666,7 +685,7 @@ impl Reducer {
             let c_est = q * c_rep;
             for ((d, star), pair) in self.field.iter().zip(stars.iter_mut()).zip(&mut pairs) {
                 let u = c_est * d;
-                *pair = (u, sky.apparent_from(&u, effects, star, linear)?);
+                *pair = (u, sky.apparent_from(&u, &ob, effects, star, linear)?);
             }
             let next = wahba(&pairs)?;
             // The update's angle, from the skew part (exact to its cube at these sizes).
