@@ -5,6 +5,7 @@ use embedded_can::{ExtendedId, Id, StandardId};
 use super::frame::{
     CanFrame, ErrorFrame, Iface, Payload, Precision, Record, Timestamp, CAN_ERR_FLAG, CAN_ERR_MASK,
 };
+use super::fast;
 use crate::{DecodeStats, Decoder};
 
 /// The longest line accepted, in bytes. The longest real line — 9-decimal time, a 15-byte
@@ -59,8 +60,8 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
     parse_line_bytes(line.as_bytes())
 }
 
-const HEX_INVALID: u8 = 0xFF;
-const HEX: [u8; 256] = {
+pub(super) const HEX_INVALID: u8 = 0xFF;
+pub(super) const HEX: [u8; 256] = {
     let mut t = [HEX_INVALID; 256];
     let mut i = 0;
     while i < 10 {
@@ -87,6 +88,20 @@ fn is_space(b: u8) -> bool {
 
 /// Parses one log line given as bytes (it need not be UTF-8 to be rejected cleanly).
 pub fn parse_line_bytes(line: &[u8]) -> Result<Record, LineError> {
+    if let Some((r, end)) = fast::canonical(line) {
+        // What the general parser trims off; a canonical line is far shorter than MAX_LINE.
+        if line[end..]
+            .iter()
+            .all(|&b| matches!(b, b'\n' | b'\r' | b' ' | b'\t'))
+        {
+            return Ok(r);
+        }
+    }
+    parse_line_general(line)
+}
+
+/// The general parser: every layout and every error; the reference for [`fast::canonical`].
+fn parse_line_general(line: &[u8]) -> Result<Record, LineError> {
     if line.len() > MAX_LINE {
         return Err(LineError::TooLong);
     }
@@ -290,6 +305,11 @@ impl CandumpDecoder {
 
     /// Reads a last line that had no newline (end of file).
     pub fn finish(&mut self) -> Option<Record> {
+        self.finish_with::<true>()
+    }
+
+    /// [`CandumpDecoder::finish`]; `FAST` false reads with the general parser only.
+    fn finish_with<const FAST: bool>(&mut self) -> Option<Record> {
         let overlong = std::mem::take(&mut self.overlong);
         let line = std::mem::take(&mut self.partial);
         if overlong {
@@ -298,11 +318,16 @@ impl CandumpDecoder {
         if line.is_empty() {
             return None;
         }
-        self.line(&line)
+        self.line::<FAST>(&line)
     }
 
-    fn line(&mut self, line: &[u8]) -> Option<Record> {
-        match parse_line_bytes(line) {
+    fn line<const FAST: bool>(&mut self, line: &[u8]) -> Option<Record> {
+        let parsed = if FAST {
+            parse_line_bytes(line)
+        } else {
+            parse_line_general(line)
+        };
+        match parsed {
             Ok(r) => {
                 self.stats.frames += 1;
                 if matches!(r.frame, CanFrame::Error(_)) {
@@ -321,7 +346,13 @@ impl CandumpDecoder {
 impl CandumpDecoder {
     /// [`Decoder::feed`] without collecting: `on_record` gets each record as its line
     /// completes (a log of an hour is ~100 000 records of ~130 bytes; no Vec per chunk).
-    pub fn feed_each(&mut self, bytes: &[u8], mut on_record: impl FnMut(Record)) {
+    pub fn feed_each(&mut self, bytes: &[u8], on_record: impl FnMut(Record)) {
+        self.feed_with::<true>(bytes, on_record);
+    }
+
+    /// [`CandumpDecoder::feed_each`]; `FAST` false reads with the general parser only (the
+    /// reference the fast path is tested against).
+    fn feed_with<const FAST: bool>(&mut self, bytes: &[u8], mut on_record: impl FnMut(Record)) {
         let mut rest = bytes;
         if self.overlong || !self.partial.is_empty() {
             let Some(nl) = memchr::memchr(b'\n', rest) else {
@@ -346,17 +377,38 @@ impl CandumpDecoder {
             } else {
                 let mut line = std::mem::take(&mut self.partial);
                 line.extend_from_slice(head);
-                if let Some(r) = self.line(&line) {
+                if let Some(r) = self.line::<FAST>(&line) {
                     on_record(r);
                 }
                 line.clear();
                 self.partial = line; // keep the allocation
             }
         }
-        while let Some(nl) = memchr::memchr(b'\n', rest) {
+        loop {
+            // A canonical line ending in `\n` or `\r\n` is read in one pass, without the
+            // newline search: its bytes hold no `\n`, so the search would end the same line.
+            if FAST {
+                if let Some((r, end)) = fast::canonical(rest) {
+                    let next = match rest.get(end) {
+                        Some(b'\n') => Some(end + 1),
+                        Some(b'\r') if rest.get(end + 1) == Some(&b'\n') => Some(end + 2),
+                        _ => None,
+                    };
+                    if let Some(next) = next {
+                        rest = rest.get(next..).unwrap_or_default();
+                        self.stats.frames += 1;
+                        on_record(r);
+                        continue;
+                    }
+                }
+            }
+            let Some(nl) = memchr::memchr(b'\n', rest) else {
+                break;
+            };
             let (line, tail) = rest.split_at(nl);
             rest = &tail[1..];
-            if let Some(r) = self.line(line) {
+            // Not canonical (just tried): the general parser, as `parse_line_bytes` would.
+            if let Some(r) = self.line::<false>(line) {
                 on_record(r);
             }
         }
@@ -405,5 +457,25 @@ mod tests {
         assert_eq!(parse_line("(1.000000) can0 1234#11"), Err(LineError::BadId));
         assert_eq!(parse_line("(1.000000) can0 800#11"), Err(LineError::BadId));
         assert_eq!(parse_line("# header"), Err(LineError::NotRecord));
+    }
+}
+
+#[cfg(test)]
+mod fast_tests {
+    use super::*;
+
+    #[test]
+    fn quick() {
+        for l in [
+            "(1718481599.901000) can0 0CF029E2#A13E7D5BE07C1102\n",
+            "(1718481599.901000) can0 190#01040CFE\n",
+            "(1718481599.901000123) vcan15 7FF#\n",
+            "(1.901000) c 123#aAbBcCdDeEfF0011\n",
+        ] {
+            let b = l.as_bytes();
+            let f = fast::canonical(b);
+            assert!(f.is_some(), "{l}");
+            assert_eq!(Ok(f.unwrap().0), parse_line_general(b), "{l}");
+        }
     }
 }

@@ -128,6 +128,12 @@ impl Iface {
         })
     }
 
+    /// A name from its zero-padded bytes; the caller has checked them (`len` in 1–15, the
+    /// first `len` bytes printable ASCII, the rest zero), as [`Iface::from_bytes`] would.
+    pub(crate) fn from_padded(bytes: [u8; 15], len: u8) -> Self {
+        Iface { len, bytes }
+    }
+
     /// The name.
     pub fn as_str(&self) -> &str {
         // Invariant: only printable ASCII is ever stored (checked in `from_bytes`).

@@ -17,6 +17,7 @@
 
 mod decode;
 mod encode;
+mod fast;
 mod frame;
 
 pub use decode::{parse_line, parse_line_bytes, CandumpDecoder, LineError, MAX_LINE};
