@@ -460,22 +460,273 @@ mod tests {
     }
 }
 
+/// The fast path ([`fast::canonical`], taken by [`parse_line_bytes`] and
+/// [`CandumpDecoder::feed_each`]) against the general parser: the same records, errors and
+/// counters for arbitrary and mutated lines, whatever the chunking.
 #[cfg(test)]
 mod fast_tests {
     use super::*;
+    use crate::candump::write_record;
+    use proptest::prelude::*;
 
+    /// Everything a feed yields: records, counters, error frames, and the tail kept.
+    fn run<const FAST: bool>(text: &[u8], cuts: &[usize]) -> (Vec<Record>, DecodeStats, u64) {
+        let mut d = CandumpDecoder::new();
+        let mut out = Vec::new();
+        let mut prev = 0;
+        for &c in cuts.iter().chain([&text.len()]) {
+            let c = c.clamp(prev, text.len());
+            d.feed_with::<FAST>(&text[prev..c], |r| out.push(r));
+            prev = c;
+        }
+        out.extend(d.finish_with::<FAST>());
+        (out, d.stats.clone(), d.error_frames)
+    }
+
+    fn check_line(line: &[u8]) -> Result<(), TestCaseError> {
+        prop_assert_eq!(parse_line_bytes(line), parse_line_general(line));
+        // In a stream: as a whole line, then with more bytes after it (the fast path reads
+        // past the line end).
+        let mut text = line.to_vec();
+        text.extend_from_slice(b"\n(1.000000) can0 123#11\n#");
+        prop_assert_eq!(run::<true>(&text, &[]), run::<false>(&text, &[]));
+        prop_assert_eq!(run::<true>(line, &[]), run::<false>(line, &[]));
+        Ok(())
+    }
+
+    /// Bytes that matter to the grammar, and any byte.
+    fn byte() -> impl Strategy<Value = u8> {
+        prop_oneof![
+            prop::sample::select(b"()0123456789.aAfFgGxX#Rr_ \t\r\n\x00\x7F\x80\xFF".to_vec()),
+            any::<u8>(),
+        ]
+    }
+
+    fn digits(n: std::ops::RangeInclusive<usize>) -> impl Strategy<Value = String> {
+        prop::collection::vec(prop::sample::select(b"0123456789".to_vec()), n)
+            .prop_map(|d| String::from_utf8(d).unwrap())
+    }
+
+    fn hex(n: std::ops::RangeInclusive<usize>) -> impl Strategy<Value = String> {
+        prop::collection::vec(prop::sample::select(b"0123456789abcdefABCDEF".to_vec()), n)
+            .prop_map(|d| String::from_utf8(d).unwrap())
+    }
+
+    /// Lines near the canonical one: each part canonical most of the time, else varied.
+    fn near_line() -> impl Strategy<Value = Vec<u8>> {
+        let secs = prop_oneof![
+            8 => digits(10..=10),
+            1 => digits(0..=20),
+            1 => Just("9223372036853".to_string()),
+            1 => Just("9223372036854".to_string()),
+            1 => Just("0000000000000001718481599".to_string()),
+        ];
+        let frac = prop_oneof![4 => digits(6..=6), 2 => digits(9..=9), 1 => digits(0..=11)];
+        let space = prop_oneof![8 => Just(" "), 1 => Just(""), 1 => Just("  "), 1 => Just("\t")];
+        let iface = prop_oneof![
+            8 => Just("can0".to_string()),
+            2 => "[!-~]{1,7}",
+            2 => "[!-~]{8,17}",
+            1 => "[ -~\t]{0,17}",
+        ];
+        let id = prop_oneof![
+            4 => "[0-7][0-9a-fA-F]{2}",
+            4 => "[01][0-9a-fA-F]{7}",
+            1 => hex(3..=3),
+            1 => hex(8..=8),
+            1 => "[12][0-9a-fA-F]{7}",
+            1 => "[0-9a-fA-F]{0,10}",
+            1 => "7[fF][fF]|800|[1][fF]{7}|20000000|[3-9][0-9]{7}",
+        ];
+        let pairs = (0..=8usize).prop_flat_map(|n| hex(2 * n..=2 * n));
+        let body = prop_oneof![
+            12 => pairs,
+            2 => hex(0..=16),
+            1 => hex(17..=20),
+            1 => "[0-9a-fA-F.]{0,20}",
+            1 => "#[0-9a-fA-F]?[0-9a-fA-F.]{0,20}",
+            1 => "[Rr][0-9a-fA-F]?[0-9]?",
+            1 => "[0-9a-fA-F]{16}_[0-9a-fA-FgG]",
+        ];
+        let end = prop_oneof![
+            12 => Just(""),
+            1 => Just("\r"),
+            1 => Just(" "),
+            1 => Just("\t"),
+            1 => Just(" \r"),
+            1 => Just(" x"),
+            1 => Just("\rx"),
+        ];
+        (secs, frac, space.clone(), iface, space, id, body, end).prop_map(
+            |(secs, frac, s1, iface, s2, id, body, end)| {
+                format!("({secs}.{frac}){s1}{iface}{s2}{id}#{body}{end}").into_bytes()
+            },
+        )
+    }
+
+    /// One edit of a line: flip a byte, insert one, delete one.
+    #[derive(Debug, Clone)]
+    enum Edit {
+        Set(prop::sample::Index, u8),
+        Insert(prop::sample::Index, u8),
+        Delete(prop::sample::Index),
+    }
+
+    fn edit() -> impl Strategy<Value = Edit> {
+        prop_oneof![
+            (any::<prop::sample::Index>(), byte()).prop_map(|(i, b)| Edit::Set(i, b)),
+            (any::<prop::sample::Index>(), byte()).prop_map(|(i, b)| Edit::Insert(i, b)),
+            any::<prop::sample::Index>().prop_map(Edit::Delete),
+        ]
+    }
+
+    fn apply(line: &mut Vec<u8>, e: &Edit) {
+        match e {
+            Edit::Set(i, b) if !line.is_empty() => {
+                let i = i.index(line.len());
+                line[i] = *b;
+            }
+            Edit::Insert(i, b) => line.insert(i.index(line.len() + 1), *b),
+            Edit::Delete(i) if !line.is_empty() => {
+                line.remove(i.index(line.len()));
+            }
+            _ => {}
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(3000))]
+
+        #[test]
+        fn arbitrary_bytes(line in prop::collection::vec(byte(), 0..90), paren in any::<bool>()) {
+            let mut line = line;
+            if paren {
+                line.insert(0, b'(');
+            }
+            check_line(&line)?;
+        }
+
+        #[test]
+        fn near_canonical_lines(line in near_line()) {
+            check_line(&line)?;
+        }
+
+        #[test]
+        fn mutated_lines(line in near_line(), edits in prop::collection::vec(edit(), 1..4)) {
+            let mut line = line;
+            for e in &edits {
+                apply(&mut line, e);
+            }
+            check_line(&line)?;
+        }
+
+        #[test]
+        fn streams_in_chunks(
+            lines in prop::collection::vec(
+                (near_line(), prop::collection::vec(edit(), 0..2), prop_oneof![Just("\n"), Just("\r\n")]),
+                0..30,
+            ),
+            cuts in prop::collection::vec(any::<prop::sample::Index>(), 0..6),
+        ) {
+            let mut text = Vec::new();
+            for (line, edits, nl) in &lines {
+                let mut line = line.clone();
+                for e in edits {
+                    apply(&mut line, e);
+                }
+                text.extend_from_slice(&line);
+                text.extend_from_slice(nl.as_bytes());
+            }
+            let mut cuts: Vec<usize> = cuts.iter().map(|c| c.index(text.len() + 1)).collect();
+            cuts.sort_unstable();
+            // Chunked fast against whole and chunked general (the general one is itself
+            // chunking-independent: tests/can_robust.rs).
+            let fast = run::<true>(&text, &cuts);
+            prop_assert_eq!(&fast, &run::<false>(&text, &[]));
+            prop_assert_eq!(&fast, &run::<false>(&text, &cuts));
+        }
+
+        /// The writer's lines (every frame kind, both precisions): the fast path takes every
+        /// canonical one, and reads all as the general parser does.
+        #[test]
+        fn written_lines(
+            secs in prop_oneof![1_000_000_000u64..10_000_000_000, 0..=Timestamp::MAX_SECS],
+            nanos in 0u32..1_000_000_000,
+            ns in any::<bool>(),
+            iface in "[!-~]{1,15}",
+            id in prop_oneof![0u32..=0x7FF, 0u32..=0x1FFF_FFFF],
+            std_id in any::<bool>(),
+            data in prop::collection::vec(any::<u8>(), 0..=8),
+        ) {
+            let id = if std_id && id <= 0x7FF {
+                Id::Standard(StandardId::new(id as u16).unwrap())
+            } else {
+                Id::Extended(ExtendedId::new(id).unwrap())
+            };
+            let r = Record {
+                time: Timestamp {
+                    secs,
+                    nanos: if ns { nanos } else { nanos / 1000 * 1000 },
+                    precision: if ns { Precision::Nanos } else { Precision::Micros },
+                },
+                iface: Iface::new(&iface).unwrap(),
+                frame: CanFrame::Data { id, data: Payload::new(&data).unwrap() },
+            };
+            let mut line = Vec::new();
+            write_record(&mut line, &r);
+            // Canonical (up to 13 second digits): read by the fast path itself.
+            if line.iter().position(|&b| b == b'.') <= Some(14) {
+                let mut padded = line.clone();
+                padded.extend_from_slice(&[b'x'; 32]);
+                prop_assert_eq!(fast::canonical(&padded).map(|(r, _)| r), Some(r));
+                prop_assert_eq!(fast::canonical(&line).map(|(r, _)| r), Some(r));
+            }
+            prop_assert_eq!(parse_line_bytes(&line), Ok(r));
+            check_line(&line)?;
+        }
+    }
+
+    /// The campaign's line shape and the bench's, one by one.
     #[test]
-    fn quick() {
+    fn canonical_examples() {
         for l in [
             "(1718481599.901000) can0 0CF029E2#A13E7D5BE07C1102\n",
             "(1718481599.901000) can0 190#01040CFE\n",
             "(1718481599.901000123) vcan15 7FF#\n",
             "(1.901000) c 123#aAbBcCdDeEfF0011\n",
+            "(9223372036853.000000) abcdefghijklmno 1FFFFFFF#00\r\n",
         ] {
             let b = l.as_bytes();
-            let f = fast::canonical(b);
-            assert!(f.is_some(), "{l}");
-            assert_eq!(Ok(f.unwrap().0), parse_line_general(b), "{l}");
+            let (r, end) = fast::canonical(b).expect(l);
+            assert_eq!(Ok(r), parse_line_general(b), "{l}");
+            assert!(matches!(b[end], b'\n' | b'\r'), "{l}");
+        }
+    }
+
+    /// A generated log of the rig's frame mix, and the project's own worked lines.
+    #[test]
+    fn logs() {
+        let mut text = Vec::new();
+        for i in 0..3000u64 {
+            let (id, data): (Id, &[u8]) = match i % 4 {
+                0 => (Id::Extended(ExtendedId::new(0x0CF0_29E2).unwrap()), &[0xA1, 0x3E, 0x7D, 0x5B, 0xE0, 0x7C, 0x11, 0x02]),
+                1 => (Id::Standard(StandardId::new(0x190).unwrap()), &[(i & 0xFF) as u8, 4, 0x0C, 0xFE]),
+                2 => (Id::Standard(StandardId::new(0x100).unwrap()), &[0, 0x2E, 0x93, 2, 0x12, 0x39]),
+                _ => (Id::Standard(StandardId::new(0x7FF).unwrap()), &[]),
+            };
+            let r = Record {
+                time: Timestamp::from_micros(1_718_481_599_901_000 + i * 50_000),
+                iface: Iface::new("can0").unwrap(),
+                frame: CanFrame::Data { id, data: Payload::new(data).unwrap() },
+            };
+            write_record(&mut text, &r);
+        }
+        text.extend_from_slice(include_bytes!("testdata/lines.log"));
+        for chunk in [7, 64, 1000, 65536] {
+            let cuts: Vec<usize> = (chunk..text.len()).step_by(chunk).collect();
+            let fast = run::<true>(&text, &cuts);
+            assert_eq!(fast, run::<false>(&text, &[]), "chunk {chunk}");
+            assert!(fast.0.len() > 3000);
         }
     }
 }
