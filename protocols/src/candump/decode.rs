@@ -2,10 +2,10 @@
 
 use embedded_can::{ExtendedId, Id, StandardId};
 
+use super::fast;
 use super::frame::{
     CanFrame, ErrorFrame, Iface, Payload, Precision, Record, Timestamp, CAN_ERR_FLAG, CAN_ERR_MASK,
 };
-use super::fast;
 use crate::{DecodeStats, Decoder};
 
 /// The longest line accepted, in bytes. The longest real line — 9-decimal time, a 15-byte
@@ -88,7 +88,7 @@ fn is_space(b: u8) -> bool {
 
 /// Parses one log line given as bytes (it need not be UTF-8 to be rejected cleanly).
 pub fn parse_line_bytes(line: &[u8]) -> Result<Record, LineError> {
-    if let Some((r, end)) = fast::canonical(line) {
+    if let Some((r, end)) = fast::canonical(line, &mut fast::Memo::default()) {
         // What the general parser trims off; a canonical line is far shorter than MAX_LINE.
         if line[end..]
             .iter()
@@ -290,6 +290,8 @@ pub struct CandumpDecoder {
     overlong: bool,
     error_frames: u64,
     stats: DecodeStats,
+    /// The fast path's parts of the previous lines.
+    memo: fast::Memo,
 }
 
 impl CandumpDecoder {
@@ -388,7 +390,7 @@ impl CandumpDecoder {
             // A canonical line ending in `\n` or `\r\n` is read in one pass, without the
             // newline search: its bytes hold no `\n`, so the search would end the same line.
             if FAST {
-                if let Some((r, end)) = fast::canonical(rest) {
+                if let Some((r, end)) = fast::canonical(rest, &mut self.memo) {
                     let next = match rest.get(end) {
                         Some(b'\n') => Some(end + 1),
                         Some(b'\r') if rest.get(end + 1) == Some(&b'\n') => Some(end + 2),
@@ -564,6 +566,35 @@ mod fast_tests {
         )
     }
 
+    /// Lines of a log: the seconds, names and identifiers from small pools (the fast path
+    /// remembers them from line to line), or any near-canonical line.
+    fn log_line() -> impl Strategy<Value = Vec<u8>> {
+        let secs = prop::sample::select(vec![
+            "1718481599",
+            "1718481600",
+            "1718481609",
+            "171848159",
+            "17184815999",
+            "9223372036853",
+            "9223372036854",
+        ]);
+        let frac = prop_oneof![4 => digits(6..=6), 1 => digits(9..=9)];
+        let iface = prop::sample::select(vec![
+            "can0", "can1", "can00", "vcan0", "c", "abcdefg", "abcdefgh", "x#y",
+        ]);
+        let id = prop::sample::select(vec![
+            "0CF029E2", "0cf029e2", "0CF029E3", "190", "191", "7FF", "800", "1FFFFFFF", "20000000",
+            "19", "0190",
+        ]);
+        let data = (0..=8usize).prop_flat_map(|n| hex(2 * n..=2 * n));
+        prop_oneof![
+            4 => (secs, frac, iface, id, data).prop_map(|(secs, frac, iface, id, data)| {
+                format!("({secs}.{frac}) {iface} {id}#{data}").into_bytes()
+            }),
+            1 => near_line(),
+        ]
+    }
+
     /// One edit of a line: flip a byte, insert one, delete one.
     #[derive(Debug, Clone)]
     enum Edit {
@@ -623,7 +654,7 @@ mod fast_tests {
         #[test]
         fn streams_in_chunks(
             lines in prop::collection::vec(
-                (near_line(), prop::collection::vec(edit(), 0..2), prop_oneof![Just("\n"), Just("\r\n")]),
+                (log_line(), prop::collection::vec(edit(), 0..2), prop_oneof![4 => Just("\n"), 1 => Just("\r\n")]),
                 0..30,
             ),
             cuts in prop::collection::vec(any::<prop::sample::Index>(), 0..6),
@@ -678,8 +709,8 @@ mod fast_tests {
             if line.iter().position(|&b| b == b'.') <= Some(14) {
                 let mut padded = line.clone();
                 padded.extend_from_slice(&[b'x'; 32]);
-                prop_assert_eq!(fast::canonical(&padded).map(|(r, _)| r), Some(r));
-                prop_assert_eq!(fast::canonical(&line).map(|(r, _)| r), Some(r));
+                prop_assert_eq!(fast::canonical(&padded, &mut fast::Memo::default()).map(|(r, _)| r), Some(r));
+                prop_assert_eq!(fast::canonical(&line, &mut fast::Memo::default()).map(|(r, _)| r), Some(r));
             }
             prop_assert_eq!(parse_line_bytes(&line), Ok(r));
             check_line(&line)?;
@@ -697,7 +728,7 @@ mod fast_tests {
             "(9223372036853.000000) abcdefghijklmno 1FFFFFFF#00\r\n",
         ] {
             let b = l.as_bytes();
-            let (r, end) = fast::canonical(b).expect(l);
+            let (r, end) = fast::canonical(b, &mut fast::Memo::default()).expect(l);
             assert_eq!(Ok(r), parse_line_general(b), "{l}");
             assert!(matches!(b[end], b'\n' | b'\r'), "{l}");
         }
@@ -709,15 +740,27 @@ mod fast_tests {
         let mut text = Vec::new();
         for i in 0..3000u64 {
             let (id, data): (Id, &[u8]) = match i % 4 {
-                0 => (Id::Extended(ExtendedId::new(0x0CF0_29E2).unwrap()), &[0xA1, 0x3E, 0x7D, 0x5B, 0xE0, 0x7C, 0x11, 0x02]),
-                1 => (Id::Standard(StandardId::new(0x190).unwrap()), &[(i & 0xFF) as u8, 4, 0x0C, 0xFE]),
-                2 => (Id::Standard(StandardId::new(0x100).unwrap()), &[0, 0x2E, 0x93, 2, 0x12, 0x39]),
+                0 => (
+                    Id::Extended(ExtendedId::new(0x0CF0_29E2).unwrap()),
+                    &[0xA1, 0x3E, 0x7D, 0x5B, 0xE0, 0x7C, 0x11, 0x02],
+                ),
+                1 => (
+                    Id::Standard(StandardId::new(0x190).unwrap()),
+                    &[(i & 0xFF) as u8, 4, 0x0C, 0xFE],
+                ),
+                2 => (
+                    Id::Standard(StandardId::new(0x100).unwrap()),
+                    &[0, 0x2E, 0x93, 2, 0x12, 0x39],
+                ),
                 _ => (Id::Standard(StandardId::new(0x7FF).unwrap()), &[]),
             };
             let r = Record {
                 time: Timestamp::from_micros(1_718_481_599_901_000 + i * 50_000),
                 iface: Iface::new("can0").unwrap(),
-                frame: CanFrame::Data { id, data: Payload::new(data).unwrap() },
+                frame: CanFrame::Data {
+                    id,
+                    data: Payload::new(data).unwrap(),
+                },
             };
             write_record(&mut text, &r);
         }

@@ -8,33 +8,62 @@ use embedded_can::{ExtendedId, Id, StandardId};
 
 use super::frame::{CanFrame, Iface, Payload, Precision, Record, Timestamp};
 
+/// The parts the previous canonical lines had, by the exact bytes they were read from: the
+/// seconds (the same for a second's lines), the interface name, the identifier. A part is
+/// reused only where those bytes (masked to the ones its reading looked at) are equal, so the
+/// result is the one reading them again would give. A key byte is never zero, so the zeros
+/// [`word`] pads with past the end of the input never match one.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Memo {
+    secs: Option<SecsMemo>,
+    name: Option<NameMemo>,
+    id: Option<IdMemo>,
+}
+
+/// Ten to thirteen second digits: the first eight (`a`), the rest and the `.` (`b`, masked).
+#[derive(Debug, Clone, Copy)]
+struct SecsMemo {
+    a: u64,
+    b: u64,
+    mask: u64,
+    secs: u64,
+    /// Where the `.` is.
+    dot: usize,
+}
+
+/// A name of up to 7 bytes and the space after it (masked).
+#[derive(Debug, Clone, Copy)]
+struct NameMemo {
+    x: u64,
+    mask: u64,
+    iface: Iface,
+    len: usize,
+}
+
+/// The identifier's digits (masked); its `#` is checked each time (past the word for 8).
+#[derive(Debug, Clone, Copy)]
+struct IdMemo {
+    w: u64,
+    mask: u64,
+    id: Id,
+    len: usize,
+}
+
 /// A canonical record at the start of `s` and the index just past its last data digit, or
 /// `None`. The caller checks what follows (a line end) — anything else goes to the general
 /// parser. Canonical: `(`, 1–13 second digits (≤ [`Timestamp::MAX_SECS`]), `.`, 6 or 9
 /// fraction digits, `) `, a 1–15 byte printable interface name, one space, a 3- or 8-digit
 /// data-frame identifier in range, `#`, up to 8 hex byte pairs without separators.
 #[inline]
-pub(super) fn canonical(s: &[u8]) -> Option<(Record, usize)> {
+pub(super) fn canonical(s: &[u8], memo: &mut Memo) -> Option<(Record, usize)> {
     if *s.first()? != b'(' {
         return None;
     }
-    // Seconds: 1–13 digits, read as one or two words (up to 13 cannot overflow a u64; more,
-    // with leading zeros, is left to the general parser).
-    let a = word(s, 1);
-    let ka = leading(digit_lanes(a));
-    let (secs, i) = if ka < 8 {
-        (decimal(a, ka), 1 + ka)
-    } else {
-        let b = word(s, 9);
-        let kb = leading(digit_lanes(b));
-        if kb > 5 {
-            return None;
-        }
-        (decimal(a, 8) * POW10[kb] + decimal(b, kb), 9 + kb)
+    let (a, b) = (word(s, 1), word(s, 9));
+    let (secs, i) = match memo.secs {
+        Some(m) if m.a == a && b & m.mask == m.b => (m.secs, m.dot),
+        _ => seconds(s, a, b, &mut memo.secs)?,
     };
-    if ka == 0 || secs > Timestamp::MAX_SECS || s.get(i) != Some(&b'.') {
-        return None;
-    }
     // The fraction: 6 or 9 digits and `)`.
     let f = word(s, i + 1);
     let (nanos, precision, j) = match leading(digit_lanes(f)) {
@@ -49,42 +78,24 @@ pub(super) fn canonical(s: &[u8]) -> Option<(Record, usize)> {
         },
         _ => return None,
     };
-    // One space, the interface name (1–15 printable bytes, in one or two words), one space.
     if s.get(j) != Some(&b' ') {
         return None;
     }
     let x = word(s, j + 1);
-    let kx = leading(graphic_lanes(x));
-    let (lo, hi, k) = if kx < 8 {
-        (low_bytes(x, kx), 0, kx)
-    } else {
-        let y = word(s, j + 9);
-        let ky = leading(graphic_lanes(y));
-        if ky == 8 {
-            return None;
-        }
-        (x, low_bytes(y, ky), 8 + ky)
+    let (iface, k) = match memo.name {
+        Some(m) if x & m.mask == m.x => (m.iface, m.len),
+        _ => name(s, j + 1, x, &mut memo.name)?,
     };
-    if k == 0 || s.get(j + 1 + k) != Some(&b' ') {
+    let p = j + 2 + k;
+    let w = word(s, p);
+    let (id, len) = match memo.id {
+        Some(m) if w & m.mask == m.w => (m.id, m.len),
+        _ => ident(w, &mut memo.id)?,
+    };
+    if s.get(p + len) != Some(&b'#') {
         return None;
     }
-    let mut name = [0u8; Iface::MAX];
-    name[..8].copy_from_slice(&lo.to_le_bytes());
-    name[8..].copy_from_slice(&hi.to_le_bytes()[..Iface::MAX - 8]);
-    let iface = Iface::from_padded(name, k as u8);
-    let p = j + 2 + k;
-    // The identifier: 3 or 8 hex digits and `#`, read as one word.
-    let x = word(s, p);
-    let lead = leading(hex_lanes(x));
-    let (id, q) = match (lead, s.get(p + lead)) {
-        (3, Some(b'#')) => {
-            let v = pack(nibbles(x) << 40).swap_bytes();
-            (Id::Standard(StandardId::new(v as u16)?), p + 4)
-        }
-        // Out of range, and error frames (CAN_ERR_FLAG set): the general parser.
-        (8, Some(b'#')) => (Id::Extended(ExtendedId::new(pack(nibbles(x)).swap_bytes())?), p + 9),
-        _ => return None,
-    };
+    let q = p + len + 1;
     // The data: the hex digits up to the first other byte, an even number, at most 16 (the
     // caller sees a 17th as the wrong line end).
     let (lo, hi) = (word(s, q), word(s, q + 8));
@@ -94,30 +105,116 @@ pub(super) fn canonical(s: &[u8]) -> Option<(Record, usize)> {
     } else {
         leading(vlo)
     };
-    let bytes = u64::from(pack(nibbles(lo))) | u64::from(pack(nibbles(hi))) << 32;
-    // Only the first `digits / 2` bytes: the rest of the payload stays zero.
-    let bytes = bytes & ((1u128 << (4 * digits)) - 1) as u64;
     if digits % 2 != 0 {
         return None;
     }
+    let bytes = u64::from(pack(nibbles(lo))) | u64::from(pack(nibbles(hi))) << 32;
+    // Only the first `digits / 2` bytes: the rest of the payload stays zero.
+    let bytes = bytes & ((1u128 << (4 * digits)) - 1) as u64;
     let mut data = [0u8; Payload::MAX];
     data[..8].copy_from_slice(&bytes.to_le_bytes());
-    let n = digits / 2;
-    let q = q + digits;
     let time = Timestamp {
         secs,
         nanos,
         precision,
     };
-    let data = Payload::from_array(data, n);
+    let data = Payload::from_array(data, digits / 2);
     Some((
         Record {
             time,
             iface,
             frame: CanFrame::Data { id, data },
         },
-        q,
+        q + digits,
     ))
+}
+
+/// The seconds after the `(`: 1–13 digits (up to 13 cannot overflow a u64; more, with leading
+/// zeros, is left to the general parser) in range, and the index of the `.` after them. `a`,
+/// `b`: the words at 1 and 9. Ten or more digits are remembered in `memo`.
+#[inline]
+fn seconds(s: &[u8], a: u64, b: u64, memo: &mut Option<SecsMemo>) -> Option<(u64, usize)> {
+    let ka = leading(digit_lanes(a));
+    if ka < 8 {
+        let (secs, dot) = (decimal(a, ka), 1 + ka);
+        return (ka > 0 && s.get(dot) == Some(&b'.')).then_some((secs, dot));
+    }
+    let kb = leading(digit_lanes(b));
+    let (secs, dot) = (decimal(a, 8) * POW10.get(kb)? + decimal(b, kb), 9 + kb);
+    if secs > Timestamp::MAX_SECS || s.get(dot) != Some(&b'.') {
+        return None;
+    }
+    // The digits after the eighth and the `.`.
+    let mask = low_bytes(u64::MAX, kb + 1);
+    *memo = Some(SecsMemo {
+        a,
+        b: b & mask,
+        mask,
+        secs,
+        dot,
+    });
+    Some((secs, dot))
+}
+
+/// The interface name at `at` (`x` its first word): 1–15 printable bytes and a space; its
+/// length. Names up to 7 bytes are remembered in `memo`.
+#[inline]
+fn name(s: &[u8], at: usize, x: u64, memo: &mut Option<NameMemo>) -> Option<(Iface, usize)> {
+    let kx = leading(graphic_lanes(x));
+    let (lo, hi, k) = if kx < 8 {
+        (low_bytes(x, kx), 0, kx)
+    } else {
+        let y = word(s, at + 8);
+        let ky = leading(graphic_lanes(y));
+        if ky == 8 {
+            return None;
+        }
+        (x, low_bytes(y, ky), 8 + ky)
+    };
+    if k == 0 || s.get(at + k) != Some(&b' ') {
+        return None;
+    }
+    let mut bytes = [0u8; Iface::MAX];
+    bytes[..8].copy_from_slice(&lo.to_le_bytes());
+    bytes[8..].copy_from_slice(&hi.to_le_bytes()[..Iface::MAX - 8]);
+    let iface = Iface::from_padded(bytes, k as u8);
+    if k < 8 {
+        let mask = low_bytes(u64::MAX, k + 1);
+        *memo = Some(NameMemo {
+            x: x & mask,
+            mask,
+            iface,
+            len: k,
+        });
+    }
+    Some((iface, k))
+}
+
+/// A data frame's identifier from its word `w`: 3 hex digits (standard, ≤ 0x7FF) or 8
+/// (extended, ≤ 0x1FFF_FFFF; error frames, with CAN_ERR_FLAG, go to the general parser), and
+/// the digit count; the caller checks the `#` after them. Remembered in `memo`.
+#[inline]
+fn ident(w: u64, memo: &mut Option<IdMemo>) -> Option<(Id, usize)> {
+    let (id, len) = match leading(hex_lanes(w)) {
+        3 => {
+            let v = pack(nibbles(w) << 40).swap_bytes();
+            (Id::Standard(StandardId::new(v as u16)?), 3)
+        }
+        8 => (
+            Id::Extended(ExtendedId::new(pack(nibbles(w)).swap_bytes())?),
+            8,
+        ),
+        _ => return None,
+    };
+    // The digits and, for 3, the non-digit after them (the `#`, checked by the caller).
+    let mask = low_bytes(u64::MAX, (len + 1).min(8));
+    *memo = Some(IdMemo {
+        w: w & mask,
+        mask,
+        id,
+        len,
+    });
+    Some((id, len))
 }
 
 /// Eight bytes from `at`, the first in the low byte; past the end of `s`, zeros (which no
@@ -181,7 +278,9 @@ const POW10: [u64; 6] = [1, 10, 100, 1000, 10_000, 100_000];
 #[inline]
 fn decimal(x: u64, k: usize) -> u64 {
     // The digits moved to the top bytes (leading zeros below), then pairs, quads, eights.
-    let v = (x & splat(0x0F)).checked_shl(8 * (8 - k) as u32).unwrap_or(0);
+    let v = (x & splat(0x0F))
+        .checked_shl(8 * (8 - k) as u32)
+        .unwrap_or(0);
     let v = (v * 10 + (v >> 8)) & 0x00FF_00FF_00FF_00FF;
     let v = (v * 100 + (v >> 16)) & 0x0000_FFFF_0000_FFFF;
     (v * 10_000 + (v >> 32)) & 0xFFFF_FFFF
