@@ -17,7 +17,9 @@ use super::frame::{CanFrame, Iface, Payload, Precision, Record, Timestamp};
 pub(super) struct Memo {
     secs: Option<SecsMemo>,
     name: Option<NameMemo>,
-    id: Option<IdMemo>,
+    /// A bus carries a few identifiers in turn: the last four, replaced in turn.
+    ids: [Option<IdMemo>; 4],
+    next_id: usize,
 }
 
 /// Ten to thirteen second digits: the first eight (`a`), the rest and the `.` (`b`, masked).
@@ -88,9 +90,14 @@ pub(super) fn canonical(s: &[u8], memo: &mut Memo) -> Option<(Record, usize)> {
     };
     let p = j + 2 + k;
     let w = word(s, p);
-    let (id, len) = match memo.id {
-        Some(m) if w & m.mask == m.w => (m.id, m.len),
-        _ => ident(w, &mut memo.id)?,
+    let known = memo.ids.iter().flatten().find(|m| w & m.mask == m.w);
+    let (id, len) = match known {
+        Some(m) => (m.id, m.len),
+        None => {
+            let slot = memo.next_id % memo.ids.len();
+            memo.next_id = slot + 1;
+            ident(w, &mut memo.ids[slot])?
+        }
     };
     if s.get(p + len) != Some(&b'#') {
         return None;
