@@ -60,8 +60,8 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
     parse_line_bytes(line.as_bytes())
 }
 
-pub(super) const HEX_INVALID: u8 = 0xFF;
-pub(super) const HEX: [u8; 256] = {
+const HEX_INVALID: u8 = 0xFF;
+const HEX: [u8; 256] = {
     let mut t = [HEX_INVALID; 256];
     let mut i = 0;
     while i < 10 {
@@ -88,11 +88,15 @@ fn is_space(b: u8) -> bool {
 
 /// Parses one log line given as bytes (it need not be UTF-8 to be rejected cleanly).
 pub fn parse_line_bytes(line: &[u8]) -> Result<Record, LineError> {
+    // The general parser's first check (before it trims the line end).
+    if line.len() > MAX_LINE {
+        return Err(LineError::TooLong);
+    }
     if let Some((r, end)) = fast::canonical(line, &mut fast::Memo::default()) {
-        // What the general parser trims off; a canonical line is far shorter than MAX_LINE.
-        if line[end..]
-            .iter()
-            .all(|&b| matches!(b, b'\n' | b'\r' | b' ' | b'\t'))
+        // Only what the general parser trims off may follow.
+        if line
+            .get(end..)
+            .is_some_and(|t| t.iter().all(|&b| matches!(b, b'\n' | b'\r' | b' ' | b'\t')))
         {
             return Ok(r);
         }
@@ -550,15 +554,23 @@ mod fast_tests {
             1 => "[Rr][0-9a-fA-F]?[0-9]?",
             1 => "[0-9a-fA-F]{16}_[0-9a-fA-FgG]",
         ];
-        let end = prop_oneof![
-            12 => Just(""),
-            1 => Just("\r"),
-            1 => Just(" "),
-            1 => Just("\t"),
-            1 => Just(" \r"),
-            1 => Just(" x"),
-            1 => Just("\rx"),
-        ];
+        let long = format!(" \r\n\t{}", " ".repeat(MAX_LINE));
+        let end = prop::sample::select(vec![
+            String::new(),
+            String::new(),
+            String::new(),
+            String::new(),
+            String::new(),
+            String::new(),
+            "\r".to_string(),
+            " ".to_string(),
+            "\t".to_string(),
+            " \r".to_string(),
+            " x".to_string(),
+            "\rx".to_string(),
+            // Past MAX_LINE with only what is trimmed: too long, whatever precedes.
+            long,
+        ]);
         (secs, frac, space.clone(), iface, space, id, body, end).prop_map(
             |(secs, frac, s1, iface, s2, id, body, end)| {
                 format!("({secs}.{frac}){s1}{iface}{s2}{id}#{body}{end}").into_bytes()

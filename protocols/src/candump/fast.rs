@@ -1,8 +1,11 @@
 //! The fast path for the canonical line, `(1718481599.901000) can0 0CF029E2#A13E7D5BE07C1102`:
-//! fixed offsets and table look-ups, no token searches. It accepts only lines it fully checks
-//! and gives `None` for everything else (other layouts, FD, remote and error frames, every
-//! malformed line), which the general parser in `decode` then reads: the general parser stays
-//! the reference, and the fast one is tested equal to it (`decode`'s tests).
+//! each field read eight bytes at a time (SWAR lane tests for digits, hex digits and name
+//! bytes), no token searches, and the seconds, name and identifier of earlier lines reused
+//! (`Memo`). It accepts only lines it fully checks and gives `None` for everything else (other
+//! layouts, FD, remote and error frames, every malformed line), which the general parser in
+//! `decode` then reads: the general parser stays the reference, and the fast one is tested
+//! equal to it (`decode`'s tests). About a quarter of the general parser's instructions per
+//! line (callgrind).
 
 use embedded_can::{ExtendedId, Id, StandardId};
 
@@ -10,9 +13,11 @@ use super::frame::{CanFrame, Iface, Payload, Precision, Record, Timestamp};
 
 /// The parts the previous canonical lines had, by the exact bytes they were read from: the
 /// seconds (the same for a second's lines), the interface name, the identifier. A part is
-/// reused only where those bytes (masked to the ones its reading looked at) are equal, so the
-/// result is the one reading them again would give. A key byte is never zero, so the zeros
-/// [`word`] pads with past the end of the input never match one.
+/// reused only where the word(s) it was read from, masked to the bytes its reading looked at,
+/// are equal, so the result is the one reading them again would give. The byte after each part
+/// that the reading checked in the input itself (the `.`, the space) is in the key, and is
+/// never the zero [`word`] pads with past the end of the input; the `#` after an identifier
+/// is checked each time.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Memo {
     secs: Option<SecsMemo>,
