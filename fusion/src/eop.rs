@@ -159,6 +159,78 @@ fn number(line: &[u8], a: usize, b: usize, no: usize, what: &str) -> Result<Opti
     }
 }
 
+/// `<[u8]>::is_ascii` (a loop over bytes here), eight bytes at a time.
+fn is_ascii(b: &[u8]) -> bool {
+    let (words, rest) = b.as_chunks::<8>();
+    let or = words.iter().fold(0u64, |a, w| a | u64::from_ne_bytes(*w))
+        | rest.iter().fold(0u64, |a, &c| a | u64::from(c));
+    or & 0x8080_8080_8080_8080 == 0
+}
+
+/// The six fields [`EopParser::reference_line`] reads (MJD, PM-x, PM-y, UT1-UTC, dX, dY),
+/// when each is in IERS's layout ([`fixed`]) and the MJD is not blank.
+type Fields = (
+    f64,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+);
+
+fn fast_fields(line: &[u8]) -> Option<Fields> {
+    /// Bytes `A..A+W` of `line` (1-based `A`, as the ReadMe numbers them).
+    fn cols<const A: usize, const W: usize>(line: &[u8]) -> Option<&[u8; W]> {
+        line.get(A - 1..)?.first_chunk::<W>()
+    }
+    Some((
+        fixed::<8, 5>(cols::<8, 8>(line)?)??,
+        fixed::<9, 2>(cols::<19, 9>(line)?)?,
+        fixed::<9, 2>(cols::<38, 9>(line)?)?,
+        fixed::<10, 2>(cols::<59, 10>(line)?)?,
+        fixed::<9, 5>(cols::<98, 9>(line)?)?,
+        fixed::<9, 5>(cols::<117, 9>(line)?)?,
+    ))
+}
+
+/// A field as IERS writes it, its `.` at byte `D`: `Some(None)` all blank; `Some(Some(v))`
+/// for `[ ]*-?d+.d+` filling it; `None` for anything else. The value is `number`'s bit for
+/// bit: `number` trims the blanks and [`decimal`] reads `-?d+.d+` as the integer `m` of its
+/// digits (here fewer than 10, so `m < 2^53`) over `10^frac` (`frac = W - D - 1` digits
+/// after the point), negated after a `-`. This computes the same `m` and `frac` and the
+/// same one division.
+#[inline(always)]
+fn fixed<const W: usize, const D: usize>(f: &[u8; W]) -> Option<Option<f64>> {
+    const { assert!(D >= 1 && D + 1 < W && W < 16) };
+    if *f == [b' '; W] {
+        return Some(None);
+    }
+    if f[D] != b'.' {
+        return None;
+    }
+    // The integer part: blanks, maybe `-`, then at least one digit up to the point.
+    let mut i = 0;
+    while i < D && f[i] == b' ' {
+        i += 1;
+    }
+    let neg = i < D && f[i] == b'-';
+    i += usize::from(neg);
+    if i == D {
+        return None;
+    }
+    let (mut m, mut bad) = (0u64, false);
+    for &c in f[i..D].iter().chain(&f[D + 1..]) {
+        let d = c.wrapping_sub(b'0');
+        bad |= d > 9;
+        m = m * 10 + u64::from(d);
+    }
+    if bad {
+        return None;
+    }
+    let v = m as f64 / POW10[W - D - 1];
+    Some(Some(if neg { -v } else { v }))
+}
+
 /// The incremental reader behind [`EopTable::parse`]: the file in chunks of any size
 /// ([`EopParser::push`]), then [`EopParser::finish`]. Lets a caller read the 3.8 MB file
 /// through a small buffer instead of holding it.
@@ -172,6 +244,19 @@ pub struct EopParser {
     line_no: usize,
     /// A date-only row was seen: the rest of the file is not read.
     ended: bool,
+    /// Lines in IERS's own layout take [`EopParser::fast_line`] (off: every line through
+    /// [`EopParser::reference_line`], the general reader the fast one is tested against).
+    fast: bool,
+    /// TAI−UTC for the UTC days `lo..hi` (the last lookup's leap-second interval).
+    leap_span: LeapSpan,
+}
+
+/// A leap-second interval: TAI−UTC is `dat` on the UTC days `lo..hi`.
+#[derive(Debug, Clone, Copy)]
+struct LeapSpan {
+    lo: i64,
+    hi: i64,
+    dat: f64,
 }
 
 impl EopParser {
@@ -183,6 +268,22 @@ impl EopParser {
             partial: Vec::new(),
             line_no: 0,
             ended: false,
+            fast: true,
+            leap_span: LeapSpan {
+                lo: 0,
+                hi: 0,
+                dat: 0.0,
+            },
+        }
+    }
+
+    /// A reader taking every line through the general [`EopParser::reference_line`]: what
+    /// the fast path is tested and benchmarked against.
+    #[doc(hidden)]
+    pub fn reference(leaps: LeapTable) -> Self {
+        EopParser {
+            fast: false,
+            ..Self::new(leaps)
         }
     }
 
@@ -235,6 +336,80 @@ impl EopParser {
     /// One line, without its line ending.
     fn line(&mut self, line: &[u8]) -> Result<(), Error> {
         self.line_no += 1;
+        if self.fast && self.fast_line(line) {
+            return Ok(());
+        }
+        self.reference_line(line)
+    }
+
+    /// [`EopParser::line`] for a line as IERS writes it (each used field blank or
+    /// `[ ]*-?d+.d+` filling its columns, ASCII, at least 125 bytes, the days consecutive):
+    /// reads it and returns `true`, with the row, the flags and the end exactly as
+    /// [`EopParser::reference_line`] has them. Any other line, and any line that is an
+    /// error, returns `false` having changed nothing: the reference then reads it (and
+    /// words its error).
+    fn fast_line(&mut self, line: &[u8]) -> bool {
+        // The reference checks the whole line, past byte 125 too.
+        if line.len() < 125 || !is_ascii(line) {
+            return false;
+        }
+        let Some((mjd, xp, yp, dut, dx, dy)) = fast_fields(line) else {
+            return false;
+        };
+        let (Some(xp), Some(yp), Some(dut)) = (xp, yp, dut) else {
+            self.ended = true;
+            return true;
+        };
+        // From here as the reference, but every error left to it.
+        if mjd.fract() != 0.0 || !(0.0..1e6).contains(&mjd) {
+            return false;
+        }
+        let mjd = mjd as i64;
+        if self.rows.last().is_some_and(|prev| mjd != prev.mjd + 1) {
+            return false;
+        }
+        // Invariant: 125 bytes or more (checked above).
+        let predicted = line[16] != b'I' || line[57] != b'I' || line[95] != b'I' || dx.is_none();
+        let Some(dat) = self.tai_minus_utc(mjd) else {
+            return false;
+        };
+        self.rows.push(EopRow {
+            mjd,
+            xp_arcsec: xp,
+            yp_arcsec: yp,
+            ut1_minus_utc_s: dut,
+            ut1_minus_tai_s: dut - dat,
+            dx_mas: dx,
+            dy_mas: dy,
+            predicted,
+        });
+        true
+    }
+
+    /// `LeapTable::tai_minus_utc(mjd)` when it is `Ok`, without its search on consecutive
+    /// days. The entries strictly increase (`LeapTable` is built only by `builtin` and
+    /// `parse`, which rejects dates not increasing), so its answer is the value of the last
+    /// entry at or before `mjd`, the same on every day up to the next entry: that interval
+    /// is kept. `None` before the first entry, where it is an error.
+    fn tai_minus_utc(&mut self, mjd: i64) -> Option<f64> {
+        let s = self.leap_span;
+        if s.lo <= mjd && mjd < s.hi {
+            return Some(s.dat);
+        }
+        let e = self.leaps.entries();
+        let i = e.partition_point(|e| e.mjd <= mjd);
+        let at = e.get(i.checked_sub(1)?)?;
+        self.leap_span = LeapSpan {
+            lo: at.mjd,
+            hi: e.get(i).map_or(i64::MAX, |n| n.mjd),
+            dat: at.tai_minus_utc,
+        };
+        Some(at.tai_minus_utc)
+    }
+
+    /// One line, read by the general field reader (`number`): the reference for
+    /// [`EopParser::fast_line`], and the reader of every line it declines.
+    fn reference_line(&mut self, line: &[u8]) -> Result<(), Error> {
         let no = self.line_no;
         if !line.is_ascii() {
             // Blank as `str::trim` sees it (Unicode spaces) is skipped, like any blank line.
@@ -591,6 +766,355 @@ mod tests {
         let crlf = format!("{}\r\n{}\r\n{}", rows[0], rows[1], rows[2]);
         let t = EopTable::parse(&crlf, LeapTable::builtin()).unwrap();
         assert_eq!(t.rows(), &whole.rows()[..3]);
+    }
+
+    /// A table's every value as bits (`EopRow`'s `==` takes -0.0 for 0.0).
+    type Bits = (
+        Vec<(i64, [u64; 4], Option<u64>, Option<u64>, bool)>,
+        Option<i64>,
+    );
+    fn bits(t: &EopTable) -> Bits {
+        let rows = t.rows().iter().map(|r| {
+            let v = [
+                r.xp_arcsec,
+                r.yp_arcsec,
+                r.ut1_minus_utc_s,
+                r.ut1_minus_tai_s,
+            ];
+            let o = |x: Option<f64>| x.map(f64::to_bits);
+            (
+                r.mjd,
+                v.map(f64::to_bits),
+                o(r.dx_mas),
+                o(r.dy_mas),
+                r.predicted,
+            )
+        });
+        (rows.collect(), t.last_observed_mjd())
+    }
+
+    /// `text` through the fast reader (in chunks of `chunk` bytes) or the reference.
+    fn read(text: &[u8], leaps: &LeapTable, fast: bool, chunk: usize) -> Result<EopTable, Error> {
+        let mut p = if fast {
+            EopParser::new(leaps.clone())
+        } else {
+            EopParser::reference(leaps.clone())
+        };
+        for c in text.chunks(chunk.max(1)) {
+            p.push(c)?;
+        }
+        p.finish()
+    }
+
+    /// The same table bit for bit, or the same error.
+    fn same(a: &Result<EopTable, Error>, b: &Result<EopTable, Error>) -> Result<(), String> {
+        match (a, b) {
+            (Ok(a), Ok(b)) if bits(a) == bits(b) && a.leaps() == b.leaps() => Ok(()),
+            (Err(a), Err(b)) if a == b => Ok(()),
+            (a, b) => Err(format!(
+                "fast {:?}\nreference {:?}",
+                a.as_ref().map(|t| t.rows().len()),
+                b.as_ref().map(|t| t.rows().len())
+            )),
+        }
+    }
+
+    #[test]
+    fn the_fast_reader_reads_the_bundled_file_as_the_reference() {
+        let l = LeapTable::builtin();
+        let fast = read(FINALS.as_bytes(), &l, true, 64 * 1024).unwrap();
+        let reference = read(FINALS.as_bytes(), &l, false, usize::MAX).unwrap();
+        assert_eq!(bits(&fast), bits(&reference));
+        assert_eq!(fast, reference);
+        assert_eq!(fast, EopTable::from_files(FINALS, None).unwrap());
+        // With Leap_Second.dat's table, and one starting mid-file (an error at its row).
+        let dat = include_str!("../../data/eop/Leap_Second.dat");
+        for l in [LeapTable::parse(dat).unwrap(), late_leaps()] {
+            let (f, r) = (
+                read(FINALS.as_bytes(), &l, true, 4096),
+                read(FINALS.as_bytes(), &l, false, 1),
+            );
+            same(&f, &r).unwrap();
+        }
+        assert!(read(FINALS.as_bytes(), &late_leaps(), true, 4096).is_err());
+    }
+
+    /// Leap seconds from 1980 only: rows before it are errors.
+    fn late_leaps() -> LeapTable {
+        LeapTable::parse("44239 1 1 1980 19\n57754 1 1 2017 37\n").unwrap()
+    }
+
+    mod differential {
+        use super::*;
+        use proptest::prelude::*;
+        use std::sync::OnceLock;
+
+        fn lines() -> &'static [&'static [u8]] {
+            static L: OnceLock<Vec<&'static [u8]>> = OnceLock::new();
+            L.get_or_init(|| FINALS.as_bytes().split(|&b| b == b'\n').collect())
+        }
+
+        /// What a byte of a line may become: digits, signs, blanks, flags, letters, control
+        /// characters, non-ASCII (a Unicode space the reference skips on a blank line, an
+        /// accent, a byte that is not UTF-8).
+        const BYTES: [&[u8]; 24] = [
+            b"0",
+            b"1",
+            b"5",
+            b"9",
+            b" ",
+            b"  ",
+            b"-",
+            b"+",
+            b".",
+            b"I",
+            b"P",
+            b"e",
+            b"x",
+            b"\t",
+            b"\r",
+            b"\x0b",
+            b"",
+            b"00",
+            b"-0",
+            b".0",
+            "\u{a0}".as_bytes(),
+            "\u{e9}".as_bytes(),
+            b"\xff",
+            b"inf",
+        ];
+        /// Whole lines to insert.
+        const LINES: [&[u8]; 6] = [
+            b"",
+            b"   ",
+            b"\t",
+            "\u{a0}\u{2003}".as_bytes(),
+            b"\xe9",
+            b"x",
+        ];
+        /// The fields' columns (1-based, inclusive) and the flags', where mutations matter most.
+        const COLS: [(usize, usize); 9] = [
+            (8, 15),
+            (19, 27),
+            (38, 46),
+            (59, 68),
+            (98, 106),
+            (117, 125),
+            (17, 17),
+            (58, 58),
+            (96, 96),
+        ];
+
+        #[derive(Debug, Clone)]
+        enum Edit {
+            /// Byte `at` of line `line` replaced by `BYTES[with]`.
+            Set {
+                line: usize,
+                at: usize,
+                with: usize,
+            },
+            /// A byte in the field `COLS[field]` replaced.
+            SetIn {
+                line: usize,
+                field: usize,
+                off: usize,
+                with: usize,
+            },
+            /// A field blanked.
+            Blank {
+                line: usize,
+                field: usize,
+            },
+            /// A field's digits (each bit of `mask` one digit) changed by `by`.
+            Digits {
+                line: usize,
+                field: usize,
+                mask: u16,
+                by: u8,
+            },
+            /// The line cut to `len` bytes.
+            Cut {
+                line: usize,
+                len: usize,
+            },
+            /// Lines swapped (days out of order), removed (a gap), doubled, inserted.
+            Swap(usize, usize),
+            Remove(usize),
+            Double(usize),
+            Insert {
+                line: usize,
+                with: usize,
+            },
+            /// Bytes appended past the used columns.
+            Append {
+                line: usize,
+                with: usize,
+            },
+        }
+
+        fn edit() -> impl Strategy<Value = Edit> {
+            let n = 0..16usize;
+            prop_oneof![
+                (n.clone(), 0..200usize, 0..BYTES.len()).prop_map(|(line, at, with)| Edit::Set {
+                    line,
+                    at,
+                    with
+                }),
+                (n.clone(), 0..COLS.len(), 0..10usize, 0..BYTES.len()).prop_map(
+                    |(line, field, off, with)| Edit::SetIn {
+                        line,
+                        field,
+                        off,
+                        with
+                    }
+                ),
+                (n.clone(), 0..COLS.len()).prop_map(|(line, field)| Edit::Blank { line, field }),
+                (n.clone(), 0..6usize, any::<u16>(), 1..10u8).prop_map(
+                    |(line, field, mask, by)| Edit::Digits {
+                        line,
+                        field,
+                        mask,
+                        by
+                    }
+                ),
+                (n.clone(), 0..200usize).prop_map(|(line, len)| Edit::Cut { line, len }),
+                (n.clone(), n.clone()).prop_map(|(a, b)| Edit::Swap(a, b)),
+                n.clone().prop_map(Edit::Remove),
+                n.clone().prop_map(Edit::Double),
+                (n.clone(), 0..LINES.len()).prop_map(|(line, with)| Edit::Insert { line, with }),
+                (n, 0..BYTES.len()).prop_map(|(line, with)| Edit::Append { line, with }),
+            ]
+        }
+
+        fn apply(ls: &mut Vec<Vec<u8>>, e: &Edit) {
+            if ls.is_empty() {
+                return;
+            }
+            let k = ls.len();
+            let field = |f: usize| COLS[f % COLS.len()];
+            let set = |l: &mut Vec<u8>, at: usize, with: &[u8]| {
+                if at < l.len() {
+                    l.splice(at..at + 1, with.iter().copied());
+                }
+            };
+            match *e {
+                Edit::Set { line, at, with } => set(&mut ls[line % k], at, BYTES[with]),
+                Edit::SetIn {
+                    line,
+                    field: f,
+                    off,
+                    with,
+                } => {
+                    let (a, b) = field(f);
+                    set(&mut ls[line % k], a - 1 + off % (b - a + 1), BYTES[with]);
+                }
+                Edit::Blank { line, field: f } => {
+                    let (a, b) = field(f);
+                    let l = &mut ls[line % k];
+                    for c in l.iter_mut().take(b).skip(a - 1) {
+                        *c = b' ';
+                    }
+                }
+                Edit::Digits {
+                    line,
+                    field: f,
+                    mask,
+                    by,
+                } => {
+                    let (a, b) = field(f);
+                    let l = &mut ls[line % k];
+                    for (j, c) in l.iter_mut().take(b).skip(a - 1).enumerate() {
+                        if c.is_ascii_digit() && mask >> j & 1 == 1 {
+                            *c = b'0' + (*c - b'0' + by) % 10;
+                        }
+                    }
+                }
+                Edit::Cut { line, len } => ls[line % k].truncate(len),
+                Edit::Swap(a, b) => ls.swap(a % k, b % k),
+                Edit::Remove(a) => {
+                    ls.remove(a % k);
+                }
+                Edit::Double(a) => ls.insert(a % k, ls[a % k].clone()),
+                Edit::Insert { line, with } => ls.insert(line % (k + 1), LINES[with].to_vec()),
+                Edit::Append { line, with } => ls[line % k].extend_from_slice(BYTES[with]),
+            }
+        }
+
+        /// Where the lines come from: the first rows, the 2016 leap second, the last
+        /// observed row, the end of the usable rows (then date-only rows), anywhere.
+        fn start() -> impl Strategy<Value = usize> {
+            let n = lines().len();
+            prop_oneof![
+                Just(0usize),
+                16_060..16_075usize,
+                19_670..19_690usize,
+                20_045..20_065usize,
+                0..n,
+            ]
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(4096))]
+
+            /// Mutated runs of real lines: the fast reader gives the reference's table bit
+            /// for bit, or its error (variant, line, message), in any chunking.
+            #[test]
+            fn mutated_lines_read_as_the_reference(
+                start in start(),
+                n in 1..12usize,
+                edits in prop::collection::vec(edit(), 0..6),
+                crlf in any::<bool>(),
+                last_newline in any::<bool>(),
+                chunk in prop_oneof![Just(usize::MAX), 1..400usize],
+                late in any::<bool>(),
+            ) {
+                let all = lines();
+                let mut ls: Vec<Vec<u8>> =
+                    all[start.min(all.len() - 1)..].iter().take(n).map(|l| l.to_vec()).collect();
+                for e in &edits {
+                    apply(&mut ls, e);
+                }
+                let mut text = ls.join(if crlf { &b"\r\n"[..] } else { &b"\n"[..] });
+                if last_newline {
+                    text.push(b'\n');
+                }
+                let leaps = if late { late_leaps() } else { LeapTable::builtin() };
+                let f = read(&text, &leaps, true, chunk);
+                let r = read(&text, &leaps, false, usize::MAX);
+                prop_assert!(same(&f, &r).is_ok(), "{:?}\n{:?}\n{}", f.as_ref().err(), r.as_ref().err(), String::from_utf8_lossy(&text));
+            }
+
+            /// Arbitrary short lines of the file's alphabet.
+            #[test]
+            fn arbitrary_lines_read_as_the_reference(
+                ls in prop::collection::vec(
+                    prop::collection::vec(prop::sample::select(&b" 0123456789.-+IPe\t\xe9"[..]), 0..140),
+                    0..4,
+                ),
+            ) {
+                let text = ls.join(&b'\n');
+                let leaps = LeapTable::builtin();
+                let f = read(&text, &leaps, true, 7);
+                let r = read(&text, &leaps, false, usize::MAX);
+                prop_assert!(same(&f, &r).is_ok(), "{:?} {:?}", f.as_ref().err(), r.as_ref().err());
+            }
+
+            /// `fixed` agrees with `number` on any field of the file's alphabet.
+            #[test]
+            fn fixed_is_number(f in prop::collection::vec(prop::sample::select(&b"  0123456789.-+\t"[..]), 10)) {
+                let f: [u8; 10] = f.try_into().unwrap();
+                let want = number(&f, 1, 10, 1, "x").ok();
+                let check = |got: Option<Option<f64>>| -> Result<(), TestCaseError> {
+                    if let Some(got) = got {
+                        prop_assert_eq!(Some(got.map(f64::to_bits)), want.clone().map(|v| v.map(f64::to_bits)));
+                    }
+                    Ok(())
+                };
+                check(fixed::<10, 2>(&f))?;
+                check(fixed::<10, 5>(&f))?;
+                check(fixed::<10, 8>(&f))?;
+            }
+        }
     }
 
     mod props {

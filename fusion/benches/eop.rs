@@ -1,0 +1,41 @@
+//! Loading the bundled `finals2000A.all` (20 109 rows, 3.8 MB) as `starfix solve` does: pushed
+//! through a 64 KiB buffer into an `EopParser`.
+//!
+//! `EOP_BENCH_ONCE=1 cargo bench -p starfix-fusion --bench eop` parses once and exits, for
+//! `valgrind --tool=callgrind` (instruction counts; wall time on the shared VM is noise).
+
+use criterion::{criterion_group, Criterion, Throughput};
+use fusion::eop::{EopParser, EopTable};
+use fusion::time::LeapTable;
+use std::hint::black_box;
+
+const FINALS: &[u8] = include_bytes!("../../data/eop/finals2000A.all");
+
+/// As `pipeline::eop::load_with` reads the file.
+fn load(bytes: &[u8]) -> EopTable {
+    let mut p = EopParser::new(LeapTable::builtin());
+    for c in bytes.chunks(64 * 1024) {
+        p.push(c).expect("bundled EOP file");
+    }
+    p.finish().expect("bundled EOP file")
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("eop");
+    g.throughput(Throughput::Bytes(FINALS.len() as u64));
+    g.bench_function("finals2000A_64k_chunks", |b| {
+        b.iter(|| load(black_box(FINALS)))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    if std::env::var_os("EOP_BENCH_ONCE").is_some() {
+        black_box(load(black_box(FINALS)));
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
