@@ -159,12 +159,28 @@ fn number(line: &[u8], a: usize, b: usize, no: usize, what: &str) -> Result<Opti
     }
 }
 
-/// `<[u8]>::is_ascii` (a loop over bytes here), eight bytes at a time.
+/// `<[u8]>::is_ascii`, as the OR of 16-byte blocks, which the compiler makes vector ORs,
+/// eight to a loop (`is_ascii` is a loop over bytes here: 1.4 instructions a byte, 0.2 so).
 fn is_ascii(b: &[u8]) -> bool {
-    let (words, rest) = b.as_chunks::<8>();
-    let or = words.iter().fold(0u64, |a, w| a | u64::from_ne_bytes(*w))
-        | rest.iter().fold(0u64, |a, &c| a | u64::from(c));
-    or & 0x8080_8080_8080_8080 == 0
+    fn or(acc: &mut [u8; 16], blocks: &[[u8; 16]]) {
+        for c in blocks {
+            for (o, x) in acc.iter_mut().zip(c) {
+                *o |= x;
+            }
+        }
+    }
+    let Some(last) = b.last_chunk::<16>() else {
+        return b.is_ascii();
+    };
+    // The last block (overlapping the others) stands for the bytes past the whole blocks.
+    let mut acc = *last;
+    let (blocks, _) = b.as_chunks::<16>();
+    let (eights, rest) = blocks.as_chunks::<8>();
+    for e in eights {
+        or(&mut acc, e);
+    }
+    or(&mut acc, rest);
+    u128::from_ne_bytes(acc) & 0x8080_8080_8080_8080_8080_8080_8080_8080 == 0
 }
 
 /// The six fields [`EopParser::reference_line`] reads (MJD, PM-x, PM-y, UT1-UTC, dX, dY),
@@ -179,18 +195,98 @@ type Fields = (
 );
 
 fn fast_fields(line: &[u8]) -> Option<Fields> {
-    /// Bytes `A..A+W` of `line` (1-based `A`, as the ReadMe numbers them).
-    fn cols<const A: usize, const W: usize>(line: &[u8]) -> Option<&[u8; W]> {
-        line.get(A - 1..)?.first_chunk::<W>()
-    }
+    let l = line.first_chunk::<125>()?;
     Some((
-        fixed::<8, 5>(cols::<8, 8>(line)?)??,
-        fixed::<9, 2>(cols::<19, 9>(line)?)?,
-        fixed::<9, 2>(cols::<38, 9>(line)?)?,
-        fixed::<10, 2>(cols::<59, 10>(line)?)?,
-        fixed::<9, 5>(cols::<98, 9>(line)?)?,
-        fixed::<9, 5>(cols::<117, 9>(line)?)?,
+        fast_field::<8, 8, 5, 5>(l)??,
+        fast_field::<19, 9, 2, 1>(l)?,
+        fast_field::<38, 9, 2, 1>(l)?,
+        fast_field::<59, 10, 2, 1>(l)?,
+        fast_field::<98, 9, 5, 1>(l)?,
+        fast_field::<117, 9, 5, 1>(l)?,
     ))
+}
+
+/// The field of bytes `A..A+W` (1-based `A`) of a line, its point at byte `D` of it, as
+/// [`fixed`] reads it; first tried as IERS writes it ([`template`], `N` digits before the
+/// point).
+#[inline(always)]
+fn fast_field<const A: usize, const W: usize, const D: usize, const N: usize>(
+    l: &[u8; 125],
+) -> Option<Option<f64>> {
+    if let Some(v) = template::<A, W, D, N>(l) {
+        return Some(Some(v));
+    }
+    fixed::<W, D>(l[A - 1..].first_chunk::<W>()?)
+}
+
+/// Eight bytes of `l` from 0-based `i` as a little-endian word: lane `j` is byte `i + j`.
+#[inline(always)]
+fn word(l: &[u8; 125], i: usize) -> u64 {
+    // Invariant: `i + 8 <= 125` at every (constant) call; `unwrap_or` folds away.
+    u64::from_le_bytes(*l[i..].first_chunk::<8>().unwrap_or(&[0; 8]))
+}
+
+/// Lanes of `w` that are not ASCII digits: nonzero there, zero in the digits' lanes. A digit
+/// is `0x3_` before and after adding 6. No carry crosses lanes unless a byte is `0xFA` or
+/// more; such a carry turns the next lane's `0x39` into a non-digit and no non-digit into a
+/// digit, so it only declines.
+#[inline(always)]
+fn non_digits(w: u64) -> u64 {
+    const HI: u64 = 0xF0F0_F0F0_F0F0_F0F0;
+    const THREES: u64 = 0x3030_3030_3030_3030;
+    ((w & HI) ^ THREES) | ((w.wrapping_add(0x0606_0606_0606_0606) & HI) ^ THREES)
+}
+
+/// The number of eight ASCII digits, lane 0 the most significant (the low nibble of each
+/// lane is its digit; lanes of zero are leading zeros): three multiplications pair the
+/// digits, then the pairs, then the quadruples (as simdjson's `parse_eight_digits_unrolled`).
+#[inline(always)]
+fn eight_digits(w: u64) -> u64 {
+    let v = ((w & 0x0F0F_0F0F_0F0F_0F0F).wrapping_mul(2561)) >> 8;
+    let v = ((v & 0x00FF_00FF_00FF_00FF).wrapping_mul(6_553_601)) >> 16;
+    ((v & 0x0000_FFFF_0000_FFFF).wrapping_mul(42_949_672_960_001)) >> 32
+}
+
+/// The field of bytes `A..A+W` (1-based `A`) in the one shape IERS writes it: `D - N - 1`
+/// blanks, a blank or `-`, `N` digits, the point (byte `D` of the field), then `W - D - 1`
+/// digits to its end (or, when `N == D`, just the digits and the point). `None` for any
+/// other text, which [`fixed`] then reads.
+///
+/// The value is `number`'s bit for bit: it trims the blanks and [`decimal`] reads the
+/// `N + W - D - 1 <= 8` digits as one integer `m < 10^8 < 2^53` over `10^(W - D - 1)`,
+/// negated after a `-`; this takes the same `m` from one word and the same one division.
+#[inline(always)]
+fn template<const A: usize, const W: usize, const D: usize, const N: usize>(
+    l: &[u8; 125],
+) -> Option<f64> {
+    const { assert!(N >= 1 && N <= D && D + 1 < W && N + W - D - 1 <= 8 && A - 1 + W >= 9) };
+    let (i, k) = (A - 1, W - D - 1); // field start (0-based), digits after the point
+    if l[i + D] != b'.' {
+        return None;
+    }
+    // The word of the field's last 8 bytes, with the lanes below the point moved up one
+    // lane (dropping the point, taking in the byte before the word): the N + k digits in
+    // the top lanes, in order.
+    let e = i + W;
+    let w = word(l, e - 8);
+    let point = 7 - k; // the point's lane in `w`
+    let low = u64::MAX >> (8 * (7 - point)); // lanes 0..=point
+    let w = (((w << 8) | u64::from(l[e - 9])) & low) | (w & !low);
+    let digits = u64::MAX << (8 * (8 - N - k)); // the top N + k lanes
+    if non_digits(w) & digits != 0 {
+        return None;
+    }
+    let neg = if N < D {
+        let sign = l[i + D - N - 1];
+        if (sign != b' ' && sign != b'-') || l[i..i + D - N - 1].iter().any(|&c| c != b' ') {
+            return None;
+        }
+        sign == b'-'
+    } else {
+        false
+    };
+    let v = eight_digits(w & digits) as f64 / POW10[k];
+    Some(if neg { -v } else { v })
 }
 
 /// A field as IERS writes it, its `.` at byte `D`: `Some(None)` all blank; `Some(Some(v))`
@@ -208,18 +304,22 @@ fn fixed<const W: usize, const D: usize>(f: &[u8; W]) -> Option<Option<f64>> {
     if f[D] != b'.' {
         return None;
     }
-    // The integer part: blanks, maybe `-`, then at least one digit up to the point.
-    let mut i = 0;
-    while i < D && f[i] == b' ' {
-        i += 1;
+    // Branch-free over the fixed columns (unrolled): `bad` collects every violation.
+    // The integer part: blanks, maybe a `-` just before the digits, digits up to the point.
+    let (mut m, mut bad, mut neg, mut digit, mut minus) = (0u64, false, false, false, false);
+    for &c in &f[..D] {
+        let d = c.wrapping_sub(b'0');
+        let is_digit = d <= 9;
+        bad |= (digit || minus) && !is_digit; // only digits after a digit or the `-`
+        bad |= !is_digit && c != b' ' && c != b'-';
+        minus = c == b'-';
+        neg |= minus;
+        digit = is_digit;
+        m = m * 10 + if is_digit { u64::from(d) } else { 0 };
     }
-    let neg = i < D && f[i] == b'-';
-    i += usize::from(neg);
-    if i == D {
-        return None;
-    }
-    let (mut m, mut bad) = (0u64, false);
-    for &c in f[i..D].iter().chain(&f[D + 1..]) {
+    // The last byte before the point: a digit.
+    bad |= !digit;
+    for &c in &f[D + 1..] {
         let d = c.wrapping_sub(b'0');
         bad |= d > 9;
         m = m * 10 + u64::from(d);
@@ -290,6 +390,8 @@ impl EopParser {
     /// Reads the complete lines of `bytes` (after what earlier calls left unfinished).
     /// Errors as [`EopTable::parse`]; after an error the reader is not to be used further.
     pub fn push(&mut self, mut bytes: &[u8]) -> Result<(), Error> {
+        // Checked once for all its lines (the fast path needs it; the reference checks each).
+        let ascii = self.fast && !self.ended && is_ascii(bytes);
         while !self.ended {
             let Some(i) = memchr::memchr(b'\n', bytes) else {
                 self.partial.extend_from_slice(bytes);
@@ -298,11 +400,11 @@ impl EopParser {
             let (head, tail) = (&bytes[..i], &bytes[i + 1..]);
             bytes = tail;
             if self.partial.is_empty() {
-                self.line(head.strip_suffix(b"\r").unwrap_or(head))?;
+                self.line(head.strip_suffix(b"\r").unwrap_or(head), ascii)?;
             } else {
                 let mut l = std::mem::take(&mut self.partial);
                 l.extend_from_slice(head);
-                self.line(l.strip_suffix(b"\r").unwrap_or(&l))?;
+                self.line(l.strip_suffix(b"\r").unwrap_or(&l), false)?;
                 l.clear();
                 self.partial = l;
             }
@@ -315,7 +417,7 @@ impl EopParser {
         if !self.ended && !self.partial.is_empty() {
             // As `str::lines`: a last line without `\n` keeps a trailing `\r`.
             let l = std::mem::take(&mut self.partial);
-            self.line(&l)?;
+            self.line(&l, false)?;
         }
         let rows = self.rows;
         if rows.len() < 2 {
@@ -333,10 +435,10 @@ impl EopParser {
         })
     }
 
-    /// One line, without its line ending.
-    fn line(&mut self, line: &[u8]) -> Result<(), Error> {
+    /// One line, without its line ending; `ascii`: known to be ASCII.
+    fn line(&mut self, line: &[u8], ascii: bool) -> Result<(), Error> {
         self.line_no += 1;
-        if self.fast && self.fast_line(line) {
+        if self.fast && self.fast_line(line, ascii) {
             return Ok(());
         }
         self.reference_line(line)
@@ -348,9 +450,9 @@ impl EopParser {
     /// [`EopParser::reference_line`] has them. Any other line, and any line that is an
     /// error, returns `false` having changed nothing: the reference then reads it (and
     /// words its error).
-    fn fast_line(&mut self, line: &[u8]) -> bool {
+    fn fast_line(&mut self, line: &[u8], ascii: bool) -> bool {
         // The reference checks the whole line, past byte 125 too.
-        if line.len() < 125 || !is_ascii(line) {
+        if line.len() < 125 || !(ascii || is_ascii(line)) {
             return false;
         }
         let Some((mjd, xp, yp, dut, dx, dy)) = fast_fields(line) else {
@@ -360,8 +462,9 @@ impl EopParser {
             self.ended = true;
             return true;
         };
-        // From here as the reference, but every error left to it.
-        if mjd.fract() != 0.0 || !(0.0..1e6).contains(&mjd) {
+        // From here as the reference, but every error left to it. In 0..1e6 (not NaN), a
+        // whole number is one `as i64` keeps (`fract() == 0`, without its libm call).
+        if !(0.0..1e6).contains(&mjd) || mjd as i64 as f64 != mjd {
             return false;
         }
         let mjd = mjd as i64;
@@ -608,7 +711,8 @@ mod tests {
     #[test]
     fn reads_rows_by_column() {
         let t = EopTable::from_files(FINALS, None).unwrap();
-        // First line of the file: "73 1 2 41684.00 I  0.120733 ... I 0.8084178 ... P -0.766 ... -0.720".
+        // First line of the file:
+        // "73 1 2 41684.00 I  0.120733 ... I 0.8084178 ... P -0.766 ... -0.720".
         let r = t.rows()[0];
         assert_eq!(r.mjd, 41684);
         assert_eq!(r.xp_arcsec, 0.120733);
@@ -1053,6 +1157,10 @@ mod tests {
             ]
         }
 
+        /// Bytes of arbitrary lines, and of fields (digits often, bytes that carry).
+        const ALPHABET: &[u8] = b" 0123456789.-+IPe\t\xe9";
+        const FIELD: &[u8] = b"  000123456789.-+\t\xfa\xff";
+
         proptest! {
             #![proptest_config(ProptestConfig::with_cases(4096))]
 
@@ -1081,14 +1189,15 @@ mod tests {
                 let leaps = if late { late_leaps() } else { LeapTable::builtin() };
                 let f = read(&text, &leaps, true, chunk);
                 let r = read(&text, &leaps, false, usize::MAX);
-                prop_assert!(same(&f, &r).is_ok(), "{:?}\n{:?}\n{}", f.as_ref().err(), r.as_ref().err(), String::from_utf8_lossy(&text));
+                let text = String::from_utf8_lossy(&text);
+                prop_assert!(same(&f, &r).is_ok(), "{:?}\n{:?}\n{}", f.err(), r.err(), text);
             }
 
             /// Arbitrary short lines of the file's alphabet.
             #[test]
             fn arbitrary_lines_read_as_the_reference(
                 ls in prop::collection::vec(
-                    prop::collection::vec(prop::sample::select(&b" 0123456789.-+IPe\t\xe9"[..]), 0..140),
+                    prop::collection::vec(prop::sample::select(ALPHABET), 0..140),
                     0..4,
                 ),
             ) {
@@ -1096,23 +1205,45 @@ mod tests {
                 let leaps = LeapTable::builtin();
                 let f = read(&text, &leaps, true, 7);
                 let r = read(&text, &leaps, false, usize::MAX);
-                prop_assert!(same(&f, &r).is_ok(), "{:?} {:?}", f.as_ref().err(), r.as_ref().err());
+                prop_assert!(same(&f, &r).is_ok(), "{:?} {:?}", f.err(), r.err());
             }
 
             /// `fixed` agrees with `number` on any field of the file's alphabet.
             #[test]
-            fn fixed_is_number(f in prop::collection::vec(prop::sample::select(&b"  0123456789.-+\t"[..]), 10)) {
+            fn fixed_is_number(f in prop::collection::vec(prop::sample::select(FIELD), 10)) {
                 let f: [u8; 10] = f.try_into().unwrap();
-                let want = number(&f, 1, 10, 1, "x").ok();
-                let check = |got: Option<Option<f64>>| -> Result<(), TestCaseError> {
+                let want = number(&f, 1, 10, 1, "x").ok().map(|v| v.map(f64::to_bits));
+                for got in [fixed::<10, 2>(&f), fixed::<10, 5>(&f), fixed::<10, 8>(&f)]
+                    .into_iter()
+                    .flatten()
+                {
+                    prop_assert_eq!(Some(got.map(f64::to_bits)), want);
+                }
+            }
+
+            /// `template` agrees with `number` on every field, or declines: real lines with
+            /// bytes replaced.
+            #[test]
+            fn template_is_number(
+                line in 0..20_000usize,
+                subs in prop::collection::vec((0..125usize, prop::sample::select(FIELD)), 0..4),
+            ) {
+                let mut l: [u8; 125] = *lines()[line].first_chunk().unwrap();
+                for (at, b) in subs {
+                    l[at] = b;
+                }
+                let want = |a, b| number(&l, a, b, 1, "x").ok().flatten().map(f64::to_bits);
+                let got = [
+                    (template::<8, 8, 5, 5>(&l), want(8, 15)),
+                    (template::<19, 9, 2, 1>(&l), want(19, 27)),
+                    (template::<59, 10, 2, 1>(&l), want(59, 68)),
+                    (template::<98, 9, 5, 1>(&l), want(98, 106)),
+                ];
+                for (got, want) in got {
                     if let Some(got) = got {
-                        prop_assert_eq!(Some(got.map(f64::to_bits)), want.clone().map(|v| v.map(f64::to_bits)));
+                        prop_assert_eq!(Some(got.to_bits()), want);
                     }
-                    Ok(())
-                };
-                check(fixed::<10, 2>(&f))?;
-                check(fixed::<10, 5>(&f))?;
-                check(fixed::<10, 8>(&f))?;
+                }
             }
         }
     }
