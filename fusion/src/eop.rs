@@ -12,6 +12,10 @@
 //! which has no leap-second steps. A date outside the table is [`Error::OutsideEop`]: never
 //! extrapolated.
 //!
+//! Lines in IERS's own layout are read by a fast path ([`EopParser`]: fields from fixed
+//! columns, eight digits at a time); any other line, and every error, by the general reader
+//! it is tested against bit for bit (the bundled file, and proptests over mutated lines).
+//!
 //! No I/O: text in, table out.
 
 use crate::time::{LeapTable, Utc};
@@ -292,9 +296,10 @@ fn template<const A: usize, const W: usize, const D: usize, const N: usize>(
 /// A field as IERS writes it, its `.` at byte `D`: `Some(None)` all blank; `Some(Some(v))`
 /// for `[ ]*-?d+.d+` filling it; `None` for anything else. The value is `number`'s bit for
 /// bit: `number` trims the blanks and [`decimal`] reads `-?d+.d+` as the integer `m` of its
-/// digits (here fewer than 10, so `m < 2^53`) over `10^frac` (`frac = W - D - 1` digits
-/// after the point), negated after a `-`. This computes the same `m` and `frac` and the
-/// same one division.
+/// digits (at most 14 as `W < 16`, so `m < 10^15 < 2^53`) over `10^frac` (`frac = W - D - 1`
+/// digits after the point), negated after a `-`. This computes the same `m` and `frac` and
+/// the same one division. (A byte that is no digit adds at most 255 a place before `bad`
+/// rejects it: no overflow.)
 #[inline(always)]
 fn fixed<const W: usize, const D: usize>(f: &[u8; W]) -> Option<Option<f64>> {
     const { assert!(D >= 1 && D + 1 < W && W < 16) };
