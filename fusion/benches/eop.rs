@@ -1,7 +1,8 @@
 //! Loading the bundled `finals2000A.all` (20 109 rows, 3.8 MB) as `starfix solve` does: pushed
-//! through a 64 KiB buffer into an `EopParser`.
+//! through a 64 KiB buffer into an `EopParser`; and through the general reader the fast path
+//! is tested against (`EopParser::reference`), for comparison.
 //!
-//! `EOP_BENCH_ONCE=1 cargo bench -p starfix-fusion --bench eop` parses once and exits, for
+//! With `EOP_BENCH_ONCE=1` (or `=reference`) the bench binary parses once and exits, for
 //! `valgrind --tool=callgrind` (instruction counts; wall time on the shared VM is noise).
 
 use criterion::{criterion_group, Criterion, Throughput};
@@ -13,7 +14,10 @@ const FINALS: &[u8] = include_bytes!("../../data/eop/finals2000A.all");
 
 /// As `pipeline::eop::load_with` reads the file.
 fn load(bytes: &[u8]) -> EopTable {
-    let mut p = EopParser::new(LeapTable::builtin());
+    load_by(EopParser::new(LeapTable::builtin()), bytes)
+}
+
+fn load_by(mut p: EopParser, bytes: &[u8]) -> EopTable {
     for c in bytes.chunks(64 * 1024) {
         p.push(c).expect("bundled EOP file");
     }
@@ -26,15 +30,30 @@ fn bench(c: &mut Criterion) {
     g.bench_function("finals2000A_64k_chunks", |b| {
         b.iter(|| load(black_box(FINALS)))
     });
+    g.bench_function("finals2000A_64k_chunks_reference", |b| {
+        b.iter(|| {
+            load_by(
+                EopParser::reference(LeapTable::builtin()),
+                black_box(FINALS),
+            )
+        })
+    });
     g.finish();
 }
 
 criterion_group!(benches, bench);
 
 fn main() {
-    if std::env::var_os("EOP_BENCH_ONCE").is_some() {
-        black_box(load(black_box(FINALS)));
-        return;
+    match std::env::var("EOP_BENCH_ONCE").as_deref() {
+        Ok("reference") => {
+            black_box(load_by(EopParser::reference(LeapTable::builtin()), FINALS));
+            return;
+        }
+        Ok(_) => {
+            black_box(load(black_box(FINALS)));
+            return;
+        }
+        Err(_) => {}
     }
     benches();
     Criterion::default().configure_from_args().final_summary();

@@ -50,7 +50,7 @@ impl LoadError {
 }
 
 /// Reads `[eop]`'s files and builds the reducer with `refraction` (what a SIGHUP reload calls;
-/// blocking file I/O and a parse of ~0.1 s, so off the service's async threads).
+/// blocking file I/O and a parse of ~11 M instructions, so off the service's async threads).
 pub fn load(eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
     load_with(load_leaps(eop)?, eop, refraction)
 }
