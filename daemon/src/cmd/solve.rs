@@ -223,11 +223,12 @@ type Events = recording::Merge<recording::FileLane<SourceDecoder>>;
 const BATCH: usize = 1024;
 
 /// Batches in flight from the reader at most: enough for the reader to go on through the
-/// few milliseconds the EOP parse takes before the pipeline can start, few enough to bound
-/// memory (a batch is ~100 kB). Emptied batches go back to the reader to be filled again: a
-/// fresh one per batch was a page fault per 4 kB (above glibc's mmap threshold), freed on
-/// the other thread's arena.
-const BATCHES_IN_FLIGHT: usize = 16;
+/// millisecond or two the EOP parse takes before the pipeline can start, few enough that they
+/// stay in the L2 cache (a batch is 120 kB; sixteen of them cost 800 page faults more than
+/// the serial path and spilled the cache). Emptied batches go back to the reader to be
+/// filled again: a fresh one per batch was a page fault per 4 kB (above glibc's mmap
+/// threshold), freed on the other thread's arena.
+const BATCHES_IN_FLIGHT: usize = 4;
 
 /// What the reading thread hands on: a batch of events in time order, or the read error
 /// that ended it.
