@@ -267,7 +267,7 @@ impl Earth {
         };
         let (eop, q, w) = match hit {
             Some(x) => x,
-            None => match self.nodes(n as i64, t, n * NODE_S - tai_s) {
+            None => match self.nodes(n as i64) {
                 Ok((a, b)) => between(&a, &b),
                 Err(Error::OutsideEop { .. }) => return self.state_exact(t),
                 Err(e) => return Err(e),
@@ -285,9 +285,8 @@ impl Earth {
         })
     }
 
-    /// Nodes `n` and `n + 1` (the first `dt` seconds from `t`), from the cache when there
-    /// (one lock for both: this runs per frame).
-    fn nodes(&self, n: i64, t: Utc, dt: f64) -> Result<(Node, Node), Error> {
+    /// Nodes `n` and `n + 1`, from the cache when there (one lock for both).
+    fn nodes(&self, n: i64) -> Result<(Node, Node), Error> {
         let hit = {
             let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
             let find = |n| nodes.iter().find(|m| m.n == n).copied();
@@ -296,16 +295,18 @@ impl Earth {
         Ok(match hit {
             (Some(a), Some(b)) => (a, b),
             (a, b) => (
-                a.map_or_else(|| self.node(n, t, dt), Ok)?,
-                b.map_or_else(|| self.node(n + 1, t, dt + NODE_S), Ok)?,
+                a.map_or_else(|| self.node(n), Ok)?,
+                b.map_or_else(|| self.node(n + 1), Ok)?,
             ),
         })
     }
 
-    /// Computes the slow parts of the chain at TAI node `n` (`dt` seconds from `t`) and
-    /// caches them.
-    fn node(&self, n: i64, t: Utc, dt: f64) -> Result<Node, Error> {
-        let tn = self.leaps().add_seconds(t, dt)?;
+    /// Computes the slow parts of the chain at TAI node `n` (`n · NODE_S` TAI seconds from
+    /// MJD 0, exactly) and caches them. A node is a function of `n` alone, whichever frame or
+    /// knot asks first: threads that share the cache (the pipeline preparing frames, the
+    /// solver's knots) give the same values in any order.
+    fn node(&self, n: i64) -> Result<Node, Error> {
+        let tn = self.leaps().utc_of_tai_seconds(n as f64 * NODE_S)?;
         let tai = self.leaps().tai(tn)?;
         let eop = self.eop.at(tn)?;
         let tt = tai.tt();
@@ -456,6 +457,72 @@ mod tests {
             assert!(worst < bound, "from {start:?}: {worst:e} rad");
             assert!(worst_ut1 < bound_ut1, "from {start:?}: {worst_ut1:e} s");
         }
+    }
+
+    /// A node is a function of its index alone: frames asked for in time order, in reverse
+    /// and interleaved from both ends (the pipeline preparing ahead of the solver's knots)
+    /// give the same bits, across the 2016-12-31 leap second too.
+    #[test]
+    fn states_do_not_depend_on_the_order_they_are_asked_in() {
+        let eop = || {
+            EopTable::from_files(
+                include_str!("../../data/eop/finals2000A.all"),
+                Some(include_str!("../../data/eop/Leap_Second.dat")),
+            )
+            .unwrap()
+        };
+        let leaps = Earth::new(eop()).leaps().clone();
+        let start = Utc::from_calendar(2016, 12, 31, 86_400.0 - 600.0).unwrap();
+        let times: Vec<Utc> = (0..400)
+            .map(|i| leaps.add_seconds(start, f64::from(i) * 3.1).unwrap())
+            .collect();
+        let run = |order: &[usize]| {
+            let earth = Earth::new(eop());
+            let mut out = vec![None; times.len()];
+            for &i in order {
+                let st = earth.state(times[i]).unwrap();
+                out[i] = Some(st.c_e_i.matrix().map(f64::to_bits));
+            }
+            out
+        };
+        let forward: Vec<usize> = (0..times.len()).collect();
+        let reverse: Vec<usize> = forward.iter().rev().copied().collect();
+        let mixed: Vec<usize> = (0..times.len() / 2)
+            .flat_map(|i| [times.len() - 1 - i, i])
+            .collect();
+        let a = run(&forward);
+        assert_eq!(a, run(&reverse));
+        assert_eq!(a, run(&mixed));
+    }
+
+    #[test]
+    fn leap_second_nodes_are_exact_instants() {
+        let leaps = Earth::new(
+            EopTable::from_files(
+                include_str!("../../data/eop/finals2000A.all"),
+                Some(include_str!("../../data/eop/Leap_Second.dat")),
+            )
+            .unwrap(),
+        )
+        .leaps()
+        .clone();
+        // 2017-01-01T00:00:00 UTC is MJD 57754 with TAI − UTC = 37 s; the second before it
+        // is 2016-12-31T23:59:60.
+        let s = 57_754.0 * 86_400.0 + 37.0;
+        assert_eq!(
+            leaps.utc_of_tai_seconds(s).unwrap(),
+            Utc {
+                mjd: 57_754,
+                sod: 0.0
+            }
+        );
+        assert_eq!(
+            leaps.utc_of_tai_seconds(s - 1.0).unwrap(),
+            Utc {
+                mjd: 57_753,
+                sod: 86_400.0
+            }
+        );
     }
 
     #[test]

@@ -522,6 +522,12 @@ impl LeapTable {
         Ok(s)
     }
 
+    /// The UTC instant `tai_s` SI seconds after MJD 0 on the TAI scale (the count of
+    /// `mjd · 86400 + sod + (TAI − UTC)`); whole seconds give an exact instant.
+    pub fn utc_of_tai_seconds(&self, tai_s: f64) -> Result<Utc, Error> {
+        self.add_to(&TaiOrigin { day: 0, tai_s: 0.0 }, tai_s)
+    }
+
     /// `t` plus `dt` SI seconds (may be negative), across leap seconds.
     pub fn add_seconds(&self, t: Utc, dt: f64) -> Result<Utc, Error> {
         // The offset is checked first, as before origins existed.

@@ -161,7 +161,8 @@ enum Container {
     Undecided,
     Raw,
     Stamped(StampedDecoder),
-    Candump(CandumpDecoder),
+    /// Boxed: the decoder (with its memo of recent lines) is the largest variant by far.
+    Candump(Box<CandumpDecoder>),
 }
 
 /// One source's recording as a stream: chunks of bytes in, time-keyed [`Event`]s out,
@@ -190,7 +191,7 @@ impl<D: Decode> SourceStream<D> {
     ) -> Self {
         let container = match (format, transport) {
             (ReplayFormat::Auto, Transport::Can) | (ReplayFormat::Candump, _) => {
-                Container::Candump(CandumpDecoder::new())
+                Container::Candump(Box::new(CandumpDecoder::new()))
             }
             (ReplayFormat::Auto, Transport::Serial) => Container::Undecided,
             (ReplayFormat::Raw, _) => Container::Raw,
