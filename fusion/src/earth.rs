@@ -303,8 +303,7 @@ impl Earth {
 
     /// Computes the slow parts of the chain at TAI node `n` (`n · NODE_S` TAI seconds from
     /// MJD 0, exactly) and caches them. A node is a function of `n` alone, whichever frame or
-    /// knot asks first: threads that share the cache (the pipeline preparing frames, the
-    /// solver's knots) give the same values in any order.
+    /// knot asks first: threads sharing a reducer get the same values in any order.
     fn node(&self, n: i64) -> Result<Node, Error> {
         let tn = self.leaps().utc_of_tai_seconds(n as f64 * NODE_S)?;
         let tai = self.leaps().tai(tn)?;
