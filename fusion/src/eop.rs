@@ -45,6 +45,30 @@ pub struct EopRow {
     pub predicted: bool,
 }
 
+impl EopRow {
+    /// A row as both line readers build it: polar motion (″), UT1−UTC and the day's TAI−UTC
+    /// (s), the pole offsets (mas).
+    fn of(
+        mjd: i64,
+        pm: [f64; 2],
+        dut: f64,
+        dat: f64,
+        d: [Option<f64>; 2],
+        predicted: bool,
+    ) -> Self {
+        EopRow {
+            mjd,
+            xp_arcsec: pm[0],
+            yp_arcsec: pm[1],
+            ut1_minus_utc_s: dut,
+            ut1_minus_tai_s: dut - dat,
+            dx_mas: d[0],
+            dy_mas: d[1],
+            predicted,
+        }
+    }
+}
+
 /// Earth orientation at one instant, interpolated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EopSample {
@@ -481,16 +505,8 @@ impl EopParser {
         let Some(dat) = self.tai_minus_utc(mjd) else {
             return false;
         };
-        self.rows.push(EopRow {
-            mjd,
-            xp_arcsec: xp,
-            yp_arcsec: yp,
-            ut1_minus_utc_s: dut,
-            ut1_minus_tai_s: dut - dat,
-            dx_mas: dx,
-            dy_mas: dy,
-            predicted,
-        });
+        self.rows
+            .push(EopRow::of(mjd, [xp, yp], dut, dat, [dx, dy], predicted));
         true
     }
 
@@ -572,16 +588,8 @@ impl EopParser {
             line: no,
             reason: e.to_string(),
         })?;
-        self.rows.push(EopRow {
-            mjd,
-            xp_arcsec: xp,
-            yp_arcsec: yp,
-            ut1_minus_utc_s: dut,
-            ut1_minus_tai_s: dut - dat,
-            dx_mas: dx,
-            dy_mas: dy,
-            predicted,
-        });
+        self.rows
+            .push(EopRow::of(mjd, [xp, yp], dut, dat, [dx, dy], predicted));
         Ok(())
     }
 }
