@@ -49,4 +49,4 @@ pub mod timefmt;
 pub mod window;
 
 pub use error::ConfigError;
-pub use pipeline::{Counters, Pipeline, Settings, SourceSpec, WindowDone, WindowJob};
+pub use pipeline::{Counters, Input, Pipeline, Settings, SourceSpec, WindowDone, WindowJob};

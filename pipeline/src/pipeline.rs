@@ -65,6 +65,25 @@ impl SourceSpec {
     }
 }
 
+/// An observation ready for [`Pipeline::handle_input`] ([`Settings::input`]): an
+/// inclinometer's tilt already taken to its specific force. That step is the costliest of
+/// a sample's (two sines, a square root, an arctangent) and a pure function of the sample
+/// and its source, so a reading thread can take it off the pipeline's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Input(InputKind);
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum InputKind {
+    Observation(Observation),
+    /// A tilt of an inclinometer source: what the pipeline keeps of it.
+    Tilt {
+        time: Option<protocols::DeviceTime>,
+        /// `None`: angles that no tilt below 90° has (the sample is counted as ignored).
+        sensed: Option<tilt::Sensed>,
+        degraded: bool,
+    },
+}
+
 /// Settings of the pipeline (from `[window]`, `[errors]`, `[mount]`, `[site]`, `[clock]`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
@@ -91,6 +110,23 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// `obs` of `source` made ready for [`Pipeline::handle_input`]: a tilt of an
+    /// inclinometer source taken to its specific force ([`tilt::to_sensed`] in the source's
+    /// convention), anything else as it is.
+    pub fn input(&self, source: usize, obs: Observation) -> Input {
+        match (self.sources.get(source), obs) {
+            (Some(spec), Observation::Tilt(t)) if spec.role == Role::Inclinometer => {
+                let [a, b] = t.angles_deg;
+                Input(InputKind::Tilt {
+                    time: t.time,
+                    sensed: tilt::to_sensed(spec.convention, a.to_radians(), b.to_radians()).ok(),
+                    degraded: t.degraded,
+                })
+            }
+            (_, obs) => Input(InputKind::Observation(obs)),
+        }
+    }
+
     /// From a configuration (which has `[mount]`: see [`Config::for_solve`]).
     pub fn from_config(c: &Config) -> Self {
         let m = c.mount.unwrap_or(config::Mount {
@@ -286,13 +322,44 @@ impl Pipeline {
     /// Takes one decoded observation of `source`, received at `receive_us` (host POSIX µs;
     /// in a recording the recording's time stamp; `None` in a raw capture).
     pub fn handle_observation(&mut self, source: usize, receive_us: Option<i64>, obs: Observation) {
+        let input = self.ctx.settings.input(source, obs);
+        self.handle_input(source, receive_us, input);
+    }
+
+    /// [`Pipeline::handle_observation`] of an observation made ready ahead, by
+    /// [`Settings::input`] of this pipeline's settings (e.g. on a reading thread): the same
+    /// result.
+    pub fn handle_input(&mut self, source: usize, receive_us: Option<i64>, input: Input) {
         let Some(spec) = self.ctx.settings.sources.get(source) else {
             return;
         };
-        let (role, convention) = (spec.role, spec.convention);
+        let role = spec.role;
         if let Some(c) = self.counters.observations.get_mut(source) {
             *c += 1;
         }
+        // An input made by other settings is made again by these (a tilt taken to a force
+        // for a source that is not an inclinometer here, or not taken for one that is).
+        let input = match (role, input.0) {
+            (Role::Inclinometer, InputKind::Observation(obs @ Observation::Tilt(_))) => {
+                self.ctx.settings.input(source, obs)
+            }
+            (r, InputKind::Tilt { .. }) if r != Role::Inclinometer => {
+                self.count_ignored(source);
+                return self.drain(false);
+            }
+            _ => input,
+        };
+        let obs = match input.0 {
+            InputKind::Observation(obs) => obs,
+            InputKind::Tilt {
+                time,
+                sensed,
+                degraded,
+            } => {
+                self.tilt(source, receive_us, time, sensed, degraded);
+                return self.drain(false);
+            }
+        };
         match (role, obs) {
             (Role::Time, Observation::Time(mark)) => {
                 if self.clock.handle_mark(source, receive_us, &mark).is_err() {
@@ -306,31 +373,38 @@ impl Pipeline {
                 };
                 self.frame(source, stamp, a.q, a.valid);
             }
-            (Role::Inclinometer, Observation::Tilt(t)) => {
-                let stamp = match self.clock.seconds(source, receive_us, t.time) {
-                    Ok(s) => s,
-                    Err(_) => return self.count_untimed(source),
-                };
-                let [a, b] = t.angles_deg;
-                match tilt::to_sensed(convention, a.to_radians(), b.to_radians()) {
-                    Ok(tilt::Sensed { tilt, force }) => {
-                        self.check_swing(stamp.t, &tilt);
-                        self.tilts.push_back(Sample {
-                            source,
-                            t: stamp.t,
-                            tilt,
-                            force,
-                            degraded: t.degraded,
-                        });
-                        self.latest_tilt = self.latest_tilt.max(stamp.t);
-                        self.prune_tilts();
-                    }
-                    Err(_) => self.count_ignored(source),
-                }
-            }
+            // An inclinometer's tilt is always an `InputKind::Tilt` (`Settings::input`).
             _ => self.count_ignored(source),
         }
         self.drain(false);
+    }
+
+    /// An inclinometer sample, its angles already taken to a specific force.
+    fn tilt(
+        &mut self,
+        source: usize,
+        receive_us: Option<i64>,
+        time: Option<protocols::DeviceTime>,
+        sensed: Option<tilt::Sensed>,
+        degraded: bool,
+    ) {
+        let stamp = match self.clock.seconds(source, receive_us, time) {
+            Ok(s) => s,
+            Err(_) => return self.count_untimed(source),
+        };
+        let Some(tilt::Sensed { tilt, force }) = sensed else {
+            return self.count_ignored(source);
+        };
+        self.check_swing(stamp.t, &tilt);
+        self.tilts.push_back(Sample {
+            source,
+            t: stamp.t,
+            tilt,
+            force,
+            degraded,
+        });
+        self.latest_tilt = self.latest_tilt.max(stamp.t);
+        self.prune_tilts();
     }
 
     /// End of input: closes the current window (published only if it meets the minimum,

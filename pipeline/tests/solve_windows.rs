@@ -165,3 +165,82 @@ fn windows_solved_as_jobs_out_of_order_give_the_inline_outputs() {
     assert!(inline.iter().any(|o| o.contains("\"WINDOW\"")));
     assert_eq!(jobs, inline);
 }
+
+/// The outputs and counters of a recording fed through `feed`.
+fn fed(
+    config: &std::path::Path,
+    feed: impl Fn(&mut pipeline::Pipeline, pipeline::recording::Event),
+) -> (Vec<String>, pipeline::Counters) {
+    let cfg = pipeline::config::Config::load(config).expect("config");
+    let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
+    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
+    let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
+    let mut out = Vec::new();
+    for e in events {
+        feed(&mut p, e.expect("read"));
+        while let Some(o) = p.poll_output() {
+            out.push(o.to_json());
+        }
+    }
+    p.finish();
+    while let Some(o) = p.poll_output() {
+        out.push(o.to_json());
+    }
+    (out, p.counters().clone())
+}
+
+/// What `starfix solve`'s reading thread does: each observation made ready
+/// (`Settings::input`: an inclinometer's trigonometry) before the pipeline takes it. The
+/// outputs and counters are those of `handle_observation`, also for inputs made by settings
+/// in which the inclinometer is another role (the pipeline makes them again), and with tilt
+/// samples the pipeline cannot use (a slope of 90°, counted as ignored either way).
+#[test]
+fn inputs_made_ahead_give_the_observations_outputs() {
+    use protocols::Observation;
+    let mut rig = Rig::zenith();
+    rig.frames = 530;
+    let red = reducer(Refraction::None);
+    let rec = record(&rig, &red);
+    let dir = scratch("inputs");
+    let cfg = write(
+        &dir,
+        &rig,
+        &rec,
+        "[window]\nframes = 100\n[refraction]\nmodel = \"none\"\n",
+    );
+    let config = pipeline::config::Config::load(&cfg).expect("config");
+    let settings = pipeline::Settings::from_config(&config);
+    let mut other = settings.clone();
+    let tilt_source = other
+        .sources
+        .iter()
+        .position(|s| s.role == pipeline::config::Role::Inclinometer)
+        .expect("an inclinometer");
+    other.sources[tilt_source].role = pipeline::config::Role::Time;
+    // Every 50th tilt sample at a slope no tilt below 90° has.
+    let spoil = |e: &mut pipeline::recording::Event, n: &std::cell::Cell<u32>| {
+        if let Observation::Tilt(t) = &mut e.obs {
+            n.set(n.get() + 1);
+            if n.get().is_multiple_of(50) {
+                t.angles_deg[0] = 90.0;
+            }
+        }
+    };
+    let (n1, n2, n3) = Default::default();
+    let observed = fed(&cfg, |p, mut e| {
+        spoil(&mut e, &n1);
+        p.handle_observation(e.source, e.receive_us, e.obs)
+    });
+    let ahead = fed(&cfg, |p, mut e| {
+        spoil(&mut e, &n2);
+        p.handle_input(e.source, e.receive_us, settings.input(e.source, e.obs))
+    });
+    let by_other = fed(&cfg, |p, mut e| {
+        spoil(&mut e, &n3);
+        p.handle_input(e.source, e.receive_us, other.input(e.source, e.obs))
+    });
+    assert_eq!(observed.0.len(), 6, "{:#?}", observed.0);
+    assert!(observed.1.ignored[tilt_source] > 0, "{:?}", observed.1);
+    assert_eq!(ahead, observed);
+    assert_eq!(by_other, observed);
+}

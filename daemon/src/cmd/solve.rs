@@ -135,9 +135,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }
             };
             let bar = bar(events.lanes().map(|l| l.files.disk_size()).sum());
-            let (batches, reader) = read_on_worker(s, events, bar.clone())?;
+            let settings = Settings::from_config(&cfg);
+            let (batches, reader) = read_on_worker(s, events, settings.clone(), bar.clone())?;
             let mut p = match reducer(loading) {
-                Ok(r) => Pipeline::new(r, Settings::from_config(&cfg)),
+                Ok(r) => Pipeline::new(r, settings),
                 Err(e) => {
                     drop(batches);
                     let _ = reader.join();
@@ -222,6 +223,16 @@ type Events = recording::Merge<recording::FileLane<SourceDecoder>>;
 /// event would cost more than the event.
 const BATCH: usize = 1024;
 
+/// An event as the reading thread hands it on: made ready for the pipeline
+/// ([`Settings::input`]: an inclinometer sample's trigonometry done there, 21 M of the
+/// pipeline thread's 76 M instructions an hour; 6 % off the hour's wall time and 10 % off
+/// twelve hours', docs/performance.md).
+struct Item {
+    source: usize,
+    receive_us: Option<i64>,
+    input: pipeline::Input,
+}
+
 /// Batches in flight from the reader at most: enough for the reader to go on through the
 /// millisecond or two the EOP parse takes before the pipeline can start, few enough that they
 /// stay in the L2 cache (a batch is 120 kB; sixteen of them cost 800 page faults more than
@@ -232,18 +243,19 @@ const BATCHES_IN_FLIGHT: usize = 4;
 
 /// What the reading thread hands on: a batch of events in time order, or the read error
 /// that ended it.
-type Batch = Result<Vec<recording::Event>, recording::LaneError>;
+type Batch = Result<Vec<Item>, recording::LaneError>;
 
 /// Reads, decodes and merges the recordings on a thread of their own, handing on batches
-/// of [`BATCH`] events; the thread gives the merge back (its counters) when the recordings
-/// end or the receiver is dropped.
+/// of [`BATCH`] events made ready for the pipeline ([`Item`]); the thread gives the merge
+/// back (its counters) when the recordings end or the receiver is dropped.
 fn read_on_worker<'scope>(
     s: &'scope std::thread::Scope<'scope, '_>,
     mut events: Events,
+    settings: Settings,
     bar: indicatif::ProgressBar,
 ) -> std::io::Result<(Batches, std::thread::ScopedJoinHandle<'scope, Events>)> {
     let (tx, rx) = mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
-    let (empty_tx, empty_rx) = mpsc::channel::<Vec<recording::Event>>();
+    let (empty_tx, empty_rx) = mpsc::channel::<Vec<Item>>();
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
@@ -255,7 +267,11 @@ fn read_on_worker<'scope>(
                 let end = loop {
                     match events.next_event() {
                         Ok(Some(e)) => {
-                            batch.push(e);
+                            batch.push(Item {
+                                source: e.source,
+                                receive_us: e.receive_us,
+                                input: settings.input(e.source, e.obs),
+                            });
                             n = progress(&bar, &events, n);
                             if batch.len() == BATCH {
                                 break None;
@@ -292,7 +308,7 @@ fn read_on_worker<'scope>(
 struct Batches {
     full: mpsc::Receiver<Batch>,
     /// Emptied batches, back to the reader.
-    empty: mpsc::Sender<Vec<recording::Event>>,
+    empty: mpsc::Sender<Vec<Item>>,
 }
 
 /// Windows in flight to the solver thread at most: it keeps the reader from running far
@@ -349,7 +365,7 @@ fn solve_on_worker<W: std::io::Write>(
         for batch in &batches.full {
             let mut batch = batch.map_err(read_error)?;
             for e in batch.drain(..) {
-                p.handle_observation(e.source, e.receive_us, e.obs);
+                p.handle_input(e.source, e.receive_us, e.input);
                 send(p, &mut in_flight)?;
                 while let Some(o) = p.poll_output() {
                     w.write(&o)?;
