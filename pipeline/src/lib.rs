@@ -34,6 +34,10 @@
 //!
 //! Order of calls: any number of `handle_observation`, `poll_output` until `None` whenever
 //! convenient, `finish` once at the end, then `poll_output` until `None`.
+//!
+//! `handle_observation` is [`Settings::input`] (the stateless step: an inclinometer's
+//! angles taken to a specific force) then [`Pipeline::handle_input`]; a caller with a
+//! thread to spare does the first where it reads (`starfix solve` does).
 
 pub mod clock;
 pub mod config;
