@@ -230,7 +230,7 @@ impl Earth {
     ///
     /// Per frame only the Earth rotation angle is evaluated at `t`: the slow parts — `Q`
     /// (X, Y, s with dX, dY), `W` (polar motion) and the EOP — are taken at nodes
-    /// [`NODE_S`] TAI seconds apart and interpolated linearly. Over 60 s their curvature
+    /// `NODE_S` (60) TAI seconds apart and interpolated linearly. Over 60 s their curvature
     /// (nutation's fastest terms, ~0.1″ at 5–14 days) leaves < 3e-14 rad; across a UTC
     /// midnight, where the daily EOP polynomial changes stencil and its slope has a kink, the
     /// line differs from it by ≲ 2e-9 s of UT1, 1.5e-13 rad (test

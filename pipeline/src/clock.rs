@@ -388,7 +388,7 @@ impl Clock {
     }
 
     /// Steps of a clock (host or device) the model has followed so far: times a fit was
-    /// restarted because [`STEP_POINTS`] consecutive points refused as outliers agreed.
+    /// restarted because `STEP_POINTS` (5) consecutive points refused as outliers agreed.
     pub fn steps(&self) -> u64 {
         self.devices
             .iter()

@@ -709,7 +709,7 @@ impl<L: Lane> Iterator for Merge<L> {
     }
 }
 
-/// Every source of `cfg` (all `replay` recordings: [`Config::for_solve`]) as one merged
+/// Every source of `cfg` (all `replay` recordings: [`crate::config::Config::for_solve`]) as one merged
 /// stream, each through its [`SourceDecoder`]; `leaps` places the keys. A file that cannot
 /// be opened is a configuration error naming it and `source[i].replay`.
 pub fn open_sources(

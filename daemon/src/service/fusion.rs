@@ -121,7 +121,7 @@ pub struct Wiring {
     pub reloads: mpsc::Receiver<Arc<Reducer>>,
     /// How the solver thread solves a window ([`solver`]).
     pub solver: Solver,
-    /// Every source plays a recording: while [`JOBS_IN_FLIGHT`] windows are out solving, the
+    /// Every source plays a recording: while `JOBS_IN_FLIGHT` (8) windows are out solving, the
     /// inputs wait (a recording can wait; a live device would drop). At `pace = "fast"`
     /// closed windows would otherwise pile up in the core, each with its frames and tilt.
     pub recordings_only: bool,

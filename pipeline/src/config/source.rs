@@ -114,7 +114,7 @@ pub enum Pace {
 pub const PACE_MAX: f64 = 100_000.0;
 
 impl Pace {
-    /// `"realtime"`, `"fast"`, `"xN"` or a number `N` (0 < N ≤ [`PACE_MAX`]).
+    /// `"realtime"`, `"fast"`, `"xN"` or a number `N` (0 < N ≤ `PACE_MAX` (1e5)).
     pub fn parse(v: &toml::Value) -> Result<Pace, String> {
         let n = match v {
             toml::Value::String(s) if s == "realtime" => return Ok(Pace::Realtime),
