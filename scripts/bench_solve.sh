@@ -2,7 +2,8 @@
 # Whole-process benchmark of `starfix solve` (issue 13): one-hour and twelve-hour campaign
 # recordings (5 Hz tracker, 20 Hz SSI2, 1 Hz NMEA; 60 windows per hour), timed with
 # scripts/interleave.py (in turn, round after round) and hyperfine in one run beside the
-# numpy + pyerfa baselines, and the peak RSS of each length from /usr/bin/time.
+# numpy + pyerfa baselines, the fixed cost of a run over empty recordings, and the peak RSS
+# of each length from /usr/bin/time.
 # Figures go to docs/performance.md.
 #
 #   scripts/bench_solve.sh [RUNS]        (default 10; needs hyperfine, python3 numpy pyerfa)
@@ -18,7 +19,21 @@ bin=target/release/starfix
 for h in 1 12; do
     [ -f "target/campaign/h$h/rig.toml" ] || target/release/examples/campaign "$h" "target/campaign/h$h" >/dev/null
 done
+# Recordings with nothing in them: what a run costs before its first event (process start,
+# configuration, the EOP file).
+mkdir -p target/campaign/empty/rec
+for f in tracker.bin tilt.log gps.stamped; do : > "target/campaign/empty/rec/$f"; done
+cp target/campaign/h1/rig.toml target/campaign/empty/rig.toml
 echo "host: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)"
+# The issue-13 ratio alone: the pair, in turn.
+python3 scripts/interleave.py "$runs" \
+    "starfix solve 1 h=$bin solve --quiet --config target/campaign/h1/rig.toml" \
+    "numpy_minimal.py=python3 scripts/numpy_minimal.py"
+# The fixed cost: empty recordings, the binary's start, a process's start.
+python3 scripts/interleave.py "$runs" \
+    "starfix solve, empty recordings=$bin solve --quiet --config target/campaign/empty/rig.toml" \
+    "starfix --version=$bin --version" \
+    "/bin/true=/bin/true"
 # The ratio: the commands in turn, round after round, so load drift falls on both sides.
 python3 scripts/interleave.py "$runs" \
     "starfix solve 1 h=$bin solve --quiet --config target/campaign/h1/rig.toml" \
