@@ -337,73 +337,62 @@ impl Pipeline {
         if let Some(c) = self.counters.observations.get_mut(source) {
             *c += 1;
         }
-        // An input made by other settings is made again by these (a tilt taken to a force
-        // for a source that is not an inclinometer here, or not taken for one that is).
-        let input = match (role, input.0) {
-            (Role::Inclinometer, InputKind::Observation(obs @ Observation::Tilt(_))) => {
+        // A tilt not taken to a force (an input made by other settings, in which this
+        // source is not an inclinometer) is taken here; a force made for a source that is
+        // not an inclinometer here is ignored below, as its tilt would be.
+        let input = match input.0 {
+            InputKind::Observation(obs @ Observation::Tilt(_)) if role == Role::Inclinometer => {
                 self.ctx.settings.input(source, obs)
-            }
-            (r, InputKind::Tilt { .. }) if r != Role::Inclinometer => {
-                self.count_ignored(source);
-                return self.drain(false);
             }
             _ => input,
         };
-        let obs = match input.0 {
-            InputKind::Observation(obs) => obs,
-            InputKind::Tilt {
-                time,
-                sensed,
-                degraded,
-            } => {
-                self.tilt(source, receive_us, time, sensed, degraded);
-                return self.drain(false);
-            }
-        };
-        match (role, obs) {
-            (Role::Time, Observation::Time(mark)) => {
+        match (role, input.0) {
+            (Role::Time, InputKind::Observation(Observation::Time(mark))) => {
                 if self.clock.handle_mark(source, receive_us, &mark).is_err() {
                     self.count_untimed(source);
                 }
             }
-            (Role::Tracker, Observation::Attitude(a)) => {
+            (Role::Tracker, InputKind::Observation(Observation::Attitude(a))) => {
                 let stamp = match self.clock.stamp(source, receive_us, a.time) {
                     Ok(s) => s,
                     Err(_) => return self.count_untimed(source),
                 };
                 self.frame(source, stamp, a.q, a.valid);
             }
-            // An inclinometer's tilt is always an `InputKind::Tilt` (`Settings::input`).
+            (
+                Role::Inclinometer,
+                InputKind::Tilt {
+                    time,
+                    sensed,
+                    degraded,
+                },
+            ) => {
+                let stamp = match self.clock.seconds(source, receive_us, time) {
+                    Ok(s) => s,
+                    Err(_) => return self.count_untimed(source),
+                };
+                match sensed {
+                    Some(s) => self.tilt(source, stamp.t, s, degraded),
+                    None => self.count_ignored(source),
+                }
+            }
             _ => self.count_ignored(source),
         }
         self.drain(false);
     }
 
-    /// An inclinometer sample, its angles already taken to a specific force.
-    fn tilt(
-        &mut self,
-        source: usize,
-        receive_us: Option<i64>,
-        time: Option<protocols::DeviceTime>,
-        sensed: Option<tilt::Sensed>,
-        degraded: bool,
-    ) {
-        let stamp = match self.clock.seconds(source, receive_us, time) {
-            Ok(s) => s,
-            Err(_) => return self.count_untimed(source),
-        };
-        let Some(tilt::Sensed { tilt, force }) = sensed else {
-            return self.count_ignored(source);
-        };
-        self.check_swing(stamp.t, &tilt);
+    /// An inclinometer sample at continuous seconds `t`, its angles taken to a force.
+    fn tilt(&mut self, source: usize, t: f64, sensed: tilt::Sensed, degraded: bool) {
+        let tilt::Sensed { tilt, force } = sensed;
+        self.check_swing(t, &tilt);
         self.tilts.push_back(Sample {
             source,
-            t: stamp.t,
+            t,
             tilt,
             force,
             degraded,
         });
-        self.latest_tilt = self.latest_tilt.max(stamp.t);
+        self.latest_tilt = self.latest_tilt.max(t);
         self.prune_tilts();
     }
 

@@ -92,14 +92,25 @@ fn partial_window_meeting_the_minimum_is_published_flagged() {
     assert!(errors_arcsec(f[1], &rig).iter().all(|e| e.abs() <= 0.05));
 }
 
+/// The pipeline `config` describes, and its recordings' events in time order.
+fn open(
+    config: &std::path::Path,
+) -> (
+    pipeline::Pipeline,
+    impl Iterator<Item = pipeline::recording::Event>,
+) {
+    let cfg = pipeline::config::Config::load(config).expect("config");
+    let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
+    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
+    let p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
+    (p, events.map(|e| e.expect("read")))
+}
+
 /// The job API as a worker uses it: ready windows taken out, solved elsewhere and handed
 /// back, here two at a time in reverse order; the outputs are the pipeline's own inline ones.
 fn solve_by_jobs(config: &std::path::Path) -> Vec<String> {
     fn sendable<T: Send>(_: &T) {}
-    let cfg = pipeline::config::Config::load(config).expect("config");
-    let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
-    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
-    let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
+    let (mut p, events) = open(config);
     let mut taken = Vec::new();
     let mut out = Vec::new();
     let hand_back = |p: &mut pipeline::Pipeline, taken: &mut Vec<pipeline::WindowJob>| {
@@ -109,7 +120,6 @@ fn solve_by_jobs(config: &std::path::Path) -> Vec<String> {
         }
     };
     for e in events {
-        let e = e.expect("read");
         p.handle_observation(e.source, e.receive_us, e.obs);
         while let Some(j) = p.take_job() {
             sendable(&j);
@@ -137,21 +147,26 @@ fn solve_by_jobs(config: &std::path::Path) -> Vec<String> {
     out
 }
 
-#[test]
-fn windows_solved_as_jobs_out_of_order_give_the_inline_outputs() {
+/// A recording of five 100-frame windows and a 30-frame partial one, discarded (below the
+/// default minimum of half a window): 5 FIX, then a WINDOW, so both numberings are checked.
+/// Its configuration.
+fn five_and_a_partial(name: &str) -> std::path::PathBuf {
     let mut rig = Rig::zenith();
-    // Five 100-frame windows and a 30-frame partial one, discarded (below the default
-    // minimum of half a window): a WINDOW after the FIXes, so both numberings are checked.
     rig.frames = 530;
     let red = reducer(Refraction::None);
     let rec = record(&rig, &red);
-    let dir = scratch("jobs");
-    let cfg = write(
+    let dir = scratch(name);
+    write(
         &dir,
         &rig,
         &rec,
         "[window]\nframes = 100\n[refraction]\nmodel = \"none\"\n",
-    );
+    )
+}
+
+#[test]
+fn windows_solved_as_jobs_out_of_order_give_the_inline_outputs() {
+    let cfg = five_and_a_partial("jobs");
     let inline: Vec<String> = solve(&cfg).iter().map(|v| v.to_string()).collect();
     let jobs: Vec<String> = solve_by_jobs(&cfg)
         .iter()
@@ -171,13 +186,10 @@ fn fed(
     config: &std::path::Path,
     feed: impl Fn(&mut pipeline::Pipeline, pipeline::recording::Event),
 ) -> (Vec<String>, pipeline::Counters) {
-    let cfg = pipeline::config::Config::load(config).expect("config");
-    let reducer = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
-    let events = pipeline::recording::open_sources(&cfg, reducer.earth().leaps()).expect("open");
-    let mut p = pipeline::Pipeline::new(reducer, pipeline::Settings::from_config(&cfg));
+    let (mut p, events) = open(config);
     let mut out = Vec::new();
     for e in events {
-        feed(&mut p, e.expect("read"));
+        feed(&mut p, e);
         while let Some(o) = p.poll_output() {
             out.push(o.to_json());
         }
@@ -197,17 +209,7 @@ fn fed(
 #[test]
 fn inputs_made_ahead_give_the_observations_outputs() {
     use protocols::Observation;
-    let mut rig = Rig::zenith();
-    rig.frames = 530;
-    let red = reducer(Refraction::None);
-    let rec = record(&rig, &red);
-    let dir = scratch("inputs");
-    let cfg = write(
-        &dir,
-        &rig,
-        &rec,
-        "[window]\nframes = 100\n[refraction]\nmodel = \"none\"\n",
-    );
+    let cfg = five_and_a_partial("inputs");
     let config = pipeline::config::Config::load(&cfg).expect("config");
     let settings = pipeline::Settings::from_config(&config);
     let mut other = settings.clone();
