@@ -146,6 +146,13 @@ pub fn own_time_us(obs: &Observation, leaps: &LeapTable) -> Option<i64> {
 /// Size of the chunks a recording is read and fed in (any chunking yields the same frames).
 pub const CHUNK: usize = 64 * 1024;
 
+/// Bytes of a raw recording handed to its decoder at a time: the decoded frames of a piece
+/// (and their observations, each a fresh `Vec`) stay well under glibc's trim threshold
+/// (128 kB), so freeing them does not hand the arena's top back to the kernel, to be
+/// faulted in again for the next piece (a whole 64 kB chunk of tracker frames did, once a
+/// chunk: 23 pages each time).
+const DECODE_PIECE: usize = 8 * 1024;
+
 /// The merge's look-ahead, µs of key: a source's event is handed on once every source has
 /// been read this far past it, so a stamp up to this much older than the newest one read
 /// of its source is still put in order. Five seconds is several frame intervals of the
@@ -236,8 +243,10 @@ impl<D: Decode> SourceStream<D> {
         match &mut self.container {
             Container::Undecided | Container::Raw => {
                 stats.format = Some("raw");
-                for obs in decoder.feed(chunk) {
-                    push(source, leaps, stats, obs, None, out);
+                for piece in chunk.chunks(DECODE_PIECE) {
+                    for obs in decoder.feed(piece) {
+                        push(source, leaps, stats, obs, None, out);
+                    }
                 }
             }
             Container::Stamped(lines) => {
