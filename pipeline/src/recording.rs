@@ -808,6 +808,47 @@ mod tests {
         );
     }
 
+    /// A raw recording longer than a chunk is decoded a piece at a time ([`DECODE_PIECE`]):
+    /// frames that straddle a piece or a chunk boundary come out as one decode of the whole
+    /// recording gives them, in order, none lost.
+    #[test]
+    fn raw_recording_decoded_in_pieces_gives_the_whole_recordings_frames() {
+        use protocols::sagitta::{self, Solution};
+        let mut bytes = Vec::new();
+        let n = 1_500u32;
+        for k in 0..n {
+            let sol = Solution {
+                counter: k,
+                time_us: 1_781_000_000_000_000 + u64::from(k) * 200_000,
+                quaternion: [1.0, 0.0, 0.0, 0.0],
+                stars_matched: 20,
+                ..Solution::default()
+            };
+            sagitta::encode(&sol, &mut bytes);
+        }
+        // More than one chunk, so pieces and chunks both cut frames.
+        assert!(bytes.len() > CHUNK + DECODE_PIECE, "{} bytes", bytes.len());
+        let keys = toml::Table::new();
+        let leaps = LeapTable::builtin();
+        let mut whole = SourceDecoder::new("sagitta", &keys).unwrap();
+        let want: Vec<Observation> = whole.feed(&bytes);
+        let mut pieces = SourceDecoder::new("sagitta", &keys).unwrap();
+        let (ev, st) = read_bytes(
+            &bytes,
+            0,
+            ReplayFormat::Raw,
+            Transport::Serial,
+            &[],
+            &leaps,
+            &mut pieces,
+        );
+        assert_eq!(st.format, Some("raw"));
+        assert_eq!(want.len(), n as usize);
+        assert_eq!(ev.iter().map(|e| e.obs).collect::<Vec<_>>(), want);
+        assert_eq!(pieces.stats().frames, u64::from(n));
+        assert_eq!(pieces.stats().errors(), 0);
+    }
+
     #[test]
     fn stamped_recording_gives_receive_times() {
         let text = b"# starfix-stamped v1 protocol=x\n(1.500000) 0102\n(2.000000) 00\n";
