@@ -143,7 +143,8 @@ pub fn own_time_us(obs: &Observation, leaps: &LeapTable) -> Option<i64> {
     }
 }
 
-/// Size of the chunks a recording is read and fed in (any chunking yields the same frames).
+/// Size of the chunks a recording is read and fed in (any chunking yields the same frames; a
+/// raw recording's chunk reaches its decoder 8 kB at a time).
 pub const CHUNK: usize = 64 * 1024;
 
 /// Bytes of a raw recording handed to its decoder at a time: the decoded frames of a piece
