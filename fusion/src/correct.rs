@@ -848,6 +848,29 @@ impl Reducer {
     /// Errors: a non-finite or non-orthonormal matrix, `t` outside the EOP table.
     pub fn prepare(&self, t: Utc, c_s_i_reported: &Rotation3<f64>) -> Result<Prepared, Error> {
         valid_rotation(c_s_i_reported, "reported attitude C_s^i")?;
+        self.prepare_valid(t, c_s_i_reported)
+    }
+
+    /// [`Reducer::prepare`] of a unit quaternion `C_s^i` (as `rotation::unit_quaternion`
+    /// makes from a tracker's frame): the same result, without testing the orthonormality
+    /// its matrix has by construction (200 instructions a frame).
+    ///
+    /// Errors: a quaternion with a non-finite component or off the unit norm by more than
+    /// 1e-9, `t` outside the EOP table.
+    pub fn prepare_unit(&self, t: Utc, q_s_i: &UnitQuaternion<f64>) -> Result<Prepared, Error> {
+        let n = q_s_i.coords.norm();
+        // Written so that NaN also fails.
+        if (n - 1.0).abs().partial_cmp(&1e-9) != Some(std::cmp::Ordering::Less) {
+            return Err(Error::InvalidInput {
+                what: "reported attitude C_s^i",
+                reason: format!("quaternion norm {n} is not 1"),
+            });
+        }
+        self.prepare_valid(t, &q_s_i.to_rotation_matrix())
+    }
+
+    /// [`Reducer::prepare`] after its check.
+    fn prepare_valid(&self, t: Utc, c_s_i_reported: &Rotation3<f64>) -> Result<Prepared, Error> {
         let st = self.earth.state(t)?;
         // Knot index on a TAI second count (from TT): continuous across leap seconds.
         let tai_s = (st.tt.0.hi - 2_400_000.5) * 86_400.0 + st.tt.0.lo * 86_400.0
@@ -923,7 +946,7 @@ impl Reducer {
             let w = if i == 0 { 1.0 - alpha } else { alpha };
             q += q_i * w;
         }
-        Ok(UnitQuaternion::from_scaled_axis(q) * p.q_raw_e)
+        Ok(crate::rotation::exp_quat(&q) * p.q_raw_e)
     }
 
     /// The same correction without knots or cache (slow: a star-field fit per call). For
@@ -963,6 +986,30 @@ mod tests {
     fn reducer() -> Reducer {
         let eop = EopTable::from_files(include_str!("../../data/eop/finals2000A.all"), None);
         Reducer::new(Earth::new(eop.unwrap()), Refraction::None).unwrap()
+    }
+
+    #[test]
+    fn prepare_unit_is_prepare_of_the_quaternions_matrix() {
+        let r = reducer();
+        let t = Utc {
+            mjd: 60000,
+            sod: 4321.5,
+        };
+        for q in [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.5, -0.5, 0.5, 0.5],
+            [0.1, 0.7, -0.7, 0.1],
+        ] {
+            let q = crate::rotation::unit_quaternion(q).unwrap();
+            let unit = r.prepare_unit(t, &q).unwrap();
+            assert_eq!(unit, r.prepare(t, &q.to_rotation_matrix()).unwrap());
+        }
+        let bad = |c: [f64; 4]| {
+            UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]))
+        };
+        for c in [[f64::NAN, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.001], [0.0; 4]] {
+            assert!(r.prepare_unit(t, &bad(c)).is_err(), "{c:?}");
+        }
     }
 
     #[test]

@@ -17,7 +17,7 @@
 
 use nalgebra::{Matrix4, SymmetricEigen, UnitQuaternion, Vector3, Vector4};
 
-use crate::rotation::log_quat;
+use crate::rotation::{exp_quat, log_quat};
 use crate::Error;
 
 /// Outlier gate: median-based, on the geodesic distance to the mean.
@@ -178,23 +178,11 @@ pub fn chordal(frames: &[UnitQuaternion<f64>]) -> Result<UnitQuaternion<f64>, Er
     Ok(UnitQuaternion::new_normalize(nalgebra::Quaternion::from(v)))
 }
 
-/// `log(q̄⁻¹ q)` for a residual quaternion `(w, v)`: the series of `2 atan(|v|/w)/|v|` when the
-/// residual is small (the usual case, exact to f64 below 0.01 rad), `log_quat` otherwise.
+/// `log(q̄⁻¹ q)`: the residual of frame `q` against the mean `q̄` (`log_quat` takes the
+/// series for residuals this small).
 #[inline]
 fn residual(inv: &UnitQuaternion<f64>, q: &UnitQuaternion<f64>) -> Vector3<f64> {
-    let r = inv * q;
-    let (w, v) = if r.w < 0.0 {
-        (-r.w, -r.imag())
-    } else {
-        (r.w, r.imag())
-    };
-    let t = v.norm_squared() / (w * w);
-    if t < 1e-4 {
-        // 2 atan(x)/x, x² = t: 2 (1 − t/3 + t²/5 − t³/7 + t⁴/9); the next term is < 1e-20.
-        v * ((2.0 / w) * (1.0 - t * (1.0 / 3.0 - t * (0.2 - t * (1.0 / 7.0 - t / 9.0)))))
-    } else {
-        log_quat(&r)
-    }
+    log_quat(&(inv * q))
 }
 
 /// Karcher iteration from `start` over the frames selected by `keep`. Leaves in `res` the
@@ -221,9 +209,7 @@ fn karcher(
             }
         }
         let step = sum / n as f64;
-        mean = UnitQuaternion::new_normalize(
-            (mean * UnitQuaternion::from_scaled_axis(step)).into_inner(),
-        );
+        mean = UnitQuaternion::new_normalize((mean * exp_quat(&step)).into_inner());
         if step.norm() <= cfg.tolerance_rad {
             // The residuals against the stepped mean, to first order in a step ≤ 1e-13 rad.
             for r in res.iter_mut() {
@@ -305,22 +291,4 @@ pub fn mean(frames: &[UnitQuaternion<f64>], cfg: &Config) -> Result<Mean, Error>
         scatter,
         chi2: cfg.sigma.map(|_| chi2),
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn residual_series_matches_the_logarithm() {
-        let inv = UnitQuaternion::identity();
-        for a in [1e-9, 1e-5, 1e-3, 9e-3, 0.011, 0.5] {
-            let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.4, 0.5).normalize() * a);
-            let exact = log_quat(&q);
-            assert!(
-                (residual(&inv, &q) - exact).norm() <= 1e-16 * a.max(1e-3),
-                "{a}"
-            );
-        }
-    }
 }

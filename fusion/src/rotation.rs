@@ -56,19 +56,38 @@ pub fn log(r: &Rotation3<f64>) -> Vector3<f64> {
 }
 
 /// The logarithm of a unit quaternion as a rotation vector; `q` and `−q` give the same.
+///
+/// Below 0.02 rad (every residual and correction a fix takes the logarithm of) by the series
+/// of `2 atan(x)/x`, `x = |v|/w`, without `atan2`, `sqrt` or a division by `|v|`.
 pub fn log_quat(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     let (w, v) = if q.w < 0.0 {
         (-q.w, -q.imag())
     } else {
         (q.w, q.imag())
     };
-    let n = v.norm();
-    if n < 1e-8 {
-        // angle = 2 atan2(n, w) ≈ 2n/w (1 − n²/(3w²)); the series is exact to f64 here.
-        v * (2.0 / w) * (1.0 - n * n / (3.0 * w * w))
+    let t = v.norm_squared() / (w * w);
+    if t < 1e-4 {
+        // 2 atan(x)/x, x² = t: 2 (1 − t/3 + t²/5 − t³/7 + t⁴/9); the next term is < 1e-20.
+        v * ((2.0 / w) * (1.0 - t * (1.0 / 3.0 - t * (0.2 - t * (1.0 / 7.0 - t / 9.0)))))
     } else {
+        let n = v.norm();
         v * (2.0 * n.atan2(w) / n)
     }
+}
+
+/// The unit quaternion of the rotation vector `v` (`exp(v/2)`, as
+/// `UnitQuaternion::from_scaled_axis`). Below 0.02 rad (the corrections and Karcher steps of
+/// a fix) by the series of `cos(θ/2)` and `sin(θ/2)/θ`, without `sqrt`, `sin`, `cos` or a
+/// division; larger angles through nalgebra.
+pub fn exp_quat(v: &Vector3<f64>) -> UnitQuaternion<f64> {
+    // h = θ²/4 = (θ/2)²; the first omitted terms, h⁵/10! and h⁵/11!, are < 3e-27.
+    let h = v.norm_squared() * 0.25;
+    if h >= 1e-4 {
+        return UnitQuaternion::from_scaled_axis(*v);
+    }
+    let c = 1.0 - h * (0.5 - h * (1.0 / 24.0 - h * (1.0 / 720.0 - h / 40_320.0)));
+    let s = 0.5 * (1.0 - h * (1.0 / 6.0 - h * (1.0 / 120.0 - h * (1.0 / 5_040.0 - h / 362_880.0))));
+    UnitQuaternion::new_unchecked(Quaternion::from_parts(c, v * s))
 }
 
 /// z-y-x Euler angles `(roll, pitch, yaw)`, radians: the rotation `Rz(yaw) Ry(pitch) Rx(roll)`.
@@ -211,6 +230,38 @@ mod tests {
         }
     }
 
+    /// The series branches of `log_quat` and `exp_quat` are the closed forms (`atan2`,
+    /// nalgebra's `sin`/`cos`) to the last bits, on both sides of their 0.02 rad switch and
+    /// down to 1e-15 rad, for either sign of the quaternion.
+    #[test]
+    fn small_angle_series_are_the_closed_forms() {
+        let axis = Vector3::new(0.3, -0.4, 0.5).normalize();
+        let closed_log = |q: &UnitQuaternion<f64>| {
+            let (w, v) = if q.w < 0.0 {
+                (-q.w, -q.imag())
+            } else {
+                (q.w, q.imag())
+            };
+            let n = v.norm();
+            v * (2.0 * n.atan2(w) / n)
+        };
+        for a in [1e-15, 1e-12, 1e-9, 1e-5, 1e-3, 9e-3, 0.0199, 0.0201, 0.5] {
+            let v = axis * a;
+            let q = exp_quat(&v);
+            let reference = UnitQuaternion::from_scaled_axis(v);
+            // A few ulps of the components (≤ 1, and ≥ a/2 for the vector part).
+            assert!((q.coords - reference.coords).amax() <= 4e-16, "exp {a}");
+            assert!((q.norm() - 1.0).abs() <= 4e-16, "exp norm {a}");
+            for q in [
+                reference,
+                UnitQuaternion::new_unchecked(-reference.into_inner()),
+            ] {
+                let l = log_quat(&q);
+                assert!((l - closed_log(&q)).norm() <= 4e-16 * a, "log {a}");
+                assert!((l - v).norm() <= 1e-15 * a.max(1e-15), "log∘exp {a}");
+            }
+        }
+    }
     #[test]
     fn euler_round_trip_and_matrix_order() {
         let e = EulerZyx::from_degrees(180.0, 20.0, -45.0);

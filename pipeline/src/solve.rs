@@ -37,8 +37,8 @@ pub fn solve(
 ) -> Result<Solved, fusion::Error> {
     let mut input = Vec::with_capacity(frames.len());
     for f in frames {
-        let x = fix::Frame::from_quaternion(f.utc, f.q)?;
-        input.push(reducer.prepare(x.time, &x.c_s_i)?);
+        let q = fusion::rotation::unit_quaternion(f.q)?;
+        input.push(reducer.prepare_unit(f.utc, &q)?);
     }
     let tilts: Vec<Sensed> = samples
         .iter()
