@@ -94,6 +94,9 @@ fn binary_solves_recordings_and_reports_config_errors() {
 /// The EOP file is parsed on a thread of its own while reading starts (issue 13): its errors
 /// are still exit 78 naming `eop.file` and the line, before any FIX, on both paths; a bad
 /// EOP file is reported before a missing recording, as when the two were read in turn.
+/// The threaded path reads the rows from a year before the first event on
+/// (`pipeline::eop::load_from`): a damaged line before them is not read there (the fixes are
+/// the intact file's), and `--serial` still reports it.
 #[test]
 fn eop_errors_are_reported_whichever_thread_reads_the_file() {
     let rig = Rig::zenith();
@@ -103,21 +106,33 @@ fn eop_errors_are_reported_whichever_thread_reads_the_file() {
     let cfg = write(&dir, &rig, &rec, "[window]\nframes = 300\n");
     let text = std::fs::read_to_string(&cfg).expect("read");
 
-    // finals2000A.all with its third line's MJD garbled.
+    // finals2000A.all with the MJD of the line of `day` garbled: the file's first line is
+    // MJD 41684, one line a day, so `day` is line `day - 41684 + 1`.
     let finals = std::fs::read_to_string(support::eop_file()).expect("finals");
-    let mut lines: Vec<String> = finals.lines().map(str::to_owned).collect();
-    lines[2].replace_range(7..15, "  4x1686");
-    let broken = dir.join("broken-finals.all");
-    std::fs::write(&broken, lines.join("\n") + "\n").expect("write");
+    let garbled = |day: i64| {
+        let mut lines: Vec<String> = finals.lines().map(str::to_owned).collect();
+        let i = usize::try_from(day - 41_684).expect("after the first line");
+        assert_eq!(lines[i][7..15].trim(), format!("{day}.00"));
+        lines[i].replace_range(7..15, "  4x1686");
+        let path = dir.join(format!("broken-{day}.all"));
+        std::fs::write(&path, lines.join("\n") + "\n").expect("write");
+        (path, i + 1)
+    };
     let eop_line = text
         .lines()
         .find(|l| l.starts_with("file = "))
         .expect("[eop] file")
         .to_owned();
-    let bad_eop = text.replace(
-        &eop_line,
-        &format!("file = {:?}", broken.display().to_string()),
-    );
+    let with_eop = |path: &std::path::Path| {
+        text.replace(
+            &eop_line,
+            &format!("file = {:?}", path.display().to_string()),
+        )
+    };
+    // The recording's own day: every run reads it.
+    let day = 40_587 + rig.start_us.div_euclid(86_400_000_000);
+    let (broken, line) = garbled(day);
+    let bad_eop = with_eop(&broken);
     let missing_rec = text.replace("rec/tilt.log", "rec/no-such-tilt.log");
     let both = bad_eop.replace("rec/tilt.log", "rec/no-such-tilt.log");
 
@@ -139,7 +154,9 @@ fn eop_errors_are_reported_whichever_thread_reads_the_file() {
         assert_eq!(code, Some(78), "{args:?}: {err}");
         assert!(silent, "{args:?}: no FIX before the EOP error");
         assert!(
-            err.contains("eop.file") && err.contains("broken-finals.all") && err.contains("line 3"),
+            err.contains("eop.file")
+                && err.contains(&broken.display().to_string())
+                && err.contains(&format!("line {line}:")),
             "{args:?}: {err}"
         );
         let (code, silent, err) = run("missing-rec.toml", &missing_rec);
@@ -156,4 +173,22 @@ fn eop_errors_are_reported_whichever_thread_reads_the_file() {
             "{args:?}: the EOP error first: {err}"
         );
     }
+
+    // A line of 1973 damaged: not among the rows a threaded run reads, so it solves as with
+    // the intact file; `--serial` reads the whole file and reports it.
+    let (old, line) = garbled(41_686);
+    let old_cfg = dir.join("old-line.toml");
+    std::fs::write(&old_cfg, with_eop(&old)).expect("write");
+    assert_eq!(solve_binary(&old_cfg, &[]), solve_binary(&cfg, &[]));
+    let out = starfix()
+        .args(["solve", "--serial", "--config"])
+        .arg(&old_cfg)
+        .output()
+        .expect("run starfix");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(78), "{err}");
+    assert!(
+        err.contains("eop.file") && err.contains(&format!("line {line}:")),
+        "{err}"
+    );
 }

@@ -360,6 +360,14 @@ fn fixed<const W: usize, const D: usize>(f: &[u8; W]) -> Option<Option<f64>> {
     Some(Some(if neg { -v } else { v }))
 }
 
+/// The MJD of a row of `finals2000A.all` (bytes 8–15, a whole day, as [`EopParser`] reads
+/// it), or `None`: what a reader that seeks to the row of a day needs of the file's first
+/// line.
+pub fn row_mjd(line: &[u8]) -> Option<i64> {
+    let mjd = number(line, 8, 15, 0, "MJD").ok()??;
+    (mjd.fract() == 0.0 && (0.0..1e6).contains(&mjd)).then_some(mjd as i64)
+}
+
 /// The incremental reader behind [`EopTable::parse`]: the file in chunks of any size
 /// ([`EopParser::push`]), then [`EopParser::finish`]. Lets a caller read the 3.8 MB file
 /// through a small buffer instead of holding it.
@@ -736,6 +744,35 @@ mod tests {
         assert!(r.predicted, "nutation flag is P on the first row");
         // TAI-UTC was 12 s in 1973: UT1-TAI = 0.8084178 - 12.
         assert!((r.ut1_minus_tai_s - (0.8084178 - 12.0)).abs() < 1e-12);
+    }
+
+    /// What a reader of the file's tail relies on (`starfix solve`: `pipeline::eop`): the
+    /// first line's MJD, and a table of the rows from any line on that gives the whole
+    /// table's samples bit for bit from its second day on (the stencil and the weights are
+    /// the same rows and differences; the age counts from the same observed row).
+    #[test]
+    fn a_tail_of_the_file_interpolates_as_the_whole_file() {
+        let first_line = FINALS.lines().next().unwrap();
+        assert_eq!(row_mjd(first_line.as_bytes()), Some(41684));
+        assert_eq!(row_mjd(b"73 1 2 41684.50 I"), None, "not a whole day");
+        let whole = EopTable::from_files(FINALS, None).unwrap();
+        let line = first_line.len() + 1;
+        for skip in [1usize, 16_000, 19_000] {
+            let tail =
+                EopTable::parse_bytes(&FINALS.as_bytes()[skip * line..], LeapTable::builtin())
+                    .unwrap();
+            let from = tail.range().0;
+            assert_eq!(from, 41684 + skip as i64);
+            assert_eq!(tail.range().1, whole.range().1);
+            assert_eq!(tail.last_observed_mjd(), whole.last_observed_mjd());
+            let last = whole.range().1 as f64;
+            let mut x = from as f64 + 1.0;
+            while x <= last {
+                assert_eq!(tail.at_mjd(x), whole.at_mjd(x), "skip {skip}, MJD {x}");
+                x += 0.37;
+            }
+            assert!(tail.at_mjd(from as f64 - 0.5).is_err());
+        }
     }
 
     /// Rows read by hand from `data/eop/finals2000A.all` (lines 16069-16072, MJD 57752-57755):

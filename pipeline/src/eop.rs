@@ -83,21 +83,123 @@ pub fn load_with(
     eop: &Eop,
     refraction: &Refraction,
 ) -> Result<Reducer, LoadError> {
-    let mut finals =
-        std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
-    // Through a small buffer: a fresh 3.8 MB one cost more in page faults than the parse.
-    let mut parser = fusion::eop::EopParser::new(leaps);
-    let mut buf = vec![0u8; 64 * 1024];
-    let bad = |e| LoadError::of(&eop.file, "eop.file", e);
-    loop {
-        match std::io::Read::read(&mut finals, &mut buf) {
+    let finals = std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
+    let table = read_rows(finals, fusion::eop::EopParser::new(leaps))
+        .map_err(|e| e.into_load_error(&eop.file))?;
+    reducer_of(table, eop, refraction)
+}
+
+/// Rows of `finals2000A.all` before the first event that [`load_from`] reads as well: a
+/// year, so that the out-of-order files of a long campaign stay inside them (each day costs
+/// one 188-byte row).
+pub const MARGIN_DAYS: i64 = 366;
+
+/// [`load_with`] for a run whose events start on UTC day `first_mjd` (`starfix solve`):
+/// reads the file's rows from [`MARGIN_DAYS`] before that day to its end, seeking to their
+/// line, instead of every row since 1973 (the whole file was a tenth of an hour's solve:
+/// docs/performance.md). Returns the reducer and the first day read, `None` when the whole
+/// file was read.
+///
+/// The rows read are the whole file's, bit for bit, so every sample from the second day read
+/// on is the whole table's (`fusion::eop`'s `a_tail_of_the_file_interpolates_as_the_whole_file`);
+/// a window earlier than that takes the whole file ([`covers`]). The lines before are not
+/// read: a damaged line there is not reported (the service, `--serial` and every reload read
+/// the whole file). The whole file is read instead when `first_mjd` is `None` or within the
+/// margin of the file's start, when its lines are not all the first line's length (the row
+/// at the seek is not the day expected), when a row read is malformed (the error is then
+/// the whole file's, naming its line) and when no row read is observed (the age of the
+/// predictions counts from the last observed row).
+pub fn load_from(
+    leaps: fusion::time::LeapTable,
+    eop: &Eop,
+    refraction: &Refraction,
+    first_mjd: Option<i64>,
+) -> Result<(Reducer, Option<i64>), LoadError> {
+    let tail = first_mjd.and_then(|m| read_tail(&leaps, &eop.file, m - MARGIN_DAYS));
+    match tail {
+        Some(table) => {
+            let from = table.range().0;
+            Ok((reducer_of(table, eop, refraction)?, Some(from)))
+        }
+        None => Ok((load_with(leaps, eop, refraction)?, None)),
+    }
+}
+
+/// Whether a table read from day `from` ([`load_from`]; `None`: the whole file) samples
+/// every instant of a window whose frames start on UTC day `first_day` as the whole file
+/// does: the window's knots and Earth-orientation nodes reach a minute before its first
+/// frame, and a sample's stencil one row before its day.
+pub fn covers(from: Option<i64>, first_day: i64) -> bool {
+    from.is_none_or(|f| first_day >= f + 2)
+}
+
+/// The rows of `path` from UTC day `from` to the end, or `None` (see [`load_from`]).
+fn read_tail(
+    leaps: &fusion::time::LeapTable,
+    path: &std::path::Path,
+    from: i64,
+) -> Option<EopTable> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let size = f.metadata().ok()?.len();
+    // The first line: its length (IERS writes 187 bytes and a newline) and its day.
+    let mut head = [0u8; 512];
+    let mut n = 0;
+    while n < head.len() {
+        match f.read(&mut head[n..]) {
             Ok(0) => break,
-            Ok(n) => parser.push(&buf[..n]).map_err(bad)?,
+            Ok(k) => n += k,
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(cannot(&eop.file, "eop.file", e)),
+            Err(_) => return None,
         }
     }
-    let table = parser.finish().map_err(bad)?;
+    let line = head[..n].iter().position(|&b| b == b'\n')? + 1;
+    let first = fusion::eop::row_mjd(&head[..line - 1])?;
+    let skip = u64::try_from(from.checked_sub(first)?).ok()?;
+    let at = skip.checked_mul(line as u64)?;
+    if skip == 0 || size % line as u64 != 0 || at >= size {
+        return None;
+    }
+    f.seek(SeekFrom::Start(at)).ok()?;
+    let table = read_rows(f, fusion::eop::EopParser::new(leaps.clone())).ok()?;
+    (table.range().0 == from && table.last_observed_mjd().is_some()).then_some(table)
+}
+
+/// Why [`read_rows`] stopped.
+enum ReadError {
+    Io(std::io::Error),
+    Parse(fusion::Error),
+}
+
+impl ReadError {
+    fn into_load_error(self, file: &std::path::Path) -> LoadError {
+        match self {
+            ReadError::Io(e) => cannot(file, "eop.file", e),
+            ReadError::Parse(e) => LoadError::of(file, "eop.file", e),
+        }
+    }
+}
+
+/// Reads `r` to its end into `parser`, through a small buffer (a fresh 3.8 MB one cost more
+/// in page faults than the parse).
+fn read_rows(
+    mut r: impl std::io::Read,
+    mut parser: fusion::eop::EopParser,
+) -> Result<EopTable, ReadError> {
+    let mut buf = vec![0u8; 64 * 1024];
+    loop {
+        match r.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => parser.push(&buf[..n]).map_err(ReadError::Parse)?,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(ReadError::Io(e)),
+        }
+    }
+    parser.finish().map_err(ReadError::Parse)
+}
+
+/// The reducer of `table` with `[refraction]` and the pipeline's knots.
+fn reducer_of(table: EopTable, eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
     let earth = fusion::earth::Earth::new(table);
     let refraction_model = match refraction.model {
         RefractionModel::None => fusion::correct::Refraction::None,

@@ -688,6 +688,19 @@ impl WindowJob {
         self.window
     }
 
+    /// The UTC day (MJD) of the window's earliest frame, if it has frames: with
+    /// [`crate::eop::covers`], whether a table read from a later day can solve it.
+    pub fn first_day(&self) -> Option<i64> {
+        self.w.frames.iter().map(|f| f.utc.mjd).min()
+    }
+
+    /// The job solved with `reducer` instead of the one captured when its window opened: a
+    /// table covering more days (see [`crate::eop::load_from`]).
+    pub fn with_reducer(mut self, reducer: Arc<Reducer>) -> Self {
+        self.reducer = reducer;
+        self
+    }
+
     /// Solves the window: a FIX (numbered when handed back) or a discarded WINDOW.
     pub fn solve(self) -> WindowDone {
         let output = self.evaluate();

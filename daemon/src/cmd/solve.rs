@@ -111,16 +111,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         (p, events, bar)
     } else {
         std::thread::scope(|s| -> anyhow::Result<_> {
+            // The EOP rows from a year before the first event on (`pipeline::eop::load_from`):
+            // the reader sends that event's day; without one (no event, a read error, a
+            // recording that cannot be opened) the whole file is read.
+            let (first_tx, first_rx) = mpsc::sync_channel::<i64>(1);
+            let (l, refraction) = (&leaps, &cfg.refraction);
             let loading = std::thread::Builder::new()
                 .name("eop".into())
-                .spawn_scoped(s, || {
-                    pipeline::eop::load_with(leaps.clone(), eop, &cfg.refraction)
+                .spawn_scoped(s, move || {
+                    let first_mjd = first_rx.recv().ok();
+                    pipeline::eop::load_from(l.clone(), eop, refraction, first_mjd)
                 })?;
-            type Loading<'a> = std::thread::ScopedJoinHandle<
-                'a,
-                Result<fusion::correct::Reducer, pipeline::eop::LoadError>,
-            >;
-            let reducer = |loading: Loading<'_>| -> anyhow::Result<fusion::correct::Reducer> {
+            type Loaded = (fusion::correct::Reducer, Option<i64>);
+            type Loading<'a> =
+                std::thread::ScopedJoinHandle<'a, Result<Loaded, pipeline::eop::LoadError>>;
+            let reducer = |loading: Loading<'_>| -> anyhow::Result<Loaded> {
                 loading
                     .join()
                     .map_err(|_| anyhow::anyhow!("the EOP loading thread panicked"))?
@@ -130,22 +135,37 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let events = match recording::open_sources(&cfg, &leaps) {
                 Ok(events) => events,
                 Err(e) => {
+                    drop(first_tx);
                     reducer(loading)?;
                     return Err(e.into());
                 }
             };
             let bar = bar(events.lanes().map(|l| l.files.disk_size()).sum());
             let settings = Settings::from_config(&cfg);
-            let (batches, reader) = read_on_worker(s, events, settings.clone(), bar.clone())?;
-            let mut p = match reducer(loading) {
-                Ok(r) => Pipeline::new(r, settings),
+            let (batches, reader) =
+                read_on_worker(s, events, settings.clone(), bar.clone(), first_tx)?;
+            let (mut p, from) = match reducer(loading) {
+                Ok((r, from)) => (Pipeline::new(r, settings), from),
                 Err(e) => {
                     drop(batches);
                     let _ = reader.join();
                     return Err(e);
                 }
             };
-            let solved = solve_on_worker(&mut p, &batches, &mut w, &read_error);
+            // A window before the rows read is solved with the whole file, read then.
+            let whole = Whole {
+                from,
+                leaps: leaps.clone(),
+                eop: eop.clone(),
+                refraction: cfg.refraction,
+            };
+            let solved =
+                solve_on_worker(&mut p, &batches, &mut w, &read_error, whole).map_err(|e| {
+                    match e.downcast::<pipeline::eop::LoadError>() {
+                        Ok(e) => cfg_error(e).into(),
+                        Err(e) => e,
+                    }
+                });
             // The reader stops at its next batch once `batches` is gone.
             drop(batches);
             let events = reader
@@ -253,6 +273,7 @@ fn read_on_worker<'scope>(
     mut events: Events,
     settings: Settings,
     bar: indicatif::ProgressBar,
+    first: mpsc::SyncSender<i64>,
 ) -> std::io::Result<(Batches, std::thread::ScopedJoinHandle<'scope, Events>)> {
     let (tx, rx) = mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
     let (empty_tx, empty_rx) = mpsc::channel::<Vec<Item>>();
@@ -260,18 +281,35 @@ fn read_on_worker<'scope>(
         .name("read".into())
         .spawn_scoped(s, move || {
             let mut n = 0u32;
+            let item = |e: recording::Event| Item {
+                source: e.source,
+                receive_us: e.receive_us,
+                input: settings.input(e.source, e.obs),
+            };
+            // The first event is read here: its UTC day tells the EOP loader which rows to
+            // read (the key is TAI: 37 s do not matter to a margin of a year). Without one the
+            // loader reads the whole file. Outside the loop: a test per event cost 5 M
+            // instructions an hour (callgrind).
+            let (mut lead, mut end) = match events.next_event() {
+                Ok(Some(e)) => {
+                    let _ = first.send(e.key_us.div_euclid(DAY_US) + MJD_1970);
+                    (Some(e), None)
+                }
+                Ok(None) => (None, Some(Ok(()))),
+                Err(e) => (None, Some(Err(e))),
+            };
+            drop(first);
             loop {
                 let mut batch = empty_rx
                     .try_recv()
                     .unwrap_or_else(|_| Vec::with_capacity(BATCH));
-                let end = loop {
+                if let Some(e) = lead.take() {
+                    batch.push(item(e));
+                }
+                let end = end.take().or_else(|| loop {
                     match events.next_event() {
                         Ok(Some(e)) => {
-                            batch.push(Item {
-                                source: e.source,
-                                receive_us: e.receive_us,
-                                input: settings.input(e.source, e.obs),
-                            });
+                            batch.push(item(e));
                             n = progress(&bar, &events, n);
                             if batch.len() == BATCH {
                                 break None;
@@ -280,7 +318,7 @@ fn read_on_worker<'scope>(
                         Ok(None) => break Some(Ok(())),
                         Err(e) => break Some(Err(e)),
                     }
-                };
+                });
                 let gone = (!batch.is_empty() && tx.send(Ok(batch)).is_err())
                     || match end {
                         None => false,
@@ -304,6 +342,20 @@ fn read_on_worker<'scope>(
     ))
 }
 
+/// µs per day, and the MJD of 1970-01-01 (the merge key's epoch).
+const DAY_US: i64 = 86_400_000_000;
+const MJD_1970: i64 = 40_587;
+
+/// What the solver needs to read the whole EOP file when a window precedes the rows read
+/// (`pipeline::eop::covers`).
+struct Whole {
+    /// The first day read; `None`: the whole file was.
+    from: Option<i64>,
+    leaps: fusion::time::LeapTable,
+    eop: pipeline::config::Eop,
+    refraction: pipeline::config::Refraction,
+}
+
 /// The pipeline's end of the reader's channels.
 struct Batches {
     full: mpsc::Receiver<Batch>,
@@ -324,20 +376,39 @@ fn solve_on_worker<W: std::io::Write>(
     batches: &Batches,
     w: &mut Out<W>,
     read_error: &dyn Fn(recording::LaneError) -> ConfigError,
+    whole: Whole,
 ) -> anyhow::Result<()> {
     // Both queues hold JOBS_IN_FLIGHT, the most ever sent and not yet back: neither side
     // waits on a full queue while the other waits on it.
     let (job_tx, job_rx) = mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
     let (done_tx, done_rx) = mpsc::sync_channel::<WindowDone>(JOBS_IN_FLIGHT);
-    let solver = std::thread::Builder::new()
-        .name("solve".into())
-        .spawn(move || {
-            for job in job_rx {
+    let solver = std::thread::Builder::new().name("solve".into()).spawn(
+        move || -> Result<(), pipeline::eop::LoadError> {
+            let mut full: Option<std::sync::Arc<fusion::correct::Reducer>> = None;
+            for mut job in job_rx {
+                if job
+                    .first_day()
+                    .is_some_and(|d| !pipeline::eop::covers(whole.from, d))
+                {
+                    let r = match &full {
+                        Some(r) => r.clone(),
+                        None => full
+                            .insert(std::sync::Arc::new(pipeline::eop::load_with(
+                                whole.leaps.clone(),
+                                &whole.eop,
+                                &whole.refraction,
+                            )?))
+                            .clone(),
+                    };
+                    job = job.with_reducer(r);
+                }
                 if done_tx.send(job.solve()).is_err() {
                     break;
                 }
             }
-        })?;
+            Ok(())
+        },
+    )?;
     let result = (|| -> anyhow::Result<()> {
         let mut in_flight = 0usize;
         let stopped = || anyhow::anyhow!("the solver thread stopped");
@@ -387,8 +458,11 @@ fn solve_on_worker<W: std::io::Write>(
             w.write(&o)?;
         }
     }
-    if solver.join().is_err() {
-        anyhow::bail!("the solver thread panicked");
+    match solver.join() {
+        Err(_) => anyhow::bail!("the solver thread panicked"),
+        // The whole EOP file, read for a window before the rows read, is malformed.
+        Ok(Err(e)) => return Err(e.into()),
+        Ok(Ok(())) => {}
     }
     result
 }
