@@ -269,7 +269,6 @@ pub struct SourceDecoder {
     axes: Axes,
     angles: AngleConvention,
     misrouted: u64,
-    stats: DecodeStats,
 }
 
 impl std::fmt::Debug for SourceDecoder {
@@ -278,7 +277,7 @@ impl std::fmt::Debug for SourceDecoder {
             .field("protocol", &self.protocol)
             .field("axes", &self.axes)
             .field("angles", &self.angles)
-            .field("stats", &self.stats)
+            .field("stats", &self.stats())
             .finish_non_exhaustive()
     }
 }
@@ -426,7 +425,6 @@ impl SourceDecoder {
             axes,
             angles,
             misrouted: 0,
-            stats: DecodeStats::default(),
         })
     }
 
@@ -475,7 +473,6 @@ impl SourceDecoder {
                 Vec::new()
             }
         };
-        self.refresh();
         obs.into_iter().map(|o| self.orient(o)).collect()
     }
 
@@ -498,16 +495,13 @@ impl SourceDecoder {
                 None
             }
         };
-        self.refresh();
         obs.map(|o| self.orient(o))
     }
 
-    /// The inner decoder's counters (plus input of the wrong transport, as `ignored`).
-    pub fn stats(&self) -> &DecodeStats {
-        &self.stats
-    }
-
-    fn refresh(&mut self) {
+    /// The inner decoder's counters (plus input of the wrong transport, as `ignored`), made
+    /// when asked: copied after every frame they cost 2 M instructions an hour of `starfix
+    /// solve`.
+    pub fn stats(&self) -> DecodeStats {
         let inner = match &self.kind {
             Kind::Sagitta(d) => d.stats(),
             Kind::Native(d) => d.stats(),
@@ -524,7 +518,7 @@ impl SourceDecoder {
         };
         let mut s = inner.clone();
         s.ignored += self.misrouted;
-        self.stats = s;
+        s
     }
 
     fn orient(&self, o: Observation) -> Observation {

@@ -100,8 +100,7 @@ const GPS_MINUS_TAI_US: i64 = -19_000_000;
 /// (23:59:60.x as 86 400.x s into its day) plus TAI − UTC of its UTC day. Continuous through a
 /// leap second, and the count TAI and GPS stamps are on. Before the table (1972) TAI − UTC is
 /// taken as 0: the clock model cannot place such times anyway, the key only orders them.
-fn utc_key_us(u: Utc, leaps: &LeapTable) -> i64 {
-    let dat_us = (leaps.tai_minus_utc(u.mjd).unwrap_or(0.0) * 1e6).round() as i64;
+fn utc_key_us(u: Utc, dat_us: i64) -> i64 {
     u.mjd
         .saturating_sub(MJD_1970)
         .saturating_mul(DAY_US)
@@ -109,36 +108,78 @@ fn utc_key_us(u: Utc, leaps: &LeapTable) -> i64 {
         .saturating_add(dat_us)
 }
 
-/// The merge key of a receive time (host POSIX µs, which cannot name 23:59:60).
-pub fn receive_key_us(posix_us: i64, leaps: &LeapTable) -> i64 {
-    let day = posix_us.div_euclid(DAY_US) + MJD_1970;
-    let dat_us = (leaps.tai_minus_utc(day).unwrap_or(0.0) * 1e6).round() as i64;
-    posix_us.saturating_add(dat_us)
+/// TAI − UTC of UTC day `day`, µs (0 before the table: see [`utc_key_us`]).
+fn dat_us(leaps: &LeapTable, day: i64) -> i64 {
+    (leaps.tai_minus_utc(day).unwrap_or(0.0) * 1e6).round() as i64
 }
 
-/// The merge key of an observation's own time (TAI µs since 1970, see [`Event::key_us`]), if
-/// it carries one: a UTC stamp flagged as inside 23:59:60 keys between 23:59:59 and
-/// 00:00:00, a TAI or GPS stamp where the UTC instant it names keys.
-pub fn own_time_us(obs: &Observation, leaps: &LeapTable) -> Option<i64> {
-    let device = |t: DeviceTime| match t.scale {
-        TimeScale::Utc => {
-            // A leap flag outside the first second of a day is malformed: key it unflagged
-            // (the clock model reports it).
-            let u = Utc::from_posix_micros(t.micros, t.leap)
-                .or_else(|_| Utc::from_posix_micros(t.micros, false))
-                .ok()?;
-            Some(utc_key_us(u, leaps))
+/// Places merge keys ([`Event::key_us`]) with a leap-second table, keeping the last UTC
+/// day's TAI − UTC in µs: a table lookup and a rounding per day, not per event (2.7 M
+/// instructions an hour of `starfix solve`).
+#[derive(Debug, Clone)]
+pub struct Keys {
+    leaps: LeapTable,
+    /// (UTC day, TAI − UTC µs) of the last key placed.
+    day: Option<(i64, i64)>,
+}
+
+impl Keys {
+    /// Keys placed with `leaps`.
+    pub fn new(leaps: &LeapTable) -> Self {
+        Keys {
+            leaps: leaps.clone(),
+            day: None,
         }
-        TimeScale::Gps => Some(t.micros.saturating_sub(GPS_MINUS_TAI_US)),
-        // TAI (and, as in the clock model, any other continuous scale).
-        _ => Some(t.micros),
-    };
-    match obs {
-        Observation::Attitude(a) => a.time.and_then(device),
-        Observation::Tilt(t) => t.time.and_then(device),
-        Observation::Time(m) => {
-            let u = Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
-            Some(utc_key_us(u, leaps))
+    }
+
+    fn dat_us(&mut self, day: i64) -> i64 {
+        match self.day {
+            Some((d, us)) if d == day => us,
+            _ => {
+                let us = dat_us(&self.leaps, day);
+                self.day = Some((day, us));
+                us
+            }
+        }
+    }
+
+    /// The merge key of a receive time (host POSIX µs, which cannot name 23:59:60).
+    pub fn receive(&mut self, posix_us: i64) -> i64 {
+        let day = posix_us.div_euclid(DAY_US) + MJD_1970;
+        posix_us.saturating_add(self.dat_us(day))
+    }
+
+    /// The merge key of an observation's own time, if it carries one: a UTC stamp flagged as
+    /// inside 23:59:60 keys between 23:59:59 and 00:00:00, a TAI or GPS stamp where the UTC
+    /// instant it names keys.
+    pub fn own(&mut self, obs: &Observation) -> Option<i64> {
+        let mut device = |t: DeviceTime| match t.scale {
+            // Unflagged, the key of the instant is its POSIX µs plus the day's TAI − UTC:
+            // what [`utc_key_us`] computes, whose second of the day is the stamp's µs times
+            // 1e-6 and back, within 2e-5 µs of them, and rounded (tested).
+            TimeScale::Utc if !t.leap => {
+                let day = t.micros.div_euclid(DAY_US) + MJD_1970;
+                Some(t.micros.saturating_add(self.dat_us(day)))
+            }
+            TimeScale::Utc => {
+                // A leap flag outside the first second of a day is malformed: key it
+                // unflagged (the clock model reports it).
+                let u = Utc::from_posix_micros(t.micros, t.leap)
+                    .or_else(|_| Utc::from_posix_micros(t.micros, false))
+                    .ok()?;
+                Some(utc_key_us(u, self.dat_us(u.mjd)))
+            }
+            TimeScale::Gps => Some(t.micros.saturating_sub(GPS_MINUS_TAI_US)),
+            // TAI (and, as in the clock model, any other continuous scale).
+            _ => Some(t.micros),
+        };
+        match obs {
+            Observation::Attitude(a) => a.time.and_then(&mut device),
+            Observation::Tilt(t) => t.time.and_then(&mut device),
+            Observation::Time(m) => {
+                let u = Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
+                Some(utc_key_us(u, self.dat_us(u.mjd)))
+            }
         }
     }
 }
@@ -180,7 +221,7 @@ pub struct SourceStream<D> {
     source: usize,
     container: Container,
     filters: Vec<CanFilter>,
-    leaps: LeapTable,
+    keys: Keys,
     decoder: D,
     stats: ReadStats,
     finished: bool,
@@ -209,7 +250,7 @@ impl<D: Decode> SourceStream<D> {
             source,
             container,
             filters: filters.to_vec(),
-            leaps: leaps.clone(),
+            keys: Keys::new(leaps),
             decoder,
             stats: ReadStats::default(),
             finished: false,
@@ -238,7 +279,7 @@ impl<D: Decode> SourceStream<D> {
             };
         }
         self.stats.bytes += chunk.len() as u64;
-        let (source, leaps) = (self.source, &self.leaps);
+        let (source, keys) = (self.source, &mut self.keys);
         let stats = &mut self.stats;
         let decoder = &mut self.decoder;
         match &mut self.container {
@@ -246,7 +287,7 @@ impl<D: Decode> SourceStream<D> {
                 stats.format = Some("raw");
                 for piece in chunk.chunks(DECODE_PIECE) {
                     for obs in decoder.feed(piece) {
-                        push(source, leaps, stats, obs, None, out);
+                        push(source, keys, stats, obs, None, out);
                     }
                 }
             }
@@ -254,7 +295,7 @@ impl<D: Decode> SourceStream<D> {
                 stats.format = Some("stamped");
                 for c in lines.feed(chunk) {
                     for obs in decoder.feed(&c.bytes) {
-                        push(source, leaps, stats, obs, Some(c.time_us), out);
+                        push(source, keys, stats, obs, Some(c.time_us), out);
                     }
                 }
                 stats.container = lines.stats().clone();
@@ -263,7 +304,7 @@ impl<D: Decode> SourceStream<D> {
                 stats.format = Some("candump");
                 let filters = &self.filters;
                 log.feed_each(chunk, |r| {
-                    can_record(r, filters, source, leaps, stats, decoder, out)
+                    can_record(r, filters, source, keys, stats, decoder, out)
                 });
                 stats.container = log.stats().clone();
             }
@@ -275,7 +316,7 @@ impl<D: Decode> SourceStream<D> {
         if std::mem::replace(&mut self.finished, true) {
             return;
         }
-        let (source, leaps) = (self.source, &self.leaps);
+        let (source, keys) = (self.source, &mut self.keys);
         let stats = &mut self.stats;
         let decoder = &mut self.decoder;
         match &mut self.container {
@@ -283,14 +324,14 @@ impl<D: Decode> SourceStream<D> {
             Container::Stamped(lines) => {
                 for c in lines.feed(b"\n") {
                     for obs in decoder.feed(&c.bytes) {
-                        push(source, leaps, stats, obs, Some(c.time_us), out);
+                        push(source, keys, stats, obs, Some(c.time_us), out);
                     }
                 }
                 stats.container = lines.stats().clone();
             }
             Container::Candump(log) => {
                 if let Some(r) = log.finish() {
-                    can_record(r, &self.filters, source, leaps, stats, decoder, out);
+                    can_record(r, &self.filters, source, keys, stats, decoder, out);
                 }
                 stats.container = log.stats().clone();
             }
@@ -301,15 +342,15 @@ impl<D: Decode> SourceStream<D> {
 /// Keys an observation and hands it on, or counts it untimed.
 fn push(
     source: usize,
-    leaps: &LeapTable,
+    keys: &mut Keys,
     stats: &mut ReadStats,
     obs: Observation,
     receive_us: Option<i64>,
     out: &mut dyn FnMut(Event),
 ) {
     match receive_us
-        .map(|r| receive_key_us(r, leaps))
-        .or_else(|| own_time_us(&obs, leaps))
+        .map(|r| keys.receive(r))
+        .or_else(|| keys.own(&obs))
     {
         Some(key_us) => out(Event {
             source,
@@ -326,7 +367,7 @@ fn can_record(
     r: protocols::candump::Record,
     filters: &[CanFilter],
     source: usize,
-    leaps: &LeapTable,
+    keys: &mut Keys,
     stats: &mut ReadStats,
     decoder: &mut dyn Decode,
     out: &mut dyn FnMut(Event),
@@ -345,7 +386,7 @@ fn can_record(
     }
     let t = r.time.device_time().micros;
     if let Some(obs) = decoder.handle_can(id, data) {
-        push(source, leaps, stats, obs, Some(t), out);
+        push(source, keys, stats, obs, Some(t), out);
     }
 }
 
@@ -1045,7 +1086,13 @@ mod tests {
                 leap,
             }))
         };
-        let key = |o: Observation| own_time_us(&o, &leaps).expect("timed");
+        // A fresh `Keys` per key, and one kept across them all (its day cache in use).
+        let mut kept = Keys::new(&leaps);
+        let mut key = |o: Observation| {
+            let k = Keys::new(&leaps).own(&o).expect("timed");
+            assert_eq!(kept.own(&o), Some(k));
+            k
+        };
         let mid = 1_483_228_800.5; // POSIX of 00:00:00.5, and of 23:59:60.5 when flagged
         let before = key(tilt(TimeScale::Utc, mid - 1.0, false)); // 23:59:59.5
         let inside = key(tilt(TimeScale::Utc, mid, true)); // 23:59:60.5
@@ -1065,13 +1112,43 @@ mod tests {
         });
         assert_eq!(key(zda), inside);
         // A receive time (POSIX, no leap second to name) on the same count.
-        assert_eq!(receive_key_us(us(mid - 1.0), &leaps), before);
-        assert_eq!(receive_key_us(us(mid), &leaps), after);
+        let mut keys = Keys::new(&leaps);
+        assert_eq!(keys.receive(us(mid - 1.0)), before);
+        assert_eq!(keys.receive(us(mid)), after);
     }
 
     mod props {
         use super::*;
         use proptest::prelude::*;
+
+        proptest! {
+            /// An unflagged UTC stamp keys as its instant does through [`utc_key_us`] (the
+            /// path of flagged stamps and time marks), at any µs of any day from before the
+            /// leap-second table to far past it, with the day cache kept or fresh.
+            #[test]
+            fn unflagged_utc_keys_are_the_instants(
+                micros in prop_oneof![
+                    -1i64 << 52..1i64 << 52,
+                    // Around the day boundaries of 1972–2017 leap seconds, to the µs.
+                    (0i64..20_000, -2_000_000i64..2_000_000)
+                        .prop_map(|(d, us)| d * DAY_US + us),
+                ],
+                earlier in -1i64 << 40..1i64 << 40,
+            ) {
+                let leaps = LeapTable::builtin();
+                let stamp = |micros| level(Some(DeviceTime {
+                    scale: TimeScale::Utc,
+                    micros,
+                    leap: false,
+                }));
+                let u = Utc::from_posix_micros(micros, false).expect("unflagged");
+                let general = utc_key_us(u, dat_us(&leaps, u.mjd));
+                prop_assert_eq!(Keys::new(&leaps).own(&stamp(micros)), Some(general));
+                let mut kept = Keys::new(&leaps);
+                let _ = kept.own(&stamp(micros.saturating_sub(earlier)));
+                prop_assert_eq!(kept.own(&stamp(micros)), Some(general));
+            }
+        }
 
         fn event(source: usize, key_us: i64, tag: u8) -> Event {
             // `tag` tells events with equal keys apart, so the order among them is checked.

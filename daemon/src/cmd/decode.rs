@@ -255,7 +255,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("reading {}", path.display()))?;
             let last: Vec<Record> = log.finish().into_iter().collect();
             on_records(last, &mut dec, &mut emit)?;
-            summary.extend(decode_counts(dec.stats()));
+            summary.extend(decode_counts(&dec.stats()));
             summary.insert("errors".into(), dec.stats().errors().into());
             summary.insert("can_records".into(), log.stats().frames.into());
             summary.insert("can_remote_frames".into(), tally.remote.into());
@@ -296,7 +296,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 Ok(())
             })
             .with_context(|| format!("reading {}", path.display()))?;
-            summary.extend(decode_counts(dec.stats()));
+            summary.extend(decode_counts(&dec.stats()));
             summary.insert("errors".into(), dec.stats().errors().into());
             summary.insert(
                 "format".into(),
