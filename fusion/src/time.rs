@@ -573,6 +573,55 @@ impl LeapTable {
     }
 }
 
+impl LeapTable {
+    /// [`LeapTable::add_to`] for a caller that converts many instants of the same UTC day
+    /// back (a clock's tracker frames): `day` keeps that day's TAI − UTC, the next day's and
+    /// its length, so an instant of it skips the search. The result day is the one `add_to`
+    /// finds (the day `m` with `rel(m) ≥ 0 > rel(m + 1)`), from the same arithmetic, so the
+    /// same bits; anything else takes the full path. `day` must be reset when the table
+    /// changes.
+    pub fn add_to_on(
+        &self,
+        t: &TaiOrigin,
+        dt: f64,
+        day: &mut Option<UtcSpan>,
+    ) -> Result<Utc, Error> {
+        if let Some(h) = *day {
+            let (d, s) = (t.day, t.tai_s + dt);
+            // `add_to`'s range test (dt finite, the shift within 1e7 days) holds for any
+            // instant inside a day of the table.
+            if dt.is_finite() && (-1e7..1e7).contains(&(s / DAY_S).floor()) {
+                let rel = (d - h.mjd) as f64 * DAY_S + s - h.tai_minus_utc;
+                let next = (d - (h.mjd + 1)) as f64 * DAY_S + s - h.next_tai_minus_utc;
+                if rel >= 0.0 && next < 0.0 {
+                    return Ok(Utc {
+                        mjd: h.mjd,
+                        sod: rel.min(h.length - 1e-9),
+                    });
+                }
+            }
+        }
+        let u = self.add_to(t, dt)?;
+        *day = Some(UtcSpan {
+            mjd: u.mjd,
+            tai_minus_utc: self.tai_minus_utc(u.mjd)?,
+            next_tai_minus_utc: self.tai_minus_utc(u.mjd + 1)?,
+            length: self.day_length(u.mjd)?,
+        });
+        Ok(u)
+    }
+}
+
+/// One UTC day's TAI − UTC, the next day's and its length, kept by
+/// [`LeapTable::add_to_on`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UtcSpan {
+    mjd: i64,
+    tai_minus_utc: f64,
+    next_tai_minus_utc: f64,
+    length: f64,
+}
+
 fn not_finite(dt: f64) -> Error {
     Error::InvalidInput {
         what: "time offset",
@@ -731,6 +780,40 @@ mod tests {
                         (Ok(x), Ok(y)) => prop_assert_eq!(x.to_bits(), y.to_bits()),
                         (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
                         (x, y) => prop_assert!(false, "{:?} vs {:?} at {:?}", x, y, b),
+                    }
+                }
+            }
+
+            /// The day memo gives `add_to`'s bits and errors for any run of offsets: instants
+            /// through the 2016-12-31 leap second (23:59:60 included) and days around it,
+            /// offsets before the table, far out of range or not finite.
+            #[test]
+            fn add_to_on_is_add_to(
+                origin in (57740i64..57760, 0.0f64..86400.0),
+                run in prop::collection::vec(
+                    prop_oneof![
+                        // From the origin to within a few days of the leap second, any µs.
+                        -2e6f64..2e6,
+                        // The leap second's own neighbourhood, relative to 2016-12-31 23:59:59.
+                        (-2.0f64..3.0).prop_map(|x| x + 1e9),
+                        Just(-1e12), Just(1e15), Just(f64::NAN), Just(f64::INFINITY),
+                    ],
+                    1..40),
+            ) {
+                let l = LeapTable::builtin();
+                let a = l.origin(Utc { mjd: origin.0, sod: origin.1 }).unwrap();
+                // Offsets marked 1e9 are taken from the origin to 23:59:59 of MJD 57753.
+                let to_leap = l.seconds_since(&a, Utc { mjd: 57753, sod: 86_399.0 }).unwrap();
+                let mut day = None;
+                for dt in run {
+                    let dt = if (1e9 - 10.0..1e9 + 10.0).contains(&dt) { dt - 1e9 + to_leap } else { dt };
+                    match (l.add_to(&a, dt), l.add_to_on(&a, dt, &mut day)) {
+                        (Ok(x), Ok(y)) => {
+                            prop_assert_eq!(x.mjd, y.mjd);
+                            prop_assert_eq!(x.sod.to_bits(), y.sod.to_bits());
+                        }
+                        (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
+                        (x, y) => prop_assert!(false, "{:?} vs {:?} at {}", x, y, dt),
                     }
                 }
             }

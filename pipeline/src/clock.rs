@@ -24,7 +24,7 @@
 use std::cell::Cell;
 use std::collections::VecDeque;
 
-use fusion::time::{LeapTable, TaiOrigin, UtcDay};
+use fusion::time::{LeapTable, TaiOrigin, UtcDay, UtcSpan};
 use fusion::Utc;
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
@@ -335,6 +335,8 @@ pub struct Clock {
     /// The UTC day of the latest conversion from `origin` (see
     /// [`LeapTable::seconds_since_on`]); reset with the table.
     day: Option<UtcDay>,
+    /// The UTC day of the last frame stamped ([`LeapTable::add_to_on`]).
+    frame_day: Option<UtcSpan>,
     /// UTC − host (s) against host time (continuous s).
     host: LineFit,
     /// Per source: device − UTC (s) against device time (continuous s).
@@ -366,6 +368,7 @@ impl Clock {
             epoch: None,
             origin: None,
             day: None,
+            frame_day: None,
             host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
             devices: (0..n)
                 .map(|_| LineFit::new(cfg.fit_span_s, cfg.outlier_s, 1e-6))
@@ -412,6 +415,7 @@ impl Clock {
         self.origin = self.epoch.and_then(|e| self.leaps.origin(e).ok());
         // A new step may end the day in use with a leap second: its length is read again.
         self.day = None;
+        self.frame_day = None;
         true
     }
 
@@ -547,8 +551,13 @@ impl Clock {
         device: Option<DeviceTime>,
     ) -> Result<Stamp, ClockError> {
         let s = self.seconds(src, receive_us, device)?;
+        // `utc_at`, with the day of the last frame kept (the same instants).
+        let utc = match (&self.origin, self.epoch) {
+            (Some(o), Some(_)) => Self::conv(self.leaps.add_to_on(o, s.t, &mut self.frame_day))?,
+            _ => self.utc_at(s.t)?,
+        };
         Ok(Stamp {
-            utc: self.utc_at(s.t)?,
+            utc,
             t: s.t,
             sigma_s: s.sigma_s,
             basis: s.basis,
