@@ -29,6 +29,11 @@ pub fn encode(payload: &[u8], out: &mut Vec<u8>) {
     out.push(END);
 }
 
+/// From this piece length on, [`Deframer::push`] builds its search for [`END`] and [`ESC`]
+/// once instead of per run (a few Sagitta frames: building costs about what three runs save).
+#[cfg(target_arch = "x86_64")]
+const LARGE_PIECE: usize = 256;
+
 /// What the deframer made of the bytes between two delimiters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Candidate<'a> {
@@ -73,22 +78,78 @@ impl Deframer {
     /// Consumes `bytes`, calling `on` for every candidate closed by a delimiter. Empty
     /// bodies (back-to-back delimiters) are not reported.
     pub fn push(&mut self, bytes: &[u8], mut on: impl FnMut(Candidate<'_>)) {
+        // `memchr2` dispatches and builds its search vectors on every call, a large share of
+        // a call on a frame-sized run: for a large piece, build them once.
+        #[cfg(target_arch = "x86_64")]
+        if bytes.len() >= LARGE_PIECE {
+            if let Some(two) = memchr::arch::x86_64::avx2::memchr::Two::new(END, ESC) {
+                return self.push_with(bytes, |h| two.find(h), &mut on);
+            }
+        }
+        self.push_with(bytes, |h| memchr::memchr2(END, ESC, h), &mut on);
+    }
+
+    /// [`Deframer::push`], with `special` finding the first [`END`] or [`ESC`] in a slice.
+    fn push_with(
+        &mut self,
+        bytes: &[u8],
+        special: impl Fn(&[u8]) -> Option<usize>,
+        on: &mut impl FnMut(Candidate<'_>),
+    ) {
         let mut rest = bytes;
-        while !rest.is_empty() {
-            // Fast path: copy the run of plain bytes up to the next special byte at once.
-            if !self.escaped {
-                let run = memchr::memchr2(END, ESC, rest).unwrap_or(rest.len());
-                if run > 0 {
+        loop {
+            if !self.is_idle() {
+                rest = self.resume(rest, &special, on);
+            }
+            // Between frames. A delimiter here closes an empty body, which reports nothing
+            // and leaves the state as it is: skip it.
+            while let Some((&END, tail)) = rest.split_first() {
+                rest = tail;
+            }
+            if rest.is_empty() {
+                return;
+            }
+            match special(rest) {
+                Some(run) if rest[run] == END => {
+                    // The whole body lies in `bytes` with no escape: hand it out in place
+                    // instead of copying it (the outcome of `extend` then `close`).
+                    let body = &rest[..run];
+                    rest = &rest[run + 1..];
+                    if body.len() > self.max {
+                        on(Candidate::Overflow);
+                    } else {
+                        on(Candidate::Frame(body));
+                    }
+                }
+                Some(run) => {
                     self.extend(&rest[..run]);
-                    rest = &rest[run..];
-                    continue;
+                    self.escaped = true;
+                    rest = &rest[run + 1..];
+                }
+                None => {
+                    self.extend(rest);
+                    return;
                 }
             }
-            let b = rest[0];
-            rest = &rest[1..];
+        }
+    }
+
+    /// Continues the frame in progress byte-wise (escapes) and run-wise (plain bytes) until
+    /// its delimiter closes it or `bytes` runs out; returns what follows.
+    fn resume<'b>(
+        &mut self,
+        bytes: &'b [u8],
+        special: &impl Fn(&[u8]) -> Option<usize>,
+        on: &mut impl FnMut(Candidate<'_>),
+    ) -> &'b [u8] {
+        let mut rest = bytes;
+        while let Some((&b, tail)) = rest.split_first() {
             if b == END {
-                self.close(&mut on);
-            } else if self.escaped {
+                self.close(on);
+                return tail;
+            }
+            if self.escaped {
+                rest = tail;
                 self.escaped = false;
                 match b {
                     ESC_END => self.extend(&[END]),
@@ -98,11 +159,22 @@ impl Deframer {
                         self.extend(&[b]);
                     }
                 }
-            } else {
-                // b == ESC (the fast path consumed everything else).
+            } else if b == ESC {
+                rest = tail;
                 self.escaped = true;
+            } else {
+                let run = special(rest).unwrap_or(rest.len());
+                self.extend(&rest[..run]);
+                rest = &rest[run..];
             }
         }
+        rest
+    }
+
+    /// Between frames: nothing buffered and no flag set (overflow clears the buffer, hence
+    /// its own test).
+    fn is_idle(&self) -> bool {
+        self.buf.is_empty() && !self.overflow && !self.bad_escape && !self.escaped
     }
 
     fn extend(&mut self, bytes: &[u8]) {
@@ -139,15 +211,22 @@ mod tests {
     use super::*;
 
     fn frames(input: &[u8]) -> Vec<Result<Vec<u8>, &'static str>> {
+        frames_in(input, input.len().max(1))
+    }
+
+    /// As [`frames`], fed `piece` bytes at a time.
+    fn frames_in(input: &[u8], piece: usize) -> Vec<Result<Vec<u8>, &'static str>> {
         let mut d = Deframer::new(16);
         let mut out = Vec::new();
-        d.push(input, |c| {
-            out.push(match c {
-                Candidate::Frame(f) => Ok(f.to_vec()),
-                Candidate::Overflow => Err("overflow"),
-                Candidate::BadEscape => Err("escape"),
-            })
-        });
+        for p in input.chunks(piece) {
+            d.push(p, |c| {
+                out.push(match c {
+                    Candidate::Frame(f) => Ok(f.to_vec()),
+                    Candidate::Overflow => Err("overflow"),
+                    Candidate::BadEscape => Err("escape"),
+                })
+            });
+        }
         out
     }
 
@@ -169,5 +248,27 @@ mod tests {
             frames(&input),
             vec![Err("escape"), Err("overflow"), Ok(vec![9])]
         );
+    }
+
+    #[test]
+    fn the_bound_holds_whether_a_body_is_handed_out_in_place_or_buffered() {
+        // `frames` keeps 16 unescaped bytes: 16 is a frame, 17 an overflow, an escape
+        // counting as the one byte it stands for. Whole, plain bodies go out in place; a
+        // byte at a time, or with an escape, they are buffered.
+        let mut input = vec![END];
+        input.extend_from_slice(&[5; 16]);
+        input.push(END);
+        input.extend_from_slice(&[6; 17]);
+        input.push(END);
+        encode(&[[7; 15].as_slice(), &[END]].concat(), &mut input);
+        encode(&[[8; 16].as_slice(), &[ESC]].concat(), &mut input);
+        let want = vec![
+            Ok(vec![5; 16]),
+            Err("overflow"),
+            Ok([[7; 15].as_slice(), &[END]].concat()),
+            Err("overflow"),
+        ];
+        assert_eq!(frames(&input), want);
+        assert_eq!(frames_in(&input, 1), want);
     }
 }
