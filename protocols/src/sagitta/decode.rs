@@ -38,7 +38,27 @@ impl SagittaDecoder {
     }
 }
 
+fn is_solution(b: &[u8]) -> bool {
+    MessageType::from_byte(b[1]).is_some() && b[2] == SOLUTION_ID
+}
+
 fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
+    // Nearly every frame is a solution: settle that case first, with one length test and on
+    // a fixed-size array (no bounds checks). The general path below counts it the same way.
+    if let Ok(frame) = <&[u8; SOLUTION_LEN]>::try_from(b) {
+        if frame[0] == ADDRESS && is_solution(frame) {
+            let (body, hash) = frame.split_at(SOLUTION_LEN - 4);
+            if checksum(body).to_le_bytes() != hash {
+                stats.bad_checksum += 1;
+                return None;
+            }
+            let sol = Solution::parse(frame);
+            if sol.is_some() {
+                stats.frames += 1;
+            }
+            return sol;
+        }
+    }
     let n = b.len();
     if b.first() != Some(&ADDRESS) {
         stats.resyncs += 1;
@@ -51,8 +71,7 @@ fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
     }
     let (body, hash) = b.split_at(n - 4);
     let sum_ok = checksum(body).to_le_bytes() == hash;
-    let is_solution = MessageType::from_byte(b[1]).is_some() && b[2] == SOLUTION_ID;
-    if !is_solution {
+    if !is_solution(b) {
         if sum_ok {
             stats.ignored += 1;
         } else {
@@ -79,10 +98,23 @@ impl Decoder for SagittaDecoder {
     type Frame = Solution;
 
     fn feed(&mut self, bytes: &[u8]) -> Vec<Solution> {
-        let mut out = Vec::new();
+        // Room for every solution that can end in `bytes` (each takes SOLUTION_LEN bytes or
+        // more and a delimiter on the wire, plus one begun in an earlier piece): an 8 kB piece
+        // then fills one allocation instead of regrowing it five times. Small pieces
+        // allocate on demand.
+        let cap = if bytes.len() > SOLUTION_LEN {
+            bytes.len() / (SOLUTION_LEN + 1) + 1
+        } else {
+            0
+        };
+        let mut out = Vec::with_capacity(cap);
         let Self { deframer, stats } = self;
         deframer.push(bytes, |c| match c {
-            Candidate::Frame(b) => out.extend(classify(b, stats)),
+            Candidate::Frame(b) => {
+                if let Some(sol) = classify(b, stats) {
+                    out.push(sol);
+                }
+            }
             Candidate::Overflow => stats.overflow += 1,
             Candidate::BadEscape => stats.invalid += 1,
         });
