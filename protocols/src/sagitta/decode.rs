@@ -48,15 +48,7 @@ fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
     if let Ok(frame) = <&[u8; SOLUTION_LEN]>::try_from(b) {
         if frame[0] == ADDRESS && is_solution(frame) {
             let (body, hash) = frame.split_at(SOLUTION_LEN - 4);
-            if checksum(body).to_le_bytes() != hash {
-                stats.bad_checksum += 1;
-                return None;
-            }
-            let sol = Solution::parse(frame);
-            if sol.is_some() {
-                stats.frames += 1;
-            }
-            return sol;
+            return solution(frame, checksum(body).to_le_bytes() == hash, stats);
         }
     }
     let n = b.len();
@@ -83,6 +75,11 @@ fn classify(b: &[u8], stats: &mut DecodeStats) -> Option<Solution> {
         stats.bad_length += 1;
         return None;
     };
+    solution(frame, sum_ok, stats)
+}
+
+/// A solution frame of the right length, its checksum tested (`sum_ok`): counted and read.
+fn solution(frame: &[u8; SOLUTION_LEN], sum_ok: bool, stats: &mut DecodeStats) -> Option<Solution> {
     if !sum_ok {
         stats.bad_checksum += 1;
         return None;
