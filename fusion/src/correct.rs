@@ -909,43 +909,46 @@ impl Reducer {
         };
         // Each knot's contribution (its correction at this attitude), computed under the
         // lock: a knot is ~200 bytes, not worth copying out.
-        let mut found: [Option<Vector3<f64>>; 2] = [None, None];
-        {
+        let near = |cache: &[Knot], k: i64| {
+            cache
+                .iter()
+                .filter(|n| n.k == k && n.site == key)
+                .find_map(|n| {
+                    let d = delta(n);
+                    (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
+                })
+        };
+        let found = {
             let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-            for (slot, k) in found.iter_mut().zip([k0, k0 + 1]) {
-                *slot = cache
-                    .iter()
-                    .filter(|n| n.k == k && n.site == key)
-                    .map(|n| (n, delta(n)))
-                    .find(|(_, d)| d.norm() <= self.reuse_tol_rad)
-                    .map(|(n, d)| n.q_e + n.jac * d);
-            }
-        }
-        let mut q = Vector3::zeros();
-        for (i, slot) in found.into_iter().enumerate() {
-            let q_i = match slot {
-                Some(x) => x,
-                None => {
-                    let offset = (i as f64 - alpha) * self.knot_s;
-                    let c_raw_e = p.q_raw_e.to_rotation_matrix();
-                    let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site, false) {
-                        // A knot just past the end of the EOP table: use the frame's own time
-                        // (t itself is inside, or `state` above would have failed).
-                        Err(Error::OutsideEop { .. }) => {
-                            self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site, true)?
-                        }
-                        r => r?,
-                    };
-                    let x = n.q_e;
-                    let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-                    cache.insert(0, n);
-                    cache.truncate(CACHE_KNOTS);
-                    x
+            [near(&cache, k0), near(&cache, k0 + 1)]
+        };
+        // Knot k0 + i, computed at its instant and cached, when none serves the frame.
+        let computed = |i: usize| -> Result<Vector3<f64>, Error> {
+            let offset = (i as f64 - alpha) * self.knot_s;
+            let c_raw_e = p.q_raw_e.to_rotation_matrix();
+            let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site, false) {
+                // A knot just past the end of the EOP table: use the frame's own time (t
+                // itself is inside, or `state` above would have failed).
+                Err(Error::OutsideEop { .. }) => {
+                    self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site, true)?
                 }
+                r => r?,
             };
-            let w = if i == 0 { 1.0 - alpha } else { alpha };
-            q += q_i * w;
-        }
+            let x = n.q_e;
+            let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+            cache.insert(0, n);
+            cache.truncate(CACHE_KNOTS);
+            Ok(x)
+        };
+        let q0 = match found[0] {
+            Some(x) => x,
+            None => computed(0)?,
+        };
+        let q1 = match found[1] {
+            Some(x) => x,
+            None => computed(1)?,
+        };
+        let q = Vector3::zeros() + q0 * (1.0 - alpha) + q1 * alpha;
         Ok(crate::rotation::exp_quat(&q) * p.q_raw_e)
     }
 
