@@ -24,29 +24,43 @@ impl<const MAX: usize> LineBuffer<MAX> {
     ) {
         let mut rest = bytes;
         while !rest.is_empty() {
-            let nl = rest.iter().position(|&b| b == b'\n');
-            let (part, done) = match nl {
-                Some(i) => (&rest[..i], true),
-                None => (rest, false),
-            };
-            rest = nl.map_or(&[][..], |i| &rest[i + 1..]);
-            if !self.overflowed {
-                if self.line.len() + part.len() > MAX {
-                    stats.overflow += 1;
-                    self.overflowed = true;
-                    self.line.clear();
-                } else {
-                    self.line.extend_from_slice(part);
-                }
-            }
-            if !done {
+            let Some(i) = memchr::memchr(b'\n', rest) else {
+                // No newline: hold the partial line for the next call.
+                self.append(rest, stats);
                 break;
+            };
+            let part = &rest[..i];
+            rest = &rest[i + 1..];
+            if self.line.is_empty() && !self.overflowed {
+                // The whole line is in `bytes`: pass it without copying. The bound is the
+                // one `append` applies to an empty buffer.
+                if part.len() > MAX {
+                    stats.overflow += 1;
+                } else {
+                    on_line(part, stats);
+                }
+            } else {
+                self.append(part, stats);
+                if !self.overflowed {
+                    on_line(&self.line, stats);
+                }
+                self.line.clear();
             }
-            if !self.overflowed {
-                on_line(&self.line, stats);
-            }
-            self.line.clear();
             self.overflowed = false;
+        }
+    }
+
+    /// Adds `part` to the line, or drops the line (one `overflow`) when it would exceed `MAX`.
+    fn append(&mut self, part: &[u8], stats: &mut DecodeStats) {
+        if self.overflowed {
+            return;
+        }
+        if self.line.len() + part.len() > MAX {
+            stats.overflow += 1;
+            self.overflowed = true;
+            self.line.clear();
+        } else {
+            self.line.extend_from_slice(part);
         }
     }
 }
