@@ -34,38 +34,99 @@ impl StampedDecoder {
     }
 }
 
-fn hex(d: u8) -> Option<u8> {
-    match d {
-        b'0'..=b'9' => Some(d - b'0'),
-        b'a'..=b'f' => Some(d - b'a' + 10),
-        b'A'..=b'F' => Some(d - b'A' + 10),
-        _ => None,
+/// Hex digit values, [`NOT_HEX`] for any other byte: one load per digit, no branches.
+const HEX: [u8; 256] = {
+    let mut t = [NOT_HEX; 256];
+    let mut i = 0;
+    while i < 10 {
+        t[b'0' as usize + i] = i as u8;
+        i += 1;
     }
+    let mut i = 0;
+    while i < 6 {
+        t[b'a' as usize + i] = 10 + i as u8;
+        t[b'A' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    t
+};
+/// Above every digit value (≤ 15) in its high nibble, so an OR of lookups reveals any miss.
+const NOT_HEX: u8 = 0xF0;
+
+/// Eight hex digits (the first in the low byte, as `from_le_bytes` loads them) to their four
+/// bytes, and a mask that is zero exactly when all eight were hex digits: the same as [`HEX`]
+/// digit by digit (`hex8_is_the_table`), in about what the table costs for one pair.
+fn hex8(w: u64) -> (u32, u64) {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    const HIGH: u64 = 0x80 * ONES;
+    // With the high bits cleared no byte can carry into the next, so adding `0x80 - lo`
+    // sets a byte's high bit exactly when it is ≥ lo, and adding `0x7F - hi` when it is > hi.
+    let x = w & !HIGH;
+    let within = |x: u64, lo: u64, hi: u64| (x + (0x80 - lo) * ONES) & !(x + (0x7F - hi) * ONES);
+    let digit = within(x, 0x30, 0x39);
+    // `| 0x20` folds upper case onto lower case; only letters change meaning by it.
+    let letter = within(x | (0x20 * ONES), 0x61, 0x66) & HIGH;
+    // Bad: a byte with its own high bit set, or neither digit nor letter.
+    let bad = (w | !(digit | letter)) & HIGH;
+    // '0'–'9' hold their value in the low nibble; 'a'–'f' and 'A'–'F' hold 1–6, plus 9.
+    let v = (x & (0x0F * ONES)) + (letter >> 7) * 9;
+    // Pair the nibbles (each 16-bit lane's low byte = first << 4 | second), then close up
+    // the four bytes.
+    let v = ((v << 4) | (v >> 8)) & 0x00FF_00FF_00FF_00FF;
+    let v = (v | (v >> 8)) & 0x0000_FFFF_0000_FFFF;
+    let v = v | (v >> 16);
+    (v as u32, bad)
+}
+
+/// The leading ASCII digits of `s`: their value (wrapping, so exact up to 18 digits) and count.
+fn leading_digits(s: &[u8]) -> (i64, usize) {
+    let (mut v, mut n) = (0i64, 0);
+    for &b in s {
+        let d = b.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        v = v.wrapping_mul(10).wrapping_add(i64::from(d));
+        n += 1;
+    }
+    (v, n)
 }
 
 fn parse(line: &[u8]) -> Option<Chunk> {
+    // `(` 1–12 digits `.` 6 or 9 digits `)`, read in one pass; any other byte before the
+    // first `)` refuses the line.
     let rest = line.strip_prefix(b"(")?;
-    let close = rest.iter().position(|&b| b == b')')?;
-    let (time, rest) = (&rest[..close], &rest[close + 1..]);
-    let dot = time.iter().position(|&b| b == b'.')?;
-    let (secs, frac) = (&time[..dot], &time[dot + 1..]);
-    let all_digits = |s: &[u8]| !s.is_empty() && s.iter().all(u8::is_ascii_digit);
-    if !all_digits(secs) || secs.len() > 12 || !(frac.len() == 6 || frac.len() == 9) {
-        return None;
-    }
-    if !all_digits(frac) {
-        return None;
-    }
-    let num = |s: &[u8]| s.iter().fold(0i64, |v, &d| v * 10 + i64::from(d - b'0'));
-    let time_us = num(secs) * 1_000_000 + num(&frac[..6]);
+    let (secs, n) = leading_digits(rest);
+    let rest = rest[n..]
+        .strip_prefix(b".")
+        .filter(|_| (1..=12).contains(&n))?;
+    let (frac, f) = leading_digits(rest);
+    let rest = rest[f..].strip_prefix(b")").filter(|_| f == 6 || f == 9)?;
+    // A nine-digit fraction is truncated to µs.
+    let time_us = secs * 1_000_000 + if f == 9 { frac / 1000 } else { frac };
     let data = rest.strip_prefix(b" ")?.trim_ascii_end();
     if data.len() % 2 != 0 {
         return None;
     }
-    // Sized once: collecting an `Option` iterator grows the vector from nothing.
-    let mut bytes = Vec::with_capacity(data.len() / 2);
-    for p in data.chunks_exact(2) {
-        bytes.push(hex(p[0])? << 4 | hex(p[1])?);
+    // Eight digits at a time, the few left through the table. A line is all hex or refused
+    // whole, so the bytes are decoded first and the line rejected once at the end.
+    let mut bytes = vec![0u8; data.len() / 2];
+    let (words, tail) = data.as_chunks::<8>();
+    let (out_words, out_tail) = bytes.as_chunks_mut::<4>();
+    let mut bad = 0;
+    for (o, w) in out_words.iter_mut().zip(words) {
+        let (v, b) = hex8(u64::from_le_bytes(*w));
+        *o = v.to_le_bytes();
+        bad |= b;
+    }
+    let mut seen = 0u8;
+    for (b, p) in out_tail.iter_mut().zip(tail.chunks_exact(2)) {
+        let (hi, lo) = (HEX[usize::from(p[0])], HEX[usize::from(p[1])]);
+        seen |= hi | lo;
+        *b = hi << 4 | lo;
+    }
+    if bad != 0 || seen & NOT_HEX != 0 {
+        return None;
     }
     Some(Chunk { time_us, bytes })
 }
@@ -221,5 +282,39 @@ impl<D: Decoder> Decoder for Restamp<D> {
 
     fn stats(&self) -> &DecodeStats {
         &self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `hex8` agrees with the table for every byte value in every one of the eight places
+    /// (the others holding hex digits), so the word-at-a-time path accepts and decodes exactly
+    /// what the pair-at-a-time path does.
+    #[test]
+    fn hex8_is_the_table() {
+        let fill = *b"0aF9fA5c";
+        for place in 0..8 {
+            for b in 0..=255u8 {
+                let mut w = fill;
+                w[place] = b;
+                let (v, bad) = hex8(u64::from_le_bytes(w));
+                let table: Option<Vec<u8>> = w
+                    .chunks_exact(2)
+                    .map(|p| {
+                        let (hi, lo) = (HEX[usize::from(p[0])], HEX[usize::from(p[1])]);
+                        ((hi | lo) & NOT_HEX == 0).then_some(hi << 4 | lo)
+                    })
+                    .collect();
+                match table {
+                    Some(t) => {
+                        assert_eq!(bad, 0, "{w:?}");
+                        assert_eq!(v.to_le_bytes().to_vec(), t, "{w:?}");
+                    }
+                    None => assert_ne!(bad, 0, "{w:?}"),
+                }
+            }
+        }
     }
 }
