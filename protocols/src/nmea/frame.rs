@@ -33,7 +33,13 @@ impl TimeSentence {
 
 /// XOR of the bytes (those between `$` and `*`).
 pub fn checksum(body: &[u8]) -> u8 {
-    body.iter().fold(0, |a, b| a ^ b)
+    // XOR is bytewise, so eight bytes at a time in a word, folded at the end, is the same.
+    let (words, tail) = body.as_chunks::<8>();
+    let w = words.iter().fold(0, |a, w| a ^ u64::from_le_bytes(*w));
+    let w = w ^ (w >> 32);
+    let w = w ^ (w >> 16);
+    let w = w ^ (w >> 8);
+    tail.iter().fold(w as u8, |a, b| a ^ b)
 }
 
 /// Why a sentence yields no time.
@@ -45,14 +51,41 @@ pub(crate) enum Refusal {
     Invalid,
 }
 
+#[inline]
 fn digits(s: &[u8]) -> Option<u32> {
-    if s.is_empty() || !s.iter().all(u8::is_ascii_digit) {
+    if s.is_empty() {
+        return None;
+    }
+    // Up to nine digits (< 10⁹ < 2³²) cannot overflow: one pass, no checks. Longer (padded)
+    // fields take the checked path.
+    if s.len() <= 9 {
+        let mut v = 0;
+        for &d in s {
+            let d = d.wrapping_sub(b'0');
+            if d > 9 {
+                return None;
+            }
+            v = v * 10 + u32::from(d);
+        }
+        return Some(v);
+    }
+    if !s.iter().all(u8::is_ascii_digit) {
         return None;
     }
     s.iter().try_fold(0u32, |v, &d| {
         v.checked_mul(10)?.checked_add(u32::from(d - b'0'))
     })
 }
+
+/// [`digits`] of two bytes, without its loop.
+fn two(a: u8, b: u8) -> Option<u32> {
+    let (a, b) = (a.wrapping_sub(b'0'), b.wrapping_sub(b'0'));
+    (a <= 9 && b <= 9).then(|| u32::from(a) * 10 + u32::from(b))
+}
+
+/// 10^k for the fraction digits: the same values `10f64.powi(k)` gives (every product on the
+/// way is an integer below 2⁵³, so exact), without the call.
+const POW10: [f64; 10] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
 
 /// `hhmmss[.f…]` → seconds of the UTC day; 60 ≤ ss < 61 is a leap second (only at 23:59).
 pub(crate) fn time_of_day(s: &[u8]) -> Result<f64, Refusal> {
@@ -62,14 +95,14 @@ pub(crate) fn time_of_day(s: &[u8]) -> Result<f64, Refusal> {
     if s.len() < 6 {
         return Err(Refusal::Invalid);
     }
-    let h = digits(&s[0..2]).ok_or(Refusal::Invalid)?;
-    let m = digits(&s[2..4]).ok_or(Refusal::Invalid)?;
-    let whole = digits(&s[4..6]).ok_or(Refusal::Invalid)?;
+    let h = two(s[0], s[1]).ok_or(Refusal::Invalid)?;
+    let m = two(s[2], s[3]).ok_or(Refusal::Invalid)?;
+    let whole = two(s[4], s[5]).ok_or(Refusal::Invalid)?;
     let frac = match &s[6..] {
         [] => 0.0,
         [b'.', f @ ..] if !f.is_empty() && f.len() <= 9 => {
             let n = digits(f).ok_or(Refusal::Invalid)?;
-            f64::from(n) / 10f64.powi(f.len() as i32)
+            f64::from(n) / POW10[f.len()]
         }
         _ => return Err(Refusal::Invalid),
     };
@@ -120,8 +153,16 @@ pub(crate) fn zda(fields: &[&[u8]]) -> Result<(TimeMark, Option<i16>), Refusal> 
     )?;
     let offset = match rest {
         [zh, zm, ..] if !zh.is_empty() => {
-            let zh_s = std::str::from_utf8(zh).map_err(|_| Refusal::Invalid)?;
-            let h: i16 = zh_s.parse().map_err(|_| Refusal::Invalid)?;
+            // Unsigned hours (the usual "00") need no `str::parse`: up to four digits it reads
+            // them as `digits` does, and they are not negative.
+            let (h, negative) = match digits(zh) {
+                Some(h) if zh.len() <= 4 => (h as i16, false),
+                _ => {
+                    let zh_s = std::str::from_utf8(zh).map_err(|_| Refusal::Invalid)?;
+                    let h: i16 = zh_s.parse().map_err(|_| Refusal::Invalid)?;
+                    (h, zh_s.starts_with('-'))
+                }
+            };
             let m = if zm.is_empty() {
                 0
             } else {
@@ -131,11 +172,7 @@ pub(crate) fn zda(fields: &[&[u8]]) -> Result<(TimeMark, Option<i16>), Refusal> 
                 return Err(Refusal::Invalid);
             }
             // The minutes take the sign of the hours ("-00" is not distinguished from "00").
-            Some(if zh_s.starts_with('-') {
-                h * 60 - m
-            } else {
-                h * 60 + m
-            })
+            Some(if negative { h * 60 - m } else { h * 60 + m })
         }
         _ => None,
     };
@@ -167,10 +204,10 @@ pub(crate) fn rmc(fields: &[&[u8]]) -> Result<TimeMark, Refusal> {
     if d.len() != 6 {
         return Err(Refusal::Invalid);
     }
-    let n = |r: std::ops::Range<usize>| digits(&d[r]).ok_or(Refusal::Invalid);
-    let yy = n(4..6)? as i32;
+    let n = |i: usize| two(d[i], d[i + 1]).ok_or(Refusal::Invalid);
+    let yy = n(4)? as i32;
     let year = if yy < 80 { 2000 + yy } else { 1900 + yy };
-    let (year, month, day) = date(year, n(2..4)?, n(0..2)?)?;
+    let (year, month, day) = date(year, n(2)?, n(0)?)?;
     Ok(TimeMark {
         year,
         month,
