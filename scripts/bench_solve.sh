@@ -20,7 +20,8 @@ for h in 1 12; do
     [ -f "target/campaign/h$h/rig.toml" ] || target/release/examples/campaign "$h" "target/campaign/h$h" >/dev/null
 done
 # Recordings with nothing in them: what a run costs before its first event (process start,
-# configuration, the EOP file).
+# configuration, and the whole EOP file: without an event a run cannot tell which rows it
+# needs, so it reads them all).
 mkdir -p target/campaign/empty/rec
 for f in tracker.bin tilt.log gps.stamped; do : > "target/campaign/empty/rec/$f"; done
 cp target/campaign/h1/rig.toml target/campaign/empty/rig.toml
