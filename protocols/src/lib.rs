@@ -19,6 +19,7 @@ pub mod candump;
 pub mod canopen_time;
 pub mod cia410;
 pub mod error;
+mod hex;
 pub mod j1939;
 pub mod jewell;
 pub mod jsonl;

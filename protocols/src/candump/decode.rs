@@ -6,6 +6,7 @@ use super::fast;
 use super::frame::{
     CanFrame, ErrorFrame, Iface, Payload, Precision, Record, Timestamp, CAN_ERR_FLAG, CAN_ERR_MASK,
 };
+use crate::hex::digit as hex;
 use crate::{DecodeStats, Decoder};
 
 /// The longest line accepted, in bytes. The longest real line — 9-decimal time, a 15-byte
@@ -58,28 +59,6 @@ impl LineError {
 /// Parses one log line (without or with its line ending).
 pub fn parse_line(line: &str) -> Result<Record, LineError> {
     parse_line_bytes(line.as_bytes())
-}
-
-const HEX_INVALID: u8 = 0xFF;
-const HEX: [u8; 256] = {
-    let mut t = [HEX_INVALID; 256];
-    let mut i = 0;
-    while i < 10 {
-        t[b'0' as usize + i] = i as u8;
-        i += 1;
-    }
-    let mut i = 0;
-    while i < 6 {
-        t[b'a' as usize + i] = 10 + i as u8;
-        t[b'A' as usize + i] = 10 + i as u8;
-        i += 1;
-    }
-    t
-};
-
-fn hex(b: u8) -> Option<u8> {
-    let v = HEX[usize::from(b)];
-    (v != HEX_INVALID).then_some(v)
 }
 
 fn is_space(b: u8) -> bool {

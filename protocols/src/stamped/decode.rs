@@ -1,5 +1,6 @@
 //! Line decoder and the re-stamping adapter.
 
+use crate::hex::{HIGH, VALUE as HEX};
 use crate::lines::LineBuffer;
 use crate::{DecodeStats, Decoder, DeviceTime, Observation, TimeScale};
 
@@ -33,25 +34,6 @@ impl StampedDecoder {
         Self::default()
     }
 }
-
-/// Hex digit values, [`NOT_HEX`] for any other byte: one load per digit, no branches.
-const HEX: [u8; 256] = {
-    let mut t = [NOT_HEX; 256];
-    let mut i = 0;
-    while i < 10 {
-        t[b'0' as usize + i] = i as u8;
-        i += 1;
-    }
-    let mut i = 0;
-    while i < 6 {
-        t[b'a' as usize + i] = 10 + i as u8;
-        t[b'A' as usize + i] = 10 + i as u8;
-        i += 1;
-    }
-    t
-};
-/// Above every digit value (≤ 15) in its high nibble, so an OR of lookups reveals any miss.
-const NOT_HEX: u8 = 0xF0;
 
 /// Eight hex digits (the first in the low byte, as `from_le_bytes` loads them) to their four
 /// bytes, and a mask that is zero exactly when all eight were hex digits: the same as [`HEX`]
@@ -125,7 +107,7 @@ fn parse(line: &[u8]) -> Option<Chunk> {
         seen |= hi | lo;
         *b = hi << 4 | lo;
     }
-    if bad != 0 || seen & NOT_HEX != 0 {
+    if bad != 0 || seen & HIGH != 0 {
         return None;
     }
     Some(Chunk { time_us, bytes })
@@ -304,7 +286,7 @@ mod tests {
                     .chunks_exact(2)
                     .map(|p| {
                         let (hi, lo) = (HEX[usize::from(p[0])], HEX[usize::from(p[1])]);
-                        ((hi | lo) & NOT_HEX == 0).then_some(hi << 4 | lo)
+                        ((hi | lo) & HIGH == 0).then_some(hi << 4 | lo)
                     })
                     .collect();
                 match table {
