@@ -15,8 +15,8 @@ use crate::Error;
 
 /// The rotation `R` minimising `Σ |to_k − R from_k|²` over the pairs `(from_k, to_k)` (unit
 /// vectors, equal weights): Wahba's problem, the rotation of the polar decomposition of
-/// `B = Σ to fromᵀ` ([`polar`]) or by SVD (Markley 1988). Errors: fewer than two pairs,
-/// non-finite vectors, or a degenerate (collinear) set.
+/// `B = Σ to fromᵀ` (by Newton's iteration, see `polar`) or by SVD (Markley 1988).
+/// Errors: fewer than two pairs, non-finite vectors, or a degenerate (collinear) set.
 pub fn wahba(pairs: &[(Vector3<f64>, Vector3<f64>)]) -> Result<Rotation3<f64>, Error> {
     if pairs.len() < 2 {
         return Err(Error::InvalidInput {

@@ -64,8 +64,8 @@ pub struct Event {
     pub receive_us: Option<i64>,
     /// The observation.
     pub obs: Observation,
-    /// The merge key, µs since 1970-01-01T00:00:00 TAI ([`receive_key_us`],
-    /// [`own_time_us`]): the receive time, else the frame's own time.
+    /// The merge key, µs since 1970-01-01T00:00:00 TAI ([`Keys::receive`],
+    /// [`Keys::own`]): the receive time, else the frame's own time.
     pub key_us: i64,
 }
 
