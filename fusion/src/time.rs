@@ -514,11 +514,7 @@ impl LeapTable {
             }
         }
         let s = self.seconds_since(a, b)?;
-        *day = Some(UtcDay {
-            mjd: b.mjd,
-            tai_minus_utc: self.tai_minus_utc(b.mjd)?,
-            length: self.day_length(b.mjd)?,
-        });
+        *day = Some(self.utc_day(b.mjd)?);
         Ok(s)
     }
 
@@ -571,20 +567,18 @@ impl LeapTable {
             sod: sod.min(len - 1e-9),
         })
     }
-}
 
-impl LeapTable {
     /// [`LeapTable::add_to`] for a caller that converts many instants of the same UTC day
     /// back (a clock's tracker frames): `day` keeps that day's TAI − UTC, the next day's and
-    /// its length, so an instant of it skips the search. The result day is the one `add_to`
-    /// finds (the day `m` with `rel(m) ≥ 0 > rel(m + 1)`), from the same arithmetic, so the
+    /// its length ([`UtcDay`]), so an instant of it skips the search. The result day is the
+    /// one `add_to` finds (the day `m` with `rel(m) ≥ 0 > rel(m + 1)`), from the same arithmetic, so the
     /// same bits; anything else takes the full path. `day` must be reset when the table
     /// changes.
     pub fn add_to_on(
         &self,
         t: &TaiOrigin,
         dt: f64,
-        day: &mut Option<UtcSpan>,
+        day: &mut Option<UtcDay>,
     ) -> Result<Utc, Error> {
         if let Some(h) = *day {
             let (d, s) = (t.day, t.tai_s + dt);
@@ -602,24 +596,19 @@ impl LeapTable {
             }
         }
         let u = self.add_to(t, dt)?;
-        *day = Some(UtcSpan {
-            mjd: u.mjd,
-            tai_minus_utc: self.tai_minus_utc(u.mjd)?,
-            next_tai_minus_utc: self.tai_minus_utc(u.mjd + 1)?,
-            length: self.day_length(u.mjd)?,
-        });
+        *day = Some(self.utc_day(u.mjd)?);
         Ok(u)
     }
-}
 
-/// One UTC day's TAI − UTC, the next day's and its length, kept by
-/// [`LeapTable::add_to_on`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct UtcSpan {
-    mjd: i64,
-    tai_minus_utc: f64,
-    next_tai_minus_utc: f64,
-    length: f64,
+    /// The [`UtcDay`] of `mjd`, as the `_on` conversions keep it.
+    fn utc_day(&self, mjd: i64) -> Result<UtcDay, Error> {
+        Ok(UtcDay {
+            mjd,
+            tai_minus_utc: self.tai_minus_utc(mjd)?,
+            next_tai_minus_utc: self.tai_minus_utc(mjd.saturating_add(1))?,
+            length: self.day_length(mjd)?,
+        })
+    }
 }
 
 fn not_finite(dt: f64) -> Error {
@@ -629,11 +618,13 @@ fn not_finite(dt: f64) -> Error {
     }
 }
 
-/// One UTC day's TAI − UTC and length, kept by [`LeapTable::seconds_since_on`].
+/// One UTC day's TAI − UTC, the next day's and its length, kept by
+/// [`LeapTable::seconds_since_on`] and [`LeapTable::add_to_on`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UtcDay {
     mjd: i64,
     tai_minus_utc: f64,
+    next_tai_minus_utc: f64,
     length: f64,
 }
 

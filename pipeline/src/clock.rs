@@ -24,7 +24,7 @@
 use std::cell::Cell;
 use std::collections::VecDeque;
 
-use fusion::time::{LeapTable, TaiOrigin, UtcDay, UtcSpan};
+use fusion::time::{LeapTable, TaiOrigin, UtcDay};
 use fusion::Utc;
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
@@ -335,8 +335,9 @@ pub struct Clock {
     /// The UTC day of the latest conversion from `origin` (see
     /// [`LeapTable::seconds_since_on`]); reset with the table.
     day: Option<UtcDay>,
-    /// The UTC day of the last frame stamped ([`LeapTable::add_to_on`]).
-    frame_day: Option<UtcSpan>,
+    /// The UTC day of the latest conversion back to UTC ([`LeapTable::add_to_on`]; a
+    /// `Cell`, as [`Clock::utc_at`] takes `&self`); reset with the table.
+    utc_day: Cell<Option<UtcDay>>,
     /// UTC − host (s) against host time (continuous s).
     host: LineFit,
     /// Per source: device − UTC (s) against device time (continuous s).
@@ -368,7 +369,7 @@ impl Clock {
             epoch: None,
             origin: None,
             day: None,
-            frame_day: None,
+            utc_day: Cell::new(None),
             host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
             devices: (0..n)
                 .map(|_| LineFit::new(cfg.fit_span_s, cfg.outlier_s, 1e-6))
@@ -415,7 +416,7 @@ impl Clock {
         self.origin = self.epoch.and_then(|e| self.leaps.origin(e).ok());
         // A new step may end the day in use with a leap second: its length is read again.
         self.day = None;
-        self.frame_day = None;
+        self.utc_day.set(None);
         true
     }
 
@@ -443,7 +444,12 @@ impl Clock {
     pub fn utc_at(&self, t: f64) -> Result<Utc, ClockError> {
         let epoch = self.epoch.ok_or(ClockError::NoTime)?;
         match &self.origin {
-            Some(o) => Self::conv(self.leaps.add_to(o, t)),
+            Some(o) => {
+                let mut day = self.utc_day.get();
+                let u = self.leaps.add_to_on(o, t, &mut day);
+                self.utc_day.set(day);
+                Self::conv(u)
+            }
             None => Self::conv(self.leaps.add_seconds(epoch, t)),
         }
     }
@@ -551,13 +557,8 @@ impl Clock {
         device: Option<DeviceTime>,
     ) -> Result<Stamp, ClockError> {
         let s = self.seconds(src, receive_us, device)?;
-        // `utc_at`, with the day of the last frame kept (the same instants).
-        let utc = match (&self.origin, self.epoch) {
-            (Some(o), Some(_)) => Self::conv(self.leaps.add_to_on(o, s.t, &mut self.frame_day))?,
-            _ => self.utc_at(s.t)?,
-        };
         Ok(Stamp {
-            utc,
+            utc: self.utc_at(s.t)?,
             t: s.t,
             sigma_s: s.sigma_s,
             basis: s.basis,

@@ -143,17 +143,9 @@ fn read_tail(
     let mut f = std::fs::File::open(path).ok()?;
     let size = f.metadata().ok()?.len();
     // The first line: its length (IERS writes 187 bytes and a newline) and its day.
-    let mut head = [0u8; 512];
-    let mut n = 0;
-    while n < head.len() {
-        match f.read(&mut head[n..]) {
-            Ok(0) => break,
-            Ok(k) => n += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(_) => return None,
-        }
-    }
-    let line = head[..n].iter().position(|&b| b == b'\n')? + 1;
+    let mut head = Vec::with_capacity(512);
+    (&mut f).take(512).read_to_end(&mut head).ok()?;
+    let line = head.iter().position(|&b| b == b'\n')? + 1;
     let first = fusion::eop::row_mjd(&head[..line - 1])?;
     let skip = u64::try_from(from.checked_sub(first)?).ok()?;
     let at = skip.checked_mul(line as u64)?;

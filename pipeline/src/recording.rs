@@ -69,6 +69,14 @@ pub struct Event {
     pub key_us: i64,
 }
 
+impl Event {
+    /// The day (MJD) of the merge key: the UTC day of the instant, but for the last TAI − UTC
+    /// seconds of a day (at most 37 s), which key into the next.
+    pub fn key_day(&self) -> i64 {
+        day_of(self.key_us)
+    }
+}
+
 /// Counts of a read that are not the decoder's.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ReadStats {
@@ -108,6 +116,11 @@ fn utc_key_us(u: Utc, dat_us: i64) -> i64 {
         .saturating_add(dat_us)
 }
 
+/// The day (MJD) of a count of µs since 1970-01-01 on its scale.
+fn day_of(us: i64) -> i64 {
+    us.div_euclid(DAY_US) + MJD_1970
+}
+
 /// TAI − UTC of UTC day `day`, µs (0 before the table: see [`utc_key_us`]).
 fn dat_us(leaps: &LeapTable, day: i64) -> i64 {
     (leaps.tai_minus_utc(day).unwrap_or(0.0) * 1e6).round() as i64
@@ -145,8 +158,7 @@ impl Keys {
 
     /// The merge key of a receive time (host POSIX µs, which cannot name 23:59:60).
     pub fn receive(&mut self, posix_us: i64) -> i64 {
-        let day = posix_us.div_euclid(DAY_US) + MJD_1970;
-        posix_us.saturating_add(self.dat_us(day))
+        posix_us.saturating_add(self.dat_us(day_of(posix_us)))
     }
 
     /// The merge key of an observation's own time, if it carries one: a UTC stamp flagged as
@@ -154,13 +166,10 @@ impl Keys {
     /// instant it names keys.
     pub fn own(&mut self, obs: &Observation) -> Option<i64> {
         let mut device = |t: DeviceTime| match t.scale {
-            // Unflagged, the key of the instant is its POSIX µs plus the day's TAI − UTC:
-            // what [`utc_key_us`] computes, whose second of the day is the stamp's µs times
-            // 1e-6 and back, within 2e-5 µs of them, and rounded (tested).
-            TimeScale::Utc if !t.leap => {
-                let day = t.micros.div_euclid(DAY_US) + MJD_1970;
-                Some(t.micros.saturating_add(self.dat_us(day)))
-            }
+            // Unflagged, a POSIX µs count as a receive time is: the key is what
+            // [`utc_key_us`] computes, whose second of the day is the stamp's µs times 1e-6
+            // and back, within 2e-5 µs of them, and rounded (tested).
+            TimeScale::Utc if !t.leap => Some(self.receive(t.micros)),
             TimeScale::Utc => {
                 // A leap flag outside the first second of a day is malformed: key it
                 // unflagged (the clock model reports it).

@@ -286,13 +286,13 @@ fn read_on_worker<'scope>(
                 receive_us: e.receive_us,
                 input: settings.input(e.source, e.obs),
             };
-            // The first event is read here: its UTC day tells the EOP loader which rows to
-            // read (the key is TAI: 37 s do not matter to a margin of a year). Without one the
+            // The first event is read here: its day tells the EOP loader which rows to read
+            // (the key's day: 37 s do not matter to a margin of a year). Without one the
             // loader reads the whole file. Outside the loop: a test per event cost 5 M
             // instructions an hour (callgrind).
             let (mut lead, mut end) = match events.next_event() {
                 Ok(Some(e)) => {
-                    let _ = first.send(e.key_us.div_euclid(DAY_US) + MJD_1970);
+                    let _ = first.send(e.key_day());
                     (Some(e), None)
                 }
                 Ok(None) => (None, Some(Ok(()))),
@@ -342,10 +342,6 @@ fn read_on_worker<'scope>(
     ))
 }
 
-/// µs per day, and the MJD of 1970-01-01 (the merge key's epoch).
-const DAY_US: i64 = 86_400_000_000;
-const MJD_1970: i64 = 40_587;
-
 /// What the solver needs to read the whole EOP file when a window precedes the rows read
 /// (`pipeline::eop::covers`).
 struct Whole {
@@ -390,17 +386,16 @@ fn solve_on_worker<W: std::io::Write>(
                     .first_day()
                     .is_some_and(|d| !pipeline::eop::covers(whole.from, d))
                 {
-                    let r = match &full {
-                        Some(r) => r.clone(),
-                        None => full
-                            .insert(std::sync::Arc::new(pipeline::eop::load_with(
-                                whole.leaps.clone(),
-                                &whole.eop,
-                                &whole.refraction,
-                            )?))
-                            .clone(),
-                    };
-                    job = job.with_reducer(r);
+                    if full.is_none() {
+                        full = Some(std::sync::Arc::new(pipeline::eop::load_with(
+                            whole.leaps.clone(),
+                            &whole.eop,
+                            &whole.refraction,
+                        )?));
+                    }
+                    if let Some(r) = &full {
+                        job = job.with_reducer(std::sync::Arc::clone(r));
+                    }
                 }
                 if done_tx.send(job.solve()).is_err() {
                     break;
