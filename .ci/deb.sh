@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The Debian package against CONTRACT.md ("cargo deb -p starfix-daemon"): its contents and
+# The Debian package against docs/interface.md ("cargo deb -p starfix-daemon"): its contents and
 # control data, lintian, and (with --install, on a disposable machine as root: CI) a real
 # dpkg -i / dpkg -P that must create the user and the directories, copy the IERS files, and
 # neither enable nor start the service.
@@ -30,10 +30,10 @@ case "$(basename "$deb")" in
 starfix_*_"$(dpkg-deb -f "$deb" Architecture)".deb) ;;
 *) fail "file name $(basename "$deb") is not starfix_<version>_<arch>.deb" ;;
 esac
-echo "deb: contents and control as CONTRACT lists"
+echo "deb: contents and control as docs/interface.md lists"
 
 # lintian: errors fail; warnings are shown. Suppressed, with the reason:
-#   no-manual-page: the binaries document themselves with --help (CONTRACT), no man pages yet;
+#   no-manual-page: the binaries document themselves with --help (docs/interface.md), no man pages yet;
 #   initial-upload-closes-no-bugs / debian-changelog-file-missing: built from a cargo
 #     workspace, not a Debian source package with a changelog;
 #   bogus-mail-host: the project has no maintainer address yet (daemon/Cargo.toml

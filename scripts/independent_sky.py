@@ -10,7 +10,7 @@ Deterministic (no randomness; floats printed with repr(), which round-trips exac
 For every case: a rig at a known astronomical latitude, longitude and height (no deflection of
 the vertical, so ERFA's geodetic site is the plumb-line site), with body attitude
 C_b^n = Rz(azimuth) Ry(pitch) Rx(roll) (paper eq. 4, NED) and tracker mount
-C_s^b = Rz(yaw) Ry(pitch) Rx(roll) (CONTRACT [mount]). Per frame (a window at 5 Hz):
+C_s^b = Rz(yaw) Ry(pitch) Rx(roll) (docs/interface.md [mount]). Per frame (a window at 5 Hz):
 
 1. a symmetric grid of star directions in the sensor frame (tangent-plane grid, 3° spacing,
    within 10° of the boresight: the 20° field of view of starfix's Reducer) is mapped to

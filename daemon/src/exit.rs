@@ -1,4 +1,4 @@
-//! Exit codes (sysexits.h, as CONTRACT requires) and the mapping from errors to them: a
+//! Exit codes (sysexits.h, as docs/interface.md requires) and the mapping from errors to them: a
 //! [`ConfigError`] anywhere in the chain is exit 78.
 
 use std::process::ExitCode;

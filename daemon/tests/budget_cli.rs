@@ -1,5 +1,5 @@
 //! `starfix budget` end to end: the real binary on the paper's Table 1 rig must print the
-//! rows of Table 2 (CONTRACT JSON shape), and configuration errors must exit 78.
+//! rows of Table 2 (docs/interface.md JSON shape), and configuration errors must exit 78.
 
 use std::process::Command;
 

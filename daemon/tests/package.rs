@@ -1,5 +1,5 @@
 //! The Debian package's parts that can be checked without building it (`.ci/run` builds it,
-//! lists it against CONTRACT and installs it): the example rig it ships as
+//! lists it against docs/interface.md and installs it): the example rig it ships as
 //! /etc/starfix/rig.toml is accepted by `starfixd --check-config` once the operator has named
 //! the devices, and the maintainer scripts are valid POSIX shell.
 

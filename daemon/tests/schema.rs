@@ -183,7 +183,7 @@ fn every_emitted_object_validates_against_its_class_schema() {
     assert!(status["mqtt"].is_object(), "{status}");
 }
 
-/// CONTRACT's SESSION table as an object (two faces, a calibration).
+/// the interface's SESSION table as an object (two faces, a calibration).
 fn session() -> Value {
     json!({"class":"SESSION","seq":1,"time":"2026-03-20T21:30:00.000000Z",
         "start":"2026-03-20T21:00:00.000000Z","end":"2026-03-20T22:00:00.000000Z",

@@ -3,8 +3,7 @@
 
 mod service_common;
 
-#[path = "../../pipeline/tests/support/mod.rs"]
-mod recordings;
+use starfix_testkit as recordings;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -1,5 +1,5 @@
 //! The session's command-line surface (issue 11): `starfix budget --two-face` keeps the
-//! CONTRACT rows and adds what two faces buy; a bad `[calibration]` or `[session]` exits 78
+//! docs/interface.md rows and adds what two faces buy; a bad `[calibration]` or `[session]` exits 78
 //! naming the key, from `starfix solve`, `starfix session` and `starfixd --check-config`.
 
 use std::process::Command;

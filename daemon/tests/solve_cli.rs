@@ -1,6 +1,6 @@
 //! End to end: the real `starfix` binary solves a rig's recordings (NDJSON on stdout,
 //! exit 0), writes CSV and GeoJSON on request, and exits 78 naming the file and key on a
-//! configuration error (CONTRACT).
+//! configuration error (docs/interface.md).
 
 #[path = "solve_support.rs"]
 mod support;

@@ -1,11 +1,10 @@
-//! The pipeline's recording support (`pipeline/tests/support`), plus the real `starfix solve`
+//! The recording support (`starfix-testkit`), plus the real `starfix solve`
 //! binary, for the daemon's `solve_*` tests (included with `#[path]`).
 #![allow(dead_code)]
 
 use std::path::Path;
 
-#[path = "../../pipeline/tests/support/mod.rs"]
-mod recordings;
+use starfix_testkit as recordings;
 
 pub use recordings::*;
 

@@ -36,13 +36,13 @@ pub struct Row {
 }
 
 impl Row {
-    /// The CONTRACT name: a source name, or `all`.
+    /// The interface name: a source name, or `all`.
     pub fn name(&self) -> &'static str {
         self.source.map_or("all", |s| s.name())
     }
 }
 
-/// The analytic rows, in CONTRACT order (the six sources, then `all`).
+/// The analytic rows, in docs/interface.md order (the six sources, then `all`).
 pub fn analytic(rig: &Rig, spec: &ErrorSpec, avg: Averaging) -> Result<Vec<Row>, Error> {
     let p = covariance::propagate(rig, spec, avg)?;
     let row = |source, cov: &nalgebra::Matrix3<f64>| {

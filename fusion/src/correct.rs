@@ -2,7 +2,7 @@
 //! reported attitude the way a tracker sees them.
 //!
 //! A tracker fits the catalogue (ICRS) directions of the stars it identifies to where it sees
-//! them (CONTRACT): the apparent directions, displaced by aberration (observer velocity) and
+//! them (docs/interface.md): the apparent directions, displaced by aberration (observer velocity) and
 //! refraction. The reported `C_s^i` is therefore the true attitude turned by the best-fit
 //! rotation of that displacement field over the field of view. [`Reducer`] rebuilds that
 //! rotation: it pushes a uniform virtual star field (equal-area rings across the field of

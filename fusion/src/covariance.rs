@@ -35,7 +35,7 @@ pub const OMEGA_E: f64 = std::f64::consts::TAU * 1.002_737_811_911_354_5 / 86_40
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
-/// 1σ sensor specifications (CONTRACT `[errors]`).
+/// 1σ sensor specifications (docs/interface.md `[errors]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ErrorSpec {
     /// Tracker cross-boresight error σc, arcseconds, per frame.
@@ -117,7 +117,7 @@ pub enum Source {
 }
 
 impl Source {
-    /// Every source, in the CONTRACT's row order.
+    /// Every source, in the interface's row order.
     pub const ALL: [Source; 6] = [
         Source::Accelerometer,
         Source::Alignment,
@@ -127,7 +127,7 @@ impl Source {
         Source::Clock,
     ];
 
-    /// The CONTRACT name of the row.
+    /// The interface name of the row.
     pub fn name(&self) -> &'static str {
         match self {
             Source::Accelerometer => "accelerometer",

@@ -20,6 +20,7 @@ pub mod solver;
 pub mod starfield;
 pub mod tilt;
 pub mod time;
+pub mod units;
 
 pub use error::Error;
 pub use time::Utc;

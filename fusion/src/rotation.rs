@@ -1,7 +1,7 @@
 //! Rotations: single-axis matrices, the so(3) exponential and logarithm, z-y-x Euler angles,
 //! scalar-first Hamilton quaternions, and validation of untrusted input.
 //!
-//! Convention throughout (paper §1, CONTRACT): `C_x^y` maps vectors expressed in frame x into
+//! Convention throughout (paper §1, docs/interface.md): `C_x^y` maps vectors expressed in frame x into
 //! frame y. A quaternion `q = (w, x, y, z)` read from a tracker builds, with the Hamilton
 //! formula, the matrix `C_s^i`.
 
@@ -92,7 +92,7 @@ pub fn exp_quat(v: &Vector3<f64>) -> UnitQuaternion<f64> {
 
 /// z-y-x Euler angles `(roll, pitch, yaw)`, radians: the rotation `Rz(yaw) Ry(pitch) Rx(roll)`.
 ///
-/// This is the CONTRACT's `[mount]` convention (`C_s^b = Rz(yaw) Ry(pitch) Rx(roll)`) and the
+/// This is the interface's `[mount]` convention (`C_s^b = Rz(yaw) Ry(pitch) Rx(roll)`) and the
 /// paper's `C_b^n = Rz(ψb) Ry(θb) Rx(φb)` (equation 4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EulerZyx {

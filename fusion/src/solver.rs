@@ -8,7 +8,7 @@
 //! ```
 //!
 //! whose z-y-z angles are the astronomical longitude λ, latitude φ and the azimuth ψb of the
-//! body +x axis. The mount is `C_s^b = Rz(yaw) Ry(pitch) Rx(roll)` (CONTRACT `[mount]`).
+//! body +x axis. The mount is `C_s^b = Rz(yaw) Ry(pitch) Rx(roll)` (docs/interface.md `[mount]`).
 
 use std::f64::consts::{FRAC_PI_2, TAU};
 
@@ -18,7 +18,7 @@ use crate::rotation::{self, EulerZyx};
 use crate::tilt::Tilt;
 use crate::Error;
 
-/// The nominal tracker mount: `C_s^b`, from the CONTRACT's z-y-x Euler angles.
+/// The nominal tracker mount: `C_s^b`, from the interface's z-y-x Euler angles.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mount {
     /// `C_s^b`: tracker frame to body frame.

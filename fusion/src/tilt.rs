@@ -1,4 +1,4 @@
-//! Inclinometer tilt: the two CONTRACT conventions, exact conversion between them, and the
+//! Inclinometer tilt: the two docs/interface.md conventions, exact conversion between them, and the
 //! window average.
 //!
 //! With NED-style body axes at rest the specific force is `A^b = −C_n^b g^n`,
@@ -19,7 +19,7 @@ use nalgebra::Vector3;
 
 use crate::Error;
 
-/// Which pair of angles an inclinometer sends (CONTRACT `angles = "slopes" | "euler"`).
+/// Which pair of angles an inclinometer sends (docs/interface.md `angles = "slopes" | "euler"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Convention {
     /// Per-axis slopes to the horizontal (the CiA 410 and J1939 default).
@@ -38,7 +38,7 @@ pub struct Tilt {
     pub pitch: f64,
 }
 
-/// Per-axis slopes of body x and y to the horizontal (CONTRACT), radians.
+/// Per-axis slopes of body x and y to the horizontal (docs/interface.md), radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Slopes {
     /// `asin(Ax/|A|)`, positive when +x points above the horizon.

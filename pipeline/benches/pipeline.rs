@@ -16,8 +16,7 @@
 //! the clock model ~3; the merge ~3 (its events are cache-cold by then); the rest of
 //! `handle_observation` ~4, mostly `fusion::tilt`'s trigonometry.
 
-#[path = "../tests/support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use pipeline::config::Config;

@@ -7,8 +7,7 @@
 //! DIR gets `rig.toml` and `rec/` (as the solve tests write them); `starfix solve --config
 //! DIR/rig.toml` then gives 60 windows per hour.
 
-#[path = "../tests/support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -117,7 +117,7 @@ impl ProtocolOptionError {
 /// decoders pass the angles through as sent).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AngleConvention {
-    /// Slopes of the body x and y axes (CONTRACT; the default).
+    /// Slopes of the body x and y axes (docs/interface.md; the default).
     #[default]
     Slopes,
     /// The paper's roll φb and pitch θb, equation (5).

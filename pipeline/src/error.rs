@@ -1,5 +1,5 @@
 //! The error every configuration problem becomes: it names the file, the key and what is
-//! wrong, and the binaries map it to exit 78 (EX_CONFIG, as CONTRACT requires).
+//! wrong, and the binaries map it to exit 78 (EX_CONFIG, as docs/interface.md requires).
 
 /// An error that names a configuration file, a key and what is wrong with it.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

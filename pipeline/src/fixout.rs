@@ -1,7 +1,7 @@
 //! What the pipeline publishes: the `FIX` and `WINDOW` (discarded window) JSON objects, and
 //! writers for NDJSON, CSV and GeoJSON.
 //!
-//! The CONTRACT fields of a FIX come first and keep their names and meaning; everything
+//! The interface fields of a FIX come first and keep their names and meaning; everything
 //! after them is added for the surveyor (per-source counts, rejections and why, empirical
 //! against model scatter, corrections applied, EOP age, clock, flags). Units are in the
 //! field names; every σ is 1σ.
@@ -91,7 +91,7 @@ pub struct Calibration {
     pub sigma_arcsec: [f64; 2],
 }
 
-/// A published fix (CONTRACT fields first).
+/// A published fix (docs/interface.md fields first).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Fix {
     /// `"FIX"`.
@@ -201,7 +201,7 @@ pub struct SessionFace {
     pub residual_m: [f64; 2],
 }
 
-/// A session: the windows of one station combined across faces (CONTRACT fields first).
+/// A session: the windows of one station combined across faces (docs/interface.md fields first).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Session {
     /// `"SESSION"`.

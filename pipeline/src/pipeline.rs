@@ -753,7 +753,7 @@ impl WindowJob {
         if let Some(detail) = &self.expired {
             return self.discard("eop-expired", detail.clone());
         }
-        // The calibration is removed from every tilt sample before the solve (CONTRACT
+        // The calibration is removed from every tilt sample before the solve (docs/interface.md
         // `[calibration]`); the session's design (`fusion::session`) uses the same definition.
         // Without one the samples are solved as they are (not copied: a window holds a
         // thousand); a calibrated sample's force is that of its calibrated tilt.

@@ -1,6 +1,6 @@
 //! Reading `replay` recordings into time-ordered observations.
 //!
-//! Three kinds of file (CONTRACT; `protocols::stamped`, `protocols::candump`):
+//! Three kinds of file (docs/interface.md; `protocols::stamped`, `protocols::candump`):
 //! - a **raw serial capture** (the bytes as `cat /dev/ttyUSB0` keeps them): no receive
 //!   times, frames are placed by their own time stamps;
 //! - a **stamped serial recording** (`# starfix-stamped v1 …`, one `(secs.micros) HEX` read

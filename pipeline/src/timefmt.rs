@@ -1,5 +1,5 @@
 //! ISO-8601 UTC text of device times and time marks: `2024-06-15T13:45:30.250000Z`, always
-//! microseconds and `Z` (CONTRACT), a positive leap second as `23:59:60.xxxxxx`.
+//! microseconds and `Z` (docs/interface.md), a positive leap second as `23:59:60.xxxxxx`.
 
 use protocols::{DeviceTime, TimeMark, TimeScale};
 

@@ -3,8 +3,7 @@
 //! opened after a reload use the new one; a table about to end flags fixes `eop-expiring`, a
 //! table that has ended yields a WINDOW saying so instead of a fix.
 
-#[path = "support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use std::sync::Arc;
 

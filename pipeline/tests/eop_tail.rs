@@ -3,8 +3,7 @@
 //! cannot be sought is read whole, and a window before the rows read is solved with the
 //! whole file (`covers`, `WindowJob::with_reducer`: what the solver thread does).
 
-#[path = "support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use std::sync::Arc;
 

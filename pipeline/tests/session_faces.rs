@@ -6,8 +6,7 @@
 //! recordings (white noise is the Monte Carlo's job, fusion::budget), Bennett refraction,
 //! Sagitta + J1939 SSI2 + NMEA, the faces 30 s apart with the tracker silent while it turns.
 
-#[path = "support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use fusion::correct::Refraction;
 use serde_json::Value;

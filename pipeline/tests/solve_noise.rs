@@ -15,8 +15,7 @@
 //! while a σ understated by 25 % fails with probability > 97 %. The seed is `Rig`'s
 //! default (1), fixed before looking at the result.
 
-#[path = "support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use fusion::correct::Refraction;
 use fusion::covariance::EARTH_RADIUS_M;

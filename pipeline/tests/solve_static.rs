@@ -3,8 +3,7 @@
 //! 30° off the zenith (issue 4). Faults in the tracker stream leave the fix unchanged and
 //! the misidentified star fields are reported as rejected.
 
-#[path = "support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use fusion::correct::Refraction;
 use support::*;

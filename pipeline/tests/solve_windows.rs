@@ -2,8 +2,7 @@
 //! duration; the partial window at the end of a recording is published only when it meets
 //! the minimum, and flagged.
 
-#[path = "support/mod.rs"]
-mod support;
+use starfix_testkit as support;
 
 use fusion::correct::Refraction;
 use support::*;

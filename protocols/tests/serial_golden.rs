@@ -47,7 +47,7 @@ fn check_capture(rel: &str, bytes: &[u8]) {
 
 // ---------------------------------------------------------------------------------- Sagitta
 
-/// CONTRACT.md "Sagitta frame", every offset written out by hand.
+/// docs/interface.md "Sagitta frame", every offset written out by hand.
 fn sagitta_hand_frame() -> Vec<u8> {
     let mut b = vec![0u8; 87];
     b[0] = 0x21; // address

@@ -293,7 +293,7 @@ fn toml_str(s: &str) -> String {
     toml::Value::String(s.to_string()).to_string()
 }
 
-/// The `rig.toml` of a scenario: CONTRACT keys, relative replay paths.
+/// The `rig.toml` of a scenario: docs/interface.md keys, relative replay paths.
 fn rig_toml(sc: &Scenario, eop: &str, sensors: &[SensorTruth], keys: &[toml::Table]) -> String {
     let e = &sc.errors;
     let mut t = String::new();
@@ -324,7 +324,7 @@ fn rig_toml(sc: &Scenario, eop: &str, sensors: &[SensorTruth], keys: &[toml::Tab
             let _ = writeln!(
                 t,
                 "\n[errors]\n# The scenario's error model. An accelerometer bias (accel_bias_ug = {:?}) \
-                 has no CONTRACT key: accel_ug is the white part.\n\
+                 has no configuration key: accel_ug is the white part.\n\
                  tracker_cross_arcsec = {:?}\ntracker_roll_arcsec = {:?}\naccel_ug = {:?}\n\
                  alignment_deg = {:?}\ngravity_ug = {:?}\nclock_s = {:?}",
                 e.accel_bias_ug,

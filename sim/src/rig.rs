@@ -34,7 +34,7 @@ pub fn c_n_e(lat: f64, lon: f64) -> Matrix3<f64> {
     rz(lon) * ry(-lat - std::f64::consts::FRAC_PI_2)
 }
 
-/// Rz(ψ) Ry(θ) Rx(φ), radians (paper eq. 4; CONTRACT `[mount]`).
+/// Rz(ψ) Ry(θ) Rx(φ), radians (paper eq. 4; docs/interface.md `[mount]`).
 pub fn zyx(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
     rz(yaw) * ry(pitch) * rx(roll)
 }

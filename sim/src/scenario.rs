@@ -29,7 +29,7 @@ pub struct Scenario {
     /// The rig's attitude relative to the local plumb-line frame.
     #[serde(default)]
     pub attitude: AttitudeSpec,
-    /// Nominal tracker mount (CONTRACT `[mount]`).
+    /// Nominal tracker mount (docs/interface.md `[mount]`).
     #[serde(default = "default_mount")]
     pub mount: MountSpec,
     /// The atmosphere refraction is computed in.
@@ -90,7 +90,7 @@ pub struct AttitudeSpec {
     pub azimuth_deg: f64,
 }
 
-/// The nominal tracker mount, C_s^b = Rz(yaw) Ry(pitch) Rx(roll) (CONTRACT `[mount]`).
+/// The nominal tracker mount, C_s^b = Rz(yaw) Ry(pitch) Rx(roll) (docs/interface.md `[mount]`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MountSpec {
@@ -254,7 +254,7 @@ fn default_period() -> f64 {
     2.0
 }
 
-/// The role of a sensor (CONTRACT `role`).
+/// The role of a sensor (docs/interface.md `role`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Role {
@@ -273,7 +273,7 @@ pub struct SensorSpec {
     pub name: String,
     /// What it measures.
     pub role: Role,
-    /// Protocol key (CONTRACT protocol table plus `native`, `native-can`, `nivel`, `jewell`).
+    /// Protocol key (docs/interface.md protocol table plus `native`, `native-can`, `nivel`, `jewell`).
     pub protocol: String,
     /// Output rate, Hz.
     pub rate_hz: f64,

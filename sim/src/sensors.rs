@@ -12,11 +12,11 @@ use crate::scenario::{Role, Scenario, SensorSpec};
 pub trait Sky: Send + Sync {
     /// The attitude C_s^i a tracker reports at UTC `t_us` (POSIX µs) for a true sensor
     /// attitude C_s^e: stars in the field of view, aberration and refraction forward, Wahba
-    /// fit against catalogue directions (CONTRACT: the report is uncorrected).
+    /// fit against catalogue directions (docs/interface.md: the report is uncorrected).
     fn tracker_report(&self, t_us: i64, c_s_e: &Matrix3<f64>) -> anyhow::Result<Matrix3<f64>>;
 }
 
-/// The angle convention of an inclinometer (CONTRACT `angles`).
+/// The angle convention of an inclinometer (docs/interface.md `angles`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Angles {
     /// First `asin(Ax/|A|)`, second `asin(−Ay/|A|)`.

@@ -57,7 +57,7 @@ impl Protocol {
         "canopen-time",
     ];
 
-    /// The protocol of a CONTRACT protocol key.
+    /// The protocol of a docs/interface.md protocol key.
     pub fn parse(key: &str) -> Option<Protocol> {
         Some(match key {
             "sagitta" => Protocol::Sagitta,

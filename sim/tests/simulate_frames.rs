@@ -245,7 +245,7 @@ angles = "euler"
         .filter_map(|r| r.frame.data().and_then(|(id, d)| dec.handle(id, d)))
         .map(|s| s.angles_deg)
         .collect();
-    // Euler pair as sent: first the roll, second the pitch (CONTRACT).
+    // Euler pair as sent: first the roll, second the pitch (docs/interface.md).
     assert!((angles[0][0] + 4.0).abs() < 1e-5 && (angles[0][1] - 6.0).abs() < 1e-5);
     let w = worst_error(
         &rec,

@@ -57,7 +57,7 @@ struct TwoFaceDto {
     mc_nees: Option<f64>,
 }
 
-/// A row as printed (CONTRACT: `source`, `sigma_n_m`, `sigma_e_m`, and the `mc_` pair only
+/// A row as printed (docs/interface.md: `source`, `sigma_n_m`, `sigma_e_m`, and the `mc_` pair only
 /// with `--monte-carlo`).
 #[derive(Debug, Serialize)]
 struct RowDto {

@@ -528,7 +528,7 @@ mod tests {
         s.apply(r#"{"class":"SOURCE","name":"tracker","role":"tracker","state":"down","fps":0.0,"errors":3,"last_seen":null}"#);
         let out = screen(&s);
         assert!(!out.contains("disconnected"), "{out}");
-        // 8 decimals (CONTRACT asks for at least 6).
+        // 8 decimals (docs/interface.md asks for at least 6).
         assert!(
             out.contains("52.50001230°") && out.contains("13.40000000°"),
             "{out}"

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
-/// The request that starts the stream (gpsd's, as CONTRACT's service answers it).
+/// The request that starts the stream (gpsd's, as the interface's service answers it).
 pub const WATCH: &str = "?WATCH={\"enable\":true,\"json\":true};\n";
 
 /// Where starfixd serves: `--connect HOST:PORT` (default 127.0.0.1:2949) or `--unix PATH`.

@@ -52,7 +52,7 @@ impl Event {
     }
 }
 
-/// ISO-8601 UTC with microseconds and `Z` (CONTRACT's time format) of a system time.
+/// ISO-8601 UTC with microseconds and `Z` (the interface's time format) of a system time.
 pub fn iso_utc(t: SystemTime) -> String {
     let micros: i64 = match t.duration_since(UNIX_EPOCH) {
         Ok(d) => i64::try_from(d.as_micros()).unwrap_or(i64::MAX),

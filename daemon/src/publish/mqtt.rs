@@ -5,7 +5,7 @@
 //!                                         ▲  head advances on PUBACK (QoS 1)
 //! ```
 //!
-//! Topics under `topic_prefix` (CONTRACT): `fix`, `session`, `window` by the object's
+//! Topics under `topic_prefix` (docs/interface.md): `fix`, `session`, `window` by the object's
 //! `class` (QoS as configured, not retained); `status` (retained, every status interval and
 //! on connect); `online` (retained `true` on connect, `false` on a clean stop and as the
 //! broker's will when starfixd dies).

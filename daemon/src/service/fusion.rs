@@ -84,7 +84,7 @@ pub const CONTROL_CAPACITY: usize = 16;
 pub enum Output {
     /// A FIX object and a one-line summary for `systemctl status`.
     Fix {
-        /// The FIX object as one JSON line (CONTRACT fields first, in the pipeline's order).
+        /// The FIX object as one JSON line (docs/interface.md fields first, in the pipeline's order).
         line: String,
         /// e.g. `fix 12: 52.1234567 N 13.1234567 E az 123.4567°`.
         summary: String,

@@ -1,4 +1,4 @@
-//! The rig configuration (TOML): the CONTRACT keys, parsed and validated.
+//! The rig configuration (TOML): the interface keys, parsed and validated.
 //!
 //! [`Config::load`] parses every section that is present and checks each value; a command
 //! then asks for the sections it needs ([`Config::for_solve`], [`Config::for_service`],

@@ -228,7 +228,7 @@ fn mqtt_section_parses_and_names_its_errors() {
         ))
         .map(|c| c.publish.and_then(|p| p.mqtt))
     };
-    // CONTRACT's example, relative paths resolved against the file's directory.
+    // the interface's example, relative paths resolved against the file's directory.
     let m = mqtt(
         "url = \"mqtt://127.0.0.1:1883\"\nclient_id = \"starfix-rig01\"\n\
          topic_prefix = \"starfix/rig01\"\nqos = 1\nusername = \"rig01\"\n\

@@ -2,7 +2,7 @@
 //! 6 bytes, a u32 little-endian whose low 28 bits are milliseconds after midnight, then a
 //! u16 little-endian count of days since 1984-01-01.
 //!
-//! Worked frame (canopen-rs `src/time.rs`, via `/work/shared/notes/protocol-facts.md`):
+//! Worked frame (canopen-rs `src/time.rs`; docs/protocols/can.md):
 //! `0x100 [00 2E 93 02 12 39]` = 2024-01-01 12:00:00.000.
 
 mod decode;

@@ -2,7 +2,7 @@
 //! 0x180 + node id, either a 16-bit pair (4 bytes; objects 0x6010/0x6020) or a 32-bit pair
 //! (8 bytes; 0x6110/0x6120), each times the configured resolution (object 0x6000).
 //!
-//! Worked frame (`/work/shared/notes/protocol-facts.md`, from vendor manuals): node 0x10,
+//! Worked frame (docs/protocols/can.md, from vendor manuals): node 0x10,
 //! resolution 0.01° → `0x190 [D2 04 0C FE]` = +12.34°, −5.00°.
 
 mod decode;

@@ -68,7 +68,7 @@ fn u16le(b: &[u8]) -> u32 {
     u32::from(b[0]) | u32::from(b[1]) << 8
 }
 
-/// SSI2 scaling (CONTRACT): 1/32768 °/bit, offset −250°.
+/// SSI2 scaling (docs/interface.md): 1/32768 °/bit, offset −250°.
 pub(crate) fn ssi2_deg(raw: u32) -> f64 {
     f64::from(raw) / 32768.0 - 250.0
 }

@@ -1,4 +1,4 @@
-//! The Sagitta solution telemetry frame (id 0x18), byte for byte as CONTRACT.md lays it out.
+//! The Sagitta solution telemetry frame (id 0x18), byte for byte as docs/interface.md lays it out.
 
 use crate::{Attitude, DeviceTime, Observation, TimeScale};
 
@@ -188,7 +188,7 @@ impl Solution {
         b
     }
 
-    /// The exposure time as a device time (POSIX UTC, CONTRACT "Tracker time"); `None` when
+    /// The exposure time as a device time (POSIX UTC, docs/interface.md "Tracker time"); `None` when
     /// the u64 exceeds i64 microseconds (year 294 247).
     pub fn time(&self) -> Option<DeviceTime> {
         Some(DeviceTime {

@@ -1,6 +1,6 @@
 //! Arcsec Sagitta star tracker: SLIP-framed telemetry, solution telemetry id 0x18.
 //!
-//! Layout in CONTRACT.md ("Sagitta frame"); sources: ut-issl/c2a-aobc
+//! Layout in docs/interface.md ("Sagitta frame"); sources: ut-issl/c2a-aobc
 //! `src/src_user/Drivers/Aocs/sagitta.{c,h}` (flight driver after the vendor's interface
 //! control document v1.2). The XXH32 (seed 1425) covers every byte from the address up to the
 //! hash itself, i.e. bytes 0..=82 of the solution frame.

@@ -1,5 +1,6 @@
-//! Shared by the pipeline's `solve_*` tests and the daemon's (which include it with `#[path]`
-//! and add the real binary): writes the recordings of a
+//! What starfix's tests, benches and examples share (never shipped: `publish = false`).
+//!
+//! Writes the recordings of a
 //! static rig — Sagitta raw serial capture, J1939 SSI2 candump log, NMEA ZDA stamped serial
 //! recording — with the tracker attitudes from the star-level forward model
 //! (`fusion::starfield::tracker_report`), and the rig.toml that reads them.
@@ -51,7 +52,7 @@ pub struct Rig {
     pub lat_deg: f64,
     pub lon_deg: f64,
     pub azimuth_deg: f64,
-    /// Slopes of body x and y (CONTRACT convention), degrees — keep them on the SSI2 grid.
+    /// Slopes of body x and y (docs/interface.md convention), degrees — keep them on the SSI2 grid.
     pub slopes_deg: [f64; 2],
     /// `[mount]` roll, pitch, yaw, degrees.
     pub mount_deg: [f64; 3],
@@ -431,9 +432,12 @@ pub fn campaign(hours: usize, dir: &Path) -> PathBuf {
 
 /// A fresh scratch directory under the target dir.
 pub fn scratch(name: &str) -> PathBuf {
-    // Set for tests and benches; the campaign example (no such variable) uses the system's.
-    let base = option_env!("CARGO_TARGET_TMPDIR")
-        .map_or_else(std::env::temp_dir, PathBuf::from)
+    // Beside the running test binary (target/<profile>/deps/..): each checkout and target
+    // directory has its own, so two checkouts testing at once never share a scratch file.
+    let base = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent()?.parent().map(|d| d.join("scratch")))
+        .unwrap_or_else(std::env::temp_dir)
         .join(name);
     let _ = std::fs::remove_dir_all(&base);
     std::fs::create_dir_all(&base).expect("mkdir");
