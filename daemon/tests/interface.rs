@@ -308,7 +308,8 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 
 #[test]
 fn every_configuration_key_the_parser_reads_is_documented() {
-    let words = code_words(&interface());
+    let doc = interface();
+    let words = code_words(&doc);
     let mut files = Vec::new();
     rust_files(&root().join("pipeline/src/config"), &mut files);
     assert!(!files.is_empty(), "no configuration parser found");
@@ -326,7 +327,7 @@ fn every_configuration_key_the_parser_reads_is_documented() {
         .map(|k| format!("configuration key `{k}`"))
         .collect();
     for (protocol, _) in pipeline::config::PROTOCOLS {
-        if !words.contains(*protocol) {
+        if !doc.contains(&format!("`{protocol}`")) {
             missing.push(format!("protocol `{protocol}`"));
         }
         for k in pipeline::decoders::keys_of(protocol).expect("a known protocol") {
