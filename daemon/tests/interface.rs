@@ -27,10 +27,21 @@ fn interface() -> String {
 }
 
 /// Every identifier-like word inside a backtick span of `text` (`` `[publish.mqtt]` `` gives
-/// `publish` and `mqtt`; `` `"always"` `` gives `always`).
+/// `publish` and `mqtt`; `` `"always"` `` gives `always`). Fenced blocks do not count: a key
+/// that only the example shows is not documented.
 fn code_words(text: &str) -> BTreeSet<String> {
+    let mut prose = String::new();
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+        } else if !fenced {
+            prose.push_str(line);
+            prose.push('\n');
+        }
+    }
     let mut out = BTreeSet::new();
-    for (i, span) in text.split('`').enumerate() {
+    for (i, span) in prose.split('`').enumerate() {
         if i % 2 == 1 {
             for w in span.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')) {
                 if !w.is_empty() {
@@ -318,7 +329,14 @@ fn every_configuration_key_the_parser_reads_is_documented() {
         keys.extend(key_literals(&std::fs::read_to_string(f).expect("read")));
     }
     // The scan must see the parser (or it would pass on nothing).
-    for k in ["eop", "mount", "frames", "tracker_cross_arcsec", "topic_prefix", "replay"] {
+    for k in [
+        "eop",
+        "mount",
+        "frames",
+        "tracker_cross_arcsec",
+        "topic_prefix",
+        "replay",
+    ] {
         assert!(keys.contains(k), "the key scan missed `{k}`: {keys:?}");
     }
     let mut missing: Vec<String> = keys
@@ -362,7 +380,10 @@ fn the_example_configurations_parse() {
             (None, _) => {}
         }
     }
-    assert!(!blocks.is_empty(), "docs/interface.md has no ```toml example");
+    assert!(
+        !blocks.is_empty(),
+        "docs/interface.md has no ```toml example"
+    );
     for b in &blocks {
         if let Err(e) = pipeline::config::Config::parse(b, "docs/interface.md", Path::new("/rig")) {
             panic!("a ```toml example of docs/interface.md does not parse: {e}\n{b}");
@@ -444,7 +465,10 @@ fn every_cited_section_exists() {
             }
         }
     }
-    assert!(found >= 3, "found only {found} citations of docs/interface.md");
+    assert!(
+        found >= 3,
+        "found only {found} citations of docs/interface.md"
+    );
     assert!(
         missing.is_empty(),
         "no such heading in docs/interface.md:\n{}",
