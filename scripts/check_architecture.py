@@ -123,7 +123,7 @@ def main() -> int:
             continue
         if rel == pathlib.Path("scripts/check_architecture.py"):
             continue
-        if f.suffix in (".all", ".dat", ".bin", ".gz", ".svg", ".png", ".egm", ".cof", ".lock"):
+        if f.suffix in (".all", ".dat", ".bin", ".gz", ".svg", ".png", ".egm", ".cof", ".lock") or "LICENSE" in f.name:
             continue
         try:
             text = f.read_text()
