@@ -29,7 +29,14 @@ use protocols::{
     CanDecoder, DecodeStats, Decoder, Observation,
 };
 
-use crate::config::Transport;
+/// Whether a protocol runs over a byte stream or over CAN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Transport {
+    /// A serial port (or a raw / stamped capture of one).
+    Serial,
+    /// A CAN bus (or a `candump -l` log).
+    Can,
+}
 
 /// Every protocol key the factory builds, with its transport.
 pub const PROTOCOLS: &[(&str, Transport)] = &[

@@ -266,11 +266,6 @@ pub fn posix_mjd(micros: i64) -> f64 {
     MJD_UNIX_EPOCH as f64 + micros as f64 / 86_400e6
 }
 
-/// Default of `[eop] warn_days`: days left below which fixes are flagged `eop-expiring` and
-/// the service warns. IERS Bulletin A predicts a year ahead and is issued weekly, so a table
-/// with 30 days left has missed weeks of updates: time to fetch one, well before it runs out.
-pub const WARN_DAYS_DEFAULT: f64 = 30.0;
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -302,7 +297,7 @@ mod tests {
         let eop = Eop {
             file: finals.clone(),
             leap_seconds: None,
-            warn_days: WARN_DAYS_DEFAULT,
+            warn_days: crate::config::WARN_DAYS_DEFAULT,
         };
         let e = load(&eop, &Refraction::default()).unwrap_err();
         assert_eq!((e.line, e.key), (Some(3), "eop.file"), "{e}");

@@ -145,7 +145,7 @@ impl Settings {
             eop_warn_days: c
                 .eop
                 .as_ref()
-                .map_or(crate::eop::WARN_DAYS_DEFAULT, |e| e.warn_days),
+                .map_or(config::WARN_DAYS_DEFAULT, |e| e.warn_days),
             session: c.session.clone(),
             calibration: c.calibration,
         }

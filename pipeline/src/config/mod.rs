@@ -29,6 +29,7 @@ use std::path::{Path, PathBuf};
 
 use toml::Table;
 
+use crate::decoders::Transport;
 use crate::ConfigError;
 use reader::{clean, Reader};
 
@@ -37,7 +38,7 @@ pub use publish::{
 };
 pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
-    WindowLength,
+    WindowLength, WARN_DAYS_DEFAULT,
 };
 pub use session::{Calibration, Session};
 pub use source::{
@@ -60,15 +61,6 @@ pub const PROTOCOLS: &[(&str, Transport)] = &[
     ("j1939-time", Transport::Can),
     ("canopen-time", Transport::Can),
 ];
-
-/// Whether a protocol runs over a byte stream or over CAN.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Transport {
-    /// A serial port (or a raw / stamped capture of one).
-    Serial,
-    /// A CAN bus (or a `candump -l` log).
-    Can,
-}
 
 /// The transport of a protocol key, `None` when the protocol is unknown.
 pub fn transport_of(protocol: &str) -> Option<Transport> {

@@ -18,9 +18,14 @@ pub struct Eop {
     pub leap_seconds: Option<PathBuf>,
     /// `warn_days`: below this many days left in the table, fixes are flagged
     /// `eop-expiring` and the service warns once a day (default
-    /// [`crate::eop::WARN_DAYS_DEFAULT`]).
+    /// [`WARN_DAYS_DEFAULT`]).
     pub warn_days: f64,
 }
+
+/// Default of `[eop] warn_days`: days left below which fixes are flagged `eop-expiring` and
+/// the service warns. IERS Bulletin A predicts a year ahead and is issued weekly, so a table
+/// with 30 days left has missed weeks of updates: time to fetch one, well before it runs out.
+pub const WARN_DAYS_DEFAULT: f64 = 30.0;
 
 /// `[mount]`: nominal tracker-to-body rotation, `C_s^b = Rz(yaw) Ry(pitch) Rx(roll)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -186,7 +191,7 @@ pub(super) fn parse_eop(file: &str, t: Table, dir: &Path) -> Result<Eop, ConfigE
         .path("file", dir)?
         .ok_or_else(|| r.err("file", "missing (required)"))?;
     let leap = r.path("leap_seconds", dir)?;
-    let warn_days = r.f64_in("warn_days", crate::eop::WARN_DAYS_DEFAULT, 0.0, 3660.0)?;
+    let warn_days = r.f64_in("warn_days", WARN_DAYS_DEFAULT, 0.0, 3660.0)?;
     r.finish()?;
     let leap_seconds = leap.or_else(|| {
         let beside = f.with_file_name("Leap_Second.dat");

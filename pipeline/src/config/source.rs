@@ -7,7 +7,8 @@ use serde::Deserialize;
 use toml::Table;
 
 use super::reader::{resolve, Reader};
-use super::{transport_of, Transport, PROTOCOLS};
+use super::{transport_of, PROTOCOLS};
+use crate::decoders::Transport;
 use crate::ConfigError;
 
 /// What a source contributes.
