@@ -40,8 +40,8 @@ const MIN_RATE_SPREAD_S2: f64 = 75.0;
 /// lasting change, not noise; at 5 Hz device frames it is 1 s.
 const STEP_POINTS: usize = 5;
 
-/// Microseconds from TAI to GPS time (GPS = TAI − 19 s).
-const GPS_MINUS_TAI_US: i64 = -19_000_000;
+/// Microseconds from TAI to GPS time (GPS = TAI − 19 s), for every count of GPS stamps.
+pub const GPS_MINUS_TAI_US: i64 = -19_000_000;
 
 /// How a frame's time was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -539,6 +539,55 @@ impl SourceDecoder {
     }
 }
 
+/// A protocol decoder as its readers drive it: bytes or CAN frames in, observations out,
+/// and its counters. Implemented by [`SourceDecoder`] and by stand-ins in tests; the
+/// recording reader ([`crate::recording::SourceStream`]) and the service's live sources take
+/// any `Decode` (add `Send` where a decoder crosses threads).
+pub trait Decode {
+    /// Serial bytes in; every observation now complete, in order.
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
+    /// One CAN frame in; its observation, if it yields one.
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation>;
+    /// The counters so far.
+    fn stats(&self) -> DecodeStats;
+}
+
+impl Decode for SourceDecoder {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        SourceDecoder::feed(self, bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        SourceDecoder::handle_can(self, id, data)
+    }
+    fn stats(&self) -> DecodeStats {
+        SourceDecoder::stats(self)
+    }
+}
+
+impl<D: Decode + ?Sized> Decode for &mut D {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        (**self).feed(bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        (**self).handle_can(id, data)
+    }
+    fn stats(&self) -> DecodeStats {
+        (**self).stats()
+    }
+}
+
+impl<D: Decode + ?Sized> Decode for Box<D> {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        (**self).feed(bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        (**self).handle_can(id, data)
+    }
+    fn stats(&self) -> DecodeStats {
+        (**self).stats()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

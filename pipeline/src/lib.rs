@@ -45,12 +45,16 @@ pub mod decoders;
 pub mod eop;
 mod error;
 pub mod fixout;
+mod job;
 mod pipeline;
 pub mod recording;
 pub mod session;
+mod settings;
 pub mod solve;
 pub mod timefmt;
 pub mod window;
 
 pub use error::ConfigError;
-pub use pipeline::{Counters, Input, Pipeline, Settings, SourceSpec, WindowDone, WindowJob};
+pub use job::{WindowDone, WindowJob};
+pub use pipeline::{Counters, Pipeline};
+pub use settings::{Input, Settings, SourceSpec};

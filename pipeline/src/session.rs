@@ -24,20 +24,19 @@ use fusion::covariance::{Inconsistency, EARTH_RADIUS_M};
 use fusion::session::{self, Adjustment, Mode};
 use fusion::solver::{wrap_pi, Mount, Solution};
 use fusion::tilt::Tilt;
+use fusion::units::ARCSEC;
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::config;
 use crate::fixout::{Calibration, Fix, Session as SessionObject, SessionFace};
 
-const ARCSEC: f64 = std::f64::consts::PI / 648_000.0;
-
 /// Windows a face keeps: two hours of 30 s windows. Their white-noise part of the session
 /// σ is then σ_window/√240 (29 m → 1.9 m for the Table 1 tracker and inclinometer), far
 /// below the level-frame part that no number of windows averages away (gravity and clock,
 /// ~300 m with the Table 1 defaults). Every FIX re-adjusts them on the service's I/O
-/// thread (two faces re-solve each one), and their buffers grew the heap without end
-/// (issue 14's soak).
+/// thread (two faces re-solve each one), and unbounded, their buffers grow the heap
+/// without end.
 pub const MAX_WINDOWS_PER_FACE: usize = 240;
 
 /// What a session takes from a FIX (the same fields live and in a fix log).

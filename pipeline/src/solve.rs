@@ -10,11 +10,10 @@ use fusion::fix::{self, FixConfig};
 use fusion::karcher;
 use fusion::rotation::log_quat;
 use fusion::tilt::Sensed;
+use fusion::units::ARCSEC;
 use nalgebra::Vector3;
 
 use crate::window::{trend, Frame, Sample, Trend};
-
-const AS2R: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
 /// What the solve of a window yields.
 #[derive(Debug, Clone)]
@@ -91,5 +90,5 @@ pub fn solve(
 
 /// Arcseconds of radians.
 pub fn arcsec(rad: f64) -> f64 {
-    rad / AS2R
+    rad / ARCSEC
 }

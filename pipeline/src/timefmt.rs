@@ -31,6 +31,19 @@ pub fn iso_posix_micros(micros: i64, leap: bool) -> String {
     format(i64::from(y), u32::from(m), u32::from(d), of_day)
 }
 
+/// A UTC instant (fusion's day and second of day) as ISO-8601, truncated to the microsecond
+/// as [`fusion::Utc::to_calendar`] truncates; 23:59:60 inside a leap second.
+pub fn iso_utc(u: fusion::Utc) -> String {
+    let c = u.to_calendar();
+    let secs = i64::from(c.hour) * 3600 + i64::from(c.minute) * 60 + i64::from(c.second);
+    format(
+        i64::from(c.year),
+        u32::from(c.month),
+        u32::from(c.day),
+        secs * 1_000_000 + i64::from(c.micros),
+    )
+}
+
 /// Parses `YYYY-MM-DDThh:mm:ss[.ffffff]Z` (what [`iso_posix_micros`] writes without a leap
 /// second; 23:59:60 is refused) to POSIX microseconds.
 pub fn parse_iso_posix_micros(s: &str) -> Option<i64> {
@@ -79,11 +92,11 @@ fn tai_minus_utc_s(posix_micros: i64) -> i64 {
 /// A device time as ISO-8601 UTC. TAI and GPS stamps are converted with the built-in list of
 /// leap seconds (to 2017-01-01, TAI − UTC = 37 s); an instant inside a leap second of those
 /// scales is shown as the second after it.
-pub fn iso(t: &DeviceTime) -> String {
+pub fn iso_device_time(t: &DeviceTime) -> String {
     let tai = match t.scale {
         TimeScale::Utc => return iso_posix_micros(t.micros, t.leap),
         TimeScale::Tai => t.micros,
-        TimeScale::Gps => t.micros.saturating_add(19_000_000),
+        TimeScale::Gps => t.micros.saturating_sub(crate::clock::GPS_MINUS_TAI_US),
         // A future scale: shown as read.
         _ => return iso_posix_micros(t.micros, false),
     };
@@ -177,8 +190,23 @@ mod tests {
             micros: utc + 18_000_000,
             leap: false,
         };
-        assert_eq!(iso(&tai), "2017-01-01T00:00:00.000000Z");
-        assert_eq!(iso(&gps), "2017-01-01T00:00:00.000000Z");
+        assert_eq!(iso_device_time(&tai), "2017-01-01T00:00:00.000000Z");
+        assert_eq!(iso_device_time(&gps), "2017-01-01T00:00:00.000000Z");
+    }
+
+    #[test]
+    fn utc_instants_as_fusions_calendar_writes_them() {
+        let utc = |mjd, sod| fusion::Utc { mjd, sod };
+        for u in [
+            utc(51_544, 0.0),
+            utc(57_753, 86_400.5),
+            utc(60_000, 12.000_001),
+            utc(60_000, 86_399.999_999_9),
+            utc(-700_000, 1.25),
+        ] {
+            assert_eq!(iso_utc(u), u.to_calendar().to_string(), "{u:?}");
+        }
+        assert_eq!(iso_utc(utc(57_753, 86_400.5)), "2016-12-31T23:59:60.500000Z");
     }
 
     #[test]

@@ -78,7 +78,7 @@ fn split_rest(rest: &[String]) -> Result<(PathBuf, toml::Table), pipeline::Confi
 }
 
 fn opt_time(t: Option<DeviceTime>) -> Option<Value> {
-    t.map(|t| Value::String(timefmt::iso(&t)))
+    t.map(|t| Value::String(timefmt::iso_device_time(&t)))
 }
 
 /// The JSON object of one observation; `rx` is the recording's receive time, if it has one.
@@ -126,7 +126,7 @@ fn observation_json(o: &Observation, rx: Option<DeviceTime>) -> Value {
         }
     }
     if let Some(rx) = rx {
-        m.insert("rx_time".into(), timefmt::iso(&rx).into());
+        m.insert("rx_time".into(), timefmt::iso_device_time(&rx).into());
     }
     Value::Object(m)
 }

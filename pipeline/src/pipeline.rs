@@ -1,0 +1,462 @@
+//! [`Pipeline`]: observations in, fixes and discarded windows out (the crate docs draw it). The
+//! state machine: the clock model, the open window, the tilt buffer and the windows waiting
+//! for tilt; a window that is ready becomes a [`WindowJob`] (`job`), solved here or elsewhere.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+
+use fusion::correct::Reducer;
+use fusion::tilt;
+use protocols::Observation;
+
+use crate::clock::{Clock, Stamp};
+use crate::config::{Role, WindowLength};
+use crate::fixout::Output;
+use crate::job::{JobContext, WindowDone, WindowJob};
+use crate::settings::{Input, InputKind, Settings};
+use crate::window::{Closed, Dropped, Frame, Sample};
+
+/// A pending window is solved once tilt has been seen past its end, or tracker frames this
+/// many seconds past it (the inclinometer may have stopped).
+const TILT_WAIT_S: f64 = 2.0;
+
+/// Tilt kept before the earliest open window, seconds (more than any frame interval).
+const TILT_KEEP_S: f64 = 10.0;
+
+/// Most tilt samples buffered (a day-long window at 1 kHz would need more; none is that long).
+const TILT_MAX: usize = 4_000_000;
+
+/// Counters of what the pipeline took in.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Observations handled, per source.
+    pub observations: Vec<u64>,
+    /// Observations that could not be timed, per source.
+    pub untimed: Vec<u64>,
+    /// Observations of a kind their source's role does not use, per source.
+    pub ignored: Vec<u64>,
+    /// Fixes published.
+    pub fixes: u64,
+    /// Windows discarded.
+    pub discarded: u64,
+}
+
+/// The pipeline state. See the module doc for the order of calls.
+#[derive(Debug)]
+pub struct Pipeline {
+    /// The reducer new windows capture when they open.
+    reducer: Arc<Reducer>,
+    clock: Clock,
+    ctx: Arc<JobContext>,
+    current: Closed,
+    /// The reducer `current` captured.
+    current_reducer: Arc<Reducer>,
+    pending: VecDeque<(Closed, Arc<Reducer>)>,
+    /// Ready windows not yet taken or solved.
+    jobs: VecDeque<WindowJob>,
+    /// Windows handed back in order so far.
+    completed: u64,
+    /// Windows handed back before one ahead of them.
+    early: BTreeMap<u64, Output>,
+    tilts: VecDeque<Sample>,
+    latest_tilt: f64,
+    latest_frame: f64,
+    /// Time of the last valid tracker frame (a long silence or invalid run is a turn).
+    last_valid: f64,
+    /// The first tilt of the open window (a swing away from it is a turn).
+    turn_ref: Option<fusion::tilt::Tilt>,
+    out: VecDeque<Output>,
+    fix_seq: u64,
+    window_seq: u64,
+    counters: Counters,
+    finished: bool,
+}
+
+impl Pipeline {
+    /// A pipeline over `reducer` (Earth orientation and refraction) with `settings`.
+    pub fn new(reducer: impl Into<Arc<Reducer>>, settings: Settings) -> Self {
+        let reducer: Arc<Reducer> = reducer.into();
+        let leaps = reducer.earth().leaps().clone();
+        let clock = Clock::new(
+            leaps,
+            settings.clock,
+            settings.errors.clock_s,
+            settings.sources.iter().map(|s| s.clock).collect(),
+        );
+        let n = settings.sources.len();
+        Pipeline {
+            current_reducer: Arc::clone(&reducer),
+            reducer,
+            clock,
+            ctx: Arc::new(JobContext::new(settings)),
+            current: Closed::default(),
+            pending: VecDeque::new(),
+            jobs: VecDeque::new(),
+            completed: 0,
+            early: BTreeMap::new(),
+            tilts: VecDeque::new(),
+            latest_tilt: f64::NEG_INFINITY,
+            latest_frame: f64::NEG_INFINITY,
+            last_valid: f64::NEG_INFINITY,
+            turn_ref: None,
+            out: VecDeque::new(),
+            fix_seq: 0,
+            window_seq: 0,
+            counters: Counters {
+                observations: vec![0; n],
+                untimed: vec![0; n],
+                ignored: vec![0; n],
+                ..Counters::default()
+            },
+            finished: false,
+        }
+    }
+
+    /// What was taken in so far.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The reducer (Earth orientation, refraction, the knot cache and its counter).
+    pub fn reducer(&self) -> &Reducer {
+        &self.reducer
+    }
+
+    /// Installs a reloaded table (Earth orientation, leap seconds, refraction): windows that
+    /// open from now on are solved with it; the open window and those waiting for tilt keep
+    /// the table they opened with. The clock takes the new leap-second table when it
+    /// extends the one in use ([`Clock::extend_leaps`]).
+    pub fn replace_reducer(&mut self, reducer: Arc<Reducer>) {
+        self.clock.extend_leaps(reducer.earth().leaps());
+        self.reducer = reducer;
+    }
+
+    /// Days left in the table in use ([`crate::eop::days_left`]) at the latest tracker frame;
+    /// `None` before the first timed frame.
+    pub fn eop_days_left(&self) -> Option<i64> {
+        let u = self.clock.utc_at(self.latest_frame).ok()?;
+        let mjd = u.mjd_f64(self.clock.leaps()).ok()?;
+        Some(crate::eop::days_left(self.reducer.earth().eop(), mjd))
+    }
+
+    /// The clock model.
+    pub fn clock(&self) -> &Clock {
+        &self.clock
+    }
+
+    /// Records a PPS edge of time source `source` at host time `host_us` (POSIX µs).
+    pub fn handle_pps(&mut self, source: usize, host_us: i64) {
+        // A PPS edge outside the leap table's range cannot be used; nothing else to do.
+        let _ = self.clock.handle_pps(source, host_us);
+    }
+
+    /// Takes one decoded observation of `source`, received at `receive_us` (host POSIX µs;
+    /// in a recording the recording's time stamp; `None` in a raw capture).
+    pub fn handle_observation(&mut self, source: usize, receive_us: Option<i64>, obs: Observation) {
+        let input = self.ctx.settings.input(source, obs);
+        self.handle_input(source, receive_us, input);
+    }
+
+    /// [`Pipeline::handle_observation`] of an observation made ready ahead, by
+    /// [`Settings::input`] of this pipeline's settings (e.g. on a reading thread): the same
+    /// result.
+    pub fn handle_input(&mut self, source: usize, receive_us: Option<i64>, input: Input) {
+        let Some(spec) = self.ctx.settings.sources.get(source) else {
+            return;
+        };
+        let role = spec.role;
+        if let Some(c) = self.counters.observations.get_mut(source) {
+            *c += 1;
+        }
+        // A tilt not taken to a force (an input made by other settings, in which this
+        // source is not an inclinometer) is taken here; a force made for a source that is
+        // not an inclinometer here is ignored below, as its tilt would be.
+        let input = match input.0 {
+            InputKind::Observation(obs @ Observation::Tilt(_)) if role == Role::Inclinometer => {
+                self.ctx.settings.input(source, obs)
+            }
+            _ => input,
+        };
+        match (role, input.0) {
+            (Role::Time, InputKind::Observation(Observation::Time(mark))) => {
+                if self.clock.handle_mark(source, receive_us, &mark).is_err() {
+                    self.count_untimed(source);
+                }
+            }
+            (Role::Tracker, InputKind::Observation(Observation::Attitude(a))) => {
+                let stamp = match self.clock.stamp(source, receive_us, a.time) {
+                    Ok(s) => s,
+                    Err(_) => return self.count_untimed(source),
+                };
+                self.frame(source, stamp, a.q, a.valid);
+            }
+            (
+                Role::Inclinometer,
+                InputKind::Tilt {
+                    time,
+                    sensed,
+                    degraded,
+                },
+            ) => {
+                let stamp = match self.clock.seconds(source, receive_us, time) {
+                    Ok(s) => s,
+                    Err(_) => return self.count_untimed(source),
+                };
+                match sensed {
+                    Some(s) => self.tilt(source, stamp.t, s, degraded),
+                    None => self.count_ignored(source),
+                }
+            }
+            _ => self.count_ignored(source),
+        }
+        self.drain(false);
+    }
+
+    /// An inclinometer sample at continuous seconds `t`, its angles taken to a force.
+    fn tilt(&mut self, source: usize, t: f64, sensed: tilt::Sensed, degraded: bool) {
+        let tilt::Sensed { tilt, force } = sensed;
+        self.check_swing(t, &tilt);
+        self.tilts.push_back(Sample {
+            source,
+            t,
+            tilt,
+            force,
+            degraded,
+        });
+        self.latest_tilt = self.latest_tilt.max(t);
+        self.prune_tilts();
+    }
+
+    /// End of input: closes the current window (published only if it meets the minimum,
+    /// flagged `partial`) and solves everything pending.
+    pub fn finish(&mut self) {
+        if self.finished {
+            return;
+        }
+        self.finished = true;
+        if !self.current.frames.is_empty() || !self.current.dropped.is_empty() {
+            let mut w = std::mem::take(&mut self.current);
+            w.partial = true;
+            self.pending
+                .push_back((w, Arc::clone(&self.current_reducer)));
+        }
+        self.drain(true);
+    }
+
+    /// The next output, if any: solved windows in order, the next ready window solved here
+    /// if none is waiting (unless windows taken by [`Pipeline::take_job`] are still out,
+    /// which come first).
+    pub fn poll_output(&mut self) -> Option<Output> {
+        if self.out.is_empty() && self.jobs_out() == 0 {
+            if let Some(job) = self.jobs.pop_front() {
+                self.complete(job.solve());
+            }
+        }
+        self.out.pop_front()
+    }
+
+    /// Bounds the tilt buffer: samples before the earliest open window (less a margin)
+    /// can match nothing; without any window (the tracker silent) only the last
+    /// [`TILT_KEEP_S`] are kept, and never more than [`TILT_MAX`].
+    fn prune_tilts(&mut self) {
+        let first_open = self
+            .pending
+            .front()
+            .and_then(|(w, _)| w.frames.first())
+            .or_else(|| self.current.frames.first())
+            .map(|f| f.t);
+        let keep_from = match first_open {
+            Some(t) => t - TILT_KEEP_S,
+            None => self.latest_tilt - TILT_KEEP_S,
+        };
+        while self
+            .tilts
+            .front()
+            .is_some_and(|s| s.t < keep_from || self.tilts.len() > TILT_MAX)
+        {
+            self.tilts.pop_front();
+        }
+    }
+
+    fn count_untimed(&mut self, source: usize) {
+        if let Some(c) = self.counters.untimed.get_mut(source) {
+            *c += 1;
+        }
+    }
+
+    fn count_ignored(&mut self, source: usize) {
+        if let Some(c) = self.counters.ignored.get_mut(source) {
+            *c += 1;
+        }
+    }
+
+    /// A turn between faces closes the open window, so no window is solved across it: the
+    /// frames before it are published as a `partial` window (or discarded by the usual
+    /// rules). A swing: a tilt sample `[session] turn_tilt_deg` from the open window's first.
+    fn check_swing(&mut self, t: f64, tilt: &fusion::tilt::Tilt) {
+        let open_since = self.current.frames.first().map(|f| f.t);
+        match (open_since, self.turn_ref) {
+            (Some(t0), None) if t >= t0 => self.turn_ref = Some(*tilt),
+            (Some(_), Some(r)) => {
+                let lim = self.ctx.settings.session.turn_tilt_deg.to_radians();
+                if (tilt.roll - r.roll).abs() > lim || (tilt.pitch - r.pitch).abs() > lim {
+                    self.close_turn();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn close_turn(&mut self) {
+        if !self.current.frames.is_empty() {
+            let mut w = std::mem::take(&mut self.current);
+            w.partial = true;
+            self.pending
+                .push_back((w, Arc::clone(&self.current_reducer)));
+        }
+        self.turn_ref = None;
+    }
+
+    fn frame(&mut self, source: usize, stamp: Stamp, q: [f64; 4], valid: bool) {
+        self.latest_frame = self.latest_frame.max(stamp.t);
+        // A turn: no valid tracker frame for `[session] turn_gap_s` (lost or silent).
+        if valid && stamp.t - self.last_valid >= self.ctx.settings.session.turn_gap_s {
+            self.close_turn();
+        }
+        if valid {
+            self.last_valid = stamp.t;
+        }
+        if let WindowLength::Seconds(len) = self.ctx.settings.window.length {
+            if let Some(&first) = self.current.frames.first() {
+                if stamp.t - first.t >= len {
+                    self.close();
+                }
+            }
+        }
+        if self.current.frames.is_empty() && self.current.dropped.is_empty() {
+            // The window opens: it is solved with the reducer in effect now.
+            self.current_reducer = Arc::clone(&self.reducer);
+        }
+        let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+        if !valid {
+            self.current.dropped.push(Dropped {
+                source,
+                reason: "invalid",
+            });
+        } else if !norm.is_finite() || (norm - 1.0).abs() > 1e-3 {
+            self.current.dropped.push(Dropped {
+                source,
+                reason: "bad-quaternion",
+            });
+        } else {
+            self.current.frames.push(Frame {
+                source,
+                t: stamp.t,
+                utc: stamp.utc,
+                sigma_t: stamp.sigma_s,
+                basis: stamp.basis,
+                q,
+            });
+        }
+        if let WindowLength::Frames(n) = self.ctx.settings.window.length {
+            if self.current.frames.len() + self.current.dropped.len() >= n as usize {
+                self.close();
+            }
+        }
+    }
+
+    fn close(&mut self) {
+        let w = std::mem::take(&mut self.current);
+        self.pending
+            .push_back((w, Arc::clone(&self.current_reducer)));
+        self.turn_ref = None;
+    }
+
+    /// Turns pending windows whose tilt has (or cannot any more) come in into jobs.
+    fn drain(&mut self, all: bool) {
+        while let Some((w, _)) = self.pending.front() {
+            let ready = match w.span() {
+                None => true,
+                Some((_, end)) => {
+                    all || self.latest_tilt >= end || self.latest_frame >= end + TILT_WAIT_S
+                }
+            };
+            if !ready {
+                break;
+            }
+            if let Some((w, reducer)) = self.pending.pop_front() {
+                let job = self.job(w, reducer);
+                self.jobs.push_back(job);
+            }
+        }
+    }
+
+    /// A ready window as a job: its tilt samples taken from the buffer, and what it reads
+    /// of the clock now (so the job's output is the one an inline solve gives here).
+    fn job(&mut self, w: Closed, reducer: Arc<Reducer>) -> WindowJob {
+        self.window_seq += 1;
+        let mut samples = Vec::new();
+        if let Some((start, end)) = w.span() {
+            // Tilt samples within the window, widened by half the mean frame interval.
+            let half = if w.frames.len() > 1 {
+                0.5 * (end - start) / (w.frames.len() - 1) as f64
+            } else {
+                0.5
+            };
+            while self.tilts.front().is_some_and(|s| s.t < start - half) {
+                self.tilts.pop_front();
+            }
+            // Sized for the whole buffer, the most it can take (grown, a thousand samples
+            // took a dozen reallocations).
+            samples = Vec::with_capacity(self.tilts.len());
+            samples.extend(self.tilts.iter().filter(|s| s.t <= end + half).copied());
+            // Samples up to the end are this window's; later windows start after it.
+            while self.tilts.front().is_some_and(|s| s.t <= end) {
+                self.tilts.pop_front();
+            }
+        }
+        WindowJob::new(
+            self.window_seq,
+            w,
+            samples,
+            reducer,
+            Arc::clone(&self.ctx),
+            &self.clock,
+        )
+    }
+
+    /// The next window ready to solve, taken out to be solved elsewhere (a worker thread):
+    /// hand its [`WindowJob::solve`] result back with [`Pipeline::complete`]. Windows not
+    /// taken are solved by [`Pipeline::poll_output`] itself.
+    pub fn take_job(&mut self) -> Option<WindowJob> {
+        self.jobs.pop_front()
+    }
+
+    /// Windows taken by [`Pipeline::take_job`] and not yet handed back.
+    pub fn jobs_out(&self) -> u64 {
+        self.window_seq - self.jobs.len() as u64 - self.completed
+    }
+
+    /// A solved window back: numbered and queued for [`Pipeline::poll_output`] in window
+    /// order (one handed back early waits for those before it).
+    pub fn complete(&mut self, done: WindowDone) {
+        let (window, output) = done.into_parts();
+        self.early.insert(window, output);
+        while let Some(o) = self.early.remove(&(self.completed + 1)) {
+            self.completed += 1;
+            let o = match o {
+                Output::Fix(mut f) => {
+                    self.fix_seq += 1;
+                    self.counters.fixes += 1;
+                    f.seq = self.fix_seq;
+                    Output::Fix(f)
+                }
+                d @ Output::Discarded(_) => {
+                    self.counters.discarded += 1;
+                    d
+                }
+            };
+            self.out.push_back(o);
+        }
+    }
+}

@@ -1,0 +1,130 @@
+//! [`Settings`]: what a [`crate::Pipeline`] is configured with, one [`SourceSpec`] per source,
+//! and the stateless first step of an observation ([`Settings::input`]).
+
+use fusion::tilt::{self, Convention};
+use protocols::Observation;
+
+use crate::clock::SourceClock;
+use crate::config::{self, Config, RefractionModel, Role};
+
+/// One source as the pipeline sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceSpec {
+    /// Name, for reports.
+    pub name: String,
+    /// Role.
+    pub role: Role,
+    /// For inclinometers: the meaning of the two angles.
+    pub convention: Convention,
+    /// Clock settings.
+    pub clock: SourceClock,
+}
+
+impl SourceSpec {
+    /// From a configured source (`angles = "euler"` among its protocol keys selects Euler).
+    pub fn from_config(s: &config::Source) -> Self {
+        let convention = match s.protocol_keys.get("angles").and_then(|v| v.as_str()) {
+            Some("euler") => Convention::Euler,
+            _ => Convention::Slopes,
+        };
+        SourceSpec {
+            name: s.name.clone(),
+            role: s.role,
+            convention,
+            clock: SourceClock {
+                timestamps: s.timestamps,
+                latency_s: s.latency_s,
+                mark_sigma_s: s.time.sigma_s,
+                mark_latency_s: s.time.latency_s,
+                pps: s.time.pps.as_ref().map(|_| s.time.pps_pairing),
+            },
+        }
+    }
+}
+
+/// An observation ready for [`crate::Pipeline::handle_input`] ([`Settings::input`]): an
+/// inclinometer's tilt already taken to its specific force. That step is the costliest of
+/// a sample's (two sines, a square root, an arctangent) and a pure function of the sample
+/// and its source, so a reading thread can take it off the pipeline's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Input(pub(crate) InputKind);
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum InputKind {
+    Observation(Observation),
+    /// A tilt of an inclinometer source: what the pipeline keeps of it.
+    Tilt {
+        time: Option<protocols::DeviceTime>,
+        /// `None`: angles that no tilt below 90° has (the sample is counted as ignored).
+        sensed: Option<tilt::Sensed>,
+        degraded: bool,
+    },
+}
+
+/// Settings of the pipeline (from `[window]`, `[errors]`, `[mount]`, `[site]`, `[clock]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// The window.
+    pub window: config::Window,
+    /// The error specs (σT replaced per window by the clock model's).
+    pub errors: config::Errors,
+    /// `[mount]` angles, degrees.
+    pub mount_deg: [f64; 3],
+    /// `[site]`, for geodetic output.
+    pub site: Option<config::Site>,
+    /// `[clock]`.
+    pub clock: config::ClockConfig,
+    /// The refraction model's name, for reports.
+    pub refraction: RefractionModel,
+    /// Sources, in configuration order.
+    pub sources: Vec<SourceSpec>,
+    /// `[eop] warn_days`: fixes with fewer days left in the table are flagged `eop-expiring`.
+    pub eop_warn_days: f64,
+    /// `[session]`: the turn rules that close a window (faces are the session's).
+    pub session: config::Session,
+    /// `[calibration]`: removed from every window's tilt.
+    pub calibration: Option<config::Calibration>,
+}
+
+impl Settings {
+    /// `obs` of `source` made ready for [`crate::Pipeline::handle_input`]: a tilt of an
+    /// inclinometer source taken to its specific force ([`tilt::to_sensed`] in the source's
+    /// convention), anything else as it is.
+    pub fn input(&self, source: usize, obs: Observation) -> Input {
+        match (self.sources.get(source), obs) {
+            (Some(spec), Observation::Tilt(t)) if spec.role == Role::Inclinometer => {
+                let [a, b] = t.angles_deg;
+                Input(InputKind::Tilt {
+                    time: t.time,
+                    sensed: tilt::to_sensed(spec.convention, a.to_radians(), b.to_radians()).ok(),
+                    degraded: t.degraded,
+                })
+            }
+            (_, obs) => Input(InputKind::Observation(obs)),
+        }
+    }
+
+    /// From a configuration (which has `[mount]`: see [`Config::for_solve`]).
+    pub fn from_config(c: &Config) -> Self {
+        let m = c.mount.unwrap_or(config::Mount {
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            yaw_deg: 0.0,
+        });
+        Settings {
+            window: c.window,
+            errors: c.errors,
+            mount_deg: [m.roll_deg, m.pitch_deg, m.yaw_deg],
+            site: c.site,
+            clock: c.clock,
+            refraction: c.refraction.model,
+            sources: c.sources.iter().map(SourceSpec::from_config).collect(),
+            eop_warn_days: c
+                .eop
+                .as_ref()
+                .map_or(config::WARN_DAYS_DEFAULT, |e| e.warn_days),
+            session: c.session.clone(),
+            calibration: c.calibration,
+        }
+    }
+}
