@@ -541,8 +541,8 @@ impl SourceDecoder {
 
 /// A protocol decoder as its readers drive it: bytes or CAN frames in, observations out,
 /// and its counters. Implemented by [`SourceDecoder`] and by stand-ins in tests; the
-/// recording reader ([`crate::recording::SourceStream`]) and the service's live sources take
-/// any `Decode` (add `Send` where a decoder crosses threads).
+/// recording reader and the service's live sources take any `Decode` (bound it `Send`
+/// where a decoder crosses threads).
 pub trait Decode {
     /// Serial bytes in; every observation now complete, in order.
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;

@@ -70,9 +70,9 @@ impl JobContext {
         let [r, p, y] = settings.mount_deg;
         JobContext {
             mount: Mount::from_degrees(r, p, y),
-            deflection: settings.site.map(|s| {
-                Deflection::from_arcsec(s.deflection_xi_arcsec, s.deflection_eta_arcsec)
-            }),
+            deflection: settings
+                .site
+                .map(|s| Deflection::from_arcsec(s.deflection_xi_arcsec, s.deflection_eta_arcsec)),
             settings,
         }
     }

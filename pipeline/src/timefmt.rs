@@ -206,7 +206,10 @@ mod tests {
         ] {
             assert_eq!(iso_utc(u), u.to_calendar().to_string(), "{u:?}");
         }
-        assert_eq!(iso_utc(utc(57_753, 86_400.5)), "2016-12-31T23:59:60.500000Z");
+        assert_eq!(
+            iso_utc(utc(57_753, 86_400.5)),
+            "2016-12-31T23:59:60.500000Z"
+        );
     }
 
     #[test]

@@ -1,0 +1,215 @@
+//! The k-way merge of every source's events into one time-ordered stream, holding back only
+//! the look-ahead.
+
+use std::collections::VecDeque;
+
+use super::files::{FileError, Files};
+use super::stream::{SourceStream, CHUNK};
+use super::Event;
+use crate::decoders::Decode;
+
+/// The merge's look-ahead, µs of key: a source's event is handed on once every source has
+/// been read this far past it, so a stamp up to this much older than the newest one read
+/// of its source is still put in order. Five seconds is several frame intervals of the
+/// slowest source (1 Hz time marks) and a typical NTP slew step; the events it holds are
+/// a few hundred per source.
+pub const LOOKAHEAD_US: i64 = 5_000_000;
+
+/// What the merge reads from: one source's events, a batch at a time.
+pub trait Lane {
+    /// Appends the next events (in the order read) to `out`; `false` at the end (after the
+    /// last events, if the end yielded any).
+    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError>;
+    /// Counts an event that came in later than the look-ahead (see the module doc).
+    fn count_late(&mut self) {}
+}
+
+/// A source read from its files: [`Files`] through a [`SourceStream`], a [`CHUNK`] a time.
+#[derive(Debug)]
+pub struct FileLane<D> {
+    /// The files.
+    pub files: Files,
+    /// The decoding state.
+    pub stream: SourceStream<D>,
+    buf: Vec<u8>,
+}
+
+impl<D: Decode> FileLane<D> {
+    /// `stream` fed from `files`.
+    pub fn new(files: Files, stream: SourceStream<D>) -> Self {
+        FileLane {
+            files,
+            stream,
+            buf: vec![0; CHUNK],
+        }
+    }
+}
+
+impl<D: Decode> Lane for FileLane<D> {
+    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+        let n = self.files.read_chunk(&mut self.buf)?;
+        if n == 0 {
+            self.stream.finish(out);
+            return Ok(false);
+        }
+        self.stream.feed(self.buf.get(..n).unwrap_or_default(), out);
+        Ok(true)
+    }
+
+    fn count_late(&mut self) {
+        self.stream.count_late();
+    }
+}
+
+/// A read error of source `source`'s recording.
+#[derive(Debug)]
+pub struct LaneError {
+    /// The source's index.
+    pub source: usize,
+    /// The file error.
+    pub error: FileError,
+}
+
+/// The merge's state of one lane.
+#[derive(Debug)]
+struct Head<L> {
+    lane: L,
+    /// Events read and not yet handed on, in (key, source) order.
+    held: VecDeque<Event>,
+    /// The largest key read so far.
+    high: i64,
+    ended: bool,
+}
+
+/// The k-way merge over per-source lanes, ordered by `(key_us, source)` and, among equal
+/// keys, by lane then read order: the order a stable sort of the concatenation of every
+/// lane's events by `(key_us, source)` gives, as long as no event is late (see the module
+/// doc). Pulls from a lane only when an event cannot be handed on without it.
+#[derive(Debug)]
+pub struct Merge<L> {
+    heads: Vec<Head<L>>,
+    lookahead_us: i64,
+    /// The key of the last event handed on.
+    released: i64,
+    /// Events held across all lanes (for the memory test and reports).
+    max_held: usize,
+}
+
+impl<L: Lane> Merge<L> {
+    /// Merges `lanes` with the look-ahead [`LOOKAHEAD_US`].
+    pub fn new(lanes: Vec<L>) -> Self {
+        Self::with_lookahead(lanes, LOOKAHEAD_US)
+    }
+
+    /// Merges `lanes` holding events `lookahead_us` of key back.
+    pub fn with_lookahead(lanes: Vec<L>, lookahead_us: i64) -> Self {
+        Merge {
+            heads: lanes
+                .into_iter()
+                .map(|lane| Head {
+                    lane,
+                    held: VecDeque::new(),
+                    high: i64::MIN,
+                    ended: false,
+                })
+                .collect(),
+            lookahead_us,
+            released: i64::MIN,
+            max_held: 0,
+        }
+    }
+
+    /// The lanes, in order (their counters).
+    pub fn lanes(&self) -> impl Iterator<Item = &L> {
+        self.heads.iter().map(|h| &h.lane)
+    }
+
+    /// The most events held at once so far (bounded by the chunk size and look-ahead).
+    pub fn max_held(&self) -> usize {
+        self.max_held
+    }
+
+    /// The next event in time order; `None` at the end of every lane.
+    pub fn next_event(&mut self) -> Result<Option<Event>, LaneError> {
+        loop {
+            // The earliest held event (ties: the earlier lane).
+            let mut best: Option<(usize, (i64, usize))> = None;
+            for (i, h) in self.heads.iter().enumerate() {
+                if let Some(e) = h.held.front() {
+                    let k = (e.key_us, e.source);
+                    if best.is_none_or(|(_, b)| k < b) {
+                        best = Some((i, k));
+                    }
+                }
+            }
+            // A lane that may still yield something earlier: not ended and not read
+            // the look-ahead past it. The least read of them is read next.
+            let limit = best.map(|(_, (k, _))| k.saturating_add(self.lookahead_us));
+            let mut need: Option<usize> = None;
+            for (i, h) in self.heads.iter().enumerate() {
+                let blocks = !h.ended && limit.is_none_or(|l| h.high <= l);
+                if blocks && need.is_none_or(|j| h.high < self.heads[j].high) {
+                    need = Some(i);
+                }
+            }
+            match need {
+                None => {
+                    let Some((i, _)) = best else {
+                        return Ok(None);
+                    };
+                    let e = self.heads[i].held.pop_front();
+                    if let Some(e) = &e {
+                        self.released = e.key_us;
+                    }
+                    return Ok(e);
+                }
+                Some(i) => self.pull(i)?,
+            }
+        }
+    }
+
+    /// Reads lane `i` once: its events held in order, a late one placed at the front.
+    fn pull(&mut self, i: usize) -> Result<(), LaneError> {
+        let released = self.released;
+        let Some(h) = self.heads.get_mut(i) else {
+            return Ok(());
+        };
+        let mut late = 0u64;
+        let (held, high) = (&mut h.held, &mut h.high);
+        let more = h
+            .lane
+            .fill(&mut |mut e| {
+                if e.key_us < released {
+                    // Too late to be put in order: handed on next, keyed where it arrived.
+                    late += 1;
+                    e.key_us = released;
+                }
+                *high = (*high).max(e.key_us);
+                let k = (e.key_us, e.source);
+                if held.back().is_none_or(|b| (b.key_us, b.source) <= k) {
+                    held.push_back(e);
+                } else {
+                    let at = held.partition_point(|b| (b.key_us, b.source) <= k);
+                    held.insert(at, e);
+                }
+            })
+            .map_err(|error| LaneError { source: i, error })?;
+        for _ in 0..late {
+            h.lane.count_late();
+        }
+        if !more {
+            h.ended = true;
+        }
+        let held: usize = self.heads.iter().map(|h| h.held.len()).sum();
+        self.max_held = self.max_held.max(held);
+        Ok(())
+    }
+}
+
+impl<L: Lane> Iterator for Merge<L> {
+    type Item = Result<Event, LaneError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_event().transpose()
+    }
+}
