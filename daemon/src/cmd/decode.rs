@@ -16,8 +16,7 @@ use protocols::stamped::{StampedDecoder, HEADER as STAMPED_HEADER};
 use protocols::{Decoder, DeviceTime, Observation, TimeScale};
 use serde_json::{json, Map, Value};
 
-use pipeline::config::Transport;
-use pipeline::decoders::SourceDecoder;
+use pipeline::decoders::{SourceDecoder, Transport};
 use pipeline::timefmt;
 
 use crate::publish::messages::decode_counts;

@@ -36,7 +36,8 @@ use crate::publish::{self, filelog, stdout, Event, Hub};
 use crate::sources::{self, Decode, SourceCtx};
 use crate::systemd::Notifier;
 use health::{HealthBoard, SourceInfo, SourceState};
-use pipeline::config::{Config, Input as SourceInput, Transport};
+use pipeline::config::{Config, Input as SourceInput};
+use pipeline::decoders::Transport;
 
 /// Capacity of each local sink's queue (stdout, file log), in objects.
 pub const SINK_CAPACITY: usize = 4096;
