@@ -4,8 +4,23 @@
 //! **Architecture Invariant:** this crate has no async runtime, no sockets and no threads, and
 //! reads no clock: time arrives with every observation. It reads files only where its caller
 //! names them (the configuration, the IERS tables, recordings) and writes only to a `Write` it
-//! is handed. Its `Cargo.toml` depends on no tokio and no I/O crate, so the compiler keeps the
-//! live service and `starfix solve` on the same code; only where the bytes come from differs.
+//! is handed. A window is solved with one IERS table: the one in use when it opened (or one
+//! its caller hands the job whole, [`WindowJob::with_reducer`]), never a mix. Its `Cargo.toml`
+//! depends on no tokio and no I/O crate, so the compiler keeps the live service and `starfix
+//! solve` on the same code; only where the bytes come from differs.
+//!
+//! Modules, in the order data flows:
+//! - `config`: the rig configuration (TOML), parsed and validated; `error`: [`ConfigError`].
+//! - `decoders`: protocol key + table → `SourceDecoder`; the `Decode` trait readers drive.
+//! - `recording`: recordings → one time-ordered stream (`keys`, `stream`, `files`, `merge`).
+//! - `clock`: the clock model, a UTC time and its σ for every observation.
+//! - `settings`: [`Settings`], [`SourceSpec`], [`Input`] (the stateless first step).
+//! - `pipeline`: [`Pipeline`], the state machine (windows, tilt buffer, jobs, output order).
+//! - `job`: [`WindowJob`], a closed window → FIX or discarded WINDOW.
+//! - `window`, `solve`: a window's frames and samples, and its solve through fusion.
+//! - `eop`: the IERS files → the reducer, and what the table covers.
+//! - `fixout`: FIX / WINDOW objects (NDJSON, CSV, GeoJSON); `session`: faces adjusted together.
+//! - `timefmt`: ISO-8601 text of every time the crate writes, and its parse.
 //!
 //! ```text
 //!  [[source]] ──► config ──► decoders::SourceDecoder  (bytes / CAN frames → Observation)
@@ -13,8 +28,8 @@
 //!                                 ▼          merged in time order (offline)
 //!                             clock          (every observation gets a UTC time and its σ)
 //!                                 ▼
-//!                             Pipeline       (windows, tilt matched to them, motion check,
-//!                                 ▼           fusion's solve: solve, window)
+//!                             Pipeline       (windows, tilt matched to them: pipeline;
+//!                                 ▼           motion check, fusion's solve: job, solve)
 //!                             fixout         (FIX / WINDOW objects: NDJSON, CSV, GeoJSON)
 //! ```
 //!

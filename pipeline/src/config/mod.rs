@@ -13,8 +13,9 @@
 //!
 //! One file per idea: [`Config`] and what each command needs here; the rig and solve sections
 //! (`[eop]`, `[mount]`, `[window]`, `[refraction]`, `[errors]`, `[site]`, `[clock]`,
-//! `[budget]`) in `rig`; `[session]` and `[calibration]` in `session`; `[[source]]` in `source`; `[publish]` in `publish`; the key-by-key
-//! table reader every section uses in `reader`.
+//! `[budget]`) in `rig`; `[session]` and `[calibration]` in `session`; `[[source]]` in
+//! `source`; `[publish]` in `publish`; the key-by-key table reader every section uses in
+//! `reader`. A protocol's transport is the decoder factory's ([`crate::decoders::Transport`]).
 
 mod publish;
 mod reader;

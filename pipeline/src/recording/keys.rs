@@ -35,7 +35,7 @@ pub(super) fn dat_us(leaps: &LeapTable, day: i64) -> i64 {
     (leaps.tai_minus_utc(day).unwrap_or(0.0) * 1e6).round() as i64
 }
 
-/// Places merge keys ([`Event::key_us`]) with a leap-second table, keeping the last UTC
+/// Places merge keys ([`super::Event::key_us`]) with a leap-second table, keeping the last UTC
 /// day's TAI − UTC in µs: a table lookup and a rounding per day, not per event (2.7 M
 /// instructions an hour of `starfix solve`).
 #[derive(Debug, Clone)]

@@ -238,7 +238,7 @@ fn can_record(
 
 /// Reads the whole recording `bytes` of source `source` (see [`SourceStream::new`]) in
 /// [`CHUNK`]s: its events in decoded order, and the counters. For tests and small inputs;
-/// `starfix solve` streams through [`Merge`].
+/// `starfix solve` streams through [`super::Merge`].
 #[allow(clippy::too_many_arguments)]
 pub fn read_bytes(
     bytes: &[u8],
