@@ -29,7 +29,14 @@ use protocols::{
     CanDecoder, DecodeStats, Decoder, Observation,
 };
 
-use crate::config::Transport;
+/// Whether a protocol runs over a byte stream or over CAN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Transport {
+    /// A serial port (or a raw / stamped capture of one).
+    Serial,
+    /// A CAN bus (or a `candump -l` log).
+    Can,
+}
 
 /// Every protocol key the factory builds, with its transport.
 pub const PROTOCOLS: &[(&str, Transport)] = &[
@@ -529,6 +536,55 @@ impl SourceDecoder {
             }
             other => other,
         }
+    }
+}
+
+/// A protocol decoder as its readers drive it: bytes or CAN frames in, observations out,
+/// and its counters. Implemented by [`SourceDecoder`] and by stand-ins in tests; the
+/// recording reader and the service's live sources take any `Decode` (bound it `Send`
+/// where a decoder crosses threads).
+pub trait Decode {
+    /// Serial bytes in; every observation now complete, in order.
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
+    /// One CAN frame in; its observation, if it yields one.
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation>;
+    /// The counters so far.
+    fn stats(&self) -> DecodeStats;
+}
+
+impl Decode for SourceDecoder {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        SourceDecoder::feed(self, bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        SourceDecoder::handle_can(self, id, data)
+    }
+    fn stats(&self) -> DecodeStats {
+        SourceDecoder::stats(self)
+    }
+}
+
+impl<D: Decode + ?Sized> Decode for &mut D {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        (**self).feed(bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        (**self).handle_can(id, data)
+    }
+    fn stats(&self) -> DecodeStats {
+        (**self).stats()
+    }
+}
+
+impl<D: Decode + ?Sized> Decode for Box<D> {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
+        (**self).feed(bytes)
+    }
+    fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
+        (**self).handle_can(id, data)
+    }
+    fn stats(&self) -> DecodeStats {
+        (**self).stats()
     }
 }
 
