@@ -12,7 +12,7 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use serde_json::Value;
 
 const BENNETT: Refraction = Refraction::Bennett {

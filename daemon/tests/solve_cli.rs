@@ -7,7 +7,7 @@ mod support;
 
 use std::process::Command;
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use support::*;
 
 fn starfix() -> Command {

@@ -12,7 +12,7 @@
 #[path = "solve_support.rs"]
 mod support;
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use fusion::Utc;
 use serde_json::Value;
 use support::*;

@@ -11,7 +11,7 @@ use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Output};
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use support::*;
 
 fn solve_raw(config: &Path, args: &[&str]) -> Output {

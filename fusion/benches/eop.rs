@@ -6,7 +6,8 @@
 //! `valgrind --tool=callgrind` (instruction counts; wall time on the shared VM is noise).
 
 use criterion::{criterion_group, Criterion, Throughput};
-use fusion::eop::{EopParser, EopTable};
+use fusion::eop::columns::EopParser;
+use fusion::eop::EopTable;
 use fusion::time::LeapTable;
 use std::hint::black_box;
 

@@ -2,14 +2,14 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use fusion::karcher::{self, Config};
+use fusion::units::ARCSEC;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
 fn window() -> Vec<UnitQuaternion<f64>> {
-    let arcsec = (1.0f64 / 3600.0).to_radians();
-    let sigma = Vector3::new(15.0, 15.0, 100.0) * arcsec;
+    let sigma = Vector3::new(15.0, 15.0, 100.0) * ARCSEC;
     let c = UnitQuaternion::from_scaled_axis(Vector3::new(0.4, -1.1, 2.0));
     let mut rng = StdRng::seed_from_u64(1);
     (0..300)
@@ -33,7 +33,7 @@ fn window() -> Vec<UnitQuaternion<f64>> {
 fn bench(c: &mut Criterion) {
     let w = window();
     let cfg = Config {
-        sigma: Some(Vector3::new(15.0, 15.0, 100.0) * (1.0f64 / 3600.0).to_radians()),
+        sigma: Some(Vector3::new(15.0, 15.0, 100.0) * ARCSEC),
         ..Config::default()
     };
     c.bench_function("karcher_300_gated", |b| {

@@ -3,25 +3,17 @@
 //! tracker sends them, so knots (every 4 s) and the X, Y, s grid are reused as in service.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use fusion::correct::{Reducer, Refraction, Site};
-use fusion::earth::Earth;
-use fusion::eop::EopTable;
+use fusion::correct::Reducer;
+use fusion::sky::{Refraction, Site};
 use fusion::Utc;
 use nalgebra::{Rotation3, Vector3};
 use std::hint::black_box;
 
-const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
-
 fn setup() -> (Reducer, Site, Rotation3<f64>, Utc) {
-    let earth = Earth::new(EopTable::from_files(FINALS, None).expect("bundled EOP parse"));
-    let red = Reducer::new(
-        earth,
-        Refraction::Bennett {
-            pressure_kpa: 101.0,
-            temperature_c: 10.0,
-        },
-    )
-    .expect("valid refraction");
+    let red = starfix_testkit::reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    });
     let site = Site {
         lat_rad: 35f64.to_radians(),
         lon_rad: 50f64.to_radians(),

@@ -7,6 +7,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use fusion::session::{Session, Window};
 use fusion::solver::{self, Mount};
 use fusion::tilt::Tilt;
+use fusion::units::ARCSEC;
 use nalgebra::{Matrix2, Vector2};
 
 /// A noise-free window of a rig at 48° N 11° E whose tilt reads 30″ too much in roll, at
@@ -17,7 +18,7 @@ fn window(az_deg: f64, face: usize) -> Window {
     let (lat, lon) = (48f64.to_radians(), 11f64.to_radians());
     let c = solver::forward(lat, lon, &tilt, az_deg.to_radians(), &mount);
     let read = Tilt {
-        roll: tilt.roll + (30.0f64 / 3600.0).to_radians(),
+        roll: tilt.roll + 30.0 * ARCSEC,
         pitch: tilt.pitch,
     };
     Window {

@@ -17,6 +17,7 @@ use nalgebra::Matrix3;
 
 use crate::covariance::{self, Averaging, ErrorSpec, Rig, Sigmas, Source};
 use crate::tilt::{self, Tilt};
+use crate::units::ARCSEC;
 use crate::{karcher, Error};
 use crate::{session, solver};
 
@@ -80,14 +81,13 @@ struct Draw {
 impl Draw {
     fn new(spec: &ErrorSpec, sources: &[Source]) -> Self {
         let on = |s| sources.contains(&s);
-        let arcsec = (1.0f64 / 3600.0).to_radians();
         let cross = if on(Source::TrackerCross) {
-            spec.tracker_cross_arcsec * arcsec
+            spec.tracker_cross_arcsec * ARCSEC
         } else {
             0.0
         };
         let roll = if on(Source::TrackerRoll) {
-            spec.tracker_roll_arcsec * arcsec
+            spec.tracker_roll_arcsec * ARCSEC
         } else {
             0.0
         };

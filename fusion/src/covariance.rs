@@ -24,6 +24,7 @@ use nalgebra::{Matrix3, Rotation3, SMatrix, Vector2, Vector3};
 use crate::rotation::{exp, rz};
 use crate::solver::{self, wrap_pi, Mount, Solution};
 use crate::tilt::Tilt;
+use crate::units::ARCSEC;
 use crate::Error;
 
 /// The radius for north/east metres: WGS 84's semi-major axis, the paper's RE (eq. 22).
@@ -32,8 +33,6 @@ pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
 /// Earth's rotation rate, rad/s: the Earth-rotation-angle rate `2π · 1.00273781191135448 /
 /// 86400` (IERS Conventions 2010, eq. 5.15), the ωe of eq. 8.
 pub const OMEGA_E: f64 = std::f64::consts::TAU * 1.002_737_811_911_354_5 / 86_400.0;
-
-const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
 /// 1σ sensor specifications (docs/interface.md `[errors]`).
 #[derive(Debug, Clone, Copy, PartialEq)]

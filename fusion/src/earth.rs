@@ -416,6 +416,7 @@ mod tests {
     }
 
     use super::*;
+    use crate::fixtures;
 
     #[test]
     fn node_interpolation_matches_the_exact_chain() {
@@ -424,12 +425,7 @@ mod tests {
         // node-interpolated matrix and EOP against the same chain evaluated at each instant.
         // Bounds of `state`: 3e-14 rad within a day, 1.5e-13 rad and 2e-9 s of UT1 across
         // midnight.
-        let eop = EopTable::from_files(
-            include_str!("../../data/eop/finals2000A.all"),
-            Some(include_str!("../../data/eop/Leap_Second.dat")),
-        )
-        .unwrap();
-        let earth = Earth::new(eop);
+        let earth = Earth::new(fixtures::eop());
         let leaps = earth.leaps().clone();
         for (start, bound, bound_ut1) in [
             (
@@ -463,20 +459,13 @@ mod tests {
     /// give the same bits, across the 2016-12-31 leap second too.
     #[test]
     fn states_do_not_depend_on_the_order_they_are_asked_in() {
-        let eop = || {
-            EopTable::from_files(
-                include_str!("../../data/eop/finals2000A.all"),
-                Some(include_str!("../../data/eop/Leap_Second.dat")),
-            )
-            .unwrap()
-        };
-        let leaps = Earth::new(eop()).leaps().clone();
+        let leaps = Earth::new(fixtures::eop()).leaps().clone();
         let start = Utc::from_calendar(2016, 12, 31, 86_400.0 - 600.0).unwrap();
         let times: Vec<Utc> = (0..400)
             .map(|i| leaps.add_seconds(start, f64::from(i) * 3.1).unwrap())
             .collect();
         let run = |order: &[usize]| {
-            let earth = Earth::new(eop());
+            let earth = Earth::new(fixtures::eop());
             let mut out = vec![None; times.len()];
             for &i in order {
                 let st = earth.state(times[i]).unwrap();
@@ -496,15 +485,7 @@ mod tests {
 
     #[test]
     fn leap_second_nodes_are_exact_instants() {
-        let leaps = Earth::new(
-            EopTable::from_files(
-                include_str!("../../data/eop/finals2000A.all"),
-                Some(include_str!("../../data/eop/Leap_Second.dat")),
-            )
-            .unwrap(),
-        )
-        .leaps()
-        .clone();
+        let leaps = Earth::new(fixtures::eop()).leaps().clone();
         // 2017-01-01T00:00:00 UTC is MJD 57754 with TAI − UTC = 37 s; the second before it
         // is 2016-12-31T23:59:60.
         let s = 57_754.0 * 86_400.0 + 37.0;

@@ -15,9 +15,10 @@
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
-use crate::correct::{Applied, Prepared, Reducer, Site};
+use crate::correct::{Applied, Prepared, Reducer};
 use crate::covariance::{self, Averaging, Consistency, ErrorSpec, Propagated, Rig, Sigmas, Source};
 use crate::karcher::{self, Gate, Rejection};
+use crate::sky::Site;
 use crate::solver::{self, Deflection, Geodetic, Mount, Solution};
 use crate::tilt::{self, Sensed, Tilt, TiltMean};
 use crate::{rotation, Error, Utc};

@@ -49,10 +49,22 @@ pub fn exp(v: &Vector3<f64>) -> Rotation3<f64> {
 
 /// The so(3) logarithm: the rotation vector `v` with `|v| ∈ [0, π]` and `exp(v) = r`.
 ///
-/// Computed through the quaternion (robust at every angle, including near π, where the
-/// matrix formula loses the axis).
+/// Computed through the quaternion, `2 atan2(|v|, w)`: robust at every angle, near π (where
+/// the matrix formula loses the axis) and for tiny angles (where the trace loses everything
+/// below ~1e-8 rad). The closed form rather than [`log_quat`]'s series (the same to a few
+/// ulps): the reducer's corrections are taken with it, and its knots are compared bit for bit.
 pub fn log(r: &Rotation3<f64>) -> Vector3<f64> {
-    log_quat(&UnitQuaternion::from_rotation_matrix(r))
+    let q = UnitQuaternion::from_rotation_matrix(r);
+    let (w, v) = if q.w < 0.0 {
+        (-q.w, -q.imag())
+    } else {
+        (q.w, q.imag())
+    };
+    let n = v.norm();
+    if n < 1e-300 {
+        return Vector3::zeros();
+    }
+    v * (2.0 * n.atan2(w) / n)
 }
 
 /// The logarithm of a unit quaternion as a rotation vector; `q` and `−q` give the same.
@@ -176,29 +188,22 @@ pub fn to_quaternion(r: &Rotation3<f64>) -> [f64; 4] {
 }
 
 /// Checks that a matrix from outside is a proper rotation: finite, `CᵀC = I` within
-/// [`ORTHONORMAL_TOLERANCE`], determinant +1. Returns it re-orthonormalised.
-pub fn validate(what: &'static str, m: &Matrix3<f64>) -> Result<Rotation3<f64>, Error> {
-    if m.iter().any(|c| !c.is_finite()) {
+/// [`ORTHONORMAL_TOLERANCE`], determinant +1. `what` names it in the error.
+pub fn validate(what: &'static str, m: &Matrix3<f64>) -> Result<(), Error> {
+    if !m.iter().all(|v| v.is_finite()) {
         return Err(Error::InvalidInput {
             what,
             reason: "non-finite element".into(),
         });
     }
-    let dev = (m.transpose() * m - Matrix3::identity()).amax();
-    if dev > ORTHONORMAL_TOLERANCE {
+    let e = (m.transpose() * m - Matrix3::identity()).amax();
+    if e > ORTHONORMAL_TOLERANCE || m.determinant() < 0.0 {
         return Err(Error::InvalidInput {
             what,
-            reason: format!("not orthonormal (|CᵀC − I| = {dev:e})"),
+            reason: format!("not a rotation (|RᵀR − I| = {e:.1e})"),
         });
     }
-    if m.determinant() < 0.0 {
-        return Err(Error::InvalidInput {
-            what,
-            reason: "determinant −1 (a reflection)".into(),
-        });
-    }
-    // Through the quaternion: the nearest rotation to a nearly orthonormal matrix.
-    Ok(UnitQuaternion::from_matrix(m).to_rotation_matrix())
+    Ok(())
 }
 
 #[cfg(test)]

@@ -480,7 +480,7 @@ impl Session {
 mod tests {
     use super::*;
 
-    const AS: f64 = std::f64::consts::PI / 648_000.0;
+    use crate::units::ARCSEC;
 
     fn window(lat: f64, lon: f64, az_deg: f64, tilt: Tilt, bias: Vector2<f64>) -> Window {
         // A noise-free window of a rig at (lat, lon) whose tilt reads `bias` too much: what
@@ -519,7 +519,7 @@ mod tests {
             azimuth: 1.1,
         };
         let d = tilt_design(&s, &tilt, &mount).unwrap();
-        let b = Vector2::new(10.0 * AS, -7.0 * AS);
+        let b = Vector2::new(10.0 * ARCSEC, -7.0 * ARCSEC);
         let moved = corrected(&s, &tilt, &mount, &(-b)).unwrap();
         let real = offset(&moved, &s);
         let lin = d * b;
@@ -528,23 +528,29 @@ mod tests {
             "{real} {lin}"
         );
         // A level rig: the bias about body x (roll) moves the zenith along body y, and at
-        // azimuth 0 body y is east — ~1 arcsec of tilt is RE·AS = 30.9 m of position.
+        // azimuth 0 body y is east — ~1 arcsec of tilt is RE·ARCSEC = 30.9 m of position.
         let level = Solution {
             lat: 0.6,
             lon: 0.9,
             azimuth: 0.0,
         };
         let d = tilt_design(&level, &Tilt::from_degrees(0.0, 0.0), &Mount::zenith()).unwrap();
-        let m = EARTH_RADIUS_M * AS;
-        assert!((d[(0, 0)] * AS).abs() < 1e-6 * m && ((d[(1, 0)] * AS).abs() - m).abs() < 1e-6 * m);
-        assert!(((d[(0, 1)] * AS).abs() - m).abs() < 1e-6 * m && (d[(1, 1)] * AS).abs() < 1e-6 * m);
+        let m = EARTH_RADIUS_M * ARCSEC;
+        assert!(
+            (d[(0, 0)] * ARCSEC).abs() < 1e-6 * m
+                && ((d[(1, 0)] * ARCSEC).abs() - m).abs() < 1e-6 * m
+        );
+        assert!(
+            ((d[(0, 1)] * ARCSEC).abs() - m).abs() < 1e-6 * m
+                && (d[(1, 1)] * ARCSEC).abs() < 1e-6 * m
+        );
     }
 
     #[test]
     fn two_faces_recover_position_and_bias_exactly() {
         let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
         let tilt = Tilt::from_degrees(0.4, -0.3);
-        let bias = Vector2::new(45.0 * AS, -5.0 * AS);
+        let bias = Vector2::new(45.0 * ARCSEC, -5.0 * ARCSEC);
         let ws = [
             window(lat, lon, 10.0, tilt, bias),
             window(lat, lon, 190.0, tilt, bias),
@@ -553,13 +559,13 @@ mod tests {
         let off = ((ws[0].solution.lat - lat).powi(2)
             + (lat.cos() * (ws[0].solution.lon - lon)).powi(2))
         .sqrt()
-            / AS;
+            / ARCSEC;
         assert!(off > 40.0, "{off}");
         let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(a.mode, Mode::Faces);
-        assert!((a.lat - lat).abs() < 1e-4 * AS && (a.lon - lon).abs() < 1e-4 * AS);
+        assert!((a.lat - lat).abs() < 1e-4 * ARCSEC && (a.lon - lon).abs() < 1e-4 * ARCSEC);
         let found = a.bias.unwrap();
-        assert!((found - bias).norm() < 1e-4 * AS, "{found}");
+        assert!((found - bias).norm() < 1e-4 * ARCSEC, "{found}");
         // The white covariance of two windows of 900 m² each, halved.
         assert!((a.cov[(0, 0)] - 450.0).abs() < 1.0, "{}", a.cov);
         assert_eq!(a.dof, 0);
@@ -572,11 +578,11 @@ mod tests {
         // well below a millimetre, same covariance and χ²), though its reference, the first
         // window's solution, stays.
         let tilt = Tilt::from_degrees(0.4, -0.3);
-        let bias = Vector2::new(45.0 * AS, -5.0 * AS);
+        let bias = Vector2::new(45.0 * ARCSEC, -5.0 * ARCSEC);
         let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
         let mut ws: Vec<Window> = [10.0, 190.0]
             .iter()
-            .map(|&az| window(lat + 0.1 * AS, lon, az, tilt, bias))
+            .map(|&az| window(lat + 0.1 * ARCSEC, lon, az, tilt, bias))
             .collect();
         for az in [10.0, 190.0, 12.0, 188.0] {
             ws.push(window(lat, lon, az, tilt, bias));
@@ -622,7 +628,7 @@ mod tests {
     fn known_point_calibrates_from_one_face_and_single_face_keeps_the_bias() {
         let (lat, lon) = (48.21f64.to_radians(), 16.37f64.to_radians());
         let tilt = Tilt::from_degrees(-0.2, 0.6);
-        let bias = Vector2::new(25.0 * AS, -40.0 * AS);
+        let bias = Vector2::new(25.0 * ARCSEC, -40.0 * ARCSEC);
         let ws = [
             window(lat, lon, 70.0, tilt, bias),
             window(lat, lon, 70.0, tilt, bias),
@@ -636,7 +642,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(k.mode, Mode::KnownPoint);
-        assert!((k.bias.unwrap() - bias).norm() < 1e-4 * AS);
+        assert!((k.bias.unwrap() - bias).norm() < 1e-4 * ARCSEC);
         assert_eq!(k.dof, 2);
         let s = adjust(&ws, 1, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(s.mode, Mode::SingleFace);
@@ -649,7 +655,7 @@ mod tests {
     fn faces_too_close_are_an_error_and_disagreeing_faces_fail_chi2() {
         let (lat, lon) = (0.6, 0.9);
         let tilt = Tilt::from_degrees(0.0, 0.0);
-        let b = Vector2::new(30.0 * AS, 0.0);
+        let b = Vector2::new(30.0 * ARCSEC, 0.0);
         let same = [
             window(lat, lon, 0.0, tilt, b),
             window(lat, lon, 0.0, tilt, b),
@@ -662,7 +668,7 @@ mod tests {
             window(lat, lon, 180.0, tilt, b),
             window(lat, lon, 180.0, tilt, b),
         ];
-        ws[3].solution.lat += 10.0 * AS;
+        ws[3].solution.lat += 10.0 * ARCSEC;
         let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(a.dof, 4);
         assert!(a.consistency.unwrap().flag.is_some(), "{a:?}");

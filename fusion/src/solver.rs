@@ -16,6 +16,7 @@ use nalgebra::Rotation3;
 
 use crate::rotation::{self, EulerZyx};
 use crate::tilt::Tilt;
+use crate::units::ARCSEC;
 use crate::Error;
 
 /// The nominal tracker mount: `C_s^b`, from the interface's z-y-x Euler angles.
@@ -146,10 +147,9 @@ pub struct Geodetic {
 impl Deflection {
     /// From arcseconds.
     pub fn from_arcsec(xi: f64, eta: f64) -> Self {
-        let k = (1.0f64 / 3600.0).to_radians();
         Self {
-            xi: xi * k,
-            eta: eta * k,
+            xi: xi * ARCSEC,
+            eta: eta * ARCSEC,
         }
     }
 

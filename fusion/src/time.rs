@@ -720,8 +720,7 @@ mod tests {
 
     #[test]
     fn parse_leap_file() {
-        let text = include_str!("../../data/eop/Leap_Second.dat");
-        let l = LeapTable::parse(text).unwrap();
+        let l = LeapTable::parse(crate::fixtures::LEAP_SECONDS).unwrap();
         assert_eq!(l.entries(), LeapTable::builtin().entries());
         // "File expires on 28 June 2027": MJD 61584 (2027-06-28; 2027-01-01 is MJD 61406).
         assert_eq!(l.expires_mjd(), Some(61406 + 31 + 28 + 31 + 30 + 31 + 27));

@@ -6,6 +6,7 @@ use fusion::covariance::{self, Averaging, Consistency, ErrorSpec, Inconsistency,
 use fusion::karcher;
 use fusion::solver::Mount;
 use fusion::tilt::Tilt;
+use fusion::units::ARCSEC;
 use nalgebra::{SymmetricEigen, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use rand::rngs::StdRng;
@@ -13,7 +14,6 @@ use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
 const RE: f64 = 6_378_137.0;
-const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
 fn rig(lat: f64, roll: f64, pitch: f64, az: f64, mount: Mount) -> Rig {
     Rig {

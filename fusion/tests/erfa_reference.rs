@@ -5,10 +5,11 @@
 // The generated vectors hold ERFA's numbers as printed (one happens to be 1/√2).
 #![allow(clippy::approx_constant)]
 
-use fusion::correct::{Effects, Refraction, Sky};
 use fusion::earth::{c_e_i_direct, xys_direct, Earth};
 use fusion::eop::{EopSample, EopTable};
+use fusion::sky::{Effects, Refraction, Sky};
 use fusion::time::{LeapTable, Tt, TwoPartJd, Ut1, Utc};
+use fusion::units::MAS;
 use nalgebra::Vector3;
 
 struct TimeCase {
@@ -65,7 +66,6 @@ struct SiteCase {
 include!("data/erfa_vectors.rs");
 
 /// 1 mas in radians: the acceptance bound.
-const MAS: f64 = 4.848_136_811_095_36e-9;
 const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
 const LEAPS: &str = include_str!("../../data/eop/Leap_Second.dat");
 
@@ -201,7 +201,7 @@ fn aberration_matches_erfa_ab_and_epv00() {
 
 #[test]
 fn site_velocity_matches_erfa_pvtob() {
-    use fusion::correct::{site_velocity, Site};
+    use fusion::sky::{site_velocity, Site};
     for c in SITE_CASES {
         let e = EopSample {
             xp: c.xp,

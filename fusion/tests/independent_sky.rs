@@ -30,15 +30,17 @@
 //! `tracker_report` within 0.0002″ (the only difference left is the star pattern, rings
 //! against the script's grid: 0.04 mas between a 3° and a 1° grid in the script, ×5).
 
-use fusion::correct::{Reducer, Refraction, Site};
+use fusion::correct::Reducer;
 use fusion::covariance::ErrorSpec;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
 use fusion::fix::{solve_window, FixConfig, Frame};
 use fusion::rotation;
+use fusion::sky::{Refraction, Site};
 use fusion::solver::{forward, Mount, Solution};
 use fusion::starfield::tracker_report;
 use fusion::tilt::Tilt;
+use fusion::units::ARCSEC;
 use fusion::Utc;
 use nalgebra::Rotation3;
 use serde_json::Value;
@@ -47,7 +49,6 @@ const DATA: &str = include_str!("data/independent_sky.json");
 const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
 const LEAPS: &str = include_str!("../../data/eop/Leap_Second.dat");
 /// One arcsecond in radians.
-const AS: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 /// Against ERFA's full astrometry (see the module doc).
 const BOUND_AS: f64 = 0.05;
 /// Against ERFA without the Sun's light deflection.
@@ -174,9 +175,9 @@ impl Case {
             (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
         };
         [
-            (s.lat - self.lat) / AS,
-            wrap(s.lon - self.lon) / AS,
-            wrap(s.azimuth - self.azimuth) / AS,
+            (s.lat - self.lat) / ARCSEC,
+            wrap(s.lon - self.lon) / ARCSEC,
+            wrap(s.azimuth - self.azimuth) / ARCSEC,
         ]
     }
 
@@ -194,7 +195,7 @@ impl Case {
             .map(|&k| {
                 let fr = &frames[k];
                 let ours = tracker_report(red, fr.time, &c_s_e, &site).unwrap();
-                angle(&ours, &fr.c_s_i) / AS
+                angle(&ours, &fr.c_s_i) / ARCSEC
             })
             .fold(0.0, f64::max)
     }
@@ -227,7 +228,7 @@ fn starfix_recovers_the_erfa_sky() {
              tracker_report vs ERFA {gap:.5}″ ({gap0:.5}″ without deflection; ERFA's \
              deflection here {:.5}″)",
             c.name,
-            c.deflection_rad / AS
+            c.deflection_rad / ARCSEC
         );
         for (what, (v, v0)) in ["latitude", "longitude", "azimuth"]
             .iter()
@@ -255,7 +256,7 @@ fn starfix_recovers_the_erfa_sky() {
         // The forward model differs from ERFA's observed places by the deflection it leaves
         // out, plus the ~1 mas field-placement term of the module doc.
         assert!(
-            gap <= c.deflection_rad / AS + 0.002,
+            gap <= c.deflection_rad / ARCSEC + 0.002,
             "{}: tracker_report {gap}″ from ERFA",
             c.name
         );

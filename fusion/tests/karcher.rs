@@ -3,12 +3,11 @@
 
 use fusion::karcher::{self, Config, Gate, RejectReason};
 use fusion::rotation::{exp, log_quat};
+use fusion::units::ARCSEC;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
-
-const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
 fn center() -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&exp(&Vector3::new(0.4, -1.1, 2.0)))

@@ -5,6 +5,7 @@ use fusion::budget::{self, Row};
 use fusion::covariance::{Averaging, ErrorSpec, Rig};
 use fusion::solver::Mount;
 use fusion::tilt::Tilt;
+use fusion::units::ARCSEC;
 
 /// Table 1: φ = 35°, λ = 50°, level rig, tracker at the zenith, azimuth 0, one frame.
 fn table1_rig() -> Rig {
@@ -65,9 +66,8 @@ fn analytic_rows_match_table2_within_one_percent() {
 fn analytic_total_is_equations_21_and_22() {
     // σφ² = σe² + σc² + (σa² + σg²)/γ² (21); σN = RE σφ, σE² = σN² + RE² cos²φ ωe² σT² (22).
     let re = 6_378_137.0;
-    let arcsec = (1.0f64 / 3600.0).to_radians();
     let var_phi = 0.01f64.to_radians().powi(2)
-        + (15.0 * arcsec).powi(2)
+        + (15.0 * ARCSEC).powi(2)
         + (100e-6f64).powi(2)
         + (50e-6f64).powi(2);
     let sigma_n = re * var_phi.sqrt();

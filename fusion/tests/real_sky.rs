@@ -7,35 +7,27 @@
 //! is also solved through the lowest-level pieces (`Reducer::reduce`, `karcher::mean`,
 //! `solver::solve`) as a cross-check of the composition.
 
-use fusion::correct::{Reducer, Refraction, Site};
+use fusion::correct::Reducer;
 use fusion::covariance::ErrorSpec;
 use fusion::earth::Earth;
-use fusion::eop::EopTable;
 use fusion::fix::{self, FixConfig, Frame};
 use fusion::karcher;
+use fusion::sky::{Refraction, Site};
 use fusion::solver::{forward, solve, Mount, Solution};
 use fusion::starfield::tracker_report;
 use fusion::tilt::Tilt;
+use fusion::units::ARCSEC;
 use fusion::{Error, Utc};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
-const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
-const LEAPS: &str = include_str!("../../data/eop/Leap_Second.dat");
-/// One arcsecond in radians.
-const AS: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 /// The acceptance bound of issue #2.
 const BOUND_AS: f64 = 0.01;
 
 fn reducer() -> Reducer {
-    let earth = Earth::new(EopTable::from_files(FINALS, Some(LEAPS)).unwrap());
-    Reducer::new(
-        earth,
-        Refraction::Bennett {
-            pressure_kpa: 101.0,
-            temperature_c: 10.0,
-        },
-    )
-    .unwrap()
+    starfix_testkit::reducer(Refraction::Bennett {
+        pressure_kpa: 101.0,
+        temperature_c: 10.0,
+    })
 }
 
 /// A rig: its true position, tilt, azimuth and mount.
@@ -114,9 +106,9 @@ fn errors(rig: &Rig, s: &Solution) -> [f64; 3] {
         (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
     };
     [
-        (s.lat - rig.lat_deg.to_radians()) / AS,
-        wrap(s.lon - rig.lon_deg.to_radians()) / AS,
-        wrap(s.azimuth - rig.azimuth_deg.to_radians()) / AS,
+        (s.lat - rig.lat_deg.to_radians()) / ARCSEC,
+        wrap(s.lon - rig.lon_deg.to_radians()) / ARCSEC,
+        wrap(s.azimuth - rig.azimuth_deg.to_radians()) / ARCSEC,
     ]
 }
 
@@ -263,7 +255,7 @@ fn knot_reuse_ignores_roll_and_matches_the_direct_fit() {
     // Frames 0.1° apart in roll and 300″ across the boresight (tracker noise is 15–100″)
     // reuse the first frame's knots through their first-order attitude term.
     let roll = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.1f64.to_radians());
-    let cross = Rotation3::new(Vector3::new(200.0, -220.0, 0.0) * AS);
+    let cross = Rotation3::new(Vector3::new(200.0, -220.0, 0.0) * ARCSEC);
     for (i, truth) in [rig.c_s_e(), rig.c_s_e() * roll, rig.c_s_e() * cross]
         .into_iter()
         .enumerate()
@@ -276,7 +268,7 @@ fn knot_reuse_ignores_roll_and_matches_the_direct_fit() {
         let direct = red.reduce_direct(t, &rep, Some(&site)).unwrap();
         let e = |r: &Rotation3<f64>| {
             let q = UnitQuaternion::from_rotation_matrix(&(truth.inverse() * r));
-            2.0 * q.imag().norm() / AS
+            2.0 * q.imag().norm() / ARCSEC
         };
         assert!(e(&cached) < 0.001, "cached {}″", e(&cached));
         assert!(e(&direct) < 0.001, "direct {}″", e(&direct));
@@ -302,13 +294,13 @@ fn applied_magnitudes_follow_the_physics() {
     let sky = red.sky(t, Some(&site)).unwrap();
     let b = sky.c_e_i * rig.c_s_e() * Vector3::z();
     // Aberration to first order: |v/c × b| radians (v/c ≈ 1e-4: second order 1e-8).
-    let annual = sky.v_earth.cross(&b).norm() / AS;
+    let annual = sky.v_earth.cross(&b).norm() / ARCSEC;
     assert!(
         (d.annual_arcsec - annual).abs() < 0.01,
         "{} vs {annual}",
         d.annual_arcsec
     );
-    let diurnal_total = (sky.v_earth + sky.v_site).cross(&b).norm() / AS;
+    let diurnal_total = (sky.v_earth + sky.v_site).cross(&b).norm() / ARCSEC;
     assert!(d.diurnal_arcsec <= 0.32 && d.diurnal_arcsec >= (diurnal_total - annual).abs() - 0.01);
     // Refraction: paper eq. (2) at the boresight's elevation (60°, P = 101 kPa, T = 10 °C,
     // zero-point at the zenith removed), Bennett's cot in arcmin.
@@ -368,7 +360,7 @@ fn bad_input_is_a_typed_error() {
     assert!(red.reduce(t, &ok, Some(&bad_site)).is_err());
     assert!(tracker_report(&red, t, &nan, &site).is_err());
     assert!(Reducer::new(
-        Earth::new(EopTable::from_files(FINALS, None).unwrap()),
+        Earth::new(red.earth().eop().clone()),
         Refraction::Bennett {
             pressure_kpa: f64::NAN,
             temperature_c: 10.0

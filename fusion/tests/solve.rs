@@ -6,6 +6,7 @@ use std::f64::consts::{PI, TAU};
 use fusion::rotation::{self, EulerZyx};
 use fusion::solver::{self, Deflection, Mount};
 use fusion::tilt::{self, Convention, Slopes, Tilt};
+use fusion::units::ARCSEC;
 use fusion::Error;
 use nalgebra::{Matrix3, Vector3};
 use proptest::prelude::*;
@@ -90,16 +91,15 @@ fn mount_and_tilt_that_are_wrong_move_the_answer() {
     let mount = Mount::from_degrees(180.0, 30.0, 0.0);
     let t = Tilt::from_degrees(3.0, -2.0);
     let c = solver::forward(lat, 0.3, &t, 0.0, &mount);
-    let arcsec = (1.0f64 / 3600.0).to_radians();
     let wrong = Tilt {
         roll: t.roll,
-        pitch: t.pitch + arcsec,
+        pitch: t.pitch + ARCSEC,
     };
     let s = solver::solve(&c, &wrong, &mount).unwrap();
     assert!(
-        ((s.lat - lat).abs() / arcsec - 1.0).abs() < 0.01,
+        ((s.lat - lat).abs() / ARCSEC - 1.0).abs() < 0.01,
         "{}",
-        (s.lat - lat) / arcsec
+        (s.lat - lat) / ARCSEC
     );
 }
 
@@ -116,10 +116,9 @@ fn geodetic_from_deflection() {
     let s = solver::solve(&c, &Tilt::from_degrees(0.0, 0.0), &Mount::zenith()).unwrap();
     let d = Deflection::from_arcsec(10.0, -20.0);
     let g = d.geodetic(&s);
-    let arcsec = (1.0f64 / 3600.0).to_radians();
-    assert!(((s.lat - g.lat) / arcsec - 10.0).abs() < 1e-9);
-    assert!(((s.lon - g.lon) * lat.cos() / arcsec + 20.0).abs() < 1e-9);
-    assert!(((s.azimuth - g.azimuth) / arcsec + 20.0 * lat.tan()).abs() < 1e-9);
+    assert!(((s.lat - g.lat) / ARCSEC - 10.0).abs() < 1e-9);
+    assert!(((s.lon - g.lon) * lat.cos() / ARCSEC + 20.0).abs() < 1e-9);
+    assert!(((s.azimuth - g.azimuth) / ARCSEC + 20.0 * lat.tan()).abs() < 1e-9);
 }
 
 #[test]
@@ -171,30 +170,22 @@ mod window {
     //! `fix::solve_window` on a noise-free rig simulated at star level (h2's
     //! `starfield::tracker_report`), with faults, and its typed errors.
 
-    use fusion::correct::{Reducer, Refraction, Site};
+    use fusion::correct::Reducer;
     use fusion::covariance::ErrorSpec;
-    use fusion::earth::Earth;
-    use fusion::eop::EopTable;
     use fusion::fix::{self, FixConfig, Frame};
+    use fusion::sky::{Refraction, Site};
     use fusion::solver::{forward, wrap_pi, Deflection, Mount};
     use fusion::starfield::tracker_report;
     use fusion::tilt::Tilt;
+    use fusion::units::ARCSEC;
     use fusion::{Error, Utc};
     use nalgebra::{Rotation3, Vector3};
 
-    const FINALS: &str = include_str!("../../data/eop/finals2000A.all");
-    const LEAPS: &str = include_str!("../../data/eop/Leap_Second.dat");
-    const AS: f64 = std::f64::consts::PI / (180.0 * 3600.0);
-
     fn reducer() -> Reducer {
-        Reducer::new(
-            Earth::new(EopTable::from_files(FINALS, Some(LEAPS)).unwrap()),
-            Refraction::Bennett {
-                pressure_kpa: 101.0,
-                temperature_c: 10.0,
-            },
-        )
-        .unwrap()
+        starfix_testkit::reducer(Refraction::Bennett {
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        })
     }
 
     struct Truth {
@@ -248,9 +239,9 @@ mod window {
         let tilts = vec![t.tilt; 30];
         let f = fix::solve_window(&red, &cfg, &frames, &tilts).unwrap();
         let e = [
-            (f.solution.lat - t.lat) / AS,
-            wrap_pi(f.solution.lon - t.lon) / AS,
-            wrap_pi(f.solution.azimuth - t.az) / AS,
+            (f.solution.lat - t.lat) / ARCSEC,
+            wrap_pi(f.solution.lon - t.lon) / ARCSEC,
+            wrap_pi(f.solution.azimuth - t.az) / ARCSEC,
         ];
         assert!(e.iter().all(|x| x.abs() < 0.01), "{e:?}″");
         assert_eq!((f.frames, f.tilt.samples), (60, 30));
@@ -258,9 +249,9 @@ mod window {
         // The corrections were applied (annual aberration alone is up to 20″).
         assert!(f.applied.total_arcsec > 1.0, "{:?}", f.applied);
         let g = f.geodetic.unwrap();
-        assert!(((f.solution.lat - g.lat) / AS - 10.0).abs() < 1e-9);
+        assert!(((f.solution.lat - g.lat) / ARCSEC - 10.0).abs() < 1e-9);
         // Noise-free: far less scatter than specified.
-        assert!(f.scatter.tracker_rad.norm() < 1e-3 * AS);
+        assert!(f.scatter.tracker_rad.norm() < 1e-3 * ARCSEC);
         assert!(f.sigmas.north_m > 0.0 && f.cov == f.cov.transpose());
     }
 
@@ -277,7 +268,7 @@ mod window {
         let idx: Vec<usize> = f.rejected.iter().map(|r| r.index).collect();
         assert_eq!(idx, [10, 50, 80]);
         assert_eq!(f.frames, 97);
-        assert!(((f.solution.lat - t.lat) / AS).abs() < 0.01);
+        assert!(((f.solution.lat - t.lat) / ARCSEC).abs() < 0.01);
         // A quaternion and its negation are the same frame.
         let q = fusion::rotation::to_quaternion(&frames[0].c_s_i);
         let neg = Frame::from_quaternion(frames[0].time, q.map(|c| -c)).unwrap();

@@ -84,7 +84,7 @@ pub fn load_with(
     refraction: &Refraction,
 ) -> Result<Reducer, LoadError> {
     let finals = std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
-    let table = read_rows(finals, fusion::eop::EopParser::new(leaps))
+    let table = read_rows(finals, fusion::eop::columns::EopParser::new(leaps))
         .map_err(|e| e.into_load_error(&eop.file))?;
     reducer_of(table, eop, refraction)
 }
@@ -146,14 +146,14 @@ fn read_tail(
     let mut head = Vec::with_capacity(512);
     (&mut f).take(512).read_to_end(&mut head).ok()?;
     let line = head.iter().position(|&b| b == b'\n')? + 1;
-    let first = fusion::eop::row_mjd(&head[..line - 1])?;
+    let first = fusion::eop::columns::row_mjd(&head[..line - 1])?;
     let skip = u64::try_from(from.checked_sub(first)?).ok()?;
     let at = skip.checked_mul(line as u64)?;
     if skip == 0 || size % line as u64 != 0 || at >= size {
         return None;
     }
     f.seek(SeekFrom::Start(at)).ok()?;
-    let table = read_rows(f, fusion::eop::EopParser::new(leaps.clone())).ok()?;
+    let table = read_rows(f, fusion::eop::columns::EopParser::new(leaps.clone())).ok()?;
     (table.range().0 == from && table.last_observed_mjd().is_some()).then_some(table)
 }
 
@@ -176,7 +176,7 @@ impl ReadError {
 /// in page faults than the parse).
 fn read_rows(
     mut r: impl std::io::Read,
-    mut parser: fusion::eop::EopParser,
+    mut parser: fusion::eop::columns::EopParser,
 ) -> Result<EopTable, ReadError> {
     let mut buf = vec![0u8; 64 * 1024];
     loop {
@@ -194,8 +194,8 @@ fn read_rows(
 fn reducer_of(table: EopTable, eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
     let earth = fusion::earth::Earth::new(table);
     let refraction_model = match refraction.model {
-        RefractionModel::None => fusion::correct::Refraction::None,
-        RefractionModel::Bennett => fusion::correct::Refraction::Bennett {
+        RefractionModel::None => fusion::sky::Refraction::None,
+        RefractionModel::Bennett => fusion::sky::Refraction::Bennett {
             pressure_kpa: refraction.pressure_kpa,
             temperature_c: refraction.temperature_c,
         },

@@ -7,9 +7,10 @@ use starfix_testkit as support;
 
 use std::sync::Arc;
 
-use fusion::correct::{Reducer, Refraction};
+use fusion::correct::Reducer;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
+use fusion::sky::Refraction;
 use support::*;
 
 /// MJD of a POSIX time (µs), whole days: 1970-01-01 is MJD 40587.

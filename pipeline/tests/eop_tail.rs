@@ -19,7 +19,7 @@ fn mjd_of(us: i64) -> i64 {
 /// 300 frames at 5 Hz in 100-frame windows, no refraction: the config path.
 fn rig_config(name: &str, eop_text: Option<&str>) -> std::path::PathBuf {
     let rig = Rig::zenith();
-    let rec = record(&rig, &reducer(fusion::correct::Refraction::None));
+    let rec = record(&rig, &reducer(fusion::sky::Refraction::None));
     let dir = scratch(name);
     let path = write(
         &dir,

@@ -8,7 +8,7 @@
 
 use starfix_testkit as support;
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use serde_json::Value;
 use support::*;
 

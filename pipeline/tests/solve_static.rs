@@ -5,7 +5,7 @@
 
 use starfix_testkit as support;
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use support::*;
 
 const BENNETT: Refraction = Refraction::Bennett {
@@ -116,7 +116,7 @@ fn pipeline_knots_match_the_direct_fit() {
     let red = pipeline::eop::reducer_from_config(&cfg).expect("reducer");
     let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
     let c_s_e = fusion::solver::forward(lat, lon, &rig.tilt(), 0.5, &rig.mount());
-    let site = fusion::correct::Site {
+    let site = fusion::sky::Site {
         lat_rad: lat,
         lon_rad: lon,
         height_m: 0.0,

@@ -4,7 +4,7 @@
 
 use starfix_testkit as support;
 
-use fusion::correct::Refraction;
+use fusion::sky::Refraction;
 use support::*;
 
 fn run(name: &str, rig: &Rig, window: &str) -> Vec<serde_json::Value> {

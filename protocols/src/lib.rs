@@ -9,9 +9,23 @@
 //!        └──► DecodeStats (what was dropped, and why)
 //! ```
 //!
+//! # Architecture Invariant
+//!
 //! This crate does no I/O, reads no clock and never panics on any input: a bad frame is
 //! counted in [`DecodeStats`] and skipped, and stream decoders resynchronise within one frame.
-//! Time is whatever the frame itself carries; receive times belong to the caller.
+//! Time is whatever the frame itself carries; receive times belong to the caller. It knows
+//! nothing of what the observations are used for (no fusion, no pipeline).
+//!
+//! # Modules
+//!
+//! One module per wire format (`candump`, `canopen_time`, `cia410`, `j1939`, `jewell`,
+//! `jsonl`, `native`, `nivel`, `nmea`, `sagitta`), each with its frame, decoder and encoder,
+//! and one per container (`slip` framing, `stamped` receive-time recordings, `candump` logs).
+//! They depend downward on the shared vocabulary ([`observation`], [`stats`], [`error`], the
+//! [`Decoder`]/[`CanDecoder`] traits here) and the private line and hex helpers; a few reuse
+//! another's part (`sagitta` rides on `slip`, `jsonl` carries `native`'s solution, `j1939`
+//! takes `canopen_time`'s calendar). A frame type maps itself to an [`Observation`]
+//! ([`Observe`]), so no container names a protocol.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -34,7 +48,7 @@ pub mod stamped;
 pub mod stats;
 
 pub use error::Error;
-pub use observation::{Attitude, DeviceTime, Observation, Tilt, TimeMark, TimeScale};
+pub use observation::{Attitude, DeviceTime, Observation, Observe, Tilt, TimeMark, TimeScale};
 pub use stats::DecodeStats;
 
 /// A decoder of a byte stream (serial port, raw capture).

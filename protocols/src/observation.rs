@@ -79,3 +79,10 @@ pub enum Observation {
     /// A UTC time mark from a time source.
     Time(TimeMark),
 }
+
+/// A frame that maps to the common observation: what a frame wrapped with its receive time
+/// (`stamped::Stamped`) needs of it. Each protocol implements it next to its frame type.
+pub trait Observe {
+    /// The frame's observation, if it has one.
+    fn observation(&self) -> Option<Observation>;
+}

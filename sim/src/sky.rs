@@ -4,9 +4,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fusion::correct::{Reducer, Refraction, Site};
+use fusion::correct::Reducer;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
+use fusion::sky::{Refraction, Site};
 use fusion::Utc;
 use nalgebra::{Matrix3, Rotation3};
 

@@ -2,9 +2,10 @@
 //! decoders, a noise-free rig solves to its truth through fusion's reduction and solve, the
 //! error model has the σ it was given, and injected faults are what the decoders count.
 
-use fusion::correct::{Reducer, Refraction, Site};
+use fusion::correct::Reducer;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
+use fusion::sky::{Refraction, Site};
 use fusion::solver::{self, Mount};
 use fusion::tilt::{self, Convention};
 use fusion::Utc;

@@ -9,10 +9,11 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use fusion::correct::{Reducer, Refraction, Site};
+use fusion::correct::Reducer;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
 use fusion::rotation;
+use fusion::sky::{Refraction, Site};
 use fusion::solver::{self, Mount};
 use fusion::tilt::{Slopes, Tilt};
 use fusion::Utc;

@@ -95,7 +95,7 @@ pub(crate) fn pipeline(cfg: &Config) -> anyhow::Result<Pipeline> {
         fusion::eop::EopTable::from_files(FINALS, Some(LEAP)).context("the bundled EOP file")?;
     let reducer = fusion::correct::Reducer::new(
         fusion::earth::Earth::new(table),
-        fusion::correct::Refraction::Bennett {
+        fusion::sky::Refraction::Bennett {
             pressure_kpa: cfg.refraction.pressure_kpa,
             temperature_c: cfg.refraction.temperature_c,
         },

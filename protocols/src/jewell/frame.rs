@@ -69,3 +69,9 @@ impl Reading {
         }))
     }
 }
+
+impl crate::Observe for Reading {
+    fn observation(&self) -> Option<Observation> {
+        Reading::observation(self)
+    }
+}

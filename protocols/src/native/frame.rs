@@ -165,3 +165,9 @@ impl Solution {
         }))
     }
 }
+
+impl crate::Observe for Solution {
+    fn observation(&self) -> Option<Observation> {
+        Solution::observation(self)
+    }
+}

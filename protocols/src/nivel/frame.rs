@@ -130,6 +130,12 @@ impl Reading {
     }
 }
 
+impl crate::Observe for Reading {
+    fn observation(&self) -> Option<Observation> {
+        Reading::observation(self)
+    }
+}
+
 fn number(s: &str) -> Result<f64, bool> {
     let s = s.trim();
     // Rust's float parser also takes "inf" and "NaN": only plain decimals are measurements.

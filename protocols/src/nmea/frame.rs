@@ -31,6 +31,12 @@ impl TimeSentence {
     }
 }
 
+impl crate::Observe for TimeSentence {
+    fn observation(&self) -> Option<Observation> {
+        TimeSentence::observation(self)
+    }
+}
+
 /// XOR of the bytes (those between `$` and `*`).
 pub fn checksum(body: &[u8]) -> u8 {
     // XOR is bytewise, so eight bytes at a time in a word, folded at the end, is the same.

@@ -210,3 +210,9 @@ impl Solution {
         }))
     }
 }
+
+impl crate::Observe for Solution {
+    fn observation(&self) -> Option<Observation> {
+        Solution::observation(self)
+    }
+}

@@ -2,7 +2,7 @@
 
 use crate::hex::{HIGH, VALUE as HEX};
 use crate::lines::LineBuffer;
-use crate::{DecodeStats, Decoder, DeviceTime, Observation, TimeScale};
+use crate::{DecodeStats, Decoder, DeviceTime, Observation, Observe, TimeScale};
 
 /// Most bytes one line carries.
 pub const MAX_CHUNK: usize = 1024;
@@ -155,42 +155,6 @@ pub struct Stamped<F> {
     pub time: DeviceTime,
     /// The inner protocol's frame.
     pub frame: F,
-}
-
-/// Frames that map to the common observation (for [`Stamped::observation`]).
-pub trait Observe {
-    /// The frame's observation, if it has one.
-    fn observation(&self) -> Option<Observation>;
-}
-
-impl Observe for crate::nivel::Reading {
-    fn observation(&self) -> Option<Observation> {
-        crate::nivel::Reading::observation(self)
-    }
-}
-
-impl Observe for crate::jewell::Reading {
-    fn observation(&self) -> Option<Observation> {
-        crate::jewell::Reading::observation(self)
-    }
-}
-
-impl Observe for crate::sagitta::Solution {
-    fn observation(&self) -> Option<Observation> {
-        crate::sagitta::Solution::observation(self)
-    }
-}
-
-impl Observe for crate::native::Solution {
-    fn observation(&self) -> Option<Observation> {
-        crate::native::Solution::observation(self)
-    }
-}
-
-impl Observe for crate::nmea::TimeSentence {
-    fn observation(&self) -> Option<Observation> {
-        crate::nmea::TimeSentence::observation(self)
-    }
 }
 
 impl<F: Observe> Stamped<F> {

@@ -17,7 +17,5 @@
 mod decode;
 mod encode;
 
-pub use decode::{
-    looks_stamped, Chunk, Observe, Restamp, Stamped, StampedDecoder, MAX_CHUNK, MAX_LINE,
-};
+pub use decode::{looks_stamped, Chunk, Restamp, Stamped, StampedDecoder, MAX_CHUNK, MAX_LINE};
 pub use encode::{encode, HEADER};
