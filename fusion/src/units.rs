@@ -19,6 +19,8 @@ mod tests {
     use super::*;
 
     #[test]
+    // ERFA's DAS2R is compared as ERFA writes it, digits past a double's included.
+    #[allow(clippy::excessive_precision)]
     fn units_agree_with_their_definitions() {
         assert!((ARCSEC * 3600.0 - DEG).abs() < 1e-18);
         assert!((DEG * 180.0 - PI).abs() < 1e-15);
