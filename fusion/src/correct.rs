@@ -111,6 +111,15 @@ const FIT_MAX_ITERATIONS: usize = 8;
 const EPHEMERIS_STEP_DAYS: f64 = 1.0 / 48.0;
 const J2000_JD: f64 = 2_451_545.0;
 
+/// A site as the knot cache tells sites apart: by its exact bits.
+fn site_key(s: &Site) -> [u64; 3] {
+    [
+        s.lat_rad.to_bits(),
+        s.lon_rad.to_bits(),
+        s.height_m.to_bits(),
+    ]
+}
+
 /// Turns reported tracker attitudes into corrected Earth-fixed attitudes `C_s^e`.
 ///
 /// `Send + Sync`: the knot cache sits behind a `Mutex`; use through `&self`.
@@ -405,7 +414,7 @@ impl Reducer {
             jac.set_column(i, &((q_d - q_e) / EPS));
         }
         Ok(Knot {
-            site: site.map(Site::key),
+            site: site.map(site_key),
             k,
             q_ref: UnitQuaternion::from_rotation_matrix(c_raw_e),
             q_e,
@@ -533,7 +542,7 @@ impl Reducer {
         let kf = (tai_s / self.knot_s).floor();
         let k0 = kf as i64;
         let alpha = tai_s / self.knot_s - kf;
-        let key = site.map(Site::key);
+        let key = site.map(site_key);
         // Attitude offset from a knot's reference as a rotation vector, 2·vec(q q_ref⁻¹):
         // exact to |δ|³/24, 1e-9 of 600″, far below what `jac` needs.
         let delta = |n: &Knot| {

@@ -55,14 +55,6 @@ impl Site {
         let (so, co) = self.lon_rad.sin_cos();
         Vector3::new(cl * co, cl * so, sl)
     }
-
-    pub(crate) fn key(&self) -> [u64; 3] {
-        [
-            self.lat_rad.to_bits(),
-            self.lon_rad.to_bits(),
-            self.height_m.to_bits(),
-        ]
-    }
 }
 
 /// The refraction model.
