@@ -66,7 +66,7 @@ fn serial_rig_publishes_recovers_and_stops_cleanly() {
     let rel = |v: &serde_json::Value| {
         v["time"]
             .as_str()
-            .and_then(sim::scenario::parse_iso_utc)
+            .and_then(pipeline::timefmt::parse_iso_posix_micros)
             .map(|us| us as f64 / 1e6 - start_s)
             .unwrap_or(f64::NAN)
     };
@@ -108,7 +108,10 @@ fn serial_rig_publishes_recovers_and_stops_cleanly() {
     let writes = log.lock().expect("log").clone();
     let mut lat_ms: Vec<f64> = Vec::new();
     for (at, v) in &fixes {
-        let Some(end_us) = v["end"].as_str().and_then(sim::scenario::parse_iso_utc) else {
+        let Some(end_us) = v["end"]
+            .as_str()
+            .and_then(pipeline::timefmt::parse_iso_posix_micros)
+        else {
             continue;
         };
         // Windows next to the outage close late by design (the pipeline waits for frames),

@@ -3,10 +3,12 @@
 
 use std::collections::VecDeque;
 
+use crate::kinds::{Protocol, Transport};
 use crate::rig::Rig;
 use crate::scenario::Scenario;
-use crate::sensors::{EpochCache, SampleFaults, SensorModel, Sky};
-use crate::writers::{Protocol, Wire, Writer};
+use crate::sensors::{EpochCache, SampleFaults, SensorModel};
+use crate::sky::Sky;
+use crate::writers::{Wire, Writer};
 
 /// One unit on a wire.
 #[derive(Debug, Clone, PartialEq)]
@@ -76,9 +78,7 @@ impl<'s> Generator<'s> {
                         e.class
                     )
                 })?;
-                if Protocol::parse(&s.protocol).map(|p| p.transport())
-                    != Some(crate::writers::Transport::Can)
-                {
+                if Protocol::parse(&s.protocol).map(|p| p.transport()) != Some(Transport::Can) {
                     anyhow::bail!("sensor {}: error frames need a CAN protocol", s.name);
                 }
                 errors.push_back((start + (e.at_s * 1e6) as i64, class));

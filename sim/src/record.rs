@@ -7,12 +7,15 @@ use std::path::Path;
 use anyhow::Context;
 use protocols::candump;
 
+use fusion::units::ARCSEC;
+use pipeline::timefmt::iso_posix_micros;
+
 use crate::events::{Event, Generator};
-use crate::rig::ARCSEC;
-use crate::scenario::{format_iso_utc, Role, Scenario};
-use crate::sky::{repo_eop_file, StarSky};
-use crate::writers::{Protocol, Transport, Wire};
-use crate::Sky;
+use crate::kinds::{Protocol, Transport};
+use crate::rig::GAMMA;
+use crate::scenario::Scenario;
+use crate::sky::{repo_eop_file, Sky, StarSky};
+use crate::writers::Wire;
 
 /// Everything `starfix simulate` writes, in memory.
 #[derive(Debug, Clone)]
@@ -128,7 +131,7 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
     let mut bodies: Vec<Vec<u8>> = protocols
         .iter()
         .map(|p| match p.transport() {
-            Transport::StampedSerial => format!("{}\n", crate::writers::stamped_header()).into(),
+            Transport::StampedSerial => format!("{}\n", protocols::stamped::HEADER).into(),
             _ => Vec::new(),
         })
         .collect();
@@ -198,20 +201,20 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
             let e = rig.epoch(k);
             let b = e.biases;
             EpochTruth {
-                start: format_iso_utc(rig.epoch_start(k)),
+                start: iso_posix_micros(rig.epoch_start(k), false),
                 lat: e.lat_astro * d,
                 lon: wrap180(e.lon_astro * d),
                 deflection_arcsec: b.deflection_rad.map(|v| v / ARCSEC),
                 misalignment_arcsec: b.misalignment_rad.map(|v| v / ARCSEC),
-                accel_bias_ug: b.accel_bias.map(|v| v / crate::rig::GAMMA * 1e6),
+                accel_bias_ug: b.accel_bias.map(|v| v / GAMMA * 1e6),
                 clock_error_s: b.clock_error_s,
             }
         })
         .collect();
     let (lat_g, lon_g) = rig.geodetic();
     let truth = Truth {
-        start: format_iso_utc(start),
-        end: format_iso_utc(end),
+        start: iso_posix_micros(start, false),
+        end: iso_posix_micros(end, false),
         lat: epochs.first().map(|e| e.lat).unwrap_or(lat_g * d),
         lon: epochs.first().map(|e| e.lon).unwrap_or(lon_g * d),
         azimuth: sc.attitude.azimuth_deg.rem_euclid(360.0),
@@ -224,8 +227,8 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
         epochs,
         motion: sc.motion.as_ref().map(|m| {
             [
-                format_iso_utc(start + (m.start_s * 1e6) as i64),
-                format_iso_utc(start + ((m.start_s + m.duration_s) * 1e6) as i64),
+                iso_posix_micros(start + (m.start_s * 1e6) as i64, false),
+                iso_posix_micros(start + ((m.start_s + m.duration_s) * 1e6) as i64, false),
             ]
         }),
         sensors: truth_sensors,
@@ -358,11 +361,7 @@ fn rig_toml(sc: &Scenario, eop: &str, sensors: &[SensorTruth], keys: &[toml::Tab
         sc.rig.window_frames
     );
     for ((s, spec), k) in sensors.iter().zip(&sc.sensors).zip(keys) {
-        let role = match spec.role {
-            Role::Tracker => "tracker",
-            Role::Inclinometer => "inclinometer",
-            Role::Time => "time",
-        };
+        let role = spec.role.key();
         let _ = writeln!(
             t,
             "\n[[source]]\nname = {}\nrole = \"{role}\"\nprotocol = {}\nreplay = {}",

@@ -1,42 +1,23 @@
 //! The rig model: the true frames of a static rig (paper eqs. 4, 9, 10) and the per-epoch
 //! draws of the bias terms of the error model.
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Normal};
+use fusion::rotation::{self, EulerZyx};
+use fusion::solver::{self, Mount};
+use fusion::units::{ARCSEC, DEG};
+use nalgebra::{Rotation3, Vector3};
 
+use crate::random::{normal, stream};
 use crate::scenario::Scenario;
 
-/// Arcseconds per radian.
-pub const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 /// Standard gravity, m/s²: the γ of eq. 3 (only ratios σ/γ enter, so its value cancels).
 pub const GAMMA: f64 = 9.806_65;
 
-/// Rotation about x by `a` radians (active, right-handed).
-pub fn rx(a: f64) -> Matrix3<f64> {
-    *Rotation3::from_axis_angle(&Vector3::x_axis(), a).matrix()
-}
-/// Rotation about y by `a` radians.
-pub fn ry(a: f64) -> Matrix3<f64> {
-    *Rotation3::from_axis_angle(&Vector3::y_axis(), a).matrix()
-}
-/// Rotation about z by `a` radians.
-pub fn rz(a: f64) -> Matrix3<f64> {
-    *Rotation3::from_axis_angle(&Vector3::z_axis(), a).matrix()
-}
-/// exp([v×]): the rotation by |v| about v.
-pub fn exp_so3(v: &Vector3<f64>) -> Matrix3<f64> {
-    *Rotation3::from_scaled_axis(*v).matrix()
-}
-
-/// C_n^e = Rz(λ) Ry(−φ − π/2) (paper eq. 10), radians.
-pub fn c_n_e(lat: f64, lon: f64) -> Matrix3<f64> {
-    rz(lon) * ry(-lat - std::f64::consts::FRAC_PI_2)
-}
-
-/// Rz(ψ) Ry(θ) Rx(φ), radians (paper eq. 4; docs/interface.md `[mount]`).
-pub fn zyx(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
-    rz(yaw) * ry(pitch) * rx(roll)
+/// The tracker's true mount, C_s^b = M exp([δe×]): the nominal mount `M` times the
+/// misalignment δe (radians, sensor frame).
+pub fn true_mount(nominal: &Mount, misalignment_rad: &Vector3<f64>) -> Mount {
+    Mount {
+        c_s_b: nominal.c_s_b * rotation::exp(misalignment_rad),
+    }
 }
 
 /// The bias terms of one epoch, drawn from the error model.
@@ -62,27 +43,9 @@ pub struct Epoch {
     /// Astronomical longitude Λ, radians.
     pub lon_astro: f64,
     /// C_n^e of the plumb-line frame.
-    pub c_n_e: Matrix3<f64>,
+    pub c_n_e: Rotation3<f64>,
     /// The true C_s^b (nominal mount times misalignment).
-    pub c_s_b: Matrix3<f64>,
-}
-
-/// Independent random streams: one per purpose, so that adding a fault does not change the
-/// noise of another sensor.
-pub fn stream(seed: u64, a: u64, b: u64) -> rand::rngs::StdRng {
-    // splitmix64 of the three words, so nearby seeds give unrelated streams.
-    let mut z =
-        seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xD1B5_4A32_D192_ED03);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    rand::rngs::StdRng::seed_from_u64(z ^ (z >> 31))
-}
-
-/// Draws N(0, σ²); σ = 0 gives 0 without consuming the generator's sequence differently.
-pub fn normal<R: Rng>(rng: &mut R, sigma: f64) -> f64 {
-    // Normal::new fails only for a non-finite σ, which Scenario::check rejects.
-    let z: f64 = Normal::new(0.0, 1.0).map(|n| n.sample(rng)).unwrap_or(0.0);
-    z * sigma
+    pub c_s_b: Rotation3<f64>,
 }
 
 /// The rig model of a scenario.
@@ -94,8 +57,8 @@ pub struct Rig {
     lat: f64,
     lon: f64,
     fixed_deflection: Option<[f64; 2]>,
-    mount: Matrix3<f64>,
-    c_b_n: Matrix3<f64>,
+    mount: Mount,
+    c_b_n: Rotation3<f64>,
     sigma_e: f64,
     fixed_misalignment: Option<[f64; 3]>,
     sigma_g: f64,
@@ -107,7 +70,6 @@ pub struct Rig {
 impl Rig {
     /// The rig of a checked scenario.
     pub fn new(sc: &Scenario, start_us: i64) -> Rig {
-        let d = std::f64::consts::PI / 180.0;
         let fixed_deflection = match (sc.site.deflection_xi_arcsec, sc.site.deflection_eta_arcsec) {
             (None, None) => None,
             (xi, eta) => Some([xi.unwrap_or(0.0) * ARCSEC, eta.unwrap_or(0.0) * ARCSEC]),
@@ -116,20 +78,17 @@ impl Rig {
             seed: sc.seed,
             start_us,
             epoch_us: (sc.bias_epoch_s * 1e6).round() as i64,
-            lat: sc.site.latitude_deg * d,
-            lon: sc.site.longitude_deg * d,
+            lat: sc.site.latitude_deg * DEG,
+            lon: sc.site.longitude_deg * DEG,
             fixed_deflection,
-            mount: zyx(
-                sc.mount.roll_deg * d,
-                sc.mount.pitch_deg * d,
-                sc.mount.yaw_deg * d,
-            ),
-            c_b_n: zyx(
-                sc.attitude.roll_deg * d,
-                sc.attitude.pitch_deg * d,
-                sc.attitude.azimuth_deg * d,
-            ),
-            sigma_e: sc.errors.alignment_deg * d,
+            mount: Mount::from_degrees(sc.mount.roll_deg, sc.mount.pitch_deg, sc.mount.yaw_deg),
+            c_b_n: EulerZyx::from_degrees(
+                sc.attitude.roll_deg,
+                sc.attitude.pitch_deg,
+                sc.attitude.azimuth_deg,
+            )
+            .to_rotation(),
+            sigma_e: sc.errors.alignment_deg * DEG,
             fixed_misalignment: sc.errors.misalignment_arcsec.map(|v| v.map(|x| x * ARCSEC)),
             sigma_g: sc.errors.gravity_ug * 1e-6,
             sigma_bias_a: sc.errors.accel_bias_ug * 1e-6 * GAMMA,
@@ -138,7 +97,7 @@ impl Rig {
                 (
                     start_us + (m.start_s * 1e6) as i64,
                     start_us + ((m.start_s + m.duration_s) * 1e6) as i64,
-                    m.amplitude_deg * d,
+                    m.amplitude_deg * DEG,
                     m.period_s,
                 )
             }),
@@ -178,7 +137,7 @@ impl Rig {
         let deflection_rad = self.fixed_deflection.unwrap_or(drawn);
         let lat_astro = self.lat + deflection_rad[0];
         let lon_astro = self.lon + deflection_rad[1] / self.lat.cos();
-        let c_s_b = self.mount * exp_so3(&Vector3::from(misalignment_rad));
+        let c_s_b = true_mount(&self.mount, &Vector3::from(misalignment_rad)).c_s_b;
         Epoch {
             biases: Biases {
                 misalignment_rad,
@@ -188,31 +147,31 @@ impl Rig {
             },
             lat_astro,
             lon_astro,
-            c_n_e: c_n_e(lat_astro, lon_astro),
+            c_n_e: solver::c_n_e(lat_astro, lon_astro),
             c_s_b,
         }
     }
 
     /// The true C_b^n at `t_us`: the scenario attitude, plus the motion episode if any.
-    pub fn c_b_n(&self, t_us: i64) -> Matrix3<f64> {
+    pub fn c_b_n(&self, t_us: i64) -> Rotation3<f64> {
         match self.motion {
             Some((a, b, amp, period)) if t_us >= a && t_us < b => {
                 let tau = (t_us - a) as f64 * 1e-6;
                 let w = 2.0 * std::f64::consts::PI / period;
                 // Out of phase per axis, so roll, pitch and azimuth all move.
-                let (r, p, y) = (
-                    amp * (w * tau).sin(),
-                    amp * (1.3 * w * tau).sin(),
-                    amp * (0.7 * w * tau).sin(),
-                );
-                self.c_b_n * zyx(r, p, y)
+                let swing = EulerZyx {
+                    roll: amp * (w * tau).sin(),
+                    pitch: amp * (1.3 * w * tau).sin(),
+                    yaw: amp * (0.7 * w * tau).sin(),
+                };
+                self.c_b_n * swing.to_rotation()
             }
             _ => self.c_b_n,
         }
     }
 
     /// The true C_s^e at `t_us` = C_n^e C_b^n C_s^b (paper eq. 11 with eq. 23).
-    pub fn c_s_e(&self, ep: &Epoch, t_us: i64) -> Matrix3<f64> {
+    pub fn c_s_e(&self, ep: &Epoch, t_us: i64) -> Rotation3<f64> {
         ep.c_n_e * self.c_b_n(t_us) * ep.c_s_b
     }
 
@@ -277,12 +236,18 @@ rate_hz = 5.0
     #[test]
     fn frames_follow_the_paper() {
         // Eq. 10 at φ = λ = 0: north is ECEF +z, down is −x.
-        let c = c_n_e(0.0, 0.0);
+        let c = solver::c_n_e(0.0, 0.0);
         assert!((c * Vector3::x() - Vector3::z()).norm() < 1e-15);
         assert!((c * Vector3::z() + Vector3::x()).norm() < 1e-15);
         // Eq. 5 on a pitched body: θ = asin(Ax/γ), φ = atan(Ay/Az).
         let (roll, pitch) = (0.2, 0.3);
-        let a = -(zyx(roll, pitch, 1.0).transpose() * Vector3::new(0.0, 0.0, GAMMA));
+        let c_b_n = EulerZyx {
+            roll,
+            pitch,
+            yaw: 1.0,
+        }
+        .to_rotation();
+        let a = -(c_b_n.transpose() * Vector3::new(0.0, 0.0, GAMMA));
         assert!(((a.x / GAMMA).asin() - pitch).abs() < 1e-12);
         assert!(((a.y / a.z).atan() - roll).abs() < 1e-12);
     }

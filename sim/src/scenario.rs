@@ -5,7 +5,10 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use pipeline::timefmt::parse_iso_posix_micros;
 use pipeline::ConfigError;
+
+use crate::kinds::{Protocol, Role};
 
 /// A simulated static rig and its sensors.
 #[derive(Debug, Clone, Deserialize)]
@@ -254,18 +257,6 @@ fn default_period() -> f64 {
     2.0
 }
 
-/// The role of a sensor (docs/interface.md `role`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Role {
-    /// A star tracker.
-    Tracker,
-    /// An inclinometer.
-    Inclinometer,
-    /// A time source.
-    Time,
-}
-
 /// One simulated sensor and its recording.
 #[derive(Debug, Clone, Deserialize)]
 pub struct SensorSpec {
@@ -361,7 +352,7 @@ impl Scenario {
 
     /// Start time as POSIX microseconds.
     pub fn start_us(&self) -> Result<i64, ConfigError> {
-        parse_iso_utc(&self.start).ok_or_else(|| ConfigError {
+        parse_iso_posix_micros(&self.start).ok_or_else(|| ConfigError {
             file: "scenario".into(),
             key: "start".into(),
             reason: format!(
@@ -377,7 +368,7 @@ impl Scenario {
             key: key.into(),
             reason,
         };
-        if parse_iso_utc(&self.start).is_none() {
+        if parse_iso_posix_micros(&self.start).is_none() {
             return Err(bad(
                 "start",
                 format!(
@@ -489,13 +480,13 @@ impl Scenario {
             if !(s.latency_s.is_finite() && (0.0..10.0).contains(&s.latency_s)) {
                 return Err(bad(&key("latency_s"), "must lie in [0, 10) s".into()));
             }
-            let Some(p) = crate::writers::Protocol::parse(&s.protocol) else {
+            let Some(p) = Protocol::parse(&s.protocol) else {
                 return Err(bad(
                     &key("protocol"),
                     format!(
                         "unknown protocol {:?} (one of {})",
                         s.protocol,
-                        crate::writers::Protocol::ALL.join(", ")
+                        Protocol::ALL.join(", ")
                     ),
                 ));
             };
@@ -529,28 +520,22 @@ impl Scenario {
     }
 }
 
-/// Parses `YYYY-MM-DDThh:mm:ss[.ffffff]Z` to POSIX microseconds
-/// ([`pipeline::timefmt::parse_iso_posix_micros`]).
-pub fn parse_iso_utc(s: &str) -> Option<i64> {
-    pipeline::timefmt::parse_iso_posix_micros(s)
-}
-
-/// Formats POSIX microseconds as ISO-8601 UTC with microseconds and `Z`.
-pub fn format_iso_utc(us: i64) -> String {
-    pipeline::timefmt::iso_posix_micros(us, false)
-}
-
 #[cfg(test)]
 mod tests {
+    use pipeline::timefmt::iso_posix_micros;
+
     use super::*;
 
     #[test]
     fn iso_round_trip() {
         // 2024-06-15T13:45:30Z: 19889 days after 1970-01-01 (protocol-facts J1939 worked frame).
-        let us = parse_iso_utc("2024-06-15T13:45:30Z").unwrap();
+        let us = parse_iso_posix_micros("2024-06-15T13:45:30Z").unwrap();
         assert_eq!(us, (19889 * 86400 + 13 * 3600 + 45 * 60 + 30) * 1_000_000);
-        assert_eq!(format_iso_utc(us + 7), "2024-06-15T13:45:30.000007Z");
-        assert!(parse_iso_utc("2024-13-01T00:00:00Z").is_none());
-        assert!(parse_iso_utc("2024-06-15 13:45:30").is_none());
+        assert_eq!(
+            iso_posix_micros(us + 7, false),
+            "2024-06-15T13:45:30.000007Z"
+        );
+        assert!(parse_iso_posix_micros("2024-13-01T00:00:00Z").is_none());
+        assert!(parse_iso_posix_micros("2024-06-15 13:45:30").is_none());
     }
 }

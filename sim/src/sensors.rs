@@ -1,20 +1,17 @@
 //! The sensor models: what each simulated sensor measures, sample by sample, with the
 //! paper's error model and the sample-level faults (dropouts, misidentified star fields,
-//! sign flips). Encoding into bytes is [`crate::writers`]' job.
+//! sign flips). Encoding into bytes is the writers' job, which read these samples.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use fusion::rotation;
+use fusion::units::ARCSEC;
+use nalgebra::{UnitQuaternion, Vector3};
 use rand::Rng;
 
-use crate::rig::{exp_so3, normal, stream, Epoch, Rig, ARCSEC, GAMMA};
-use crate::scenario::{Role, Scenario, SensorSpec};
-
-/// The sky as a star tracker sees it: the star-level forward model.
-pub trait Sky: Send + Sync {
-    /// The attitude C_s^i a tracker reports at UTC `t_us` (POSIX µs) for a true sensor
-    /// attitude C_s^e: stars in the field of view, aberration and refraction forward, Wahba
-    /// fit against catalogue directions (docs/interface.md: the report is uncorrected).
-    fn tracker_report(&self, t_us: i64, c_s_e: &Matrix3<f64>) -> anyhow::Result<Matrix3<f64>>;
-}
+use crate::kinds::Role;
+use crate::random::{normal, stream};
+use crate::rig::{Epoch, Rig, GAMMA};
+use crate::scenario::{Scenario, SensorSpec};
+use crate::sky::Sky;
 
 /// The angle convention of an inclinometer (docs/interface.md `angles`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -233,7 +230,7 @@ impl SensorModel {
             normal(&mut self.noise, self.sigma_c),
             normal(&mut self.noise, self.sigma_b),
         );
-        let mut c = c_s_i * exp_so3(&dtheta);
+        let mut c = c_s_i * rotation::exp(&dtheta);
         let f = &self.spec.faults;
         let mut faults = SampleFaults {
             moving: rig.moving(t_true),
@@ -248,10 +245,10 @@ impl SensorModel {
         );
         let angle = (1.0 + 2.0 * self.faults.random::<f64>()).to_radians();
         if u_mis < f.misidentified_fraction && axis.norm() > 0.0 {
-            c *= exp_so3(&(axis.normalize() * angle));
+            c *= rotation::exp(&(axis.normalize() * angle));
             faults.misidentified = true;
         }
-        let q = UnitQuaternion::from_matrix(&c);
+        let q = UnitQuaternion::from_matrix(c.matrix());
         let mut q = [q.w, q.i, q.j, q.k];
         if q[0] < 0.0 {
             q = q.map(|x| -x);

@@ -1,5 +1,6 @@
-//! The real sky for the simulated tracker: fusion's star-field forward model (annual and
-//! diurnal aberration, refraction, Wahba fit) over IERS Earth orientation.
+//! The sky a simulated tracker sees: the [`Sky`] trait, and [`StarSky`], fusion's star-field
+//! forward model (annual and diurnal aberration, refraction, Wahba fit) over IERS Earth
+//! orientation.
 
 use std::path::{Path, PathBuf};
 
@@ -7,11 +8,19 @@ use anyhow::Context;
 use fusion::correct::{Reducer, Refraction, Site};
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
+use fusion::units::DEG;
 use fusion::Utc;
-use nalgebra::{Matrix3, Rotation3};
+use nalgebra::Rotation3;
 
 use crate::scenario::Scenario;
-use crate::Sky;
+
+/// The sky as a star tracker sees it: the star-level forward model.
+pub trait Sky: Send + Sync {
+    /// The attitude C_s^i a tracker reports at UTC `t_us` (POSIX µs) for a true sensor
+    /// attitude C_s^e: stars in the field of view, aberration and refraction forward, Wahba
+    /// fit against catalogue directions (docs/interface.md: the report is uncorrected).
+    fn tracker_report(&self, t_us: i64, c_s_e: &Rotation3<f64>) -> anyhow::Result<Rotation3<f64>>;
+}
 
 /// The repository's bundled EOP file (`data/eop/finals2000A.all`).
 pub fn repo_eop_file() -> PathBuf {
@@ -49,12 +58,11 @@ impl StarSky {
             },
         };
         let reducer = Reducer::new(Earth::new(table), refraction)?;
-        let d = std::f64::consts::PI / 180.0;
         Ok(StarSky {
             reducer,
             site: Site {
-                lat_rad: sc.site.latitude_deg * d,
-                lon_rad: sc.site.longitude_deg * d,
+                lat_rad: sc.site.latitude_deg * DEG,
+                lon_rad: sc.site.longitude_deg * DEG,
                 height_m: sc.site.height_m,
             },
         })
@@ -67,14 +75,13 @@ impl StarSky {
 }
 
 impl Sky for StarSky {
-    fn tracker_report(&self, t_us: i64, c_s_e: &Matrix3<f64>) -> anyhow::Result<Matrix3<f64>> {
+    fn tracker_report(&self, t_us: i64, c_s_e: &Rotation3<f64>) -> anyhow::Result<Rotation3<f64>> {
         let t = Utc::from_posix_micros(t_us, false)?;
-        let r = fusion::starfield::tracker_report(
+        Ok(fusion::starfield::tracker_report(
             &self.reducer,
             t,
-            &Rotation3::from_matrix_unchecked(*c_s_e),
+            c_s_e,
             &self.site,
-        )?;
-        Ok(*r.matrix())
+        )?)
     }
 }

@@ -1,111 +1,16 @@
 //! Protocol writers: each simulated sample becomes what the sensor puts on its wire — serial
 //! bytes or CAN frames — with the byte-level faults (garbage, corruption, truncation).
 
-use crate::scenario::Role;
-
-/// A protocol the simulator can write.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Protocol {
-    /// Arcsec Sagitta, SLIP-framed solution telemetry, serial.
-    Sagitta,
-    /// The native starfix tracker frame on serial.
-    Native,
-    /// The native starfix tracker frame on CAN.
-    NativeCan,
-    /// CiA 410 inclinometer TPDO.
-    Cia410,
-    /// J1939 slope sensor, PGN 61481.
-    J1939Ssi2,
-    /// J1939 slope sensor, PGN 61459.
-    J1939Ssi,
-    /// Leica Nivel200-series, serial (stamped recording).
-    Nivel,
-    /// Jewell 0x68 BCD family, serial (stamped recording).
-    Jewell,
-    /// NMEA 0183 ZDA and RMC.
-    Nmea,
-    /// J1939 Time/Date, PGN 65254.
-    J1939Time,
-    /// CANopen TIME, COB-ID 0x100.
-    CanopenTime,
-}
-
-/// The transport of a protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Transport {
-    /// A byte stream; recorded raw (frames carry their own time).
-    Serial,
-    /// A byte stream recorded in the stamped serial container (frames carry no time).
-    StampedSerial,
-    /// CAN; recorded as a `candump -l` log.
-    Can,
-}
-
-impl Protocol {
-    /// Every protocol key.
-    pub const ALL: [&'static str; 11] = [
-        "sagitta",
-        "native",
-        "native-can",
-        "cia410",
-        "j1939-ssi2",
-        "j1939-ssi",
-        "nivel",
-        "jewell",
-        "nmea",
-        "j1939-time",
-        "canopen-time",
-    ];
-
-    /// The protocol of a docs/interface.md protocol key.
-    pub fn parse(key: &str) -> Option<Protocol> {
-        Some(match key {
-            "sagitta" => Protocol::Sagitta,
-            "native" => Protocol::Native,
-            "native-can" => Protocol::NativeCan,
-            "cia410" => Protocol::Cia410,
-            "j1939-ssi2" => Protocol::J1939Ssi2,
-            "j1939-ssi" => Protocol::J1939Ssi,
-            "nivel" => Protocol::Nivel,
-            "jewell" => Protocol::Jewell,
-            "nmea" => Protocol::Nmea,
-            "j1939-time" => Protocol::J1939Time,
-            "canopen-time" => Protocol::CanopenTime,
-            _ => return None,
-        })
-    }
-
-    /// What the protocol carries.
-    pub fn role(self) -> Role {
-        match self {
-            Protocol::Sagitta | Protocol::Native | Protocol::NativeCan => Role::Tracker,
-            Protocol::Cia410
-            | Protocol::J1939Ssi2
-            | Protocol::J1939Ssi
-            | Protocol::Nivel
-            | Protocol::Jewell => Role::Inclinometer,
-            Protocol::Nmea | Protocol::J1939Time | Protocol::CanopenTime => Role::Time,
-        }
-    }
-
-    /// How it travels and is recorded.
-    pub fn transport(self) -> Transport {
-        match self {
-            Protocol::Sagitta | Protocol::Native | Protocol::Nmea => Transport::Serial,
-            Protocol::Nivel | Protocol::Jewell => Transport::StampedSerial,
-            _ => Transport::Can,
-        }
-    }
-}
-
 use embedded_can::{Id, StandardId};
-use protocols::{cia410, j1939, jewell, native, nivel, nmea, sagitta, stamped, TimeScale};
+use protocols::{cia410, j1939, jewell, native, nivel, nmea, sagitta, TimeScale};
 use rand::Rng;
 
-use crate::rig::stream;
-use crate::scenario::SensorSpec;
-use crate::sensors::Sample;
 use protocols::canopen_time::civil_from_days;
+
+use crate::kinds::{Protocol, Transport};
+use crate::random::stream;
+use crate::scenario::{Faults, SensorSpec};
+use crate::sensors::Sample;
 
 /// What goes on the wire at one instant.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -130,7 +35,7 @@ pub enum Wire {
 pub struct Writer {
     protocol: Protocol,
     name: String,
-    faults: crate::scenario::Faults,
+    faults: Faults,
     rng: rand::rngs::StdRng,
     sigma_arcsec: Option<[f32; 3]>,
     cia410: Option<cia410::Cia410Config>,
@@ -515,9 +420,4 @@ pub fn from_deg(u: nivel::NivelUnit, deg: f64) -> Option<f64> {
         nivel::NivelUnit::Arcsec => deg * 3600.0,
         _ => return None,
     })
-}
-
-/// The header line of a stamped serial recording.
-pub fn stamped_header() -> &'static str {
-    stamped::HEADER
 }

@@ -2,17 +2,15 @@
 //! decoders, a noise-free rig solves to its truth through fusion's reduction and solve, the
 //! error model has the σ it was given, and injected faults are what the decoders count.
 
-use fusion::correct::{Reducer, Refraction, Site};
-use fusion::earth::Earth;
-use fusion::eop::EopTable;
+use fusion::correct::{Refraction, Site};
 use fusion::solver::{self, Mount};
 use fusion::tilt::{self, Convention};
+use fusion::units::ARCSEC;
 use fusion::Utc;
 use nalgebra::{Rotation3, UnitQuaternion};
 use protocols::{candump, cia410, j1939, native, sagitta, CanDecoder, Decoder};
 use sim::{Recordings, Scenario};
-
-const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
+use starfix_testkit::reducer;
 
 fn run(text: &str) -> Recordings {
     let sc = Scenario::from_toml(text, "test.toml").expect("scenario");
@@ -51,14 +49,6 @@ fn can_records(rec: &Recordings, name: &str) -> Vec<candump::Record> {
         .lines()
         .map(|l| candump::parse_line(l).expect("a candump line"))
         .collect()
-}
-
-fn reducer(refraction: Refraction) -> Reducer {
-    let dir = sim::sky::repo_eop_file();
-    let finals = std::fs::read_to_string(&dir).expect("eop");
-    let leap = std::fs::read_to_string(dir.with_file_name("Leap_Second.dat")).ok();
-    let table = EopTable::from_files(&finals, leap.as_deref()).expect("eop table");
-    Reducer::new(Earth::new(table), refraction).expect("reducer")
 }
 
 /// Solves every frame against the mean tilt and returns the worst |error| in latitude,

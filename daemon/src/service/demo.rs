@@ -69,9 +69,9 @@ pub(crate) fn config(sc: &Scenario, keys: &[toml::Table]) -> anyhow::Result<Conf
     );
     for (s, k) in sc.sensors.iter().zip(keys) {
         let role = match s.role {
-            ::sim::scenario::Role::Tracker => "tracker",
-            ::sim::scenario::Role::Inclinometer => "inclinometer",
-            ::sim::scenario::Role::Time => "time",
+            ::sim::kinds::Role::Tracker => "tracker",
+            ::sim::kinds::Role::Inclinometer => "inclinometer",
+            ::sim::kinds::Role::Time => "time",
         };
         t.push_str(&format!(
             "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = \"sim:{}\"\n",

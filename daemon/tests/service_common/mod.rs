@@ -153,7 +153,7 @@ pub fn spawn_writer(
     let h = std::thread::spawn(move || {
         let sky = StarSky::from_eop_file(&sc, &eop_file()).expect("sky");
         let gen = Generator::new(&sc, &sky).expect("generator");
-        let start_us = sim::scenario::parse_iso_utc(&sc.start).expect("start");
+        let start_us = pipeline::timefmt::parse_iso_posix_micros(&sc.start).expect("start");
         let mut unplugged = false;
         let mut replugged = false;
         for ev in gen {
@@ -215,9 +215,9 @@ pub fn config(dir: &Path, sc: &Scenario, links: &[PathBuf], port: u16, frames: u
     );
     for ((s, link), k) in sc.sensors.iter().zip(links).zip(&keys) {
         let role = match s.role {
-            sim::scenario::Role::Tracker => "tracker",
-            sim::scenario::Role::Inclinometer => "inclinometer",
-            sim::scenario::Role::Time => "time",
+            sim::kinds::Role::Tracker => "tracker",
+            sim::kinds::Role::Inclinometer => "inclinometer",
+            sim::kinds::Role::Time => "time",
         };
         t.push_str(&format!(
             "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = {:?}\nbaud = 115200\n",
