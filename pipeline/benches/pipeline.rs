@@ -16,12 +16,11 @@
 //! the clock model ~3; the merge ~3 (its events are cache-cold by then); the rest of
 //! `handle_observation` ~4, mostly `fusion::tilt`'s trigonometry.
 
-use starfix_testkit as support;
-
 use criterion::{criterion_group, criterion_main, Criterion};
 use pipeline::config::Config;
 use pipeline::recording;
 use pipeline::{Pipeline, Settings};
+use starfix_testkit::{campaign, scratch};
 
 /// Reads and merges every recording (from the page cache): the number of events.
 fn read_all(cfg: &Config) -> usize {
@@ -49,7 +48,7 @@ fn solve_all(cfg: &Config) -> usize {
 }
 
 fn bench(c: &mut Criterion) {
-    let path = support::campaign(1, &support::scratch("bench-hour"));
+    let path = campaign(1, &scratch("bench-hour"));
     let cfg = Config::load(&path).expect("config");
     let mut g = c.benchmark_group("solve");
     g.sample_size(10);

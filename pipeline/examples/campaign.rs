@@ -7,8 +7,6 @@
 //! DIR gets `rig.toml` and `rec/` (as the solve tests write them); `starfix solve --config
 //! DIR/rig.toml` then gives 60 windows per hour.
 
-use starfix_testkit as support;
-
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let (Some(hours), Some(dir)) = (
@@ -18,6 +16,6 @@ fn main() {
         eprintln!("usage: campaign HOURS DIR");
         std::process::exit(2);
     };
-    let cfg = support::campaign(hours, std::path::Path::new(dir));
+    let cfg = starfix_testkit::campaign(hours, std::path::Path::new(dir));
     println!("{}", cfg.display());
 }

@@ -3,14 +3,12 @@
 //! opened after a reload use the new one; a table about to end flags fixes `eop-expiring`, a
 //! table that has ended yields a WINDOW saying so instead of a fix.
 
-use starfix_testkit as support;
-
 use std::sync::Arc;
 
 use fusion::correct::{Reducer, Refraction};
-use fusion::earth::Earth;
-use fusion::eop::EopTable;
-use support::*;
+use starfix_testkit::{
+    fixes, record, reducer, reducer_from, run_pipeline, scratch, trimmed_finals, write, Rig,
+};
 
 /// MJD of a POSIX time (µs), whole days: 1970-01-01 is MJD 40587.
 fn mjd_of(us: i64) -> i64 {
@@ -19,11 +17,13 @@ fn mjd_of(us: i64) -> i64 {
 
 /// The bundled table ending with the row of MJD `last`.
 fn trimmed(last: i64) -> Arc<Reducer> {
-    let leap = std::fs::read_to_string(eop_file().with_file_name("Leap_Second.dat")).ok();
-    let table =
-        EopTable::from_files(&trimmed_finals(last), leap.as_deref()).expect("trimmed table");
-    assert_eq!(table.range().1, last, "the trimmed table's last row");
-    Arc::new(Reducer::new(Earth::new(table), Refraction::None).expect("reducer"))
+    let r = reducer_from(&trimmed_finals(last), Refraction::None);
+    assert_eq!(
+        r.earth().eop().range().1,
+        last,
+        "the trimmed table's last row"
+    );
+    Arc::new(r)
 }
 
 /// The rig's recordings (100-frame windows, no refraction) through a pipeline starting on

@@ -3,13 +3,11 @@
 //! cannot be sought is read whole, and a window before the rows read is solved with the
 //! whole file (`covers`, `WindowJob::with_reducer`: what the solver thread does).
 
-use starfix_testkit as support;
-
 use std::sync::Arc;
 
 use pipeline::config::Config;
 use pipeline::eop::{covers, load_from, MARGIN_DAYS};
-use support::*;
+use starfix_testkit::{eop_file, fixes, record, reducer, run_pipeline, scratch, solve, write, Rig};
 
 /// MJD of a POSIX time (µs), whole days: 1970-01-01 is MJD 40587.
 fn mjd_of(us: i64) -> i64 {

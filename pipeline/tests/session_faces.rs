@@ -6,11 +6,12 @@
 //! recordings (white noise is the Monte Carlo's job, fusion::budget), Bennett refraction,
 //! Sagitta + J1939 SSI2 + NMEA, the faces 30 s apart with the tracker silent while it turns.
 
-use starfix_testkit as support;
-
 use fusion::correct::Refraction;
 use serde_json::Value;
-use support::*;
+use starfix_testkit::{
+    fixes, position_error_arcsec, record, record_faces, reducer, scratch, solve_session, write,
+    Recordings, Rig,
+};
 
 const BENNETT: Refraction = Refraction::Bennett {
     pressure_kpa: 101.0,

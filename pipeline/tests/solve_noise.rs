@@ -15,12 +15,10 @@
 //! while a σ understated by 25 % fails with probability > 97 %. The seed is `Rig`'s
 //! default (1), fixed before looking at the result.
 
-use starfix_testkit as support;
-
 use fusion::correct::Refraction;
 use fusion::covariance::EARTH_RADIUS_M;
 use nalgebra::{Matrix2, Vector2};
-use support::*;
+use starfix_testkit::{fixes, record, reducer, scratch, solve, write, Rig};
 
 const WINDOWS: usize = 200;
 const FRAMES: usize = 100;

@@ -3,10 +3,11 @@
 //! 30° off the zenith (issue 4). Faults in the tracker stream leave the fix unchanged and
 //! the misidentified star fields are reported as rejected.
 
-use starfix_testkit as support;
-
 use fusion::correct::Refraction;
-use support::*;
+use fusion::units::ARCSEC;
+use starfix_testkit::{
+    errors_arcsec, fixes, record, reducer, scratch, solve, write, Faults, Recordings, Rig,
+};
 
 const BENNETT: Refraction = Refraction::Bennett {
     pressure_kpa: 101.0,
@@ -134,7 +135,7 @@ fn pipeline_knots_match_the_direct_fit() {
                 m[(0, 2)] - m[(2, 0)],
                 m[(1, 0)] - m[(0, 1)],
             );
-            let d = 0.5 * v.norm() / AS;
+            let d = 0.5 * v.norm() / ARCSEC;
             assert!(d <= 0.001, "frame {k} site {}: {d}\"", s.is_some());
         }
     }

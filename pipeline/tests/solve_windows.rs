@@ -2,10 +2,8 @@
 //! duration; the partial window at the end of a recording is published only when it meets
 //! the minimum, and flagged.
 
-use starfix_testkit as support;
-
 use fusion::correct::Refraction;
-use support::*;
+use starfix_testkit::{errors_arcsec, fixes, record, reducer, scratch, solve, write, Rig};
 
 fn run(name: &str, rig: &Rig, window: &str) -> Vec<serde_json::Value> {
     let red = reducer(Refraction::None);

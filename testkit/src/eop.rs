@@ -18,10 +18,15 @@ pub fn eop_file() -> PathBuf {
 
 /// The reducer over the bundled EOP files with `refraction`: the one way tests build one.
 pub fn reducer(refraction: Refraction) -> Reducer {
-    let f = eop_file();
-    let finals = std::fs::read_to_string(&f).expect("finals2000A.all");
-    let leap = std::fs::read_to_string(f.with_file_name("Leap_Second.dat")).ok();
-    let table = EopTable::from_files(&finals, leap.as_deref()).expect("eop table");
+    let finals = std::fs::read_to_string(eop_file()).expect("finals2000A.all");
+    reducer_from(&finals, refraction)
+}
+
+/// The reducer over `finals` (finals2000A text, e.g. [`trimmed_finals`]) with the bundled
+/// leap-second file beside it.
+pub fn reducer_from(finals: &str, refraction: Refraction) -> Reducer {
+    let leap = std::fs::read_to_string(eop_file().with_file_name("Leap_Second.dat")).ok();
+    let table = EopTable::from_files(finals, leap.as_deref()).expect("eop table");
     Reducer::new(Earth::new(table), refraction).expect("reducer")
 }
 

@@ -10,7 +10,8 @@
 //! Also the one way tests build a [`reducer`] from the bundled EOP files, and the in-process
 //! [`solve`] and error measures tests assert with.
 //!
-//! - `eop`: the bundled IERS files, [`reducer`], [`trimmed_finals`], [`leap_table`].
+//! - `eop`: the bundled IERS files, [`reducer`], [`reducer_from`], [`trimmed_finals`],
+//!   [`leap_table`].
 //! - `rig`: [`Rig`], [`Faults`] and the rig's [`truth`].
 //! - `wire`: SSI2 and ZDA recording lines.
 //! - `record`: [`record`], [`record_faces`], [`write`], [`campaign`].
@@ -24,7 +25,7 @@ mod rig;
 mod solve;
 mod wire;
 
-pub use eop::{eop_file, leap_table, reducer, trimmed_finals, EOP_DIR};
+pub use eop::{eop_file, leap_table, reducer, reducer_from, trimmed_finals, EOP_DIR};
 pub use leap::{record_across, write_across, Across, Host, Label};
 pub use record::{campaign, record, record_faces, write, Recordings};
 pub use rig::{truth, Faults, Rig};
