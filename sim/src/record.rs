@@ -195,6 +195,7 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
     let start = sc.start_us()?;
     let end = start + (sc.duration_s * 1e6) as i64;
     let last_epoch = rig.epoch_index(end - 1);
+    // x · (180/π), not x / DEG: the two differ in the last bit, and truth.json keeps every digit.
     let d = 180.0 / std::f64::consts::PI;
     let epochs: Vec<EpochTruth> = (0..=last_epoch)
         .map(|k| {

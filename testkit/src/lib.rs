@@ -14,7 +14,7 @@
 //!   [`leap_table`].
 //! - `rig`: [`Rig`], [`Faults`] and the rig's [`truth`].
 //! - `wire`: SSI2 and ZDA recording lines.
-//! - `record`: [`record`], [`record_faces`], [`write`], [`campaign`].
+//! - `record`: [`record`], [`record_faces`], [`write()`], [`campaign`].
 //! - `leap`: [`record_across`] and [`write_across`] (a leap second).
 //! - `solve`: [`solve`], [`run_pipeline`], [`solve_session`], [`scratch`], error measures.
 
