@@ -18,9 +18,12 @@ pub const LONG_VERSION: &str = concat!(
     ")"
 );
 
+pub mod clock;
 pub mod cmd;
 pub mod exit;
+pub mod health;
 pub mod logging;
+pub mod messages;
 pub mod plot;
 pub mod publish;
 pub mod service;

@@ -20,7 +20,7 @@ use pipeline::config::Transport;
 use pipeline::decoders::SourceDecoder;
 use pipeline::timefmt;
 
-use crate::publish::messages::decode_counts;
+use crate::messages::decode_counts;
 
 /// Arguments of `starfix decode`.
 #[derive(Debug, clap::Args)]

@@ -36,8 +36,8 @@ use serde_json::Value;
 use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncWrite, AsyncWriteExt, BufReader};
 use tokio::sync::{broadcast, mpsc};
 
-use super::messages::{self, Event};
 use super::Hub;
+use crate::messages::{self, Control, Event};
 
 /// Longest request line accepted, in bytes (without the newline).
 pub const MAX_REQUEST: usize = 4096;
@@ -433,7 +433,7 @@ async fn write_loop<W: AsyncWrite + Unpin>(
 /// `?SESSION;` and `?SESSION={"reset":true};`.
 fn session_answer(reset: bool, hub: &Hub, send: &impl Fn(Event) -> bool) -> bool {
     if reset {
-        return match hub.control.try_send(crate::service::Control::ResetSession) {
+        return match hub.control.try_send(Control::ResetSession) {
             Ok(()) => send(Event::new(
                 "RESET",
                 &serde_json::json!({"class": "RESET", "what": "session"}),

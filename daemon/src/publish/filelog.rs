@@ -14,7 +14,7 @@ use tokio::fs::{File, OpenOptions};
 use tokio::io::AsyncWriteExt;
 use tokio::sync::{mpsc, watch};
 
-use super::Event;
+use crate::messages::Event;
 
 /// When the log is synced to stable storage.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,7 +115,7 @@ async fn sync(file: &mut File, path: &std::path::Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::publish::messages;
+    use crate::messages;
 
     #[tokio::test]
     async fn every_event_is_on_disk_when_the_channel_closes_and_reopen_appends() {

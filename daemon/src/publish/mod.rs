@@ -4,12 +4,11 @@
 //! network clients ([`tcp`], [`unix`]) subscribe to a `broadcast` channel, each through its
 //! own bounded queue ([`client`]); the local sinks ([`stdout`], [`filelog`]) get a bounded
 //! `mpsc` each; the MQTT sink ([`mqtt`]) gets one too and keeps what it has not delivered
-//! in its on-disk [`spool`]. Nothing here can block the fusion task: a client that does not read is
-//! dropped and counted, a sink that cannot keep up drops and counts.
+//! in its on-disk [`spool`]. Nothing here can block the fusion task: a client that does not
+//! read is dropped and counted, a sink that cannot keep up drops and counts.
 
 pub mod client;
 pub mod filelog;
-pub mod messages;
 pub mod mqtt;
 pub mod spool;
 pub mod stdout;
@@ -20,9 +19,8 @@ use std::sync::Arc;
 
 use tokio::sync::{broadcast, watch};
 
-pub use messages::Event;
-
-use crate::service::health::HealthBoard;
+use crate::health::HealthBoard;
+use crate::messages::{Control, Event};
 
 /// Capacity of the broadcast channel every client subscribes to.
 pub const BROADCAST_CAPACITY: usize = 256;
@@ -37,7 +35,7 @@ pub struct Hub {
     /// The latest SESSION, for `?SESSION;`.
     pub latest_session: watch::Receiver<Option<Event>>,
     /// Requests to the fusion task (`?SESSION={"reset":true};`).
-    pub control: tokio::sync::mpsc::Sender<crate::service::Control>,
+    pub control: tokio::sync::mpsc::Sender<Control>,
     /// Sources and counters, for `?DEVICES;` and `STATUS`.
     pub health: Arc<HealthBoard>,
     /// Becomes `true` when the service shuts down.

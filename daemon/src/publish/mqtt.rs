@@ -35,10 +35,9 @@ use serde_json::json;
 use tokio::sync::mpsc;
 use tokio_rustls::rustls;
 
-use super::messages::iso_utc;
 use super::spool::Spool;
-use super::Event;
-use crate::service::health::HealthBoard;
+use crate::health::HealthBoard;
+use crate::messages::Event;
 
 /// Messages in flight (sent, not yet acknowledged) at once.
 pub const WINDOW: usize = 32;
@@ -188,7 +187,7 @@ impl Sink {
         let v = json!({
             "state": self.state,
             "broker": format!("{}://{}:{}", if self.cfg.tls { "mqtts" } else { "mqtt" }, self.cfg.host, self.cfg.port),
-            "since": iso_utc(self.since),
+            "since": crate::clock::iso(self.since),
             "last_error": self.last_error,
             "spooled": q.len(),
             "spool_bytes": q.bytes(),

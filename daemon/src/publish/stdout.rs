@@ -4,7 +4,7 @@
 use tokio::io::AsyncWriteExt;
 use tokio::sync::mpsc;
 
-use super::Event;
+use crate::messages::Event;
 
 /// Which objects go to stdout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

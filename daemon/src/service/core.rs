@@ -1,4 +1,5 @@
-//! The pipeline ([`pipeline::Pipeline`]) as the fusion task's [`Core`].
+//! The fusion task's [`Core`]: the sans-I/O pipeline ([`pipeline::Pipeline`]) and the session
+//! its fixes make; observations in, [`Output`]s polled.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -6,13 +7,28 @@ use std::path::{Path, PathBuf};
 use protocols::Observation;
 use serde_json::{json, Value};
 
-use super::fusion::{Control, Core, Output};
+use crate::messages::Control;
+use pipeline::decoders::SourceDecoder;
 use pipeline::fixout;
 use pipeline::session::{SessionSettings, SessionState, WindowRecord};
 use pipeline::Pipeline;
 
+/// What the pipeline yields.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// A FIX object and a one-line summary for `systemctl status`.
+    Fix {
+        /// The FIX object as one JSON line (docs/interface.md fields first, in the pipeline's order).
+        line: String,
+        /// e.g. `fix 12: 52.1234567 N 13.1234567 E az 123.4567°`.
+        summary: String,
+    },
+    /// Any other object as one JSON line (`WINDOW` for a discarded window, …).
+    Other(String),
+}
+
 /// The shared sans-I/O pipeline, driven by the service, and the session its fixes make.
-pub struct PipelineCore {
+pub struct Core {
     pipeline: Pipeline,
     session: SessionState,
     /// Where the open session is kept across a restart (rewritten after every window).
@@ -20,16 +36,16 @@ pub struct PipelineCore {
     queued: VecDeque<Output>,
 }
 
-impl std::fmt::Debug for PipelineCore {
+impl std::fmt::Debug for Core {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PipelineCore").finish_non_exhaustive()
+        f.debug_struct("Core").finish_non_exhaustive()
     }
 }
 
-impl PipelineCore {
+impl Core {
     /// Wraps a pipeline built from the configuration, with a fresh session.
     pub fn new(pipeline: Pipeline, session: SessionState) -> Self {
-        PipelineCore {
+        Core {
             pipeline,
             session,
             state_file: None,
@@ -91,12 +107,20 @@ fn summary(f: &fixout::Fix) -> String {
     )
 }
 
-impl Core for PipelineCore {
-    fn handle_observation(&mut self, source: usize, received_us: Option<i64>, obs: Observation) {
+impl Core {
+    /// One observation from source `source` received at `received_us` (POSIX µs; `None`
+    /// when the input records no receive time, a raw serial capture).
+    pub fn handle_observation(
+        &mut self,
+        source: usize,
+        received_us: Option<i64>,
+        obs: Observation,
+    ) {
         self.pipeline.handle_observation(source, received_us, obs);
     }
 
-    fn poll_output(&mut self) -> Option<Output> {
+    /// The next output, if any; call until `None` after every input.
+    pub fn poll_output(&mut self) -> Option<Output> {
         if let Some(o) = self.queued.pop_front() {
             return Some(o);
         }
@@ -118,7 +142,9 @@ impl Core for PipelineCore {
         })
     }
 
-    fn handle_control(&mut self, c: Control) {
+    /// A request from a client (`?SESSION={"reset":true};`); outputs follow from
+    /// [`Core::poll_output`].
+    pub fn handle_control(&mut self, c: Control) {
         match c {
             Control::ResetSession => {
                 self.session.reset();
@@ -128,64 +154,69 @@ impl Core for PipelineCore {
         }
     }
 
-    fn finish(&mut self) {
+    /// No more input: close the open window (outputs follow from [`Core::poll_output`]).
+    pub fn finish(&mut self) {
         self.pipeline.finish();
     }
 
-    fn replace_reducer(&mut self, reducer: std::sync::Arc<fusion::correct::Reducer>) {
+    /// Installs a reloaded IERS table for the windows that open from now on.
+    pub fn replace_reducer(&mut self, reducer: std::sync::Arc<fusion::correct::Reducer>) {
         self.pipeline.replace_reducer(reducer);
     }
 
-    fn eop_ends_mjd(&self) -> Option<i64> {
-        Some(pipeline::eop::ends_mjd(
-            self.pipeline.reducer().earth().eop(),
-        ))
+    /// The last day the table in use covers (MJD).
+    pub fn eop_ends_mjd(&self) -> i64 {
+        pipeline::eop::ends_mjd(self.pipeline.reducer().earth().eop())
     }
 
-    fn eop_days_left(&self) -> Option<(i64, i64)> {
+    /// Days left in the table at the latest frame, and that frame's UTC day (MJD).
+    pub fn eop_days_left(&self) -> Option<(i64, i64)> {
         let days = self.pipeline.eop_days_left()?;
         // The day counted from: the table's last day less the days left.
-        Some((days, self.eop_ends_mjd()? - days))
+        Some((days, self.eop_ends_mjd() - days))
     }
 
-    fn take_job(&mut self) -> Option<pipeline::WindowJob> {
+    /// The next closed window to solve off the fusion task's thread, if any.
+    pub fn take_job(&mut self) -> Option<pipeline::WindowJob> {
         self.pipeline.take_job()
     }
 
-    fn complete(&mut self, done: pipeline::WindowDone) {
+    /// A solved window back, in the order the jobs were taken.
+    pub fn complete(&mut self, done: pipeline::WindowDone) {
         self.pipeline.complete(done);
     }
 
-    fn clock_state(&self, _source: usize) -> Option<Value> {
+    /// The clock state for a `SOURCE` object (one clock model serves every source).
+    pub fn clock_state(&self) -> Value {
         let clock = self.pipeline.clock();
         let (marks, rejected) = clock.mark_counts();
-        Some(json!({
+        json!({
             "host_measured": clock.measured(),
             "time_marks": marks,
             "time_marks_rejected": rejected,
             "clock_steps": clock.steps(),
-        }))
+        })
     }
 }
 
 /// One decoder per `[[source]]`.
-pub type Decoders = Vec<Box<dyn crate::sources::Decode>>;
+pub type Decoders = Vec<SourceDecoder>;
 
 /// Everything `starfixd --config` needs from a configuration: it is checked for the
 /// service, every source's decoder is built (protocol keys validated) and the EOP file read.
 /// Errors are configuration errors (exit 78) naming file and key, or I/O errors reading EOP.
-pub fn build(cfg: &pipeline::config::Config) -> anyhow::Result<(Box<dyn Core>, Decoders)> {
+pub fn build(cfg: &pipeline::config::Config) -> anyhow::Result<(Core, Decoders)> {
     cfg.for_service()?;
     let file = cfg.file.display().to_string();
-    let mut decoders: Vec<Box<dyn crate::sources::Decode>> = Vec::new();
+    let mut decoders = Decoders::new();
     for (i, s) in cfg.sources.iter().enumerate() {
-        let d = pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
+        let d = SourceDecoder::new(&s.protocol, &s.protocol_keys)
             .map_err(|e| e.into_config_error(&file, &format!("source[{i}]")))?;
-        decoders.push(Box::new(d));
+        decoders.push(d);
     }
     let reducer = pipeline::eop::reducer_from_config(cfg)?;
     let pipeline = Pipeline::new(reducer, pipeline::Settings::from_config(cfg));
-    let mut core = PipelineCore::new(
+    let mut core = Core::new(
         pipeline,
         SessionState::new(SessionSettings::from_config(cfg)),
     );
@@ -193,5 +224,5 @@ pub fn build(cfg: &pipeline::config::Config) -> anyhow::Result<(Box<dyn Core>, D
     if let Some(p) = state_file(cfg, state_dir.as_deref()) {
         core = core.with_state_file(p);
     }
-    Ok((Box::new(core), decoders))
+    Ok((core, decoders))
 }

@@ -9,8 +9,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
+use super::core::{Core, Decoders};
 use crate::sources::sim::SimRig;
-use crate::sources::Decode;
 use ::sim::{Generator, Scenario, StarSky};
 use pipeline::config::Config;
 use pipeline::{Pipeline, Settings};
@@ -55,7 +55,7 @@ role = "time"
 protocol = "nmea"
 rate_hz = 1.0
 "#,
-        crate::publish::messages::iso_from_micros(start_us)
+        pipeline::timefmt::iso_posix_micros(start_us, false)
     );
     Scenario::from_toml(&text, "<built-in demo scenario>")
 }
@@ -107,23 +107,23 @@ pub(crate) fn pipeline(cfg: &Config) -> anyhow::Result<Pipeline> {
 pub fn run() -> anyhow::Result<ExitCode> {
     crate::logging::init();
     // Start on the next whole second: simulated time is host time.
-    let now = crate::sources::posix_us(std::time::SystemTime::now());
+    let now = crate::clock::posix_us(std::time::SystemTime::now());
     let sc = scenario((now / 1_000_000 + 1) * 1_000_000)?;
     let keys = {
         let sky = StarSky::from_text(&sc, FINALS, Some(LEAP))?;
         Generator::new(&sc, &sky)?.source_keys()
     };
     let cfg = config(&sc, &keys)?;
-    let mut decoders: Vec<Box<dyn Decode>> = Vec::new();
+    let mut decoders = Decoders::new();
     for (i, s) in cfg.sources.iter().enumerate() {
         let d = pipeline::decoders::SourceDecoder::new(&s.protocol, &s.protocol_keys)
             .map_err(|e| e.into_config_error("<built-in demo>", &format!("source[{i}]")))?;
-        decoders.push(Box::new(d));
+        decoders.push(d);
     }
-    let core = Box::new(super::core::PipelineCore::new(
+    let core = Core::new(
         pipeline(&cfg)?,
         pipeline::session::SessionState::new(pipeline::session::SessionSettings::from_config(&cfg)),
-    ));
+    );
     tracing::info!(
         "demo: simulated rig at {:.3} N {:.3} E, azimuth {:.1}°; a FIX every 10 s on stdout and tcp {ADDR}",
         sc.site.latitude_deg,

@@ -8,7 +8,7 @@
 //!                                                     ─► mpsc<Event> ─► MQTT (spool on disk)
 //! ```
 //!
-//! The fusion task owns the pipeline ([`Core`]) and all its state; it `select!`s over its
+//! The fusion task ([`fusion_task`]) owns the pipeline ([`Core`]) and all its state; it `select!`s over its
 //! input channel, a one-second tick (rates, `STATUS`, the systemd watchdog) and shutdown.
 //! Nothing it sends to can make it wait: broadcast never blocks, sinks are `try_send`.
 //!
@@ -18,9 +18,7 @@
 
 pub mod core;
 pub mod demo;
-pub mod eop;
-pub mod fusion;
-pub mod health;
+pub mod fusion_task;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -30,12 +28,12 @@ use ::fusion::correct::Reducer;
 use anyhow::Context;
 use tokio::sync::{broadcast, mpsc, watch};
 
-pub use fusion::{Control, Core, Output};
-
-use crate::publish::{self, filelog, stdout, Event, Hub};
-use crate::sources::{self, Decode, SourceCtx};
+use self::core::{Core, Decoders};
+use crate::health::{HealthBoard, SourceInfo, SourceState};
+use crate::messages::{Event, CONTROL_CAPACITY};
+use crate::publish::{self, filelog, stdout, Hub};
+use crate::sources::{self, SourceCtx};
 use crate::systemd::Notifier;
-use health::{HealthBoard, SourceInfo, SourceState};
 use pipeline::config::{Config, Input as SourceInput, Transport};
 
 /// Capacity of each local sink's queue (stdout, file log), in objects.
@@ -100,8 +98,8 @@ pub fn source_infos(cfg: &Config) -> Vec<SourceInfo> {
 /// Runs the service until SIGTERM/SIGINT. `decoders` has one entry per `[[source]]`.
 pub async fn run(
     cfg: Config,
-    core: Box<dyn Core>,
-    decoders: Vec<Box<dyn Decode>>,
+    core: Core,
+    decoders: Decoders,
     opts: Options,
     notifier: Notifier,
 ) -> anyhow::Result<()> {
@@ -116,7 +114,7 @@ pub async fn run(
     let (events_tx, _) = broadcast::channel::<Event>(publish::BROADCAST_CAPACITY);
     let (latest_tx, latest_rx) = watch::channel::<Option<Event>>(None);
     let (session_tx, session_rx) = watch::channel::<Option<Event>>(None);
-    let (control_tx, control_rx) = mpsc::channel(fusion::CONTROL_CAPACITY);
+    let (control_tx, control_rx) = mpsc::channel(CONTROL_CAPACITY);
     let hub = Hub {
         events: events_tx.clone(),
         latest_fix: latest_rx,
@@ -239,11 +237,11 @@ pub async fn run(
         health.eop.start(
             eop.file.display().to_string(),
             eop.warn_days,
-            core.eop_ends_mjd(),
+            Some(core.eop_ends_mjd()),
         );
     }
     let (reload_tx, reload_rx) = mpsc::channel(1);
-    let fusion = tokio::spawn(fusion::run(fusion::Wiring {
+    let fusion = tokio::spawn(fusion_task::run(fusion_task::Wiring {
         core,
         inputs: input_rx,
         events: events_tx,
@@ -256,7 +254,7 @@ pub async fn run(
         notifier: notifier.clone(),
         status_interval: opts.status_interval,
         reloads: reload_rx,
-        solver: fusion::solver(),
+        solver: fusion_task::solver(),
         recordings_only: opts.sim.is_none() && replays.len() == cfg.sources.len(),
     }));
 

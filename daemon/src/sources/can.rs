@@ -11,8 +11,9 @@ use std::time::SystemTime;
 
 use socketcan::{CanFilter, CanFrame, EmbeddedFrame, ErrorCause, SocketOptions};
 
-use super::{posix_us, Backoff, SourceCtx};
-use crate::service::health::{CanErrors, SourceState};
+use super::{Backoff, SourceCtx};
+use crate::clock::posix_us;
+use crate::health::{CanErrors, SourceState};
 use pipeline::config::CanFilter as FilterConfig;
 
 type Socket = socketcan::tokio::CanSocket;

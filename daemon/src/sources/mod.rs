@@ -13,37 +13,13 @@ pub mod serial;
 pub mod sim;
 
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
-use protocols::{DecodeStats, Observation};
+use pipeline::decoders::SourceDecoder;
+use protocols::Observation;
 use tokio::sync::{mpsc, watch};
 
-use crate::service::health::{SourceHealth, SourceState};
-
-/// A protocol decoder as the source tasks drive it (implemented by the daemon's
-/// per-source decoder, and by stand-ins in tests).
-pub trait Decode: Send + 'static {
-    /// Bytes from a stream; every observation now complete.
-    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
-    /// One CAN frame; its observation, if it yields one.
-    fn handle_can(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<Observation>;
-    /// Counters so far.
-    fn stats(&self) -> DecodeStats;
-}
-
-impl Decode for pipeline::decoders::SourceDecoder {
-    fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
-        pipeline::decoders::SourceDecoder::feed(self, bytes)
-    }
-
-    fn handle_can(&mut self, id: embedded_can::Id, data: &[u8]) -> Option<Observation> {
-        pipeline::decoders::SourceDecoder::handle_can(self, id, data)
-    }
-
-    fn stats(&self) -> DecodeStats {
-        pipeline::decoders::SourceDecoder::stats(self).clone()
-    }
-}
+use crate::health::{SourceHealth, SourceState};
 
 /// What the fusion task receives.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,14 +43,6 @@ pub enum Input {
 
 /// Capacity of the channel from all sources to the fusion task.
 pub const INPUT_CAPACITY: usize = 1024;
-
-/// POSIX microseconds of a system time.
-pub fn posix_us(t: SystemTime) -> i64 {
-    match t.duration_since(UNIX_EPOCH) {
-        Ok(d) => i64::try_from(d.as_micros()).unwrap_or(i64::MAX),
-        Err(e) => -i64::try_from(e.duration().as_micros()).unwrap_or(i64::MAX),
-    }
-}
 
 /// Exponential backoff between reconnection attempts: 250 ms doubling to 5 s.
 #[derive(Debug, Clone)]
@@ -118,8 +86,8 @@ pub struct SourceCtx {
     pub index: usize,
     /// Its health record.
     pub health: Arc<SourceHealth>,
-    /// Its decoder.
-    pub decoder: Box<dyn Decode>,
+    /// Its decoder (the pipeline's, so a recording decodes here as `starfix solve` decodes it).
+    pub decoder: SourceDecoder,
     /// To the fusion task.
     pub tx: mpsc::Sender<Input>,
     /// `true` once the service stops.

@@ -30,7 +30,7 @@ use protocols::{Decoder, Observation, TimeScale};
 use tokio::sync::{mpsc, watch, Notify};
 
 use super::SourceCtx;
-use crate::service::health::SourceState;
+use crate::health::SourceState;
 use pipeline::config::{Pace, ReplayFormat};
 
 /// How far, in recorded time, a recording may run ahead of the slowest one: well

@@ -8,8 +8,9 @@ use std::time::SystemTime;
 use tokio::io::AsyncReadExt;
 use tokio_serial::{SerialPortBuilderExt, SerialStream};
 
-use super::{posix_us, Backoff, SourceCtx};
-use crate::service::health::SourceState;
+use super::{Backoff, SourceCtx};
+use crate::clock::posix_us;
+use crate::health::SourceState;
 use pipeline::config::{FlowControl, Parity, SerialPort};
 
 fn open(port: &SerialPort) -> Result<SerialStream, tokio_serial::Error> {

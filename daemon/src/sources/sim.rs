@@ -6,8 +6,9 @@ use std::time::{Duration, SystemTime};
 
 use tokio::sync::mpsc;
 
-use super::{posix_us, SourceCtx};
-use crate::service::health::SourceState;
+use super::SourceCtx;
+use crate::clock::posix_us;
+use crate::health::SourceState;
 use ::sim::writers::Wire;
 use ::sim::{Generator, Scenario, StarSky};
 

@@ -47,7 +47,7 @@ pub fn free_port() -> u16 {
 
 /// ISO-8601 UTC of POSIX µs (the scenario's `start`).
 pub fn iso(us: i64) -> String {
-    daemon::publish::messages::iso_from_micros(us)
+    pipeline::timefmt::iso_posix_micros(us, false)
 }
 
 /// The scenario: a level rig in Berlin, tracker at the zenith; Sagitta at 10 Hz, a Jewell

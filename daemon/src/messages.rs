@@ -1,12 +1,14 @@
-//! The non-FIX objects of the gpsd-style stream: `VERSION`, `DEVICES`, `SOURCE`, `STATUS`,
-//! `WATCH`, `POLL` and `ERROR`.
+//! What the tasks hand each other: every published object as an [`Event`] (the fusion task
+//! to the publishers), the non-FIX objects of the gpsd-style stream (`VERSION`, `DEVICES`,
+//! `SOURCE`, `STATUS`, `WATCH`, `POLL` and `ERROR`), and clients' requests to the fusion task
+//! ([`Control`]).
 //!
 //! Every object is built with `serde_json`, so what goes on the wire is always valid JSON:
 //! a non-finite number becomes `null` and strings are escaped. One object per line; the
 //! newline is added by the writer.
 
 use std::sync::Arc;
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::SystemTime;
 
 use protocols::DecodeStats;
 use serde_json::{json, Map, Value};
@@ -52,20 +54,6 @@ impl Event {
     }
 }
 
-/// ISO-8601 UTC with microseconds and `Z` (the interface's time format) of a system time.
-pub fn iso_utc(t: SystemTime) -> String {
-    let micros: i64 = match t.duration_since(UNIX_EPOCH) {
-        Ok(d) => i64::try_from(d.as_micros()).unwrap_or(i64::MAX),
-        Err(e) => -i64::try_from(e.duration().as_micros()).unwrap_or(i64::MAX),
-    };
-    iso_from_micros(micros)
-}
-
-/// ISO-8601 UTC of POSIX microseconds.
-pub fn iso_from_micros(micros: i64) -> String {
-    pipeline::timefmt::iso_posix_micros(micros, false)
-}
-
 /// The `VERSION` object sent to every client on connect: `release` is the crate version,
 /// `rev` the build's source revision (as gpsd's).
 pub fn version() -> Event {
@@ -94,6 +82,17 @@ pub fn decode_counts(s: &DecodeStats) -> Map<String, Value> {
     m
 }
 
+/// Requests from clients to the fusion task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// Start a new session (a new station).
+    ResetSession,
+}
+
+/// Capacity of the client → fusion control channel (requests are rare; a full queue
+/// refuses the request rather than blocking the client).
+pub const CONTROL_CAPACITY: usize = 16;
+
 /// An `ERROR` object for a bad request.
 pub fn error(message: &str) -> Event {
     Event::new("ERROR", &json!({"class": "ERROR", "message": message}))
@@ -120,35 +119,13 @@ pub fn poll(now: SystemTime, active: usize, latest: Option<&Event>) -> Event {
         .unwrap_or(Value::Null);
     Event::new(
         "POLL",
-        &json!({"class": "POLL", "time": iso_utc(now), "active": active, "fix": fix}),
+        &json!({"class": "POLL", "time": crate::clock::iso(now), "active": active, "fix": fix}),
     )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::time::Duration;
-
-    #[test]
-    fn iso_matches_known_instants() {
-        // 2000-01-01T12:00:00Z is POSIX 946728000 (J2000.0 in UTC, by definition of the epoch).
-        assert_eq!(
-            iso_from_micros(946_728_000_000_000),
-            "2000-01-01T12:00:00.000000Z"
-        );
-        // 2016-12-31T23:59:59.5Z: POSIX 1483228799 (the day before the last leap second).
-        assert_eq!(
-            iso_from_micros(1_483_228_799_500_000),
-            "2016-12-31T23:59:59.500000Z"
-        );
-        // 1969-12-31T23:59:59.999999Z, one microsecond before the epoch.
-        assert_eq!(iso_from_micros(-1), "1969-12-31T23:59:59.999999Z");
-        // 2024-02-29 (a leap day): POSIX 1709164800.
-        assert_eq!(
-            iso_utc(UNIX_EPOCH + Duration::from_secs(1_709_164_800)),
-            "2024-02-29T00:00:00.000000Z"
-        );
-    }
 
     #[test]
     fn non_finite_numbers_stay_valid_json() {

@@ -11,49 +11,13 @@ use std::time::{Duration, Instant};
 
 use ::fusion::correct::Reducer;
 use pipeline::{WindowDone, WindowJob};
-use protocols::Observation;
-use serde_json::Value;
 use tokio::sync::{broadcast, mpsc, watch};
 
-use super::health::HealthBoard;
-use crate::publish::Event;
+use super::core::{Core, Output};
+use crate::health::HealthBoard;
+use crate::messages::{Control, Event};
 use crate::sources::Input;
 use crate::systemd::Notifier;
-
-/// The sans-I/O pipeline as the service drives it: observations in, outputs polled.
-pub trait Core: Send + 'static {
-    /// One observation from source `source` received at `received_us` (POSIX µs; `None`
-    /// when the input records no receive time, a raw serial capture).
-    fn handle_observation(&mut self, source: usize, received_us: Option<i64>, obs: Observation);
-    /// The next output, if any; call until `None` after every input.
-    fn poll_output(&mut self) -> Option<Output>;
-    /// No more input: close the open window (outputs follow from `poll_output`).
-    fn finish(&mut self);
-    /// The clock state of source `source`, for its `SOURCE` object.
-    fn clock_state(&self, _source: usize) -> Option<Value> {
-        None
-    }
-    /// Installs a reloaded IERS table for the windows that open from now on.
-    fn replace_reducer(&mut self, _reducer: Arc<Reducer>) {}
-    /// The last day the table in use covers (MJD), if there is one.
-    fn eop_ends_mjd(&self) -> Option<i64> {
-        None
-    }
-    /// Days left in the table at the latest frame, and that frame's UTC day (MJD).
-    fn eop_days_left(&self) -> Option<(i64, i64)> {
-        None
-    }
-    /// A request from a client (`?SESSION={"reset":true};`); outputs follow from
-    /// `poll_output`.
-    fn handle_control(&mut self, _c: Control) {}
-    /// The next closed window to solve off this thread, if any (a core that solves inline
-    /// has none).
-    fn take_job(&mut self) -> Option<WindowJob> {
-        None
-    }
-    /// A solved window back, in the order the jobs were taken.
-    fn complete(&mut self, _done: WindowDone) {}
-}
 
 /// How a window job is solved on the solver thread: [`WindowJob::solve`], or a stand-in in
 /// tests (a slow solve).
@@ -68,35 +32,10 @@ pub fn solver() -> Solver {
     Arc::new(WindowJob::solve)
 }
 
-/// Requests from clients to the fusion task.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Control {
-    /// Start a new session (a new station).
-    ResetSession,
-}
-
-/// Capacity of the client → fusion control channel (requests are rare; a full queue
-/// refuses the request rather than blocking the client).
-pub const CONTROL_CAPACITY: usize = 16;
-
-/// What the pipeline yields.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Output {
-    /// A FIX object and a one-line summary for `systemctl status`.
-    Fix {
-        /// The FIX object as one JSON line (docs/interface.md fields first, in the pipeline's order).
-        line: String,
-        /// e.g. `fix 12: 52.1234567 N 13.1234567 E az 123.4567°`.
-        summary: String,
-    },
-    /// Any other object as one JSON line (`WINDOW` for a discarded window, …).
-    Other(String),
-}
-
 /// Everything the fusion task is wired to.
 pub struct Wiring {
     /// The pipeline.
-    pub core: Box<dyn Core>,
+    pub core: Core,
     /// From the sources.
     pub inputs: mpsc::Receiver<Input>,
     /// To network clients.
@@ -134,7 +73,7 @@ impl std::fmt::Debug for Wiring {
 }
 
 struct Fusion {
-    core: Box<dyn Core>,
+    core: Core,
     /// To the solver thread.
     jobs: Option<std::sync::mpsc::SyncSender<WindowJob>>,
     /// Jobs sent and not yet back (at most [`JOBS_IN_FLIGHT`]).
@@ -247,9 +186,7 @@ impl Fusion {
         };
         let (days, today) = self.core.eop_days_left().unwrap_or_else(|| {
             // No frame yet: the host's day.
-            let micros = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX));
+            let micros = crate::clock::posix_us(std::time::SystemTime::now()).max(0);
             let today = pipeline::eop::posix_mjd(micros).floor() as i64;
             (ends - today, today)
         });
@@ -270,9 +207,9 @@ impl Fusion {
                 self.drain();
             }
             Input::State { source } => {
-                let clock = self.core.clock_state(source);
                 if let Some(h) = self.health.sources.get(source) {
-                    self.publish(Event::new("SOURCE", &h.to_json(clock)), true);
+                    let clock = self.core.clock_state();
+                    self.publish(Event::new("SOURCE", &h.to_json(Some(clock))), true);
                 }
             }
         }
@@ -421,6 +358,7 @@ mod tests {
     use ::sim::writers::Wire;
     use ::sim::{Generator, StarSky};
     use pipeline::decoders::SourceDecoder;
+    use serde_json::Value;
 
     /// The demo rig's first `secs` seconds as decoded observations (source, receive time).
     fn observations(secs: i64) -> (pipeline::config::Config, Vec<Input>) {
@@ -473,12 +411,12 @@ mod tests {
             std::thread::sleep(Duration::from_secs(1));
             job.solve()
         });
-        let core = Box::new(super::super::core::PipelineCore::new(
+        let core = Core::new(
             demo::pipeline(&cfg).expect("pipeline"),
             pipeline::session::SessionState::new(pipeline::session::SessionSettings::from_config(
                 &cfg,
             )),
-        ));
+        );
         let (latest_session, _) = watch::channel(None);
         let (_control_tx, control) = mpsc::channel(1);
         let (_reload_tx, reloads) = mpsc::channel(1);
@@ -488,7 +426,7 @@ mod tests {
             events,
             latest,
             sinks: vec![sink_tx],
-            health: Arc::new(HealthBoard::new(super::super::source_infos(&cfg))),
+            health: Arc::new(HealthBoard::new(crate::service::source_infos(&cfg))),
             shutdown: shutdown_rx,
             notifier: Notifier::disabled(),
             status_interval: Duration::from_secs(3600),

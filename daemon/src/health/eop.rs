@@ -11,7 +11,7 @@ use std::time::SystemTime;
 
 use serde_json::{json, Value};
 
-use crate::publish::messages::iso_utc;
+use crate::clock::iso;
 
 #[derive(Debug, Default)]
 struct State {
@@ -125,7 +125,7 @@ impl EopBoard {
             "file": s.file,
             "ends": pipeline::eop::mjd_date(ends),
             "days_left": s.days_left,
-            "loaded": s.loaded.map(iso_utc),
+            "loaded": s.loaded.map(iso),
             "error": s.error,
             "warn_days": s.warn_days,
             "expiring": s.days_left.is_some_and(|d| (d as f64) < s.warn_days),

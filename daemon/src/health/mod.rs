@@ -5,6 +5,8 @@
 //! the fusion loop calls [`HealthBoard::tick`] once a second to turn frame counts into rates.
 //! Publishers only read.
 
+pub mod eop;
+
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Instant, SystemTime};
@@ -12,7 +14,8 @@ use std::time::{Instant, SystemTime};
 use protocols::DecodeStats;
 use serde_json::{json, Value};
 
-use crate::publish::messages::{decode_counts, iso_utc, Event};
+use crate::clock::iso;
+use crate::messages::{decode_counts, Event};
 
 /// Where a source stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -203,7 +206,7 @@ impl SourceHealth {
             "transport": self.info.transport,
             "path": self.info.path,
             "state": g.state.as_str(),
-            "since": iso_utc(g.since),
+            "since": iso(g.since),
             "frames": g.frames,
             "fps": (g.fps * 10.0).round() / 10.0,
             "bytes": g.bytes,
@@ -211,7 +214,7 @@ impl SourceHealth {
             "ignored": g.decode.ignored,
             "dropped": g.dropped,
             "reconnects": g.reconnects,
-            "last_seen": g.last_seen.map(iso_utc),
+            "last_seen": g.last_seen.map(iso),
             "last_error": g.last_error,
             "timestamps": g.timestamps,
             "decode": decode,
@@ -256,7 +259,7 @@ pub struct HealthBoard {
     /// Service counters.
     pub counters: Counters,
     /// The IERS table (STATUS `eop`).
-    pub eop: super::eop::EopBoard,
+    pub eop: eop::EopBoard,
     started: Instant,
     last_fix: Mutex<Option<(SystemTime, String)>>,
     /// STATUS `session`: a summary of the latest SESSION (`null` before one, or after a reset).
@@ -274,7 +277,7 @@ impl HealthBoard {
                 .map(|i| Arc::new(SourceHealth::new(i)))
                 .collect(),
             counters: Counters::default(),
-            eop: super::eop::EopBoard::default(),
+            eop: eop::EopBoard::default(),
             started: Instant::now(),
             last_fix: Mutex::new(None),
             session: Mutex::new(None),
@@ -332,7 +335,7 @@ impl HealthBoard {
 
     /// The `DEVICES` object.
     pub fn devices(&self) -> Event {
-        crate::publish::messages::devices(self.sources.iter().map(|s| s.to_json(None)).collect())
+        crate::messages::devices(self.sources.iter().map(|s| s.to_json(None)).collect())
     }
 
     /// The `SOURCE` object of source `i`.
@@ -352,12 +355,12 @@ impl HealthBoard {
             .clone();
         let mut o = json!({
             "class": "STATUS",
-            "time": iso_utc(SystemTime::now()),
+            "time": iso(SystemTime::now()),
             "uptime_s": self.started.elapsed().as_secs(),
             "sources_open": self.active(),
             "sources": self.sources.len(),
             "fixes": c.fixes.load(Ordering::Relaxed),
-            "last_fix": last.as_ref().map(|(t, _)| iso_utc(*t)),
+            "last_fix": last.as_ref().map(|(t, _)| iso(*t)),
             "last_fix_summary": last.map(|(_, s)| s),
             "clients": c.clients.load(Ordering::Relaxed),
             "clients_total": c.clients_total.load(Ordering::Relaxed),
