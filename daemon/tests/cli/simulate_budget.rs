@@ -1,4 +1,4 @@
-//! The acceptance check: a recording made by `starfix simulate` at the paper's
+//! The acceptance check: a recording made by `starfix simulate` at the paper's
 //! Table 1 values solves, over many windows, to the accuracy `starfix budget` predicts for it
 //! (within 15%).
 //!
@@ -10,7 +10,7 @@
 
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_starfix");
+use crate::support::BIN;
 /// The Earth radius of eq. 22 (Table 2: σa/γ · RE = 1e-4 · RE = 637 m).
 const RE: f64 = 6_378_137.0;
 

@@ -1,21 +1,18 @@
 //! End to end across the leap second at the end of 2016-12-31 (IERS Bulletin C 52;
 //! `Leap_Second.dat`: TAI − UTC 36 → 37 s at MJD 57754): the real `starfix solve` on
 //! recordings whose frames, tilt samples and ZDA marks fall before, inside and after
-//! 23:59:60 (issue 4: "frames inside 23:59:60 are not shifted by a second").
+//! 23:59:60 (frames inside 23:59:60 are not shifted by a second).
 //!
-//! Tolerance 0.05″ (issue 4, noise-free). A one-second error in a frame's time turns the
+//! Tolerance 0.05″ (noise-free). A one-second error in a frame's time turns the
 //! Earth by ωe · 1 s = 15″ × 1.0027378 = 15.041″ (ERA rate, IERS Conventions 2010
 //! eq. 5.15), i.e. 15.041″ × cos 35° = 12.32″ of arc east at the rig's latitude: 250× the
 //! tolerance, and beyond the Karcher gate's 10″ floor (`fusion::karcher::Gate`), so a frame
 //! one second off is either rejected or, in a window of such frames, moves the fix.
 
-#[path = "solve_support.rs"]
-mod support;
-
+use crate::support::*;
 use fusion::correct::Refraction;
 use fusion::Utc;
 use serde_json::Value;
-use support::*;
 
 const BENNETT: Refraction = Refraction::Bennett {
     pressure_kpa: 101.0,

@@ -4,15 +4,12 @@
 //! whole files; a missing file or a glob that matches nothing is exit 78 naming it and the
 //! key.
 
-#[path = "solve_support.rs"]
-mod support;
-
 use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Output};
 
+use crate::support::*;
 use fusion::correct::Refraction;
-use support::*;
 
 fn solve_raw(config: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_starfix"))

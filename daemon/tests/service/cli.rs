@@ -1,10 +1,8 @@
 //! `starfixd --help`, `--check-config` (exit 0, or 78 naming file, key and reason).
 
-mod service_common;
-
 use std::process::Command;
 
-use service_common::*;
+use crate::support::*;
 
 fn starfixd(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_starfixd"))

@@ -1,4 +1,4 @@
-//! The session's command-line surface (issue 11): `starfix budget --two-face` keeps the
+//! The session's command-line surface: `starfix budget --two-face` keeps the
 //! docs/interface.md rows and adds what two faces buy; a bad `[calibration]` or `[session]` exits 78
 //! naming the key, from `starfix solve`, `starfix session` and `starfixd --check-config`.
 

@@ -1,6 +1,4 @@
-//! The recording support (`starfix-testkit`), plus the real `starfix solve`
-//! binary, for the daemon's `solve_*` tests (included with `#[path]`).
-#![allow(dead_code)]
+//! The recording support (`starfix-testkit`), plus the real `starfix solve` binary.
 
 use std::path::Path;
 

@@ -3,13 +3,11 @@
 //! new one appears under the same name → the source reports down, recovers, and fixes resume;
 //! SIGTERM → exit 0 within 1 s with every published FIX in the file log.
 
-mod service_common;
-
 use std::collections::BTreeSet;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use service_common::*;
+use crate::support::*;
 
 /// Window of 20 frames = 2 s at 10 Hz.
 const FRAMES: u32 = 20;

@@ -4,16 +4,14 @@
 //! validates; mutated objects (wrong types, missing required fields, negative σ) do not; the
 //! JSON examples in docs/ validate too.
 
-mod service_common;
-
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use crate::support::{free_port, replay_rig, repo, scratch, start, Client};
 use jsonschema::Validator;
 use serde_json::{json, Value};
-use service_common::{free_port, replay_rig, repo, scratch, start, Client};
 
 /// Every schema by class, compiled (a schema that is not valid 2020-12 fails here).
 fn schemas() -> BTreeMap<String, (Value, Validator)> {
@@ -259,7 +257,7 @@ fn mutated_objects_are_rejected() {
     let mut m = session.clone();
     m["faces"][0].as_object_mut().map(|o| o.remove("azimuth"));
     assert!(!valid(&m), "a face without azimuth validated");
-    // A field another issue adds later is allowed.
+    // A field added later is allowed.
     let mut m = fix.clone();
     m["new_field_from_a_later_version"] = json!({"x": 1});
     assert!(valid(&m));

@@ -5,14 +5,7 @@
 
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_starfix");
-
-fn tempdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("starfix-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use crate::support::{tempdir, BIN};
 
 const SENSORS: [(&str, &str, &str, f64); 11] = [
     ("sag", "tracker", "sagitta", 5.0),

@@ -1,15 +1,13 @@
 //! The real starfixd's log on stderr: plain text off a terminal, colour on one, and never
 //! colour with `NO_COLOR` set (no-color.org).
 
-mod service_common;
-
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use service_common::*;
+use crate::support::*;
 
 const ESC: u8 = 0x1B;
 /// What the service logs once its TCP listener is up (`service::run`).

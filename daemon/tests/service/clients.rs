@@ -2,14 +2,12 @@
 //! 100 connecting at once, a 1 MB request line. A watching client keeps getting every FIX
 //! on time, the bad ones are answered or dropped and counted, and memory stays flat.
 
-mod service_common;
-
 use std::io::Write;
 use std::net::TcpStream;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use service_common::*;
+use crate::support::*;
 
 const DURATION_S: f64 = 45.0;
 /// 20 frames at 10 Hz: a FIX every 2 s.

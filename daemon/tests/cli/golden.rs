@@ -28,7 +28,7 @@ use std::process::Command;
 
 use serde_json::{Map, Value};
 
-const BIN: &str = env!("CARGO_BIN_EXE_starfix");
+use crate::support::{repo, BIN};
 /// Earth radius for the metre conversions of the truth check (eq. 22).
 const RE: f64 = 6_378_137.0;
 /// 0.0036″: above the reduction's own 0.001″ knot approximation (fusion::correct), so a
@@ -55,7 +55,7 @@ const KEPT: [&str; 16] = [
 ];
 
 fn replay_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/replay")
+    repo().join("tests/replay")
 }
 
 fn cases() -> Vec<PathBuf> {

@@ -1,15 +1,13 @@
 //! VERSION from the real starfixd over TCP: `release` is the crate version, `rev` the git
 //! revision the binary was built from (daemon/build.rs), or `unknown` outside a checkout.
 
-mod service_common;
-
 use std::io::{BufRead, BufReader};
 use std::net::TcpStream;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::support::*;
 use serde_json::Value;
-use service_common::*;
 
 /// What the build should have found: `git rev-parse --short HEAD` of this checkout, or
 /// `None` where there is no checkout or no git (the build then says `unknown`).

@@ -1,13 +1,11 @@
 //! `starfix monitor` under a real terminal (tmux: send-keys to type, capture-pane to read
 //! the screen) and `starfix pipe`, both against a real starfixd replaying a simulated rig.
 
-mod service_common;
-
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::support::{free_port, replay_rig, scratch, sigterm, start, wait_exit};
 use serde_json::Value;
-use service_common::{free_port, replay_rig, scratch, sigterm, start, wait_exit};
 
 /// A private tmux server (its own socket), killed when dropped.
 struct Tmux {

@@ -1,5 +1,7 @@
-//! Shared by the `service_*` tests: a simulated rig whose sensors are written in real time
-//! into pseudo-terminals, a starfixd process reading them, and a line-oriented TCP client.
+//! Shared by every test that runs starfixd (the `service`, `service_soak` and `mqtt_broker`
+//! binaries): a simulated rig whose sensors are written in real time into pseudo-terminals,
+//! a starfixd process reading them, and a line-oriented TCP client.
+// Each of the three binaries uses a part of it.
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader, Write};

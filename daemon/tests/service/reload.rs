@@ -1,8 +1,6 @@
 //! `systemctl reload` (SIGHUP) of the IERS files in a running starfixd, the expiry warning,
 //! and the client limits: a simulated rig's recordings played at five times real time.
 
-mod service_common;
-
 use starfix_testkit as recordings;
 
 use std::io::{BufRead, BufReader};
@@ -10,8 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use crate::support::{free_port, scratch, start, wait_exit, Client, Daemon};
 use serde_json::Value;
-use service_common::{free_port, scratch, start, wait_exit, Client, Daemon};
 
 /// The scenario's start: 2026-06-01T00:00:00Z, MJD 61192 (= 40587 + 20605 days since 1970),
 /// inside the bundled table (observed rows to 2026, predictions to 2027-12-03).
@@ -55,7 +53,7 @@ rate_hz = 1.0
         .write(dir)
         .expect("write");
     let path = dir.join("rig.toml");
-    let mut t = service_common::paced(
+    let mut t = crate::support::paced(
         &std::fs::read_to_string(&path).expect("rig.toml"),
         &["tracker.bin", "inclinometer.log", "gnss.nmea"],
         "x5",
@@ -107,7 +105,7 @@ fn has_flag(fix: &Value, flag: &str) -> bool {
 }
 
 fn stop(mut d: Daemon) {
-    service_common::sigterm(d.child.id());
+    crate::support::sigterm(d.child.id());
     let _ = wait_exit(&mut d.child, Duration::from_secs(5));
 }
 
@@ -170,7 +168,7 @@ fn a_broken_file_is_refused_on_sighup_and_fixes_continue() {
     c.send("?WATCH={\"enable\":true};\n");
     c.next_class("FIX", Duration::from_secs(60));
     // Line 5 with its MJD (columns 8–15) overwritten by letters.
-    let good = std::fs::read_to_string(service_common::eop_file()).expect("finals");
+    let good = std::fs::read_to_string(crate::support::eop_file()).expect("finals");
     let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
     lines[4].replace_range(7..15, "notanmjd");
     let file = install(&dir, &(lines.join("\n") + "\n"));

@@ -2,13 +2,10 @@
 //! exit 0), writes CSV and GeoJSON on request, and exits 78 naming the file and key on a
 //! configuration error (docs/interface.md).
 
-#[path = "solve_support.rs"]
-mod support;
-
 use std::process::Command;
 
+use crate::support::*;
 use fusion::correct::Refraction;
-use support::*;
 
 fn starfix() -> Command {
     Command::new(env!("CARGO_BIN_EXE_starfix"))
@@ -91,7 +88,7 @@ fn binary_solves_recordings_and_reports_config_errors() {
     assert!(err.contains("source[1].source_adress"), "{err}");
 }
 
-/// The EOP file is parsed on a thread of its own while reading starts (issue 13): its errors
+/// The EOP file is parsed on a thread of its own while reading starts: its errors
 /// are still exit 78 naming `eop.file` and the line, before any FIX, on both paths; a bad
 /// EOP file is reported before a missing recording, as when the two were read in turn.
 /// The threaded path reads the rows from a year before the first event on
@@ -108,7 +105,7 @@ fn eop_errors_are_reported_whichever_thread_reads_the_file() {
 
     // finals2000A.all with the MJD of the line of `day` garbled: the file's first line is
     // MJD 41684, one line a day, so `day` is line `day - 41684 + 1`.
-    let finals = std::fs::read_to_string(support::eop_file()).expect("finals");
+    let finals = std::fs::read_to_string(eop_file()).expect("finals");
     let garbled = |day: i64| {
         let mut lines: Vec<String> = finals.lines().map(str::to_owned).collect();
         let i = usize::try_from(day - 41_684).expect("after the first line");

@@ -5,7 +5,7 @@
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Command, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_starfix");
+use crate::support::{tempdir, BIN};
 
 fn simulate(dir: &std::path::Path, sensor: &str) {
     let scen = dir.join("s.toml");
@@ -35,13 +35,6 @@ longitude_deg = 50.0
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-}
-
-fn tempdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("starfix-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 #[test]

@@ -3,12 +3,10 @@
 //! /etc/starfix/rig.toml is accepted by `starfixd --check-config` once the operator has named
 //! the devices, and the maintainer scripts are valid POSIX shell.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use crate::support::repo;
 
 fn check_config(path: &Path) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_starfixd"))

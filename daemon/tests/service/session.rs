@@ -1,13 +1,10 @@
-//! starfixd keeps its session across a restart (issue 11): face I is replayed, the service
+//! starfixd keeps its session across a restart: face I is replayed, the service
 //! stopped, face II replayed by a new process with the same state file — the SESSION then
 //! holds both faces, on the same station, and has cancelled the bias. `?SESSION;` answers
 //! with it, `?SESSION={"reset":true};` starts a new one, and `starfix session` rebuilds the
 //! same SESSION from the file log.
 
-#[path = "service_common/mod.rs"]
-mod service;
-#[path = "solve_support.rs"]
-mod support;
+use starfix_testkit as recordings;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -21,12 +18,12 @@ const BENNETT: Refraction = Refraction::Bennett {
 };
 
 /// The biased rig of `pipeline/tests/session_faces.rs`: one 150-frame window.
-fn rig() -> support::Rig {
-    support::Rig {
+fn rig() -> recordings::Rig {
+    recordings::Rig {
         frames: 150,
         misalignment_arcsec: [20.0, -35.0, 45.0],
         tilt_offset_arcsec: [25.0, -40.0],
-        ..support::Rig::zenith()
+        ..recordings::Rig::zenith()
     }
 }
 
@@ -36,13 +33,13 @@ fn face(dir: &Path, azimuth: f64, start_us: i64, port: u16, state: &Path) -> Pat
     let mut r = rig();
     r.azimuth_deg = azimuth;
     r.start_us = start_us;
-    let rec = support::record(&r, &support::reducer(BENNETT));
+    let rec = recordings::record(&r, &recordings::reducer(BENNETT));
     let extra = format!(
         "[window]\nframes = 150\n\n[session]\nstate_file = \"{}\"\n\n[publish]\ntcp = \"127.0.0.1:{port}\"\nfile = \"{}\"\n",
         state.display(),
         dir.join("fixes.ndjson").display()
     );
-    let cfg = support::write(dir, &r, &rec, &extra);
+    let cfg = recordings::write(dir, &r, &rec, &extra);
     // Recordings are replayed as fast as they are read.
     let text = std::fs::read_to_string(&cfg)
         .expect("rig.toml")
@@ -55,8 +52,8 @@ fn face(dir: &Path, azimuth: f64, start_us: i64, port: u16, state: &Path) -> Pat
 
 /// Runs the service until its file log holds a SESSION with `windows` windows; returns the
 /// running daemon and that SESSION.
-fn run_until(cfg: &Path, dir: &Path, windows: u64) -> (service::Daemon, Value) {
-    let d = service::start(cfg, dir);
+fn run_until(cfg: &Path, dir: &Path, windows: u64) -> (crate::support::Daemon, Value) {
+    let d = crate::support::start(cfg, dir);
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
         let log = std::fs::read_to_string(dir.join("fixes.ndjson")).unwrap_or_default();
@@ -77,20 +74,20 @@ fn run_until(cfg: &Path, dir: &Path, windows: u64) -> (service::Daemon, Value) {
     }
 }
 
-fn stop(mut d: service::Daemon) {
-    service::sigterm(d.child.id());
-    let st = service::wait_exit(&mut d.child, Duration::from_secs(10));
+fn stop(mut d: crate::support::Daemon) {
+    crate::support::sigterm(d.child.id());
+    let st = crate::support::wait_exit(&mut d.child, Duration::from_secs(10));
     assert!(st.is_some_and(|(s, _)| s.success()), "{st:?}");
 }
 
 #[test]
 fn a_restart_continues_the_session_and_clients_can_read_and_reset_it() {
-    let base = service::scratch("session-restart");
+    let base = crate::support::scratch("session-restart");
     let state = base.join("state/session.ndjson");
     std::fs::create_dir_all(state.parent().expect("dir")).expect("mkdir");
     let r = rig();
     let (one, two) = (base.join("face1"), base.join("face2"));
-    let port1 = service::free_port();
+    let port1 = crate::support::free_port();
     let cfg1 = face(&one, 30.0, r.start_us, port1, &state);
     let (d, s1) = run_until(&cfg1, &one, 1);
     assert_eq!(s1["flags"][0], "single-face", "{s1:#}");
@@ -98,18 +95,18 @@ fn a_restart_continues_the_session_and_clients_can_read_and_reset_it() {
     assert!(state.exists());
 
     // Face II, 60 s later, by a new process: the same session continues.
-    let port2 = service::free_port();
+    let port2 = crate::support::free_port();
     let cfg2 = face(&two, 210.0, r.end_us() + 60_000_000, port2, &state);
     let (d, s2) = run_until(&cfg2, &two, 2);
     assert_eq!(s2["station"], s1["station"], "{s2:#}");
     assert_eq!(s2["seq"].as_u64(), s1["seq"].as_u64().map(|x| x + 1));
     assert_eq!(s2["faces"].as_array().map(Vec::len), Some(2), "{s2:#}");
-    let e = support::position_error_arcsec(&s2, &r);
+    let e = recordings::position_error_arcsec(&s2, &r);
     assert!(e[0].hypot(e[1]) <= 0.3, "session error {e:?}\" in {s2:#}");
     assert!(s2["calibration"].is_object());
 
     // ?SESSION; answers with it; a reset starts a new one.
-    let mut c = service::Client::connect(port2);
+    let mut c = crate::support::Client::connect(port2);
     c.send("?SESSION;\n");
     let (_, got) = c.next_class("SESSION", Duration::from_secs(5));
     assert_eq!(got["seq"], s2["seq"]);

@@ -7,7 +7,7 @@
 //! stamps) and windows of 20 tracker frames (2 s at 10 Hz), so fixes arrive
 //! every 2 s while the broker comes and goes.
 
-mod service_common;
+mod support;
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use service_common::{free_port, replay_rig, scratch, sigterm, start, wait_exit, Client, Daemon};
+use support::{free_port, replay_rig, scratch, sigterm, start, wait_exit, Client, Daemon};
 
 /// A mosquitto process, stopped when dropped.
 struct Broker {
@@ -555,7 +555,7 @@ fn mqtt_latency_and_service_cost() {
     let pid = daemon.child.id();
     let mut c = Client::connect(tcp);
     c.send("?WATCH={\"enable\":true};\n");
-    let ticks0 = service_common::cpu_ticks(pid);
+    let ticks0 = support::cpu_ticks(pid);
     let t0 = Instant::now();
     let mut on_tcp = BTreeMap::new();
     while t0.elapsed() < Duration::from_secs(60) {
@@ -564,9 +564,9 @@ fn mqtt_latency_and_service_cost() {
             on_tcp.insert(seq, at);
         }
     }
-    let cpu_s = (service_common::cpu_ticks(pid) - ticks0) as f64 / 100.0; // USER_HZ = 100
+    let cpu_s = (support::cpu_ticks(pid) - ticks0) as f64 / 100.0; // USER_HZ = 100
     let wall = t0.elapsed().as_secs_f64();
-    let rss = service_common::rss_kb(pid);
+    let rss = support::rss_kb(pid);
     std::thread::sleep(Duration::from_millis(500));
     let lines = sub.lines.lock().unwrap_or_else(|p| p.into_inner()).clone();
     let mut lat_ms: Vec<f64> = lines

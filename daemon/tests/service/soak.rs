@@ -6,14 +6,14 @@
 //! `soak_twelve_hours_fast`: 12 of them at `pace = "fast"` (both run by .ci/run).
 //! Run with `cargo test --release -p starfix-daemon --test service_soak -- --ignored --nocapture`.
 
-mod service_common;
+mod support;
 
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use service_common::*;
+use support::*;
 
 #[test]
 #[ignore = "a measurement of minutes, not a test"]
