@@ -38,6 +38,9 @@ pub const RETRY: Duration = Duration::from_secs(1);
 /// How often the source table is refreshed with `?DEVICES;` (SOURCE objects come only on
 /// changes, so rates would otherwise stand still).
 pub const DEVICES_EVERY: Duration = Duration::from_secs(2);
+/// Lines the reader thread may queue for the screen, which takes them all every 200 ms at
+/// most; a stalled terminal makes the reader wait (and the service drop it), not grow.
+const LINES_QUEUED: usize = 1024;
 
 /// Arguments of `starfix monitor`.
 #[derive(Debug, clap::Args)]
@@ -415,7 +418,7 @@ enum Msg {
 type Writer = Arc<Mutex<Option<Box<dyn Write + Send>>>>;
 
 /// Connects, watches and forwards lines; reconnects every [`RETRY`] while starfixd is away.
-fn reader(endpoint: Endpoint, tx: mpsc::Sender<Msg>, writer: Writer) {
+fn reader(endpoint: Endpoint, tx: mpsc::SyncSender<Msg>, writer: Writer) {
     loop {
         if let Ok((rd, mut wr)) = endpoint.open() {
             if wr.write_all(WATCH.as_bytes()).is_ok() {
@@ -441,7 +444,7 @@ fn reader(endpoint: Endpoint, tx: mpsc::Sender<Msg>, writer: Writer) {
 
 /// Runs the monitor until `q` (or Ctrl-C).
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let (tx, rx) = mpsc::channel();
+    let (tx, rx) = mpsc::sync_channel(LINES_QUEUED);
     let writer: Writer = Arc::new(Mutex::new(None));
     let ep = args.endpoint.clone();
     let w = writer.clone();
