@@ -1,5 +1,7 @@
-//! Shared by the `service_*` tests: a simulated rig whose sensors are written in real time
-//! into pseudo-terminals, a starfixd process reading them, and a line-oriented TCP client.
+//! Shared by every test that runs starfixd (the `service`, `service_soak` and `mqtt_broker`
+//! binaries): a simulated rig whose sensors are written in real time into pseudo-terminals,
+//! a starfixd process reading them, and a line-oriented TCP client.
+// Each of the three binaries uses a part of it.
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader, Write};
@@ -47,7 +49,7 @@ pub fn free_port() -> u16 {
 
 /// ISO-8601 UTC of POSIX µs (the scenario's `start`).
 pub fn iso(us: i64) -> String {
-    daemon::publish::messages::iso_from_micros(us)
+    pipeline::timefmt::iso_posix_micros(us, false)
 }
 
 /// The scenario: a level rig in Berlin, tracker at the zenith; Sagitta at 10 Hz, a Jewell
