@@ -13,6 +13,7 @@ pub mod earth;
 pub mod eop;
 pub mod error;
 pub mod fix;
+pub mod gravity;
 pub mod karcher;
 pub mod rotation;
 pub mod session;
