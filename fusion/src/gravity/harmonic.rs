@@ -123,9 +123,12 @@ impl Coefficients {
         (&self.c, &self.s)
     }
 
-    /// √k for k = 0..=2N+5, the table the recurrences read.
+    /// √k for k = 0..=2N+5 (and at least to 15, read by the last outer step), the table the
+    /// recurrences read.
     pub(crate) fn roots(n: usize) -> Vec<f64> {
-        (0..2 * n + 6).map(|k| (k as f64).sqrt()).collect()
+        (0..(2 * n + 6).max(16))
+            .map(|k| (k as f64).sqrt())
+            .collect()
     }
 
     /// V at the Cartesian point (x, y, z) for reference radius `a` (dimensionless:
@@ -156,7 +159,7 @@ impl Coefficients {
         [x, y, z]: [f64; 3],
     ) -> (f64, [f64; 3]) {
         let nmax = self.n;
-        if root.len() < 2 * nmax + 6 {
+        if root.len() < (2 * nmax + 6).max(16) {
             return (f64::NAN, [f64::NAN; 3]);
         }
         let p = x.hypot(y);

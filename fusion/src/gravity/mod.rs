@@ -20,8 +20,8 @@ mod model;
 pub mod normal;
 
 pub use harmonic::{Coefficients, Normalization};
-pub use model::GravityError;
 use model::{parse_coefficients, parse_metadata, Shape};
+pub use model::{to_cof, GravityError};
 pub use normal::NormalGravity;
 
 use crate::units::{ARCSEC, DEG};

@@ -278,3 +278,29 @@ fn read_set(rest: &mut &[u8], what: &str) -> Result<Option<Coefficients>, String
         .map(Some)
         .ok_or_else(|| format!("{what}: inconsistent sizes"))
 }
+
+/// A `.egm.cof` file's bytes: `id`, the potential's set, the correction set (N = M = −1 when
+/// None), little-endian, as [`parse_coefficients`] (and GeographicLib) read them.
+pub fn to_cof(id: &[u8; 8], main: &Coefficients, correction: Option<&Coefficients>) -> Vec<u8> {
+    let mut out = id.to_vec();
+    for set in [Some(main), correction] {
+        match set {
+            Some(s) => {
+                // Degrees come from an i32 in a parsed file; a larger set cannot be written.
+                let n = i32::try_from(s.max_degree()).unwrap_or(i32::MAX);
+                let m = i32::try_from(s.max_order()).unwrap_or(i32::MAX);
+                out.extend_from_slice(&n.to_le_bytes());
+                out.extend_from_slice(&m.to_le_bytes());
+                let (c, sv) = s.columns();
+                for v in c.iter().chain(sv) {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            None => {
+                out.extend_from_slice(&(-1i32).to_le_bytes());
+                out.extend_from_slice(&(-1i32).to_le_bytes());
+            }
+        }
+    }
+    out
+}
