@@ -424,19 +424,27 @@ fn compare_live(model: &GravityModel, dir: &str, name: &str, points: &[(f64, f64
         .iter()
         .map(|(a, b, c)| format!("{a} {b} {c}\n"))
         .collect();
-    let Some(rows) = gravity(&["-d", dir, "-n", name, "-A", "-p", "6"], &input) else {
+    let Some(rows) = gravity(&["-d", dir, "-n", name, "-A", "-p", "9"], &input) else {
         return;
     };
     assert_eq!(rows.len(), points.len());
+    let mut worst = 0.0f64;
     for (&(lat, lon, h), row) in points.iter().zip(&rows) {
         let d = model.deflection(lat, lon, h);
+        let dxi = if xi {
+            (d.xi_arcsec - row[1]).abs()
+        } else {
+            0.0
+        };
+        let deta = (d.eta_arcsec - row[2]).abs();
         assert!(
-            (!xi || (d.xi_arcsec - row[1]).abs() <= 1e-3) && (d.eta_arcsec - row[2]).abs() <= 1e-3,
+            dxi <= 1e-3 && deta <= 1e-3,
             "{name} ({lat}, {lon}, {h}): ours {d:?}, GeographicLib {row:?}"
         );
+        worst = worst.max(dxi).max(deta);
     }
     eprintln!(
-        "{name}: {} points agree with GeographicLib's Gravity",
+        "{name}: {} points agree with GeographicLib's Gravity, max |Δ| = {worst:.1e}″",
         points.len()
     );
 }
