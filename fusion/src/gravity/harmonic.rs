@@ -316,6 +316,8 @@ impl Coefficients {
 }
 
 #[cfg(test)]
+// Index loops read as the formulas they check.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
 

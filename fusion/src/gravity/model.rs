@@ -121,12 +121,10 @@ pub(crate) fn parse_metadata(file: &str, text: &str) -> Result<Metadata, Gravity
                     }
                 }
             }
-            "ByteOrder" => {
-                if !matches!(val, "Little" | "LITTLE") {
-                    return Err(err(format!(
-                        "line {line_no}: ByteOrder {val:?} is not supported (only Little)"
-                    )));
-                }
+            "ByteOrder" if !matches!(val, "Little" | "LITTLE") => {
+                return Err(err(format!(
+                    "line {line_no}: ByteOrder {val:?} is not supported (only Little)"
+                )));
             }
             "ID" => {
                 let b: [u8; 8] = val

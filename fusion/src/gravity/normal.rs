@@ -125,7 +125,7 @@ impl NormalGravity {
     /// The level ellipsoid of dynamical form factor `j2`: its flattening by bisection on
     /// H&M 2-90 (J₂ grows with f).
     pub fn from_j2(a: f64, gm: f64, omega: f64, j2: f64) -> Result<Self, String> {
-        if !j2.is_finite() || !(a.is_finite() && a > 0.0 && gm.is_finite() && gm > 0.0) {
+        if !(j2.is_finite() && a.is_finite() && a > 0.0 && gm.is_finite() && gm > 0.0) {
             return Err(format!(
                 "dynamical form factor {j2} (or a, GM) is not usable"
             ));
