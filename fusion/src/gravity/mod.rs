@@ -13,7 +13,16 @@
 //! gravity there. The geoid height is GeographicLib's `GeoidHeight`: T/γ₀ on the ellipsoid
 //! plus the model's correction set (height anomaly to geoid) and its height offset.
 //!
-//! No I/O: a model is parsed from its two files' contents, [`GravityModel::parse`].
+//! No I/O: a model is parsed from its two files' contents, [`GravityModel::parse`] (name,
+//! `.egm` text, `.egm.cof` bytes), so a caller may bundle them (`include_bytes!`) or read them
+//! from GeographicLib's directories alike; parsing EGM96 is one pass over its 2 MB.
+//!
+//! Geodetic from astronomical: φ = Φ − ξ, λ = Λ − η / cos φ, ξ and η evaluated at the
+//! astronomical position (their change over 10″ of position is far below a microarcsecond).
+//!
+//! One deviation from GeographicLib: for a Schmidt-normalised model the normal potential's
+//! zonals are removed in Schmidt normalisation; GeographicLib removes them as fully
+//! normalised whatever the file says. Published gravity models are fully normalised.
 
 pub mod harmonic;
 mod model;
