@@ -57,8 +57,24 @@ pub struct Truth {
     pub epochs: Vec<EpochTruth>,
     /// The motion episode, ISO-8601 start and end.
     pub motion: Option<[String; 2]>,
+    /// The face schedule (absent when the rig never turns).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub faces: Vec<FaceTruth>,
     /// Per sensor: what was written and which faults.
     pub sensors: Vec<SensorTruth>,
+}
+
+/// One face of the schedule.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FaceTruth {
+    /// Azimuth of body +x, degrees, [0, 360).
+    pub azimuth: f64,
+    /// The turn onto it begins (the tracker falls silent), ISO-8601 UTC.
+    pub turn_start: String,
+    /// The face begins (the tracker reports again), ISO-8601 UTC.
+    pub start: String,
+    /// The face ends, ISO-8601 UTC.
+    pub end: String,
 }
 
 /// The biases of one epoch.
@@ -232,6 +248,19 @@ pub fn simulate_with(sc: &Scenario, sky: &dyn Sky, eop_file: &Path) -> anyhow::R
                 iso_posix_micros(start + ((m.start_s + m.duration_s) * 1e6) as i64, false),
             ]
         }),
+        faces: sc
+            .face_slots()
+            .iter()
+            .map(|f| {
+                let at = |s: f64| iso_posix_micros(start + (s * 1e6).round() as i64, false);
+                FaceTruth {
+                    azimuth: f.azimuth_deg.rem_euclid(360.0),
+                    turn_start: at(f.turn_start_s),
+                    start: at(f.start_s),
+                    end: at(f.end_s),
+                }
+            })
+            .collect(),
         sensors: truth_sensors,
     };
     Ok(Recordings {
@@ -350,6 +379,15 @@ fn rig_toml(sc: &Scenario, eop: &str, sensors: &[SensorTruth], keys: &[toml::Tab
             );
         }
     }
+    if !sc.faces.is_empty() {
+        let (gap, tolerance) = session_keys(sc);
+        let _ = writeln!(
+            t,
+            "\n[session]\n# The rig turns between faces, its tracker silent while it turns: a gap of \
+             turn_gap_s closes the\n# open window; windows within face_tolerance_deg of a face's \
+             azimuth join it.\nturn_gap_s = {gap:?}\nface_tolerance_deg = {tolerance:?}"
+        );
+    }
     let _ = writeln!(
         t,
         "\n[budget]\nlatitude_deg = {:?}\nlongitude_deg = {:?}\nroll_deg = {:?}\npitch_deg = {:?}\n\
@@ -375,6 +413,37 @@ fn rig_toml(sc: &Scenario, eop: &str, sensors: &[SensorTruth], keys: &[toml::Tab
         }
     }
     t
+}
+
+/// `[session]` keys for a face schedule: `turn_gap_s` between a frame interval and the
+/// shortest turn (the default 5 s unless a turn is shorter), `face_tolerance_deg` under half
+/// the closest two faces' separation (the default 10° unless they are closer than 20°).
+fn session_keys(sc: &Scenario) -> (f64, f64) {
+    let frame_s = sc
+        .sensors
+        .iter()
+        .filter(|s| s.role == crate::kinds::Role::Tracker)
+        .map(|s| 1.0 / s.rate_hz)
+        .fold(0.0, f64::max);
+    let gap = sc
+        .faces
+        .iter()
+        .filter(|f| f.turn_s > 0.0)
+        .map(|f| 0.5 * (f.turn_s + frame_s))
+        .fold(5.0, f64::min);
+    let az: Vec<f64> = sc.faces.iter().map(|f| f.azimuth_deg).collect();
+    let mut tolerance: f64 = 10.0;
+    for (i, a) in az.iter().enumerate() {
+        for b in &az[i + 1..] {
+            let d = (a - b).rem_euclid(360.0);
+            let d = d.min(360.0 - d);
+            // The same azimuth twice is the same face, met again.
+            if d > 1e-6 {
+                tolerance = tolerance.min(0.5 * d);
+            }
+        }
+    }
+    (gap, tolerance.max(0.01))
 }
 
 impl Recordings {

@@ -65,6 +65,17 @@ pub struct Rig {
     sigma_bias_a: f64,
     sigma_t: f64,
     motion: Option<(i64, i64, f64, f64)>,
+    /// Roll, pitch and the starting azimuth of the body, degrees (the face schedule's base).
+    attitude_deg: [f64; 3],
+    faces: Vec<FaceTimes>,
+}
+
+/// A face of the schedule on the rig clock's grid: the turn onto it, POSIX µs.
+#[derive(Debug, Clone, Copy)]
+struct FaceTimes {
+    turn_start_us: i64,
+    start_us: i64,
+    azimuth_deg: f64,
 }
 
 impl Rig {
@@ -101,7 +112,47 @@ impl Rig {
                     m.period_s,
                 )
             }),
+            attitude_deg: [
+                sc.attitude.roll_deg,
+                sc.attitude.pitch_deg,
+                sc.attitude.azimuth_deg,
+            ],
+            faces: sc
+                .face_slots()
+                .iter()
+                .map(|f| FaceTimes {
+                    turn_start_us: start_us + (f.turn_start_s * 1e6).round() as i64,
+                    start_us: start_us + (f.start_s * 1e6).round() as i64,
+                    azimuth_deg: f.azimuth_deg,
+                })
+                .collect(),
         }
+    }
+
+    /// The body's azimuth at `t_us`, degrees: `[attitude]` until the first turn, then each
+    /// face's from the end of the turn onto it until the next turn begins. A turn goes the
+    /// short way at a constant rate (half a circle: clockwise).
+    pub fn azimuth_deg(&self, t_us: i64) -> f64 {
+        let mut az = self.attitude_deg[2];
+        for f in &self.faces {
+            if t_us < f.turn_start_us {
+                break;
+            }
+            if t_us < f.start_us {
+                let d = 180.0 - (180.0 - (f.azimuth_deg - az)).rem_euclid(360.0);
+                let frac = (t_us - f.turn_start_us) as f64 / (f.start_us - f.turn_start_us) as f64;
+                return az + d * frac;
+            }
+            az = f.azimuth_deg;
+        }
+        az
+    }
+
+    /// Whether the rig is turning between faces at `t_us` (the tracker is silent).
+    pub fn turning(&self, t_us: i64) -> bool {
+        self.faces
+            .iter()
+            .any(|f| t_us >= f.turn_start_us && t_us < f.start_us)
     }
 
     /// The bias epoch index of time `t_us`.
@@ -152,8 +203,15 @@ impl Rig {
         }
     }
 
-    /// The true C_b^n at `t_us`: the scenario attitude, plus the motion episode if any.
+    /// The true C_b^n at `t_us`: the scenario attitude at the face schedule's azimuth, plus
+    /// the motion episode if any.
     pub fn c_b_n(&self, t_us: i64) -> Rotation3<f64> {
+        let base = if self.faces.is_empty() {
+            self.c_b_n
+        } else {
+            let [roll, pitch, _] = self.attitude_deg;
+            EulerZyx::from_degrees(roll, pitch, self.azimuth_deg(t_us)).to_rotation()
+        };
         match self.motion {
             Some((a, b, amp, period)) if t_us >= a && t_us < b => {
                 let tau = (t_us - a) as f64 * 1e-6;
@@ -164,9 +222,9 @@ impl Rig {
                     pitch: amp * (1.3 * w * tau).sin(),
                     yaw: amp * (0.7 * w * tau).sin(),
                 };
-                self.c_b_n * swing.to_rotation()
+                base * swing.to_rotation()
             }
-            _ => self.c_b_n,
+            _ => base,
         }
     }
 

@@ -47,6 +47,9 @@ pub struct Scenario {
     /// A rig motion episode (the rig is bumped: every sensor sees it).
     #[serde(default)]
     pub motion: Option<Motion>,
+    /// The face schedule: the rig turns between azimuths (none: it never turns).
+    #[serde(rename = "face", default)]
+    pub faces: Vec<FaceSpec>,
     /// The sensors, one `[[source]]` each in `rig.toml`.
     #[serde(rename = "sensor", default)]
     pub sensors: Vec<SensorSpec>,
@@ -257,6 +260,38 @@ fn default_period() -> f64 {
     2.0
 }
 
+/// One face of the schedule: the rig turns to `azimuth_deg` about the plumb line (roll and
+/// pitch stay) and stands there. While it turns the tracker is silent, as a tracker that
+/// loses its stars while slewing; the inclinometer and time sources keep reporting.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaceSpec {
+    /// Azimuth of body +x during the face, degrees clockwise from north.
+    pub azimuth_deg: f64,
+    /// Start of the face (the turn onto it ends here), seconds after `start`; by default
+    /// the previous face's end plus `turn_s` (the first face: `turn_s`).
+    #[serde(default)]
+    pub start_s: Option<f64>,
+    /// Length of the face, seconds.
+    pub duration_s: f64,
+    /// Time spent turning onto this face, ending at `start_s`, seconds (0: an instant turn).
+    #[serde(default)]
+    pub turn_s: f64,
+}
+
+/// A face with its times resolved, seconds after the scenario start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceSlot {
+    /// Azimuth of body +x, degrees.
+    pub azimuth_deg: f64,
+    /// The turn onto the face begins.
+    pub turn_start_s: f64,
+    /// The face begins (the turn ends).
+    pub start_s: f64,
+    /// The face ends.
+    pub end_s: f64,
+}
+
 /// One simulated sensor and its recording.
 #[derive(Debug, Clone, Deserialize)]
 pub struct SensorSpec {
@@ -348,6 +383,26 @@ impl Scenario {
         })?;
         sc.check(file)?;
         Ok(sc)
+    }
+
+    /// The face schedule with every start resolved (`start_s` or after the previous face).
+    /// Unchecked: [`Scenario::from_toml`] has refused overlaps and bad durations.
+    pub fn face_slots(&self) -> Vec<FaceSlot> {
+        let mut prev_end = 0.0;
+        self.faces
+            .iter()
+            .map(|f| {
+                let start_s = f.start_s.unwrap_or(prev_end + f.turn_s);
+                let slot = FaceSlot {
+                    azimuth_deg: f.azimuth_deg,
+                    turn_start_s: start_s - f.turn_s,
+                    start_s,
+                    end_s: start_s + f.duration_s,
+                };
+                prev_end = slot.end_s;
+                slot
+            })
+            .collect()
     }
 
     /// Start time as POSIX microseconds.
@@ -457,6 +512,7 @@ impl Scenario {
                 ));
             }
         }
+        self.check_faces(file)?;
         if self.sensors.is_empty() {
             return Err(bad("sensor", "at least one [[sensor]] is needed".into()));
         }
@@ -514,6 +570,97 @@ impl Scenario {
             }
             if !(f.garbage_per_s.is_finite() && f.garbage_per_s >= 0.0) {
                 return Err(bad(&key("faults.garbage_per_s"), "must be ≥ 0".into()));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Scenario {
+    /// The face schedule: finite values, positive durations, no turn before the recording
+    /// or into the previous face, every face inside the recording, and turns long enough for
+    /// the pipeline to tell from a gap between two frames.
+    fn check_faces(&self, file: &str) -> Result<(), ConfigError> {
+        let bad = |i: usize, key: &str, reason: String| ConfigError {
+            file: file.into(),
+            key: format!("face[{i}].{key}"),
+            reason,
+        };
+        // The slowest tracker's frame interval: a turn must silence it for longer than two.
+        let frame_s = self
+            .sensors
+            .iter()
+            .filter(|s| s.role == Role::Tracker && s.rate_hz > 0.0)
+            .map(|s| 1.0 / s.rate_hz)
+            .fold(0.0, f64::max);
+        for (i, f) in self.faces.iter().enumerate() {
+            if !f.azimuth_deg.is_finite() {
+                return Err(bad(i, "azimuth_deg", "must be finite".into()));
+            }
+            if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
+                return Err(bad(
+                    i,
+                    "duration_s",
+                    format!("{} s: must be > 0", f.duration_s),
+                ));
+            }
+            if !(f.turn_s.is_finite() && f.turn_s >= 0.0) {
+                return Err(bad(i, "turn_s", format!("{} s: must be ≥ 0", f.turn_s)));
+            }
+            if f.turn_s > 0.0 && f.turn_s < 2.0 * frame_s {
+                return Err(bad(
+                    i,
+                    "turn_s",
+                    format!(
+                        "{} s is shorter than two tracker frames ({} s): the pipeline could \
+                         not tell the turn from a gap between frames (0 for an instant turn)",
+                        f.turn_s,
+                        2.0 * frame_s
+                    ),
+                ));
+            }
+            if f.start_s.is_some_and(|s| !(s.is_finite() && s >= 0.0)) {
+                return Err(bad(i, "start_s", "must be finite and ≥ 0".into()));
+            }
+        }
+        let slots = self.face_slots();
+        for (i, s) in slots.iter().enumerate() {
+            match i.checked_sub(1).map(|j| slots[j]) {
+                None if s.turn_start_s < 0.0 => {
+                    return Err(bad(
+                        i,
+                        "turn_s",
+                        format!(
+                            "the turn would begin at {} s, before the recording starts",
+                            s.turn_start_s
+                        ),
+                    ))
+                }
+                Some(p) if s.turn_start_s < p.end_s => {
+                    return Err(bad(
+                        i,
+                        "start_s",
+                        format!(
+                            "overlaps face[{}]: its turn begins at {} s, before face[{}] ends \
+                             at {} s",
+                            i - 1,
+                            s.turn_start_s,
+                            i - 1,
+                            p.end_s
+                        ),
+                    ))
+                }
+                _ => {}
+            }
+            if s.end_s > self.duration_s {
+                return Err(bad(
+                    i,
+                    "duration_s",
+                    format!(
+                        "the face ends at {} s, after the recording (duration_s = {})",
+                        s.end_s, self.duration_s
+                    ),
+                ));
             }
         }
         Ok(())

@@ -205,7 +205,9 @@ impl SensorModel {
                     SampleFaults::default(),
                 ),
             };
-            if !self.in_dropout(t) {
+            // A tracker loses its stars while the rig turns between faces.
+            let turning = self.spec.role == Role::Tracker && rig.turning(t - e_us);
+            if !self.in_dropout(t) && !turning {
                 return Ok(Some(out));
             }
         }
