@@ -188,6 +188,12 @@ impl SensorModel {
             self.k += 1;
             let ep = epochs.at(rig, t);
             let e_us = (self.clock_error_s(&ep, t) * 1e6).round() as i64;
+            // A tracker loses its stars while the rig turns between faces: no frame, and no
+            // star field computed for it (a turn is hundreds of frames, and a live generator
+            // computing them all at once would fall behind the clock).
+            if self.spec.role == Role::Tracker && rig.turning(t - e_us) {
+                continue;
+            }
             let out = match self.spec.role {
                 // Tracker and inclinometer sample on the rig clock: grid time t, true t − e.
                 Role::Tracker => {
@@ -205,9 +211,7 @@ impl SensorModel {
                     SampleFaults::default(),
                 ),
             };
-            // A tracker loses its stars while the rig turns between faces.
-            let turning = self.spec.role == Role::Tracker && rig.turning(t - e_us);
-            if !self.in_dropout(t) && !turning {
+            if !self.in_dropout(t) {
                 return Ok(Some(out));
             }
         }

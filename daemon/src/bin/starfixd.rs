@@ -29,9 +29,33 @@ struct Cli {
     /// serves TCP on 127.0.0.1:2949.
     #[arg(long, conflicts_with_all = ["config", "check_config"])]
     demo: bool,
+    /// With --demo: simulated seconds per second, `x4` or `4` (default real time). The rig's
+    /// clock runs that much faster, so its sessions come that much sooner.
+    #[arg(long, value_name = "xN", requires = "demo", value_parser = parse_pace)]
+    pace: Option<f64>,
+    /// With --demo: serve TCP on this address instead of 127.0.0.1:2949.
+    #[arg(long, value_name = "ADDR", requires = "demo")]
+    tcp: Option<String>,
     /// Also print FIX lines on stdout (as `[publish] stdout = true`).
     #[arg(long)]
     stdout: bool,
+}
+
+/// Largest demo pace. The simulator computes every tracker frame's star field, and what it
+/// cannot produce in time is skipped with a warning (measured: a debug build keeps up at x10).
+const PACE_MAX: f64 = 100.0;
+
+fn parse_pace(s: &str) -> Result<f64, String> {
+    let n: f64 = s
+        .strip_prefix('x')
+        .unwrap_or(s)
+        .parse()
+        .map_err(|_| format!("{s:?} is not a multiplier like x4"))?;
+    if n.is_finite() && (1.0..=PACE_MAX).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{s}: the pace must lie in [1, {PACE_MAX}]"))
+    }
 }
 
 fn main() -> ExitCode {
@@ -44,7 +68,11 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     if cli.demo {
-        return service::demo::run();
+        let d = service::demo::DemoOptions::default();
+        return service::demo::run(service::demo::DemoOptions {
+            pace: cli.pace.unwrap_or(d.pace),
+            tcp: cli.tcp.unwrap_or(d.tcp),
+        });
     }
     let Some(path) = cli.config else {
         anyhow::bail!("--config FILE is required");

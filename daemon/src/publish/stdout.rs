@@ -11,6 +11,8 @@ use crate::messages::Event;
 pub enum Select {
     /// Only FIX objects.
     Fixes,
+    /// What the pipeline concludes: FIX, SESSION and WINDOW objects (the demo's view).
+    Results,
     /// Every published object.
     All,
 }
@@ -38,7 +40,12 @@ pub async fn run(mut rx: mpsc::Receiver<Event>, select: Select) {
 }
 
 fn push(buf: &mut Vec<u8>, e: &Event, select: Select) {
-    if select == Select::All || e.class == "FIX" {
+    let shown = match select {
+        Select::All => true,
+        Select::Results => matches!(e.class, "FIX" | "SESSION" | "WINDOW"),
+        Select::Fixes => e.class == "FIX",
+    };
+    if shown {
         buf.extend_from_slice(e.line.as_bytes());
         buf.push(b'\n');
     }

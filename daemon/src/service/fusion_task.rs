@@ -367,7 +367,7 @@ mod tests {
         let sc = demo::scenario(start).expect("scenario");
         let sky = StarSky::from_text(&sc, demo::FINALS, Some(demo::LEAP)).expect("sky");
         let generator = Generator::new(&sc, &sky).expect("generator");
-        let cfg = demo::config(&sc, &generator.source_keys()).expect("config");
+        let cfg = demo::config(&sc, &generator.source_keys(), demo::ADDR).expect("config");
         let mut decoders: Vec<SourceDecoder> = cfg
             .sources
             .iter()

@@ -47,6 +47,8 @@ pub const SHUTDOWN_GRACE: Duration = Duration::from_millis(800);
 pub struct Options {
     /// Write FIX lines to stdout (also `[publish] stdout = true`).
     pub stdout: bool,
+    /// Which objects stdout gets (the demo shows SESSION and WINDOW objects too).
+    pub stdout_select: stdout::Select,
     /// File log fsync policy.
     pub fsync: filelog::Fsync,
     /// How often watchers get a `STATUS` object.
@@ -59,6 +61,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             stdout: false,
+            stdout_select: stdout::Select::Fixes,
             fsync: filelog::Fsync::EveryFix,
             status_interval: Duration::from_secs(10),
             sim: None,
@@ -176,7 +179,7 @@ pub async fn run(
     if opts.stdout || publish_cfg.as_ref().is_some_and(|p| p.stdout) {
         let (tx, rx) = mpsc::channel(SINK_CAPACITY);
         sinks.push(tx);
-        sink_tasks.push(tokio::spawn(stdout::run(rx, stdout::Select::Fixes)));
+        sink_tasks.push(tokio::spawn(stdout::run(rx, opts.stdout_select)));
     }
 
     // Sources. Recordings keep together in recorded time (one watermark).

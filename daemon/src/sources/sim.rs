@@ -21,6 +21,29 @@ pub struct SimRig {
     pub finals: &'static str,
     /// `Leap_Second.dat` text.
     pub leap: Option<&'static str>,
+    /// Simulated seconds per second of host time (1: real time).
+    pub pace: f64,
+}
+
+/// The simulated host clock: real time from the scenario's start, `pace` times as fast. At
+/// pace 1 it is the host clock itself; faster, the rig's receive stamps still follow the
+/// simulated time, so the pipeline sees the rig it would in real time.
+#[derive(Debug, Clone, Copy)]
+struct SimClock {
+    start_us: i64,
+    pace: f64,
+}
+
+impl SimClock {
+    /// Simulated time at host time `host_us`.
+    fn sim_us(&self, host_us: i64) -> i64 {
+        self.start_us + ((host_us - self.start_us) as f64 * self.pace).round() as i64
+    }
+
+    /// Host time at which simulated time `sim_us` is due.
+    fn host_us(&self, sim_us: i64) -> i64 {
+        self.start_us + ((sim_us - self.start_us) as f64 / self.pace).round() as i64
+    }
 }
 
 /// Runs the rig: `ctxs` has one context per scenario sensor, in order.
@@ -30,9 +53,21 @@ pub async fn run(rig: SimRig, ctxs: Vec<SourceCtx>) {
         Some(c) => c.shutdown.clone(),
         None => return,
     };
+    let clock = match rig.scenario.start_us() {
+        Ok(start_us) => SimClock {
+            start_us,
+            pace: rig.pace,
+        },
+        Err(e) => {
+            for c in &ctxs {
+                c.set_state(SourceState::Down, Some(format!("simulator: {e}")));
+            }
+            return;
+        }
+    };
     let thread = std::thread::Builder::new()
         .name("starfix-sim".into())
-        .spawn(move || generate(rig, tx));
+        .spawn(move || generate(rig, clock, tx));
     if let Err(e) = thread {
         for c in &ctxs {
             c.set_state(SourceState::Down, Some(format!("simulator thread: {e}")));
@@ -54,12 +89,13 @@ pub async fn run(rig: SimRig, ctxs: Vec<SourceCtx>) {
             continue;
         };
         let now = SystemTime::now();
+        let stamp = clock.sim_us(posix_us(now));
         match wire {
             Wire::Bytes(b) => {
                 let obs = ctx.decoder.feed(&b);
                 ctx.health
                     .record_read(b.len(), obs.len(), now, &ctx.decoder.stats());
-                ctx.deliver_live(obs, posix_us(now));
+                ctx.deliver_live(obs, stamp);
             }
             Wire::Can { id, data } => {
                 let obs = ctx.decoder.handle_can(id, &data);
@@ -69,7 +105,7 @@ pub async fn run(rig: SimRig, ctxs: Vec<SourceCtx>) {
                     now,
                     &ctx.decoder.stats(),
                 );
-                ctx.deliver_live(obs.into_iter().collect(), posix_us(now));
+                ctx.deliver_live(obs.into_iter().collect(), stamp);
             }
             _ => {}
         }
@@ -80,7 +116,7 @@ pub async fn run(rig: SimRig, ctxs: Vec<SourceCtx>) {
 }
 
 /// The generator thread: every event at its time; ends with the scenario or the receiver.
-fn generate(rig: SimRig, tx: mpsc::Sender<(usize, Wire)>) {
+fn generate(rig: SimRig, clock: SimClock, tx: mpsc::Sender<(usize, Wire)>) {
     let sky = match StarSky::from_text(&rig.scenario, rig.finals, rig.leap) {
         Ok(s) => s,
         Err(e) => {
@@ -95,6 +131,7 @@ fn generate(rig: SimRig, tx: mpsc::Sender<(usize, Wire)>) {
             return;
         }
     };
+    let (mut sent, mut behind) = (false, 0u64);
     for ev in gen {
         let ev = match ev {
             Ok(ev) => ev,
@@ -103,12 +140,23 @@ fn generate(rig: SimRig, tx: mpsc::Sender<(usize, Wire)>) {
                 return;
             }
         };
-        let wait = ev.time_us - posix_us(SystemTime::now());
+        let wait = clock.host_us(ev.time_us) - posix_us(SystemTime::now());
         // Events already overdue (the sky took a while to set up) are skipped, not sent in
-        // a burst: a burst would stamp seconds of frames with one receive time.
+        // a burst: a burst would stamp seconds of frames with one receive time. Later, a
+        // simulator that cannot keep up with its pace says so (at 1, 2, 4, 8… skipped).
         if wait < -50_000 {
+            if sent {
+                behind += 1;
+                if behind.is_power_of_two() {
+                    tracing::warn!(
+                        "simulator: {behind} events skipped, behind the clock at pace x{}",
+                        clock.pace
+                    );
+                }
+            }
             continue;
         }
+        sent = true;
         if wait > 0 {
             std::thread::sleep(Duration::from_micros(wait.unsigned_abs()));
         }

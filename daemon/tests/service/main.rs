@@ -10,6 +10,7 @@ mod support;
 
 mod cli;
 mod clients;
+mod demo;
 mod logs;
 mod monitor_pipe;
 mod reload;
