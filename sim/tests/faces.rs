@@ -78,7 +78,10 @@ fn two_faces_disagree_by_the_bias_and_the_session_recovers_it() {
     for m in [m1, m2] {
         assert!((norm(m) - bias_m).abs() < 150.0, "{m:?} against {bias_m} m");
     }
-    assert!(norm([m1[0] + m2[0], m1[1] + m2[1]]) < 200.0, "{m1:?} {m2:?}");
+    assert!(
+        norm([m1[0] + m2[0], m1[1] + m2[1]]) < 200.0,
+        "{m1:?} {m2:?}"
+    );
     // A window's σ carries the misalignment: more than a kilometre.
     assert!(fx.iter().all(|x| f(x, "sigma_n_m") > 1000.0), "{fx:#?}");
 
@@ -92,7 +95,10 @@ fn two_faces_disagree_by_the_bias_and_the_session_recovers_it() {
     let (sn, se) = (f(&s, "sigma_n_m"), f(&s, "sigma_e_m"));
     eprintln!("session off by {e:.1?} m, σ {sn:.1} m N {se:.1} m E");
     assert!(sn < 60.0 && se < 60.0 && sn > 5.0 && se > 5.0, "{s:#}");
-    assert!(e[0].abs() < 3.0 * sn && e[1].abs() < 3.0 * se, "{e:?} in {s:#}");
+    assert!(
+        e[0].abs() < 3.0 * sn && e[1].abs() < 3.0 * se,
+        "{e:?} in {s:#}"
+    );
     // Its calibration is the misalignment about the horizontal axes, within 3σ.
     let c = &s["calibration"];
     let b = [0, 1].map(|i| c["tilt_offset_arcsec"][i].as_f64().expect("offset"));
@@ -123,9 +129,7 @@ fn the_tracker_is_silent_while_the_rig_turns_and_the_rest_keeps_reporting() {
     let frames = sagitta::SagittaDecoder::new().feed(file(&rec, "tracker.bin"));
     // 5 Hz for the two 60 s faces, none during the turn.
     assert_eq!(frames.len(), 600);
-    assert!(!frames
-        .iter()
-        .any(|s| turn.contains(&(s.time_us as i64))));
+    assert!(!frames.iter().any(|s| turn.contains(&(s.time_us as i64))));
     // The inclinometer reports through the turn (one SSI2 frame a sample).
     let tilt = std::str::from_utf8(file(&rec, "tilt.log")).expect("text");
     let during = tilt

@@ -73,7 +73,10 @@ fn the_demo_turns_its_rig_and_a_two_face_session_calibrates_within_four_minutes(
             panic!(
                 "no SESSION of two faces within {:.0} s (x{PACE}); stdout:\n{}\nstarfixd:\n{}",
                 NEWCOMER_S / PACE,
-                seen.iter().map(Value::to_string).collect::<Vec<_>>().join("\n"),
+                seen.iter()
+                    .map(Value::to_string)
+                    .collect::<Vec<_>>()
+                    .join("\n"),
                 std::fs::read_to_string(dir.join("starfixd.log")).unwrap_or_default()
             )
         });
@@ -110,8 +113,14 @@ fn the_demo_turns_its_rig_and_a_two_face_session_calibrates_within_four_minutes(
     // the other face; and every window's σ says so.
     let norm = |e: [f64; 2]| e[0].hypot(e[1]);
     assert!(norm(m1) > 800.0 && norm(m2) > 800.0, "{m1:?} {m2:?}");
-    assert!(norm([m1[0] - m2[0], m1[1] - m2[1]]) > 1600.0, "{m1:?} {m2:?}");
-    assert!(fixes.iter().all(|v| f(v, "sigma_n_m") > 1000.0), "{fixes:#?}");
+    assert!(
+        norm([m1[0] - m2[0], m1[1] - m2[1]]) > 1600.0,
+        "{m1:?} {m2:?}"
+    );
+    assert!(
+        fixes.iter().all(|v| f(v, "sigma_n_m") > 1000.0),
+        "{fixes:#?}"
+    );
 
     // The SESSION: two faces, a calibration, tens of metres, on the truth.
     let s = &session;
@@ -123,7 +132,10 @@ fn the_demo_turns_its_rig_and_a_two_face_session_calibrates_within_four_minutes(
     let (sn, se) = (f(s, "sigma_n_m"), f(s, "sigma_e_m"));
     assert!(sn < 100.0 && se < 100.0, "{s}");
     let e = off_m(s);
-    assert!(e[0].abs() < 5.0 * sn && e[1].abs() < 5.0 * se, "{e:?} in {s}");
+    assert!(
+        e[0].abs() < 5.0 * sn && e[1].abs() < 5.0 * se,
+        "{e:?} in {s}"
+    );
 
     // Within the newcomer's four minutes, in simulated time too.
     let first = seconds(fixes[0]["start"].as_str().expect("start"));
