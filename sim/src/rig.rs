@@ -292,6 +292,53 @@ rate_hz = 5.0
     }
 
     #[test]
+    fn a_turn_goes_the_short_way_at_a_constant_rate_and_half_a_circle_clockwise() {
+        let sc = Scenario::from_toml(
+            r#"
+start = "2025-06-21T20:00:00Z"
+duration_s = 200.0
+[site]
+latitude_deg = 35.0
+longitude_deg = 50.0
+[attitude]
+azimuth_deg = 350.0
+[[face]]
+azimuth_deg = 10.0
+turn_s = 20.0
+duration_s = 60.0
+[[face]]
+azimuth_deg = 190.0
+turn_s = 20.0
+duration_s = 60.0
+[[sensor]]
+name = "t"
+role = "tracker"
+protocol = "sagitta"
+rate_hz = 5.0
+"#,
+            "t.toml",
+        )
+        .expect("scenario");
+        let t0 = sc.start_us().expect("start");
+        let rig = Rig::new(&sc, t0);
+        let at = |s: f64| t0 + (s * 1e6) as i64;
+        // 350° → 10° through north; 10° → 190° clockwise, through 100°.
+        for (s, az, turning) in [
+            (0.0, 350.0, true),
+            (10.0, 360.0, true),
+            (20.0, 10.0, false),
+            (79.9, 10.0, false),
+            (80.0, 10.0, true),
+            (90.0, 100.0, true),
+            (100.0, 190.0, false),
+            (199.0, 190.0, false),
+        ] {
+            assert!((rig.azimuth_deg(at(s)) - az).abs() < 1e-9, "{s} s");
+            assert_eq!(rig.turning(at(s)), turning, "{s} s");
+        }
+    }
+
+    #[test]
     fn frames_follow_the_paper() {
         // Eq. 10 at φ = λ = 0: north is ECEF +z, down is −x.
         let c = solver::c_n_e(0.0, 0.0);
