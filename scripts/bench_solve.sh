@@ -1,5 +1,5 @@
 #!/bin/sh
-# Whole-process benchmark of `starfix solve` (issue 13): one-hour and twelve-hour campaign
+# Whole-process benchmark of `starfix solve`: one-hour and twelve-hour campaign
 # recordings (5 Hz tracker, 20 Hz SSI2, 1 Hz NMEA; 60 windows per hour), timed with
 # scripts/interleave.py (in turn, round after round) and hyperfine in one run beside the
 # numpy + pyerfa baselines, the fixed cost of a run over empty recordings, and the peak RSS
@@ -26,7 +26,7 @@ mkdir -p target/campaign/empty/rec
 for f in tracker.bin tilt.log gps.stamped; do : > "target/campaign/empty/rec/$f"; done
 cp target/campaign/h1/rig.toml target/campaign/empty/rig.toml
 echo "host: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)"
-# The issue-13 ratio alone: the pair, in turn.
+# The ratio alone (starfix solve against numpy_minimal.py): the pair, in turn.
 python3 scripts/interleave.py "$runs" \
     "starfix solve 1 h=$bin solve --quiet --config target/campaign/h1/rig.toml" \
     "numpy_minimal.py=python3 scripts/numpy_minimal.py"

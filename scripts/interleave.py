@@ -3,7 +3,8 @@
 so that a change of load on a shared machine falls on every side alike; hyperfine runs all
 of A, then all of B. Prints per command the median and minimum wall time, the median CPU
 time (user + sys, from the children's rusage), and the ratio of each median to the first
-command's. Used by scripts/bench_solve.sh for the issue-13 ratio.
+command's. Used by scripts/bench_solve.sh for the ratio of `starfix solve` to
+numpy_minimal.py.
 
     scripts/interleave.py ROUNDS NAME=CMD [NAME=CMD ...]
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""The minimal numpy + pyerfa baseline of issue 13: the least a numpy user would write to
-turn an hour of tracker attitudes into per-window Earth-fixed attitudes, timed as a whole
-process (`hyperfine 'python3 scripts/numpy_minimal.py'`) against `starfix solve`.
+"""The minimal numpy + pyerfa baseline of docs/performance.md's ratio: the least a numpy
+user would write to turn an hour of tracker attitudes into per-window Earth-fixed
+attitudes, timed as a whole process (`hyperfine 'python3 scripts/numpy_minimal.py'`)
+against `starfix solve`.
 
 One hour of a static rig at 5 Hz (18 000 frames), 60 windows of 300 frames:
 - per frame, C_e^i from ERFA `c2t06a` (IAU 2006/2000A, CIO based; UT1 - UTC and polar

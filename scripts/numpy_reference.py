@@ -1,16 +1,17 @@
 #!/usr/bin/env python3
-"""The throughput reference of issue 4: starfix's window reduction written with numpy +
+"""The throughput reference: starfix's window reduction written with numpy +
 pyerfa, from arrays, vectorised the way one would write it in numpy.
 
 One hour of a static rig: 18 000 tracker attitudes (5 Hz), 72 000 tilt samples (20 Hz),
 windows of 300 frames. Per frame, per pass:
 
 - C_e^i from ERFA `c2t06a` (IAU 2006/2000A, CIO based; UT1-UTC and polar motion constant);
-- the tracker correction rebuilt as starfix does it (fusion/src/correct.rs): a 48-star
-  virtual field (6 rings x 8 over a 20 deg field of view) pushed through ERFA `ab` (annual
-  aberration from `epv00`; in the second pass plus the site's diurnal velocity) and, in the
-  second pass, Bennett refraction (paper eq. 2, fixed point along the vertical circle); the
-  rotation refitted by SVD (Wahba), twice, and applied: C_s^e = c2t Q C_s^i.
+- the tracker correction rebuilt as starfix does it (fusion/src/correct.rs, over
+  fusion/src/sky.rs and fusion/src/wahba.rs): a 48-star virtual field (6 rings x 8 over a
+  20 deg field of view) pushed through ERFA `ab` (annual aberration from `epv00`; in the
+  second pass plus the site's diurnal velocity) and, in the second pass, Bennett refraction
+  (paper eq. 2, fixed point along the vertical circle); the rotation refitted by SVD
+  (Wahba), twice, and applied: C_s^e = c2t Q C_s^i.
 
 Per window: chordal mean (eigh of sum q q^T), a Karcher refinement (eq. 24/30) with the
 8 x median outlier gate, the tilt mean, the solve of eq. 12. Pass 1 has no site (annual

@@ -20,7 +20,7 @@ use fusion::units::ARCSEC;
 use fusion::{Error, Utc};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
-/// The acceptance bound of issue #2.
+/// The acceptance bound, arcseconds: a corrected fix's latitude, longitude and azimuth.
 const BOUND_AS: f64 = 0.01;
 
 fn reducer() -> Reducer {

@@ -1,4 +1,4 @@
-//! Sessions at star level (issue 11): a rig whose inclinometer reads 25″/−40″ off and whose
+//! Sessions at star level: a rig whose inclinometer reads 25″/−40″ off and whose
 //! tracker sits 20″/−35″/45″ off its nominal mount, measured in several faces. Every window
 //! of a face is tens of arcseconds off; the session removes the body-fixed bias and lands
 //! within 0.3″; its calibration, applied to a later single face at another azimuth, brings
@@ -18,7 +18,8 @@ const BENNETT: Refraction = Refraction::Bennett {
     temperature_c: 10.0,
 };
 
-/// The biased rig of the issue, one 150-frame window (30 s) per face.
+/// The biased rig above (inclinometer and tracker mount off), one 150-frame window (30 s)
+/// per face.
 fn biased() -> Rig {
     Rig {
         frames: 150,

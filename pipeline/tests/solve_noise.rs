@@ -1,9 +1,9 @@
 //! White noise at the paper's σc = 15″, σb = 100″, σa = 100 µg (Table 1): the scatter of the
 //! fixes matches the reported σ within 15 % and the average NEES in (north, east) lies in
-//! [1.5, 2.6] (issue 4). Bias terms (alignment, gravity, clock) are configured zero since
+//! [1.5, 2.6] (required). Bias terms (alignment, gravity, clock) are configured zero since
 //! none is simulated, so the reported covariance is the white part.
 //!
-//! **Why 200 windows, not the issue's 40.** Over n windows the RMS/σ ratio of one axis has
+//! **Why 200 windows, not 40.** Over n windows the RMS/σ ratio of one axis has
 //! a sampling sd of 1/√(2n) even when σ is exact: 0.112 at n = 40, so a 15 % band is only
 //! 1.34 sd and an honest covariance fails it ~18 % of the time per axis (NEES in
 //! [1.5, 2.6]: sd 2/√n = 0.32, ~9 %). Measured (h9, seeds 1–200 of this rig, 40 windows

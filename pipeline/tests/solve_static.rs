@@ -1,6 +1,6 @@
 //! A static rig's recordings (Sagitta raw serial, J1939 SSI2 candump, NMEA stamped), noise
 //! free, solve to the simulated position: ≤ 0.05″ with the tracker at the zenith, ≤ 0.3″
-//! 30° off the zenith (issue 4). Faults in the tracker stream leave the fix unchanged and
+//! 30° off the zenith (required). Faults in the tracker stream leave the fix unchanged and
 //! the misidentified star fields are reported as rejected.
 
 use fusion::sky::Refraction;

@@ -1,4 +1,4 @@
-//! candump log decoding throughput (issue #3: ≥ 2 M lines/s on one core).
+//! candump log decoding throughput (target: ≥ 2 M lines/s on one core).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use protocols::candump::CanFrame;

@@ -1,4 +1,4 @@
-//! Sagitta stream decoding throughput (issue #3: ≥ 100 MB/s on one core).
+//! Sagitta stream decoding throughput (target: ≥ 100 MB/s on one core).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use protocols::sagitta::{encode, SagittaDecoder, Solution};

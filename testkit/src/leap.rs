@@ -1,4 +1,4 @@
-//! Across a leap second (daemon's `solve_leap.rs`): the rig's instants are counted in SI
+//! Across a leap second (`daemon/tests/solve/leap.rs`): the rig's instants are counted in SI
 //! seconds with fusion's leap-second table, so frames, tilt samples and time marks fall
 //! inside 23:59:60 as a real rig's would; each clock then labels them as it can.
 
