@@ -24,6 +24,8 @@
 //!   astronomical solve and its covariance.
 //! - [`fix`]: one window → one fix (composes the above); [`session`]: many fixes → one
 //!   adjustment; [`budget`]: error budgets.
+//! - [`gravity`]: Earth gravity models in GeographicLib's format: the deflection of the
+//!   vertical and the geoid height (uses only [`units`]).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 

@@ -366,7 +366,7 @@ const JOBS_IN_FLIGHT: usize = 4;
 /// Runs the pipeline on this thread over the reader's batches while a further one solves
 /// the closed windows ([`pipeline::WindowJob::solve`], a pure function of the job), handed
 /// back in order: the output is byte for byte the serial one (`--serial`; tested in
-/// `daemon/tests/solve_scale.rs`).
+/// `daemon/tests/solve/scale.rs`).
 fn solve_on_worker<W: std::io::Write>(
     p: &mut Pipeline,
     batches: &Batches,
