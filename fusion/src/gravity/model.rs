@@ -278,7 +278,8 @@ fn read_set(rest: &mut &[u8], what: &str) -> Result<Option<Coefficients>, String
 }
 
 /// A `.egm.cof` file's bytes: `id`, the potential's set, the correction set (N = M = −1 when
-/// None), little-endian, as [`parse_coefficients`] (and GeographicLib) read them.
+/// None), little-endian, as [`GravityModel::parse`](super::GravityModel::parse) (and
+/// GeographicLib) read them.
 pub fn to_cof(id: &[u8; 8], main: &Coefficients, correction: Option<&Coefficients>) -> Vec<u8> {
     let mut out = id.to_vec();
     for set in [Some(main), correction] {
