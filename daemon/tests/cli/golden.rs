@@ -19,8 +19,8 @@
 //! Regenerate after an intended change (tests/replay/README.md):
 //!
 //! ```text
-//! STARFIX_REGENERATE=1 cargo test -p starfix-daemon --test golden           # expected.ndjson
-//! STARFIX_REGENERATE=recordings cargo test -p starfix-daemon --test golden  # re-simulate too
+//! STARFIX_REGENERATE=1 cargo test -p starfix-daemon --test cli golden           # expected.ndjson
+//! STARFIX_REGENERATE=recordings cargo test -p starfix-daemon --test cli golden  # re-simulate too
 //! ```
 
 use std::path::{Path, PathBuf};
