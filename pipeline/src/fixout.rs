@@ -126,6 +126,8 @@ pub struct Fix {
     pub lon_geodetic: Option<f64>,
     /// Inclinometer samples used.
     pub samples: usize,
+    /// Inclinometer samples the window's outlier gate left out (per source in `sources`).
+    pub tilt_rejected: usize,
     /// First tracker frame of the window, ISO-8601 UTC.
     pub start: String,
     /// Last tracker frame of the window, ISO-8601 UTC.
@@ -394,6 +396,7 @@ mod tests {
             lat_geodetic: None,
             lon_geodetic: None,
             samples: 1200,
+            tilt_rejected: 0,
             start: "2024-06-15T13:45:00.000000Z".into(),
             end: "2024-06-15T13:46:00.000000Z".into(),
             sources: vec![],

@@ -16,8 +16,9 @@ use crate::config::{self, RefractionModel, Role};
 use crate::fixout::{
     ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
+use crate::pipeline::TURN_PERSIST_SAMPLES;
 use crate::settings::Settings;
-use crate::window::{is_motion, Closed, Sample};
+use crate::window::{is_motion, screen_tilt, Closed, Sample, TiltScreen, TILT_GATE_FLOOR_ARCSEC};
 
 /// A window that moved without a trend (vibration, an oscillation, a bump): scatter beyond
 /// `ratio` × the configured white noise on a tracker axis or tilt angle, or a quarter or
@@ -194,10 +195,49 @@ impl WindowJob {
             );
             return self.discard("too-few-frames", detail);
         }
-        if samples.len() < cfg.min_tilt_samples as usize {
+        // Far tilt outliers out before anything averages them (docs/robustness.md): isolated
+        // ones are corruption, a run of them or a quarter of the window is the rig moving.
+        let screen = screen_tilt(
+            samples,
+            settings.sources.len(),
+            TILT_GATE_FLOOR_ARCSEC * ARCSEC,
+        );
+        let (run, run_source) = screen.longest_run;
+        if run >= TURN_PERSIST_SAMPLES
+            || (!samples.is_empty() && screen.rejected.len() * 4 >= samples.len())
+        {
+            let name = settings
+                .sources
+                .get(run_source)
+                .map_or("?", |s| s.name.as_str());
             let detail = format!(
-                "{} tilt samples, minimum {}",
+                "{} of {} tilt samples beyond the outlier gate ({:.1}\"), {run} in a row from \
+                 {name}: the tilt changed",
+                screen.rejected.len(),
                 samples.len(),
+                crate::solve::arcsec(screen.gate_rad)
+            );
+            return self.discard("motion", detail);
+        }
+        let screened: Cow<'_, [Sample]> = if screen.rejected.is_empty() {
+            Cow::Borrowed(samples)
+        } else {
+            let mut out = Vec::with_capacity(samples.len() - screen.rejected.len());
+            let mut next = screen.rejected.iter().peekable();
+            for (i, x) in samples.iter().enumerate() {
+                if next.peek() == Some(&&i) {
+                    next.next();
+                } else {
+                    out.push(*x);
+                }
+            }
+            Cow::Owned(out)
+        };
+        if screened.len() < cfg.min_tilt_samples as usize {
+            let detail = format!(
+                "{} tilt samples ({} rejected as outliers), minimum {}",
+                screened.len(),
+                screen.rejected.len(),
                 cfg.min_tilt_samples
             );
             return self.discard("too-few-tilt-samples", detail);
@@ -227,8 +267,8 @@ impl WindowJob {
         // Without one the samples are solved as they are (not copied: a window holds a
         // thousand); a calibrated sample's force is that of its calibrated tilt.
         let calibrated: Cow<'_, [Sample]> = match settings.calibration {
-            None => Cow::Borrowed(samples),
-            Some(c) => samples
+            None => screened,
+            Some(c) => screened
                 .iter()
                 .map(|s| {
                     let mut s = *s;
@@ -305,7 +345,7 @@ impl WindowJob {
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
             return self.discard("motion", detail);
         }
-        self.publish(solved.fix, sigma_t)
+        self.publish(solved.fix, sigma_t, &screen)
     }
 
     fn discard(&self, reason: &'static str, detail: String) -> Output {
@@ -325,7 +365,7 @@ impl WindowJob {
         }))
     }
 
-    fn publish(&self, s: fusion::fix::Fix, sigma_t: f64) -> Output {
+    fn publish(&self, s: fusion::fix::Fix, sigma_t: f64, screen: &TiltScreen) -> Output {
         let (w, samples) = (&self.w, &self.samples);
         let settings = &self.ctx.settings;
         let [start, end, mid] = self.utc;
@@ -350,6 +390,10 @@ impl WindowJob {
                     *c += 1;
                 }
             }
+        }
+        // An inclinometer's `rejected`: its samples the outlier gate left out.
+        for (c, t) in rej_per_source.iter_mut().zip(&screen.per_source) {
+            *c += t;
         }
         let mut sources = Vec::new();
         for (i, spec) in settings.sources.iter().enumerate() {
@@ -443,7 +487,8 @@ impl WindowJob {
             rejected: s.rejected.len() + w.dropped.len(),
             lat_geodetic: s.geodetic.map(|g| deg(g.lat)),
             lon_geodetic: s.geodetic.map(|g| deg(g.lon)),
-            samples: samples.len(),
+            samples: samples.len() - screen.rejected.len(),
+            tilt_rejected: screen.rejected.len(),
             start: iso(start).unwrap_or_default(),
             end: iso(end).unwrap_or_default(),
             sources,

@@ -26,6 +26,46 @@ const TILT_KEEP_S: f64 = 10.0;
 /// Most tilt samples buffered (a day-long window at 1 kHz would need more; none is that long).
 const TILT_MAX: usize = 4_000_000;
 
+/// Tilt samples of a window whose per-axis median is its swing reference.
+pub const TURN_REF_SAMPLES: usize = 5;
+
+/// Consecutive tilt samples beyond `[session] turn_tilt_deg` that make a turn: a swing that
+/// persists (a quarter of a second at 20 Hz), not one sample. Corrupt samples are isolated
+/// (one in ~250 at one flipped byte in 1500): five in a row is ~1e-12.
+pub const TURN_PERSIST_SAMPLES: usize = 5;
+
+/// The swing test's state for the open window.
+#[derive(Debug, Clone, Default)]
+struct Swing {
+    /// The window's first samples, until there are [`TURN_REF_SAMPLES`].
+    first: Vec<fusion::tilt::Tilt>,
+    /// Their per-axis median, once there are enough.
+    reference: Option<fusion::tilt::Tilt>,
+    /// Consecutive samples beyond the limit so far, and the time of the first.
+    run: usize,
+    since: Option<f64>,
+}
+
+impl Swing {
+    /// The reference to test `tilt` against; `None` while it is still being formed (the
+    /// sample is taken into it).
+    fn reference(&mut self, tilt: &fusion::tilt::Tilt) -> Option<fusion::tilt::Tilt> {
+        if self.reference.is_none() {
+            self.first.push(*tilt);
+            if self.first.len() >= TURN_REF_SAMPLES {
+                let mut roll: Vec<f64> = self.first.iter().map(|t| t.roll).collect();
+                let mut pitch: Vec<f64> = self.first.iter().map(|t| t.pitch).collect();
+                self.reference = Some(fusion::tilt::Tilt {
+                    roll: crate::window::median(&mut roll),
+                    pitch: crate::window::median(&mut pitch),
+                });
+            }
+            return None;
+        }
+        self.reference
+    }
+}
+
 /// Counters of what the pipeline took in.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -63,8 +103,8 @@ pub struct Pipeline {
     latest_frame: f64,
     /// Time of the last valid tracker frame (a long silence or invalid run is a turn).
     last_valid: f64,
-    /// The first tilt of the open window (a swing away from it is a turn).
-    turn_ref: Option<fusion::tilt::Tilt>,
+    /// The swing test's state for the open window (a swing away from it is a turn).
+    swing: Swing,
     out: VecDeque<Output>,
     fix_seq: u64,
     window_seq: u64,
@@ -98,7 +138,7 @@ impl Pipeline {
             latest_tilt: f64::NEG_INFINITY,
             latest_frame: f64::NEG_INFINITY,
             last_valid: f64::NEG_INFINITY,
-            turn_ref: None,
+            swing: Swing::default(),
             out: VecDeque::new(),
             fix_seq: 0,
             window_seq: 0,
@@ -292,36 +332,69 @@ impl Pipeline {
 
     /// A turn between faces closes the open window, so no window is solved across it: the
     /// frames before it are published as a `partial` window (or discarded by the usual
-    /// rules). A swing: a tilt sample `[session] turn_tilt_deg` from the open window's first.
+    /// rules). A swing: [`TURN_PERSIST_SAMPLES`] consecutive tilt samples `[session]
+    /// turn_tilt_deg` from the window's reference (the per-axis median of its first
+    /// [`TURN_REF_SAMPLES`]). One corrupt sample (an SSI2 frame has no checksum) is neither
+    /// a reference nor a turn; the window's own outlier gate removes it
+    /// (`crate::window::screen_tilt`).
     fn check_swing(&mut self, t: f64, tilt: &fusion::tilt::Tilt) {
-        let open_since = self.current.frames.first().map(|f| f.t);
-        match (open_since, self.turn_ref) {
-            (Some(t0), None) if t >= t0 => self.turn_ref = Some(*tilt),
-            (Some(_), Some(r)) => {
-                let lim = self.ctx.settings.session.turn_tilt_deg.to_radians();
-                if (tilt.roll - r.roll).abs() > lim || (tilt.pitch - r.pitch).abs() > lim {
-                    self.close_turn();
-                }
+        let Some(t0) = self.current.frames.first().map(|f| f.t) else {
+            return;
+        };
+        if t < t0 {
+            return;
+        }
+        let Some(r) = self.swing.reference(tilt) else {
+            return;
+        };
+        let lim = self.ctx.settings.session.turn_tilt_deg.to_radians();
+        if (tilt.roll - r.roll).abs() > lim || (tilt.pitch - r.pitch).abs() > lim {
+            let since = *self.swing.since.get_or_insert(t);
+            self.swing.run += 1;
+            if self.swing.run >= TURN_PERSIST_SAMPLES {
+                self.close_turn(Some(since));
             }
-            _ => {}
+        } else {
+            self.swing.run = 0;
+            self.swing.since = None;
         }
     }
 
-    fn close_turn(&mut self) {
+    /// Closes the open window at a turn; with `at` (the first sample of a swing), the frames
+    /// from then on are the turn's, not the window's: they open the next window (and are
+    /// discarded there by the usual rules if the rig was still moving).
+    fn close_turn(&mut self, at: Option<f64>) {
         if !self.current.frames.is_empty() {
             let mut w = std::mem::take(&mut self.current);
-            w.partial = true;
-            self.pending
-                .push_back((w, Arc::clone(&self.current_reducer)));
+            let rest = match at {
+                Some(at) => {
+                    let k = w.frames.partition_point(|f| f.t < at);
+                    w.frames.split_off(k)
+                }
+                None => Vec::new(),
+            };
+            if w.frames.is_empty() {
+                // The swing began with the window: nothing before it to publish.
+                self.current = Closed {
+                    frames: rest,
+                    dropped: w.dropped,
+                    partial: false,
+                };
+            } else {
+                w.partial = true;
+                self.pending
+                    .push_back((w, Arc::clone(&self.current_reducer)));
+                self.current.frames = rest;
+            }
         }
-        self.turn_ref = None;
+        self.swing = Swing::default();
     }
 
     fn frame(&mut self, source: usize, stamp: Stamp, q: [f64; 4], valid: bool) {
         self.latest_frame = self.latest_frame.max(stamp.t);
         // A turn: no valid tracker frame for `[session] turn_gap_s` (lost or silent).
         if valid && stamp.t - self.last_valid >= self.ctx.settings.session.turn_gap_s {
-            self.close_turn();
+            self.close_turn(None);
         }
         if valid {
             self.last_valid = stamp.t;
@@ -369,7 +442,7 @@ impl Pipeline {
         let w = std::mem::take(&mut self.current);
         self.pending
             .push_back((w, Arc::clone(&self.current_reducer)));
-        self.turn_ref = None;
+        self.swing = Swing::default();
     }
 
     /// Turns pending windows whose tilt has (or cannot any more) come in into jobs.

@@ -7,6 +7,14 @@
 //! about the boresight it is several times the real scatter (σb ≫ σc), and a slow turn in
 //! azimuth at the zenith would hide under it. A change beyond `motion_sigma` σ and above the
 //! floor is motion; the floor keeps noise-free data (σ → 0) from tripping on rounding.
+//!
+//! Before any of that the tilt samples are screened ([`screen_tilt`]): a J1939 SSI2 frame
+//! carries no checksum, so one flipped bit decodes as a valid angle up to ~250° off, and one
+//! such sample in a mean of a thousand moves it by 0.25° and its scatter by degrees. Per
+//! source and axis the location is the median and the scale 1.4826 × the median absolute
+//! deviation (the normal σ, 50 % breakdown); samples beyond [`TILT_GATE_K`] of it (never
+//! closer than [`TILT_GATE_FLOOR_ARCSEC`]) are left out and counted. Isolated outliers are
+//! corruption; a run of them is the rig moving (docs/robustness.md).
 
 use fusion::Utc;
 
@@ -69,6 +77,97 @@ impl Closed {
     pub fn span(&self) -> Option<(f64, f64)> {
         Some((self.frames.first()?.t, self.frames.last()?.t))
     }
+}
+
+/// The tilt outlier gate in robust σ (1.4826 × MAD): an honest Gaussian sample lies beyond
+/// 6σ with probability 2e-9 (one in ~7 years of 20 Hz samples), so only corruption is lost.
+pub const TILT_GATE_K: f64 = 6.0;
+
+/// The gate is never closer than this, arcsec: noise-free or quantised data (MAD 0, an SSI2
+/// step is 0.11″) keeps every honest sample; a corrupt sample within it moves a mean of N
+/// samples by less than 10″/N.
+pub const TILT_GATE_FLOOR_ARCSEC: f64 = 10.0;
+
+/// The median of `v` (reordered; the mean of the middle two for an even length; 0 if empty).
+pub fn median(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let (_, &mut hi, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    if n % 2 == 1 {
+        return hi;
+    }
+    let lo = v[..n / 2].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    0.5 * (lo + hi)
+}
+
+/// The robust location and scale of `v`: the median and 1.4826 × the median absolute
+/// deviation (the σ of a normal sample).
+pub fn median_mad(v: &[f64]) -> (f64, f64) {
+    let mut w = v.to_vec();
+    let m = median(&mut w);
+    for x in w.iter_mut() {
+        *x = (*x - m).abs();
+    }
+    (m, 1.4826 * median(&mut w))
+}
+
+/// What [`screen_tilt`] found in a window's tilt samples.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TiltScreen {
+    /// Indices (into the window's samples) of the samples left out, ascending.
+    pub rejected: Vec<usize>,
+    /// Per source index, how many were left out.
+    pub per_source: Vec<usize>,
+    /// The longest run of consecutive rejected samples of one source, and that source.
+    pub longest_run: (usize, usize),
+    /// The largest gate used, radians (for a report).
+    pub gate_rad: f64,
+}
+
+/// Screens a window's tilt samples for far outliers (the module doc): per source and axis
+/// (roll, pitch), a sample farther than `max(TILT_GATE_K × 1.4826 MAD, floor)` from the
+/// median is rejected. `sources` is how many sources there are (for `per_source`).
+pub fn screen_tilt(samples: &[Sample], sources: usize, floor_rad: f64) -> TiltScreen {
+    let mut out = TiltScreen {
+        per_source: vec![0; sources],
+        ..TiltScreen::default()
+    };
+    let mut ids: Vec<usize> = samples.iter().map(|s| s.source).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    for src in ids {
+        let mine: Vec<usize> = (0..samples.len())
+            .filter(|&i| samples[i].source == src)
+            .collect();
+        let roll: Vec<f64> = mine.iter().map(|&i| samples[i].tilt.roll).collect();
+        let pitch: Vec<f64> = mine.iter().map(|&i| samples[i].tilt.pitch).collect();
+        let (mr, sr) = median_mad(&roll);
+        let (mp, sp) = median_mad(&pitch);
+        let (gr, gp) = (
+            (TILT_GATE_K * sr).max(floor_rad),
+            (TILT_GATE_K * sp).max(floor_rad),
+        );
+        out.gate_rad = out.gate_rad.max(gr).max(gp);
+        let mut run = 0;
+        for (k, &i) in mine.iter().enumerate() {
+            if (roll[k] - mr).abs() > gr || (pitch[k] - mp).abs() > gp {
+                out.rejected.push(i);
+                if let Some(c) = out.per_source.get_mut(src) {
+                    *c += 1;
+                }
+                run += 1;
+                if run > out.longest_run.0 {
+                    out.longest_run = (run, src);
+                }
+            } else {
+                run = 0;
+            }
+        }
+    }
+    out.rejected.sort_unstable();
+    out
 }
 
 /// Trend of one scalar series: its change over the span and the σ of that change.
@@ -153,5 +252,67 @@ mod tests {
         // A floor above the change suppresses it.
         assert!(!is_motion(&d, 6.0, 20.0));
         assert!(trend(&flat[..2], 1.0).is_none());
+    }
+
+    fn sample(source: usize, t: f64, roll_arcsec: f64, pitch_arcsec: f64) -> Sample {
+        let tilt = fusion::tilt::Tilt {
+            roll: roll_arcsec * fusion::units::ARCSEC,
+            pitch: pitch_arcsec * fusion::units::ARCSEC,
+        };
+        Sample {
+            source,
+            t,
+            tilt,
+            force: tilt.specific_force(),
+            degraded: false,
+        }
+    }
+
+    #[test]
+    fn median_and_mad() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median(&mut []), 0.0);
+        // ±1 alternating: MAD 1, the normal σ 1.4826; one wild value changes neither.
+        let mut v: Vec<f64> = (0..101)
+            .map(|i| if i % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        v[7] = 1e6;
+        let (m, s) = median_mad(&v);
+        assert_eq!((m, s), (1.0, 0.0));
+        v.pop();
+        let (m, s) = median_mad(&v);
+        assert!(m.abs() <= 1.0 && (s - 1.4826).abs() < 1e-12, "{m} {s}");
+    }
+
+    #[test]
+    fn isolated_outliers_are_rejected_and_a_persistent_step_is_a_run() {
+        let floor = TILT_GATE_FLOOR_ARCSEC * fusion::units::ARCSEC;
+        // Two sources, ±20″ alternating noise; source 1 has two corrupt samples (3° and
+        // 300″), source 0 none. An honest ±20″ sample is 1 robust σ (MAD 20″ × 1.4826).
+        let mut s: Vec<Sample> = (0..400)
+            .map(|i| {
+                let n = if (i / 2) % 2 == 0 { 20.0 } else { -20.0 };
+                sample(i % 2, i as f64 * 0.05, 100.0 + n, -50.0 - n)
+            })
+            .collect();
+        s[11].tilt.roll += 3.0 * 3600.0 * fusion::units::ARCSEC;
+        s[201].tilt.pitch += 300.0 * fusion::units::ARCSEC;
+        let r = screen_tilt(&s, 3, floor);
+        assert_eq!(r.rejected, vec![11, 201]);
+        assert_eq!(r.per_source, vec![0, 2, 0]);
+        assert_eq!(r.longest_run.0, 1);
+        // The rig tilted by 1000″ for the last fifth: a run, not isolated samples (a smaller
+        // step stays inside the gate, for the trend test to find).
+        for x in s.iter_mut().skip(320) {
+            x.tilt.roll += 1000.0 * fusion::units::ARCSEC;
+        }
+        let r = screen_tilt(&s, 2, floor);
+        assert!(r.longest_run.0 >= 40, "{:?}", r.longest_run);
+        // Noise-free samples one quantisation step apart are all kept (the floor).
+        let q: Vec<Sample> = (0..50)
+            .map(|i| sample(0, i as f64, 0.11 * (i % 2) as f64, 0.0))
+            .collect();
+        assert!(screen_tilt(&q, 1, floor).rejected.is_empty());
     }
 }
