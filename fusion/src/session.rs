@@ -98,8 +98,12 @@ pub struct Adjustment {
     pub chi2: f64,
     /// Degrees of freedom.
     pub dof: usize,
-    /// The χ² test (`None` without degrees of freedom).
+    /// The χ² test (`None` without degrees of freedom, or with equal weights).
     pub consistency: Option<Consistency>,
+    /// The windows were weighted equally: the error model is singular (every white term
+    /// zero). `chi2` is then the residuals' sum of squares in m² and the covariance is
+    /// scaled by it ([`Session::weights_equal`]).
+    pub weights_equal: bool,
 }
 
 /// The position a window would have solved with its tilt corrected by `b` (roll, pitch, rad):
@@ -257,15 +261,46 @@ pub struct Session {
     /// kept need no new solve.
     reference: Option<Solution>,
     windows: Vec<Window>,
-    /// Per window, W⁻¹.
+    /// Per window, W⁻¹ (zero where W is singular: see [`Session::weights_equal`]).
     winv: Vec<Matrix2<f64>>,
+    /// Windows whose white covariance is singular (an error model of zeros).
+    singular: usize,
     /// Per window, `q(prior)` against the first window's solution.
     q_prior: Vec<Vector2<f64>>,
-    /// Σ W⁻¹, Σ W⁻¹ q(prior), Σ level, Σ bias (summed in window order, as [`adjust`] did).
+    /// Per window, `∂q/∂b` at the prior (the station test's design).
+    d_prior: Vec<Matrix2<f64>>,
+    /// Σ W⁻¹, Σ W⁻¹ q(prior), Σ q(prior), Σ level, Σ bias (summed in window order, as
+    /// [`adjust`] did).
     info: Matrix2<f64>,
     rhs: Vector2<f64>,
+    sum_q: Vector2<f64>,
     level: Matrix2<f64>,
     bias: Matrix2<f64>,
+}
+
+/// The new-station test of one window against a session ([`Session::station_test`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StationTest {
+    /// The window's position less the session's prediction of it (north m, east m).
+    pub difference: Vector2<f64>,
+    /// The covariance of that difference.
+    pub cov: Matrix2<f64>,
+    /// `dᵀ S⁻¹ d`: χ² with 2 degrees of freedom when the window is of the same station.
+    pub chi2: f64,
+}
+
+/// The station test never resolves positions closer than this, metres: its floor on every
+/// window's white variance keeps an error model of zeros (noise-free data) from calling the
+/// rounding of a solve a move.
+pub const STATION_FLOOR_M: f64 = 1.0;
+
+/// The W⁻¹ of a white covariance, or `None` if it is not positive definite (zero: an error
+/// model of zeros).
+fn white_inverse(w: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+    let ok = w[(0, 0)] > 0.0 && w.determinant() > 0.0;
+    ok.then(|| w.try_inverse())
+        .flatten()
+        .filter(|i| i.iter().all(|v| v.is_finite()))
 }
 
 impl Session {
@@ -277,9 +312,12 @@ impl Session {
             reference: None,
             windows: Vec::new(),
             winv: Vec::new(),
+            singular: 0,
             q_prior: Vec::new(),
+            d_prior: Vec::new(),
             info: Matrix2::zeros(),
             rhs: Vector2::zeros(),
+            sum_q: Vector2::zeros(),
             level: Matrix2::zeros(),
             bias: Matrix2::zeros(),
         }
@@ -290,22 +328,57 @@ impl Session {
         &self.windows
     }
 
-    /// Adds a window. Errors (the session unchanged): a singular white covariance, or a
-    /// solve that fails at the prior bias.
+    /// Whether the windows are weighted equally: some window's white covariance is singular
+    /// (every `[errors]` term zero, noise-free data), so no weighting can be formed from the
+    /// error model. The adjustment then weights every window by the identity (m⁻²) and takes
+    /// its covariance from the residuals' scatter instead of the model (zero without
+    /// degrees of freedom); there is no χ² test.
+    pub fn weights_equal(&self) -> bool {
+        self.singular > 0
+    }
+
+    /// Adds a window. Errors (the session unchanged): a solve that fails at the prior bias
+    /// (or a non-finite white covariance). A singular one is taken, weighted equally
+    /// ([`Session::weights_equal`]).
     pub fn push(&mut self, w: Window) -> Result<(), Error> {
-        let wi = invert2(&w.white, "window white covariance")?;
+        if w.white.iter().any(|v| !v.is_finite()) {
+            return Err(Error::InvalidInput {
+                what: "window white covariance",
+                reason: format!("{:?} is not finite", w.white),
+            });
+        }
+        let wi = white_inverse(&w.white);
         let reference = self.reference.unwrap_or(w.solution);
         let s = corrected(&w.solution, &w.tilt, &self.mount, &self.prior)?;
         let q = offset(&s, &reference).fixed_rows::<2>(0).into_owned();
+        let d = self.design_at_prior(&s, &w.tilt)?;
         self.reference = Some(reference);
+        let wi = wi.unwrap_or_else(|| {
+            self.singular += 1;
+            Matrix2::zeros()
+        });
         self.info += wi;
         self.rhs += wi * q;
+        self.sum_q += q;
         self.level += w.level;
         self.bias += w.bias;
         self.windows.push(w);
         self.winv.push(wi);
         self.q_prior.push(q);
+        self.d_prior.push(d);
         Ok(())
+    }
+
+    /// `∂q/∂b` at the prior of a window whose solve at the prior is `s` (as `linearised` in
+    /// [`Session::adjust`]: `q(b + δ) ≈ q(b) + D δ`).
+    fn design_at_prior(&self, s: &Solution, tilt: &Tilt) -> Result<Matrix2<f64>, Error> {
+        let t = Tilt {
+            roll: tilt.roll - self.prior.x,
+            pitch: tilt.pitch - self.prior.y,
+        };
+        Ok(-tilt_design(s, &t, &self.mount)?
+            .fixed_rows::<2>(0)
+            .into_owned())
     }
 
     /// Removes window `i` (a bounded session dropping its oldest): the sums are formed again
@@ -318,14 +391,94 @@ impl Session {
         self.windows.remove(i);
         self.winv.remove(i);
         self.q_prior.remove(i);
+        self.d_prior.remove(i);
+        self.singular = self
+            .windows
+            .iter()
+            .filter(|w| white_inverse(&w.white).is_none())
+            .count();
         self.info = self.winv.iter().sum();
         self.rhs = self
             .winv
             .iter()
             .zip(&self.q_prior)
             .fold(Vector2::zeros(), |acc, (wi, q)| acc + wi * q);
+        self.sum_q = self.q_prior.iter().sum();
         self.level = self.windows.iter().map(|w| w.level).sum();
         self.bias = self.windows.iter().map(|w| w.bias).sum();
+    }
+
+    /// The new-station test: window `w` against the windows so far, under the hypothesis that
+    /// it was measured at the same station. Each window `i` solved, at the prior bias b₀,
+    /// `q_i = p − D_i β + w_i` (position p, body-fixed bias error `β = b − b₀`, white noise
+    /// `w_i ~ N(0, W_i)`; level-frame errors are common to the station and cancel in a
+    /// difference). With the prior `β ~ N(0, bias_cov)` (the configured alignment σ, or a
+    /// calibration's σ) and p unknown, the windows so far predict the new one's position;
+    /// the difference `d = q − q̂` has covariance `S = H P Hᵀ + W`, `H = [I, −D]`, P the
+    /// posterior covariance of (p, β) — the bias term is what makes two faces 180° apart,
+    /// which differ by `2 D β`, one station. `χ² = dᵀ S⁻¹ d` has 2 degrees of freedom.
+    /// The posterior is formed by a Kalman filter in covariance form (Joseph update), so a
+    /// zero `bias_cov` or white covariance needs no inverse; every W is floored at
+    /// [`STATION_FLOOR_M`]². `None` without windows.
+    pub fn station_test(
+        &self,
+        w: &Window,
+        bias_cov: &Matrix2<f64>,
+    ) -> Result<Option<StationTest>, Error> {
+        let Some(reference) = self.reference else {
+            return Ok(None);
+        };
+        let floor = Matrix2::identity() * STATION_FLOOR_M.powi(2);
+        let s = corrected(&w.solution, &w.tilt, &self.mount, &self.prior)?;
+        let q_new = offset(&s, &reference).fixed_rows::<2>(0).into_owned();
+        let d_new = self.design_at_prior(&s, &w.tilt)?;
+        let h_of = |d: &Matrix2<f64>| {
+            let mut h = SMatrix::<f64, 2, 4>::zeros();
+            h.fixed_view_mut::<2, 2>(0, 0)
+                .copy_from(&Matrix2::identity());
+            h.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-d));
+            h
+        };
+        let mut x = Vector4::zeros();
+        let mut p = Matrix4::zeros();
+        for (i, ((q, d), win)) in self
+            .q_prior
+            .iter()
+            .zip(&self.d_prior)
+            .zip(&self.windows)
+            .enumerate()
+        {
+            let r = win.white + floor;
+            if i == 0 {
+                // p = q₀ + D₀ β − w₀: the first window fixes p up to its bias and noise.
+                x.fixed_rows_mut::<2>(0).copy_from(q);
+                p.fixed_view_mut::<2, 2>(0, 0)
+                    .copy_from(&(d * bias_cov * d.transpose() + r));
+                p.fixed_view_mut::<2, 2>(0, 2).copy_from(&(d * bias_cov));
+                p.fixed_view_mut::<2, 2>(2, 0)
+                    .copy_from(&(bias_cov * d.transpose()));
+                p.fixed_view_mut::<2, 2>(2, 2).copy_from(bias_cov);
+                continue;
+            }
+            let h = h_of(d);
+            let sv = h * p * h.transpose() + r;
+            let si = invert2(&sv, "station test innovation")?;
+            let k = p * h.transpose() * si;
+            x += k * (q - h * x);
+            let ikh = Matrix4::identity() - k * h;
+            p = ikh * p * ikh.transpose() + k * r * k.transpose();
+            p = (p + p.transpose()) * 0.5;
+        }
+        let h = h_of(&d_new);
+        let cov = h * p * h.transpose() + w.white + floor;
+        let cov = (cov + cov.transpose()) * 0.5;
+        let difference = q_new - h * x;
+        let chi2 = (difference.transpose() * invert2(&cov, "station test")? * difference)[(0, 0)];
+        Ok(Some(StationTest {
+            difference,
+            cov,
+            chi2,
+        }))
     }
 
     /// Adjusts the session as [`adjust`] does.
@@ -335,8 +488,11 @@ impl Session {
             return Err(Error::EmptyWindow("a session needs at least one window"));
         };
         let (mount, prior) = (&self.mount, &self.prior);
-        let winv = &self.winv;
         let n = windows.len();
+        // Equal weights where the error model cannot weigh (see `weights_equal`).
+        let equal = self.weights_equal();
+        let unit = vec![Matrix2::identity(); if equal { n } else { 0 }];
+        let winv = if equal { &unit } else { &self.winv };
         let level = self.level / n as f64;
         let mode = match (known, faces) {
             (Some(_), _) => Mode::KnownPoint,
@@ -371,10 +527,17 @@ impl Session {
         };
 
         let mut b = *prior;
-        let (p, cov, bias_cov) = match mode {
+        // (p, its covariance from the weights, what is added to it, and the same two for b):
+        // with equal weights the first part is scaled by the residuals' variance factor.
+        let (p, cov_w, cov_add, bias_cov) = match mode {
             Mode::SingleFace => {
-                let c = invert2(&self.info, "session information")?;
-                (c * self.rhs, c + self.bias / n as f64, None)
+                let (info, rhs) = if equal {
+                    (Matrix2::identity() * n as f64, self.sum_q)
+                } else {
+                    (self.info, self.rhs)
+                };
+                let c = invert2(&info, "session information")?;
+                (c * rhs, c, self.bias / n as f64, None)
             }
             Mode::Faces => {
                 let mut p = Vector2::zeros();
@@ -404,8 +567,9 @@ impl Session {
                 }
                 (
                     p,
-                    c.fixed_view::<2, 2>(0, 0).into_owned() + level,
-                    Some(c.fixed_view::<2, 2>(2, 2).into_owned()),
+                    c.fixed_view::<2, 2>(0, 0).into_owned(),
+                    level,
+                    Some((c.fixed_view::<2, 2>(2, 2).into_owned(), Matrix2::zeros())),
                 )
             }
             Mode::KnownPoint => {
@@ -442,7 +606,12 @@ impl Session {
                         break;
                     }
                 }
-                (pk, level, Some(c + g * level * g.transpose()))
+                (
+                    pk,
+                    Matrix2::zeros(),
+                    level,
+                    Some((c, g * level * g.transpose())),
+                )
             }
         };
 
@@ -459,6 +628,16 @@ impl Session {
             Mode::KnownPoint | Mode::SingleFace => 2,
         };
         let dof = (2 * n).saturating_sub(unknowns);
+        // Equal weights: the unit-weight covariance times the a-posteriori variance factor
+        // σ̂₀² = χ²/dof (m², the windows' own scatter); without degrees of freedom nothing
+        // measures it, and only the model's terms remain (zero for an error model of zeros).
+        let factor = match (equal, dof) {
+            (false, _) => 1.0,
+            (true, 0) => 0.0,
+            (true, f) => chi2 / f as f64,
+        };
+        let cov = cov_w * factor + cov_add;
+        let bias_cov = bias_cov.map(|(c, add)| c * factor + add);
         let (lat, lon) = to_position(&reference, &p);
         Ok(Adjustment {
             mode,
@@ -471,7 +650,13 @@ impl Session {
             chi2_per_window,
             chi2,
             dof,
-            consistency: Consistency::test(chi2, dof),
+            // No test of the residuals against a model that has none.
+            consistency: if equal {
+                None
+            } else {
+                Consistency::test(chi2, dof)
+            },
+            weights_equal: equal,
         })
     }
 }

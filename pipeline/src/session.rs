@@ -10,9 +10,14 @@
 //! Rules (defaults in `[session]`, docs/configuration.md):
 //! - **Faces.** A window joins the first face whose mean azimuth is within
 //!   `face_tolerance_deg` (10°) of its own; otherwise it opens a new face.
-//! - **New station.** A window farther from the current session than `new_station_sigma` (5)
-//!   σ — the Mahalanobis distance with the session's and the window's full covariances added —
-//!   starts a new session: the rig has been moved. A reset does the same on request.
+//! - **New station.** A window whose difference from the session's prediction of it exceeds
+//!   `new_station_sigma`² (25) in χ² (2 dof) starts a new session: the rig has been moved.
+//!   The covariance of the difference holds the windows' white noise and the body-fixed
+//!   bias as it depends on the face (a bias turns with the rig: two faces 180° apart differ
+//!   by twice it), from `[errors] alignment_deg` or the calibration's σ
+//!   ([`fusion::session::Session::station_test`]). A reset does the same on request.
+//! - **Weights.** An error model of zeros (noise-free data) cannot weigh the windows: they
+//!   are weighted equally and the SESSION is flagged `weights-equal`.
 //! - **Calibration.** Windows are taken back to the raw tilt (the calibration they applied
 //!   added back, exactly) and the adjustment starts from the configured calibration, so the
 //!   bias it finds is the total, ready to copy into `[calibration]`.
@@ -20,9 +25,9 @@
 //!   out (a rig runs for months: every window kept, and re-adjusted on every FIX, grew
 //!   memory ~0.5 kB and the adjustment's work by one window per FIX without end).
 
-use fusion::covariance::{Inconsistency, EARTH_RADIUS_M};
+use fusion::covariance::Inconsistency;
 use fusion::session::{self, Adjustment, Mode};
-use fusion::solver::{wrap_pi, Mount, Solution};
+use fusion::solver::{Mount, Solution};
 use fusion::tilt::Tilt;
 use fusion::units::ARCSEC;
 use nalgebra::{Matrix2, Vector2};
@@ -147,7 +152,16 @@ pub struct SessionSettings {
     pub calibration: Option<config::Calibration>,
     /// Windows a face keeps ([`MAX_WINDOWS_PER_FACE`]).
     pub max_windows_per_face: usize,
+    /// `[errors] alignment_deg`: the prior σ of the body-fixed bias per axis in the
+    /// new-station test (without a calibration; 0: [`UNMODELLED_BIAS_DEG`]).
+    pub alignment_deg: f64,
 }
+
+/// The body-fixed bias σ the new-station test assumes when `[errors] alignment_deg` is zero
+/// (an error model of zeros, noise-free data): the paper's σe (Table 1). A bias is not
+/// excluded by configuring it away, and with no term for it two faces of one station, which
+/// differ by twice the bias, would always be two stations.
+pub const UNMODELLED_BIAS_DEG: f64 = 0.01;
 
 impl SessionSettings {
     /// From a configuration (`[mount]` absent: the zenith mount's 0° would be wrong, so the
@@ -163,7 +177,25 @@ impl SessionSettings {
             mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
             calibration: c.calibration,
             max_windows_per_face: MAX_WINDOWS_PER_FACE,
+            alignment_deg: c.errors.alignment_deg,
         }
+    }
+
+    /// The prior covariance of the body-fixed bias (roll, pitch), rad²: a calibration's own
+    /// σ, else the alignment σ of `[errors]` (eq. 9, its two horizontal components).
+    pub fn bias_cov(&self) -> Matrix2<f64> {
+        let s = match self.calibration {
+            Some(c) => Vector2::new(c.sigma_arcsec[0], c.sigma_arcsec[1]) * ARCSEC,
+            None => {
+                let deg = if self.alignment_deg > 0.0 {
+                    self.alignment_deg
+                } else {
+                    UNMODELLED_BIAS_DEG
+                };
+                Vector2::repeat(deg.to_radians())
+            }
+        };
+        Matrix2::from_diagonal(&s.component_mul(&s))
     }
 }
 
@@ -196,6 +228,8 @@ pub struct SessionState {
     seq: u64,
     station: u64,
     current: Option<SessionObject>,
+    /// Why there is no SESSION, when there is none though windows came in.
+    unavailable: Option<String>,
 }
 
 impl SessionState {
@@ -209,12 +243,19 @@ impl SessionState {
             seq: 0,
             station: 1,
             current: None,
+            unavailable: None,
         }
     }
 
     /// The latest SESSION object, if any window has come in.
     pub fn current(&self) -> Option<&SessionObject> {
         self.current.as_ref()
+    }
+
+    /// Why the windows of the current station give no SESSION (a window the adjustment could
+    /// not take, or an adjustment that failed); `None` when there is one or no window yet.
+    pub fn why_no_session(&self) -> Option<&str> {
+        self.unavailable.as_deref()
     }
 
     /// The windows of the current session, in order (for the state file and plots).
@@ -244,6 +285,7 @@ impl SessionState {
         self.faces.clear();
         self.fit = Some(Self::empty_fit(&self.settings));
         self.current = None;
+        self.unavailable = None;
         self.station += 1;
     }
 
@@ -323,20 +365,24 @@ impl SessionState {
         self.faces.len() - 1
     }
 
-    /// Whether `w` lies beyond `new_station_sigma` σ of the current session.
+    /// Whether `w` was measured at another station: the new-station test
+    /// ([`fusion::session::Session::station_test`]) — the difference between the window
+    /// and the session's prediction of it, against the covariance of that difference with
+    /// the body-fixed bias's dependence on the face in it — beyond `new_station_sigma`²
+    /// (χ² with 2 degrees of freedom: 25 for the default 5, a false alarm once in 2.7e5
+    /// windows). docs/robustness.md has the rule and what it can and cannot see.
     fn moved(&self, w: &WindowRecord) -> bool {
-        let Some(s) = &self.current else {
+        let Some(fit) = self.fit.as_ref() else {
             return false;
         };
-        let d = Vector2::new(
-            EARTH_RADIUS_M * (w.lat - s.lat).to_radians(),
-            EARTH_RADIUS_M * s.lat.to_radians().cos() * wrap_pi((w.lon - s.lon).to_radians()),
-        );
-        let c = Matrix2::new(s.cov[0], s.cov[1], s.cov[2], s.cov[3]) + WindowRecord::block(&w.cov);
+        let Ok(win) = w.to_window(&self.settings.mount, 0) else {
+            return false;
+        };
         let k = self.settings.session.new_station_sigma;
-        match c.try_inverse() {
-            Some(ci) => (d.transpose() * ci * d)[(0, 0)] > k * k,
-            None => false,
+        match fit.station_test(&win, &self.settings.bias_cov()) {
+            Ok(Some(t)) => t.chi2 > k * k,
+            // No windows yet, or a test that cannot be formed (a pole): not a move.
+            _ => false,
         }
     }
 
@@ -348,10 +394,14 @@ impl SessionState {
         }
         let face = self.face_for(w.azimuth);
         let mount = self.settings.mount;
-        self.fit = self.fit.take().and_then(|mut fit| {
-            fit.push(w.to_window(&mount, face).ok()?).ok()?;
-            Some(fit)
-        });
+        if let Some(mut fit) = self.fit.take() {
+            match w.to_window(&mount, face).and_then(|x| fit.push(x)) {
+                Ok(()) => self.fit = Some(fit),
+                Err(e) => {
+                    self.unavailable = Some(format!("FIX {} cannot be adjusted: {e}", w.seq));
+                }
+            }
+        }
         self.windows.push((w, face));
         let kept = self.settings.max_windows_per_face.max(1);
         if self.windows.iter().filter(|(_, f)| *f == face).count() > kept {
@@ -364,7 +414,7 @@ impl SessionState {
                 self.faces[face].sum -= Vector2::new(a.cos(), a.sin());
             }
         }
-        self.current = self.adjust();
+        self.current = self.adjust_or_say();
         if self.current.is_some() {
             self.seq += 1;
             if let Some(c) = self.current.as_mut() {
@@ -402,6 +452,25 @@ impl SessionState {
         Some(self.object(&a, flags))
     }
 
+    /// [`SessionState::adjust`], saying why when it gives nothing.
+    fn adjust_or_say(&mut self) -> Option<SessionObject> {
+        let out = self.adjust();
+        if out.is_some() {
+            self.unavailable = None;
+        } else if self.unavailable.is_none() {
+            let known = self
+                .settings
+                .session
+                .known
+                .map(|(a, b)| (a.to_radians(), b.to_radians()));
+            self.unavailable = Some(match self.fit.as_ref().map(|f| f.adjust(1, known)) {
+                Some(Err(e)) => format!("the session cannot be adjusted: {e}"),
+                _ => "the session cannot be adjusted".into(),
+            });
+        }
+        out
+    }
+
     fn object(&self, a: &Adjustment, mut flags: Vec<String>) -> SessionObject {
         match a.mode {
             Mode::SingleFace => flags.push("single-face".into()),
@@ -410,6 +479,9 @@ impl SessionState {
         }
         if a.consistency.and_then(|c| c.flag) == Some(Inconsistency::ScatterTooLarge) {
             flags.push("faces-inconsistent".into());
+        }
+        if a.weights_equal {
+            flags.push("weights-equal".into());
         }
         if self.settings.calibration.is_some() {
             flags.push("calibrated".into());
@@ -549,6 +621,7 @@ mod tests {
             mount: Mount::zenith(),
             calibration: None,
             max_windows_per_face: MAX_WINDOWS_PER_FACE,
+            alignment_deg: 0.01,
         }
     }
 
