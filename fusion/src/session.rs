@@ -35,6 +35,14 @@
 //!
 //! The residual χ² is tested with [`Consistency::test`] (Wilson–Hilferty; a flag when the
 //! upper tail probability is below [`Consistency::ALPHA`] = 1e-3).
+//!
+//! **Equal weights.** An error model of zeros (noise-free data) leaves W singular: every
+//! window is then weighted by the identity and the covariance is the unit-weight one times
+//! the residuals' variance factor χ²/dof (zero without degrees of freedom), with no χ² test.
+//!
+//! **New station.** [`Session::station_test`] predicts a new window from the windows so far
+//! with the body-fixed bias as a random effect of prior covariance σe² (it turns with the
+//! rig, so two faces 180° apart differ by twice it) and tests the difference as χ² (2 dof).
 
 use nalgebra::{Matrix2, Matrix3, Matrix4, SMatrix, Vector2, Vector4};
 
@@ -229,8 +237,9 @@ fn to_position(reference: &Solution, p: &Vector2<f64>) -> (f64, f64) {
 /// starting point of the estimate, and in [`Mode::SingleFace`] the correction applied to every
 /// window. The bias found is the total, relative to the windows' tilts.
 ///
-/// Errors: no window, a singular white covariance, two faces whose geometry cannot separate
-/// the bias (azimuths too close), or a solve that fails (a pole).
+/// Errors: no window, two faces whose geometry cannot separate the bias (azimuths too
+/// close), or a solve that fails (a pole). Windows whose white covariance is singular (an
+/// error model of zeros) are weighted equally ([`Session::weights_equal`]).
 pub fn adjust(
     windows: &[Window],
     faces: usize,
@@ -851,5 +860,82 @@ mod tests {
         let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert_eq!(a.dof, 4);
         assert!(a.consistency.unwrap().flag.is_some(), "{a:?}");
+    }
+
+    #[test]
+    fn station_test_keeps_two_faces_of_one_station_and_sees_a_move() {
+        let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
+        let tilt = Tilt::from_degrees(0.4, -0.3);
+        // A 2σ bias of σe = 0.01° per axis: two faces 180° apart differ by ~4.4 km.
+        let sigma_e = 0.01f64.to_radians();
+        let bias = Vector2::new(2.0 * sigma_e, -2.0 * sigma_e);
+        let prior = Matrix2::identity() * sigma_e * sigma_e;
+        let mut s = Session::new(Mount::zenith(), Vector2::zeros());
+        let first = window(lat, lon, 10.0, tilt, bias);
+        assert!(s.station_test(&first, &prior).unwrap().is_none());
+        s.push(first).unwrap();
+        let other = window(lat, lon, 190.0, tilt, bias);
+        let t = s.station_test(&other, &prior).unwrap().unwrap();
+        assert!(t.difference.norm() > 4000.0, "{t:?}");
+        // (2·2)² + (2·2)² over 2σe-per-axis-doubled: χ² = 8, far below 25.
+        assert!(t.chi2 < 9.0, "{t:?}");
+        // Without the bias term the same difference is a "move".
+        let blind = s.station_test(&other, &Matrix2::zeros()).unwrap().unwrap();
+        assert!(blind.chi2 > 1e3, "{blind:?}");
+        // Once both faces are in, the bias is known to the white noise (30 m): a window of
+        // the first face 1 km away is a move (χ² ~ 1000² / (2 × 900)).
+        s.push(other).unwrap();
+        let mut far = window(lat, lon, 10.0, tilt, bias);
+        far.solution.lat += 1000.0 / EARTH_RADIUS_M;
+        let t = s.station_test(&far, &prior).unwrap().unwrap();
+        assert!(t.chi2 > 100.0, "{t:?}");
+        let near = window(lat, lon, 12.0, tilt, bias);
+        let t = s.station_test(&near, &prior).unwrap().unwrap();
+        assert!(t.chi2 < 1.0, "{t:?}");
+    }
+
+    #[test]
+    fn a_singular_error_model_weighs_the_windows_equally() {
+        let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
+        let tilt = Tilt::from_degrees(0.4, -0.3);
+        let bias = Vector2::new(45.0 * AS, -5.0 * AS);
+        let zero = |w: Window| Window {
+            white: Matrix2::zeros(),
+            bias: Matrix2::zeros(),
+            ..w
+        };
+        let ws = [
+            zero(window(lat, lon, 10.0, tilt, bias)),
+            zero(window(lat, lon, 190.0, tilt, bias)),
+        ];
+        let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
+        assert!(a.weights_equal);
+        assert!((a.lat - lat).abs() < 1e-4 * AS && (a.lon - lon).abs() < 1e-4 * AS);
+        assert!((a.bias.unwrap() - bias).norm() < 1e-4 * AS);
+        // No degrees of freedom, no model: nothing measures the σ.
+        assert_eq!(a.cov, Matrix2::zeros());
+        assert!(a.consistency.is_none());
+        // With degrees of freedom the scatter does: one window 10 m off.
+        let mut more = ws.to_vec();
+        more.push(zero(window(lat, lon, 10.0, tilt, bias)));
+        more[2].solution.lat += 10.0 / EARTH_RADIUS_M;
+        let a = adjust(&more, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
+        assert!(
+            a.cov[(0, 0)] > 1.0 && a.cov[(0, 0)].is_finite(),
+            "{}",
+            a.cov
+        );
+        // A single face and a known point as well.
+        let one = adjust(&ws[..1], 1, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
+        assert_eq!(one.mode, Mode::SingleFace);
+        let k = adjust(
+            &ws[..1],
+            1,
+            &Mount::zenith(),
+            Some((lat, lon)),
+            &Vector2::zeros(),
+        )
+        .unwrap();
+        assert!((k.bias.unwrap() - bias).norm() < 1e-4 * AS);
     }
 }

@@ -539,8 +539,64 @@ impl WindowJob {
                 sigma_arcsec: c.sigma_arcsec,
             }),
         };
+        if let Some(field) = non_finite(&fix) {
+            // Never a NaN or ∞ where a number is promised (it would print as null): the
+            // window is explained instead of published.
+            return self.discard(
+                "solve-failed",
+                format!("the fix's {field} is not a finite number"),
+            );
+        }
         Output::Fix(Box::new(fix))
     }
+}
+
+/// The first number of a FIX that is not finite, by name (`None`: all are).
+fn non_finite(f: &Fix) -> Option<&'static str> {
+    let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
+    let sc = &f.scatter;
+    let c = &f.corrections;
+    let fields: [(&'static str, bool); 13] = [
+        ("position", bad(&[f.lat, f.lon, f.azimuth])),
+        (
+            "sigma",
+            bad(&[f.sigma_n_m, f.sigma_e_m, f.sigma_azimuth_arcsec]),
+        ),
+        ("cov", bad(&f.cov)),
+        ("cov_white", bad(&f.cov_white)),
+        ("cov_level", bad(&f.cov_level)),
+        (
+            "geodetic position",
+            bad(&[f.lat_geodetic.unwrap_or(0.0), f.lon_geodetic.unwrap_or(0.0)]),
+        ),
+        ("tilt_deg", bad(&f.tilt_deg)),
+        ("scatter", bad(&sc.tracker_arcsec) || bad(&sc.tilt_arcsec)),
+        (
+            "scatter sigma",
+            bad(&[
+                sc.model_sigma_n_m,
+                sc.model_sigma_e_m,
+                sc.empirical_sigma_n_m,
+                sc.empirical_sigma_e_m,
+            ]),
+        ),
+        (
+            "scatter chi2",
+            bad(&[sc.chi2.unwrap_or(0.0), sc.p_upper.unwrap_or(0.0)]),
+        ),
+        (
+            "corrections",
+            bad(&[
+                c.annual_aberration_arcsec,
+                c.diurnal_aberration_arcsec,
+                c.refraction_arcsec,
+                c.total_arcsec,
+            ]),
+        ),
+        ("eop age_days", bad(&[f.eop.age_days])),
+        ("clock sigma_s", bad(&[f.clock.sigma_s])),
+    ];
+    fields.iter().find(|(_, b)| *b).map(|(n, _)| *n)
 }
 
 /// ISO-8601 text of a UTC instant.

@@ -87,12 +87,34 @@ fn calibration_toml(s: &Value) -> String {
     )
 }
 
+/// No null in a FIX but where the schema allows one (docs/schema/fix.schema.json).
+fn assert_fix_numbers(f: &Value) {
+    const MAY_BE_NULL: [&str; 6] = [
+        "chi2",
+        "dof",
+        "p_upper",
+        "calibration",
+        "lat_geodetic",
+        "lon_geodetic",
+    ];
+    fn walk(key: &str, v: &Value, f: &Value) {
+        match v {
+            Value::Null => assert!(MAY_BE_NULL.contains(&key), "{key} is null in {f:#}"),
+            Value::Array(a) => a.iter().for_each(|x| walk(key, x, f)),
+            Value::Object(o) => o.iter().for_each(|(k, x)| walk(k, x, f)),
+            _ => {}
+        }
+    }
+    walk("", f, f);
+}
+
 #[test]
 fn every_errors_term_zero_still_gives_the_session_with_equal_weights() {
     let rig = biased();
     // Two faces.
     let (out, s) = run("zero-two", &rig, &[30.0, 210.0], ZERO_ERRORS);
     assert_eq!(fixes(&out).len(), 2, "{out:#?}");
+    fixes(&out).into_iter().for_each(assert_fix_numbers);
     let s = s.expect("a SESSION with every [errors] term zero");
     assert_eq!(s["faces"].as_array().map(Vec::len), Some(2), "{s:#}");
     assert_eq!(s["station"], 1);
