@@ -428,11 +428,15 @@ impl Session {
     /// which differ by `2 D β`, one station. `χ² = dᵀ S⁻¹ d` has 2 degrees of freedom.
     /// The posterior is formed by a Kalman filter in covariance form (Joseph update), so a
     /// zero `bias_cov` or white covariance needs no inverse; every W is floored at
-    /// [`STATION_FLOOR_M`]². `None` without windows.
+    /// [`STATION_FLOOR_M`]². `change_cov` is how far the new window's bias may have moved
+    /// from the others' (the rig knocked, an inclinometer re-zeroed: a change of bias is not a
+    /// change of station, and one window cannot tell them apart): `D change_cov Dᵀ` is added
+    /// to S. `None` without windows.
     pub fn station_test(
         &self,
         w: &Window,
         bias_cov: &Matrix2<f64>,
+        change_cov: &Matrix2<f64>,
     ) -> Result<Option<StationTest>, Error> {
         let Some(reference) = self.reference else {
             return Ok(None);
@@ -479,7 +483,7 @@ impl Session {
             p = (p + p.transpose()) * 0.5;
         }
         let h = h_of(&d_new);
-        let cov = h * p * h.transpose() + w.white + floor;
+        let cov = h * p * h.transpose() + d_new * change_cov * d_new.transpose() + w.white + floor;
         let cov = (cov + cov.transpose()) * 0.5;
         let difference = q_new - h * x;
         let chi2 = (difference.transpose() * invert2(&cov, "station test")? * difference)[(0, 0)];
@@ -872,25 +876,46 @@ mod tests {
         let prior = Matrix2::identity() * sigma_e * sigma_e;
         let mut s = Session::new(Mount::zenith(), Vector2::zeros());
         let first = window(lat, lon, 10.0, tilt, bias);
-        assert!(s.station_test(&first, &prior).unwrap().is_none());
+        assert!(s
+            .station_test(&first, &prior, &Matrix2::zeros())
+            .unwrap()
+            .is_none());
         s.push(first).unwrap();
         let other = window(lat, lon, 190.0, tilt, bias);
-        let t = s.station_test(&other, &prior).unwrap().unwrap();
+        let t = s
+            .station_test(&other, &prior, &Matrix2::zeros())
+            .unwrap()
+            .unwrap();
         assert!(t.difference.norm() > 4000.0, "{t:?}");
         // (2·2)² + (2·2)² over 2σe-per-axis-doubled: χ² = 8, far below 25.
         assert!(t.chi2 < 9.0, "{t:?}");
         // Without the bias term the same difference is a "move".
-        let blind = s.station_test(&other, &Matrix2::zeros()).unwrap().unwrap();
+        let blind = s
+            .station_test(&other, &Matrix2::zeros(), &Matrix2::zeros())
+            .unwrap()
+            .unwrap();
         assert!(blind.chi2 > 1e3, "{blind:?}");
         // Once both faces are in, the bias is known to the white noise (30 m): a window of
         // the first face 1 km away is a move (χ² ~ 1000² / (2 × 900)).
         s.push(other).unwrap();
         let mut far = window(lat, lon, 10.0, tilt, bias);
         far.solution.lat += 1000.0 / EARTH_RADIUS_M;
-        let t = s.station_test(&far, &prior).unwrap().unwrap();
+        let t = s
+            .station_test(&far, &prior, &Matrix2::zeros())
+            .unwrap()
+            .unwrap();
         assert!(t.chi2 > 100.0, "{t:?}");
+        // A bias that may have changed by σe/4 hides the 1 km (RE σe/4 = 278 m per axis).
+        let t = s
+            .station_test(&far, &prior, &(prior / 16.0))
+            .unwrap()
+            .unwrap();
+        assert!(t.chi2 < 25.0, "{t:?}");
         let near = window(lat, lon, 12.0, tilt, bias);
-        let t = s.station_test(&near, &prior).unwrap().unwrap();
+        let t = s
+            .station_test(&near, &prior, &Matrix2::zeros())
+            .unwrap()
+            .unwrap();
         assert!(t.chi2 < 1.0, "{t:?}");
     }
 

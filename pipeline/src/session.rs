@@ -157,6 +157,13 @@ pub struct SessionSettings {
     pub alignment_deg: f64,
 }
 
+/// How far, as a fraction of its prior σ, the body-fixed bias of a new window may have moved
+/// from the session's in the new-station test: a rig knocked or an inclinometer re-zeroed
+/// changes the bias, and one window cannot tell that from a move (any displacement is some
+/// bias at its azimuth). At σe = 0.01°, 9″ (280 m): a bias change of 30″ stays one station
+/// (`faces-inconsistent` says what happened), a move of 1.4 km or more does not.
+pub const BIAS_STABILITY: f64 = 0.25;
+
 /// The body-fixed bias σ the new-station test assumes when `[errors] alignment_deg` is zero
 /// (an error model of zeros, noise-free data): the paper's σe (Table 1). A bias is not
 /// excluded by configuring it away, and with no term for it two faces of one station, which
@@ -379,7 +386,9 @@ impl SessionState {
             return false;
         };
         let k = self.settings.session.new_station_sigma;
-        match fit.station_test(&win, &self.settings.bias_cov()) {
+        let prior = self.settings.bias_cov();
+        let change = prior * BIAS_STABILITY.powi(2);
+        match fit.station_test(&win, &prior, &change) {
             Ok(Some(t)) => t.chi2 > k * k,
             // No windows yet, or a test that cannot be formed (a pole): not a move.
             _ => false,
