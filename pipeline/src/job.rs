@@ -16,9 +16,11 @@ use crate::config::{self, RefractionModel, Role};
 use crate::fixout::{
     ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
-use crate::pipeline::TURN_PERSIST_SAMPLES;
 use crate::settings::Settings;
-use crate::window::{is_motion, screen_tilt, Closed, Sample, TiltScreen, TILT_GATE_FLOOR_ARCSEC};
+use crate::window::{
+    is_motion, screen_tilt, Closed, Sample, TiltScreen, TILT_GATE_FLOOR_ARCSEC,
+    TURN_PERSIST_SAMPLES,
+};
 
 /// A window that moved without a trend (vibration, an oscillation, a bump): scatter beyond
 /// `ratio` × the configured white noise on a tracker axis or tilt angle, or a quarter or

@@ -14,7 +14,7 @@ use crate::config::{Role, WindowLength};
 use crate::fixout::Output;
 use crate::job::{JobContext, WindowDone, WindowJob};
 use crate::settings::{Input, InputKind, Settings};
-use crate::window::{Closed, Dropped, Frame, Sample};
+use crate::window::{Closed, Dropped, Frame, Sample, TURN_PERSIST_SAMPLES, TURN_REF_SAMPLES};
 
 /// A pending window is solved once tilt has been seen past its end, or tracker frames this
 /// many seconds past it (the inclinometer may have stopped).
@@ -25,14 +25,6 @@ const TILT_KEEP_S: f64 = 10.0;
 
 /// Most tilt samples buffered (a day-long window at 1 kHz would need more; none is that long).
 const TILT_MAX: usize = 4_000_000;
-
-/// Tilt samples of a window whose per-axis median is its swing reference.
-pub const TURN_REF_SAMPLES: usize = 5;
-
-/// Consecutive tilt samples beyond `[session] turn_tilt_deg` that make a turn: a swing that
-/// persists (a quarter of a second at 20 Hz), not one sample. Corrupt samples are isolated
-/// (one in ~250 at one flipped byte in 1500): five in a row is ~1e-12.
-pub const TURN_PERSIST_SAMPLES: usize = 5;
 
 /// The swing test's state for the open window.
 #[derive(Debug, Clone, Default)]

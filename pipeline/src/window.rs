@@ -79,6 +79,14 @@ impl Closed {
     }
 }
 
+/// Tilt samples of a window whose per-axis median is its swing reference.
+pub const TURN_REF_SAMPLES: usize = 5;
+
+/// Consecutive tilt samples beyond `[session] turn_tilt_deg` that make a turn: a swing that
+/// persists (a quarter of a second at 20 Hz), not one sample. Corrupt samples are isolated
+/// (one in ~250 at one flipped byte in 1500): five in a row is ~1e-12.
+pub const TURN_PERSIST_SAMPLES: usize = 5;
+
 /// The tilt outlier gate in robust σ (1.4826 × MAD): an honest Gaussian sample lies beyond
 /// 6σ with probability 2e-9 (one in ~7 years of 20 Hz samples), so only corruption is lost.
 pub const TILT_GATE_K: f64 = 6.0;
