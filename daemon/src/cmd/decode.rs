@@ -19,7 +19,7 @@ use serde_json::{json, Map, Value};
 use pipeline::decoders::{SourceDecoder, Transport};
 use pipeline::timefmt;
 
-use crate::publish::messages::decode_counts;
+use crate::messages::decode_counts;
 
 /// Arguments of `starfix decode`.
 #[derive(Debug, clap::Args)]
