@@ -6,8 +6,8 @@
 
 use starfix_testkit as support;
 
-use fusion::correct::Refraction;
 use fusion::covariance::EARTH_RADIUS_M;
+use fusion::sky::Refraction;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::Value;

@@ -5,8 +5,8 @@
 
 use starfix_testkit as support;
 
-use fusion::correct::Refraction;
 use fusion::covariance::EARTH_RADIUS_M;
+use fusion::sky::Refraction;
 use nalgebra::{Matrix2, Vector2};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
