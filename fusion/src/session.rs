@@ -929,7 +929,7 @@ mod tests {
     fn a_singular_error_model_weighs_the_windows_equally() {
         let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
         let tilt = Tilt::from_degrees(0.4, -0.3);
-        let bias = Vector2::new(45.0 * AS, -5.0 * AS);
+        let bias = Vector2::new(45.0 * ARCSEC, -5.0 * ARCSEC);
         let zero = |w: Window| Window {
             white: Matrix2::zeros(),
             bias: Matrix2::zeros(),
@@ -941,8 +941,8 @@ mod tests {
         ];
         let a = adjust(&ws, 2, &Mount::zenith(), None, &Vector2::zeros()).unwrap();
         assert!(a.weights_equal);
-        assert!((a.lat - lat).abs() < 1e-4 * AS && (a.lon - lon).abs() < 1e-4 * AS);
-        assert!((a.bias.unwrap() - bias).norm() < 1e-4 * AS);
+        assert!((a.lat - lat).abs() < 1e-4 * ARCSEC && (a.lon - lon).abs() < 1e-4 * ARCSEC);
+        assert!((a.bias.unwrap() - bias).norm() < 1e-4 * ARCSEC);
         // No degrees of freedom, no model: nothing measures the σ.
         assert_eq!(a.cov, Matrix2::zeros());
         assert!(a.consistency.is_none());
@@ -967,6 +967,6 @@ mod tests {
             &Vector2::zeros(),
         )
         .unwrap();
-        assert!((k.bias.unwrap() - bias).norm() < 1e-4 * AS);
+        assert!((k.bias.unwrap() - bias).norm() < 1e-4 * ARCSEC);
     }
 }
