@@ -178,6 +178,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     if let Some(s) = w.session.current() {
         w.writer.write_session(s)?;
+    } else if let Some(why) = w.session.why_no_session() {
+        // Never silence: a user who expected a SESSION learns why there is none.
+        eprintln!("starfix solve: no SESSION: {why}");
     }
     w.writer.finish()?;
 
