@@ -17,7 +17,10 @@ use crate::fixout::{
     ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
 use crate::settings::Settings;
-use crate::window::{is_motion, Closed, Sample};
+use crate::window::{
+    is_motion, screen_tilt, Closed, Sample, TiltScreen, TILT_GATE_FLOOR_ARCSEC,
+    TURN_PERSIST_SAMPLES,
+};
 
 /// A window that moved without a trend (vibration, an oscillation, a bump): scatter beyond
 /// `ratio` × the configured white noise on a tracker axis or tilt angle, or a quarter or
@@ -194,10 +197,49 @@ impl WindowJob {
             );
             return self.discard("too-few-frames", detail);
         }
-        if samples.len() < cfg.min_tilt_samples as usize {
+        // Far tilt outliers out before anything averages them (docs/robustness.md): isolated
+        // ones are corruption, a run of them or a quarter of the window is the rig moving.
+        let screen = screen_tilt(
+            samples,
+            settings.sources.len(),
+            TILT_GATE_FLOOR_ARCSEC * ARCSEC,
+        );
+        let (run, run_source) = screen.longest_run;
+        if run >= TURN_PERSIST_SAMPLES
+            || (!samples.is_empty() && screen.rejected.len() * 4 >= samples.len())
+        {
+            let name = settings
+                .sources
+                .get(run_source)
+                .map_or("?", |s| s.name.as_str());
             let detail = format!(
-                "{} tilt samples, minimum {}",
+                "{} of {} tilt samples beyond the outlier gate ({:.1}\"), {run} in a row from \
+                 {name}: the tilt changed",
+                screen.rejected.len(),
                 samples.len(),
+                crate::solve::arcsec(screen.gate_rad)
+            );
+            return self.discard("motion", detail);
+        }
+        let screened: Cow<'_, [Sample]> = if screen.rejected.is_empty() {
+            Cow::Borrowed(samples)
+        } else {
+            let mut out = Vec::with_capacity(samples.len() - screen.rejected.len());
+            let mut next = screen.rejected.iter().peekable();
+            for (i, x) in samples.iter().enumerate() {
+                if next.peek() == Some(&&i) {
+                    next.next();
+                } else {
+                    out.push(*x);
+                }
+            }
+            Cow::Owned(out)
+        };
+        if screened.len() < cfg.min_tilt_samples as usize {
+            let detail = format!(
+                "{} tilt samples ({} rejected as outliers), minimum {}",
+                screened.len(),
+                screen.rejected.len(),
                 cfg.min_tilt_samples
             );
             return self.discard("too-few-tilt-samples", detail);
@@ -227,8 +269,8 @@ impl WindowJob {
         // Without one the samples are solved as they are (not copied: a window holds a
         // thousand); a calibrated sample's force is that of its calibrated tilt.
         let calibrated: Cow<'_, [Sample]> = match settings.calibration {
-            None => Cow::Borrowed(samples),
-            Some(c) => samples
+            None => screened,
+            Some(c) => screened
                 .iter()
                 .map(|s| {
                     let mut s = *s;
@@ -305,7 +347,7 @@ impl WindowJob {
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
             return self.discard("motion", detail);
         }
-        self.publish(solved.fix, sigma_t)
+        self.publish(solved.fix, sigma_t, &screen)
     }
 
     fn discard(&self, reason: &'static str, detail: String) -> Output {
@@ -325,7 +367,7 @@ impl WindowJob {
         }))
     }
 
-    fn publish(&self, s: fusion::fix::Fix, sigma_t: f64) -> Output {
+    fn publish(&self, s: fusion::fix::Fix, sigma_t: f64, screen: &TiltScreen) -> Output {
         let (w, samples) = (&self.w, &self.samples);
         let settings = &self.ctx.settings;
         let [start, end, mid] = self.utc;
@@ -350,6 +392,10 @@ impl WindowJob {
                     *c += 1;
                 }
             }
+        }
+        // An inclinometer's `rejected`: its samples the outlier gate left out.
+        for (c, t) in rej_per_source.iter_mut().zip(&screen.per_source) {
+            *c += t;
         }
         let mut sources = Vec::new();
         for (i, spec) in settings.sources.iter().enumerate() {
@@ -443,7 +489,8 @@ impl WindowJob {
             rejected: s.rejected.len() + w.dropped.len(),
             lat_geodetic: s.geodetic.map(|g| deg(g.lat)),
             lon_geodetic: s.geodetic.map(|g| deg(g.lon)),
-            samples: samples.len(),
+            samples: samples.len() - screen.rejected.len(),
+            tilt_rejected: screen.rejected.len(),
             start: iso(start).unwrap_or_default(),
             end: iso(end).unwrap_or_default(),
             sources,
@@ -494,8 +541,64 @@ impl WindowJob {
                 sigma_arcsec: c.sigma_arcsec,
             }),
         };
+        if let Some(field) = non_finite(&fix) {
+            // Never a NaN or ∞ where a number is promised (it would print as null): the
+            // window is explained instead of published.
+            return self.discard(
+                "solve-failed",
+                format!("the fix's {field} is not a finite number"),
+            );
+        }
         Output::Fix(Box::new(fix))
     }
+}
+
+/// The first number of a FIX that is not finite, by name (`None`: all are).
+fn non_finite(f: &Fix) -> Option<&'static str> {
+    let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
+    let sc = &f.scatter;
+    let c = &f.corrections;
+    let fields: [(&'static str, bool); 13] = [
+        ("position", bad(&[f.lat, f.lon, f.azimuth])),
+        (
+            "sigma",
+            bad(&[f.sigma_n_m, f.sigma_e_m, f.sigma_azimuth_arcsec]),
+        ),
+        ("cov", bad(&f.cov)),
+        ("cov_white", bad(&f.cov_white)),
+        ("cov_level", bad(&f.cov_level)),
+        (
+            "geodetic position",
+            bad(&[f.lat_geodetic.unwrap_or(0.0), f.lon_geodetic.unwrap_or(0.0)]),
+        ),
+        ("tilt_deg", bad(&f.tilt_deg)),
+        ("scatter", bad(&sc.tracker_arcsec) || bad(&sc.tilt_arcsec)),
+        (
+            "scatter sigma",
+            bad(&[
+                sc.model_sigma_n_m,
+                sc.model_sigma_e_m,
+                sc.empirical_sigma_n_m,
+                sc.empirical_sigma_e_m,
+            ]),
+        ),
+        (
+            "scatter chi2",
+            bad(&[sc.chi2.unwrap_or(0.0), sc.p_upper.unwrap_or(0.0)]),
+        ),
+        (
+            "corrections",
+            bad(&[
+                c.annual_aberration_arcsec,
+                c.diurnal_aberration_arcsec,
+                c.refraction_arcsec,
+                c.total_arcsec,
+            ]),
+        ),
+        ("eop age_days", bad(&[f.eop.age_days])),
+        ("clock sigma_s", bad(&[f.clock.sigma_s])),
+    ];
+    fields.iter().find(|(_, b)| *b).map(|(n, _)| *n)
 }
 
 /// ISO-8601 text of a UTC instant.

@@ -178,6 +178,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     if let Some(s) = w.session.current() {
         w.writer.write_session(s)?;
+    } else if let Some(why) = w.session.why_no_session() {
+        // Never silence: a user who expected a SESSION learns why there is none.
+        eprintln!("starfix solve: no SESSION: {why}");
     }
     w.writer.finish()?;
 
@@ -366,7 +369,7 @@ const JOBS_IN_FLIGHT: usize = 4;
 /// Runs the pipeline on this thread over the reader's batches while a further one solves
 /// the closed windows ([`pipeline::WindowJob::solve`], a pure function of the job), handed
 /// back in order: the output is byte for byte the serial one (`--serial`; tested in
-/// `daemon/tests/solve_scale.rs`).
+/// `daemon/tests/solve/scale.rs`).
 fn solve_on_worker<W: std::io::Write>(
     p: &mut Pipeline,
     batches: &Batches,
