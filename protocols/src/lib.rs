@@ -34,7 +34,9 @@ pub mod stamped;
 pub mod stats;
 
 pub use error::Error;
-pub use observation::{Attitude, DeviceTime, Observation, Tilt, TimeMark, TimeScale};
+pub use observation::{
+    Attitude, DeviceTime, Observation, Position, Tilt, TimeMark, TimeScale,
+};
 pub use stats::DecodeStats;
 
 /// A decoder of a byte stream (serial port, raw capture).

@@ -69,6 +69,29 @@ pub struct Tilt {
     pub degraded: bool,
 }
 
+/// A GNSS receiver's geodetic position (NMEA GGA): a reference for the deflection of the
+/// vertical, not a time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Position {
+    /// UTC time of the fix, seconds of the day, when sent (GGA carries no date).
+    pub second_of_day: Option<f64>,
+    /// Geodetic latitude, degrees, north positive (the receiver's datum, normally WGS84).
+    pub lat_deg: f64,
+    /// Geodetic longitude, degrees, east positive.
+    pub lon_deg: f64,
+    /// GGA fix quality: 1 autonomous, 2 differential, 3 PPS, 4 RTK fixed, 5 RTK float,
+    /// 6 estimated, 7 manual input, 8 simulator (0, no fix, is never an observation).
+    pub quality: u8,
+    /// Satellites used, when sent.
+    pub satellites: Option<u8>,
+    /// Horizontal dilution of precision, when sent.
+    pub hdop: Option<f64>,
+    /// Antenna altitude above mean sea level (the geoid), metres, when sent.
+    pub altitude_m: Option<f64>,
+    /// Geoid separation (geoid above the ellipsoid), metres, when sent.
+    pub geoid_separation_m: Option<f64>,
+}
+
 /// One decoded reading, protocol-independent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Observation {
@@ -78,4 +101,6 @@ pub enum Observation {
     Tilt(Tilt),
     /// A UTC time mark from a time source.
     Time(TimeMark),
+    /// A geodetic position from a GNSS receiver (a time source's NMEA GGA).
+    Position(Position),
 }

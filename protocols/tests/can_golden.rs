@@ -43,6 +43,7 @@ fn observation_line(o: &Observation) -> String {
             if t.valid { "valid" } else { "invalid" }
         ),
         Observation::Attitude(a) => format!("ATTITUDE {:?}", a.q),
+        Observation::Position(p) => format!("POSITION {:.9} {:.9}", p.lat_deg, p.lon_deg),
     }
 }
 

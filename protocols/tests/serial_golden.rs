@@ -187,7 +187,87 @@ fn jewell_worked_frame() {
 fn nmea_one(line: &str) -> (Vec<nmea::TimeSentence>, protocols::DecodeStats) {
     let mut d = nmea::NmeaDecoder::new();
     let out = d.feed(format!("{line}\r\n").as_bytes());
-    (out, d.stats().clone())
+    let times = out.iter().filter_map(nmea::Sentence::time).copied().collect();
+    (times, d.stats().clone())
+}
+
+fn gga_one(line: &str) -> (Vec<nmea::Gga>, protocols::DecodeStats) {
+    let mut d = nmea::NmeaDecoder::new();
+    let out = d.feed(format!("{line}\r\n").as_bytes());
+    let ggas = out.iter().filter_map(nmea::Sentence::gga).copied().collect();
+    (ggas, d.stats().clone())
+}
+
+#[test]
+fn nmea_gga_vector() {
+    // The widely used GGA example (checksum 0x47): 12:35:19 UTC, 48°07.038′ N 11°31.000′ E,
+    // quality 1, 8 satellites, HDOP 0.9, 545.4 m above the geoid, geoid 46.9 m above WGS84.
+    let (g, st) = gga_one("$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47");
+    assert_eq!(st.frames, 1, "{st:?}");
+    let p = g[0].position;
+    assert!((p.lat_deg - (48.0 + 7.038 / 60.0)).abs() < 1e-12);
+    assert!((p.lon_deg - (11.0 + 31.0 / 60.0)).abs() < 1e-12);
+    assert_eq!((p.quality, p.satellites, p.hdop), (1, Some(8), Some(0.9)));
+    assert_eq!((p.altitude_m, p.geoid_separation_m), (Some(545.4), Some(46.9)));
+    assert_eq!(p.second_of_day, Some(45319.0));
+    assert_eq!(g[0].talker, *b"GP");
+    // Southern and western hemispheres; an encoded GGA reads back.
+    let mut w = Vec::new();
+    let mut s = g[0];
+    s.position.lat_deg = -33.8568;
+    s.position.lon_deg = -151.2153;
+    nmea::encode_gga(&s, 7, &mut w).expect("encode");
+    let (back, _) = gga_one(std::str::from_utf8(&w).expect("ascii").trim_end());
+    assert!((back[0].position.lat_deg + 33.8568).abs() < 1e-9);
+    assert!((back[0].position.lon_deg + 151.2153).abs() < 1e-9);
+}
+
+#[test]
+fn nmea_gga_capture() {
+    // nmea/testdata/gga.nmea: the classic example, then an RTK fixed, an RTK float and a DGPS
+    // fix south and west, and two without a fix (quality 0, with and without coordinates).
+    let log = std::fs::read(testdata("nmea/testdata/gga.nmea")).unwrap();
+    let mut d = nmea::NmeaDecoder::new();
+    let out = d.feed(&log);
+    let q: Vec<u8> = out
+        .iter()
+        .filter_map(nmea::Sentence::gga)
+        .map(|g| g.position.quality)
+        .collect();
+    assert_eq!(q, vec![1, 4, 5, 2]);
+    let p = out[1].gga().expect("gga").position;
+    assert!((p.lat_deg + (33.0 + 51.408 / 60.0)).abs() < 1e-12);
+    assert!((p.lon_deg + (151.0 + 12.918 / 60.0)).abs() < 1e-12);
+    assert_eq!(p.second_of_day, Some(72900.0));
+    let st = d.stats();
+    assert_eq!((st.frames, st.not_available, st.invalid), (4, 2, 0), "{st:?}");
+}
+
+#[test]
+fn nmea_gga_without_a_fix_or_broken_is_counted_not_decoded() {
+    let line = |b: &str| format!("${b}*{:02X}", nmea::checksum(b.as_bytes()));
+    // Quality 0 (with or without coordinates), and empty coordinates: no fix.
+    for body in [
+        "GPGGA,123519,4807.038,N,01131.000,E,0,08,0.9,545.4,M,46.9,M,,",
+        "GPGGA,123519,,,,,0,00,,,M,,M,,",
+        "GPGGA,123519,,,,,1,00,,,M,,M,,",
+    ] {
+        let (g, st) = gga_one(&line(body));
+        assert!(g.is_empty(), "{body}");
+        assert_eq!((st.not_available, st.frames), (1, 0), "{body}: {st:?}");
+    }
+    // Minutes ≥ 60, latitude past 90°, a bad hemisphere, a non-numeric HDOP, too few fields.
+    for body in [
+        "GPGGA,123519,4860.000,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,",
+        "GPGGA,123519,9100.000,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,",
+        "GPGGA,123519,4807.038,X,01131.000,E,1,08,0.9,545.4,M,46.9,M,,",
+        "GPGGA,123519,4807.038,N,01131.000,E,1,08,inf,545.4,M,46.9,M,,",
+        "GPGGA,123519,4807.038,N,01131.000,E,1",
+    ] {
+        let (g, st) = gga_one(&line(body));
+        assert!(g.is_empty(), "{body}");
+        assert_eq!((st.invalid, st.frames), (1, 0), "{body}: {st:?}");
+    }
 }
 
 #[test]
@@ -250,11 +330,10 @@ fn nmea_capture_and_counts() {
     );
     check_capture("nmea/testdata/time.nmea", text.as_bytes());
     let mut d = nmea::NmeaDecoder::new();
-    assert_eq!(d.feed(text.as_bytes()).len(), 2);
+    assert_eq!(d.feed(text.as_bytes()).len(), 3);
     let s = d.stats();
-    // The GGA line is the widely used example with checksum 0x47: a known sentence type
-    // this decoder does not read.
-    assert_eq!((s.frames, s.ignored, s.bad_checksum), (2, 1, 1));
+    // The GGA line is the widely used example with checksum 0x47: a position.
+    assert_eq!((s.frames, s.ignored, s.bad_checksum), (3, 0, 1));
 }
 
 #[test]
@@ -270,6 +349,17 @@ fn nmea_real_receiver_sentences_are_ignored_not_errors() {
     let mut d = nmea::NmeaDecoder::new();
     let out = d.feed(&log);
     // The log's own epochs: 2022-07-31 (RMC 310722, ZDA 31,07,2022) at 12:02:13, 14 and 15.
+    let ggas: Vec<_> = out.iter().filter_map(nmea::Sentence::gga).collect();
+    // One $GNGGA per epoch: 59°57.0062′ N 11°00.6429′ E, DGPS, HDOP 1.3, 168.9 m + 39.5 m.
+    assert_eq!(ggas.len(), 3);
+    for g in &ggas {
+        let p = g.position;
+        assert!((p.lat_deg - (59.0 + 57.0062 / 60.0)).abs() < 1e-12);
+        assert!((p.lon_deg - (11.0 + 0.6429 / 60.0)).abs() < 1e-12);
+        assert_eq!((p.quality, p.hdop), (2, Some(1.3)));
+        assert_eq!((p.altitude_m, p.geoid_separation_m), (Some(168.9), Some(39.5)));
+    }
+    let out: Vec<_> = out.iter().filter_map(nmea::Sentence::time).collect();
     let got: Vec<_> = out
         .iter()
         .map(|s| (s.kind, s.talker, s.mark.second_of_day, s.mark.valid))
@@ -291,7 +381,11 @@ fn nmea_real_receiver_sentences_are_ignored_not_errors() {
         .all(|s| s.local_offset_min == Some(0)));
     let st = d.stats();
     assert_eq!(st.errors(), 0, "{st:?}");
-    assert_eq!(st.ignored, (sentences - want.len()) as u64, "{st:?}");
+    assert_eq!(
+        st.ignored,
+        (sentences - want.len() - ggas.len()) as u64,
+        "{st:?}"
+    );
     assert_eq!(st.frames + st.dropped(), sentences as u64);
 }
 

@@ -412,6 +412,40 @@ prop_compose! {
     }
 }
 
+prop_compose! {
+    /// A GGA of a fix (quality 1–8) anywhere on the Earth, minutes to 7 decimals.
+    fn gga_sentence()(talker in "[A-NQ-Z][A-Z]", lat_u in -900_000_000i64..=900_000_000,
+                      lon_u in -1_800_000_000i64..=1_800_000_000, quality in 1u8..=8,
+                      sats in proptest::option::of(0u8..=40), hdop in proptest::option::of(0u16..500),
+                      alt in proptest::option::of(-4000i32..90000), sep in proptest::option::of(-1100i32..900),
+                      cs in proptest::option::of(0u32..8_640_000)) -> nmea::Gga {
+        let t = talker.as_bytes();
+        nmea::Gga {
+            talker: [t[0], t[1]],
+            position: protocols::Position {
+                second_of_day: cs.map(|c| f64::from(c) / 100.0),
+                lat_deg: lat_u as f64 * 1e-7,
+                lon_deg: lon_u as f64 * 1e-7,
+                quality,
+                satellites: sats,
+                hdop: hdop.map(|h| f64::from(h) / 10.0),
+                altitude_m: alt.map(|a| f64::from(a) / 10.0),
+                geoid_separation_m: sep.map(|g| f64::from(g) / 10.0),
+            },
+        }
+    }
+}
+
+fn gga_wire(f: &[nmea::Gga]) -> Vec<Vec<u8>> {
+    f.iter()
+        .map(|g| {
+            let mut w = Vec::new();
+            nmea::encode_gga(g, 7, &mut w).expect("generated GGAs are encodable");
+            w
+        })
+        .collect()
+}
+
 fn nmea_wire(f: &[nmea::TimeSentence]) -> Vec<Vec<u8>> {
     f.iter()
         .map(|s| {
@@ -429,7 +463,9 @@ proptest! {
         let mut d = nmea::NmeaDecoder::new();
         let out = feed_cut(&mut d, &wire, &c);
         prop_assert_eq!(out.len(), frames.len());
-        for (o, f) in out.iter().zip(&frames) {
+        let times: Vec<&nmea::TimeSentence> = out.iter().filter_map(nmea::Sentence::time).collect();
+        prop_assert_eq!(times.len(), frames.len());
+        for (o, f) in times.iter().zip(&frames) {
             prop_assert_eq!((o.kind, o.talker, o.local_offset_min), (f.kind, f.talker, f.local_offset_min));
             let (a, b) = (o.mark, f.mark);
             prop_assert_eq!((a.year, a.month, a.day, a.valid), (b.year, b.month, b.day, b.valid));
@@ -452,14 +488,52 @@ proptest! {
         stream.extend(concat(&nmea_wire(&b)));
         let out = d.feed(&stream);
         let key = |s: &nmea::TimeSentence| (s.kind, s.talker, s.mark.year, s.mark.month, s.mark.day);
-        let got: Vec<_> = out.iter().map(key).collect();
+        let got: Vec<_> = out.iter().filter_map(nmea::Sentence::time).map(key).collect();
         let head: Vec<_> = a.iter().map(key).collect();
         let tail: Vec<_> = b.iter().map(key).collect();
         prop_assert!(got.starts_with(&head) && got.ends_with(&tail), "{:?}", got);
     }
 
     #[test]
-    fn nmea_random_bytes(bytes in noise(b"$*,\r\nGPZDARMC0123456789ABCDEF"), c in cuts()) {
+    fn gga_round_trip_any_chunking(frames in vec(gga_sentence(), 0..8), c in cuts()) {
+        let wire = concat(&gga_wire(&frames));
+        let mut d = nmea::NmeaDecoder::new();
+        let out = feed_cut(&mut d, &wire, &c);
+        prop_assert_eq!(out.len(), frames.len());
+        for (o, f) in out.iter().zip(&frames) {
+            let o = o.gga().expect("a GGA");
+            let (a, b) = (o.position, f.position);
+            prop_assert_eq!(o.talker, f.talker);
+            prop_assert_eq!((a.quality, a.satellites), (b.quality, b.satellites));
+            // 7 decimals of minutes: 1/6e8 degree, and the f64 rounding of the text.
+            prop_assert!((a.lat_deg - b.lat_deg).abs() < 1e-9, "{} {}", a.lat_deg, b.lat_deg);
+            prop_assert!((a.lon_deg - b.lon_deg).abs() < 1e-9, "{} {}", a.lon_deg, b.lon_deg);
+            for (x, y) in [(a.hdop, b.hdop), (a.altitude_m, b.altitude_m), (a.geoid_separation_m, b.geoid_separation_m), (a.second_of_day, b.second_of_day)] {
+                prop_assert_eq!(x.is_some(), y.is_some());
+                if let (Some(x), Some(y)) = (x, y) {
+                    prop_assert!((x - y).abs() < 1e-9);
+                }
+            }
+        }
+        let mut whole = nmea::NmeaDecoder::new();
+        prop_assert_eq!(whole.feed(&wire), out);
+        prop_assert_eq!(d.stats().errors(), 0);
+    }
+
+    #[test]
+    fn gga_never_panics_on_any_field(fields in vec(noise(b"-+.0123456789NSEWM,"), 0..16)) {
+        let body: Vec<u8> = [b"GPGGA".to_vec()].into_iter().chain(fields).collect::<Vec<_>>().join(&b',');
+        let mut line = b"$".to_vec();
+        line.extend(&body);
+        line.extend(format!("*{:02X}\r\n", nmea::checksum(&body)).as_bytes());
+        let mut d = nmea::NmeaDecoder::new();
+        let n = d.feed(&line).len() as u64;
+        prop_assert_eq!(n, d.stats().frames);
+        prop_assert_eq!(n + d.stats().dropped(), 1);
+    }
+
+    #[test]
+    fn nmea_random_bytes(bytes in noise(b"$*,\r\nGPZDARMCGA0123456789ABCDEFNSW."), c in cuts()) {
         let mut d = nmea::NmeaDecoder::new();
         let n = feed_cut(&mut d, &bytes, &c).len() as u64;
         prop_assert_eq!(n, d.stats().frames);

@@ -98,6 +98,8 @@ impl Keys {
                 let u = Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
                 Some(utc_key_us(u, self.dat_us(u.mjd)))
             }
+            // A GGA's time of day has no date: placed by its receive time, as untimed.
+            Observation::Position(_) => None,
         }
     }
 }

@@ -1,16 +1,17 @@
 //! Line decoder: `$` … `*hh` CR LF.
 
-use super::frame::{checksum, rmc, zda, Refusal, SentenceKind, TimeSentence};
+use super::frame::{checksum, gga, rmc, zda, Gga, Refusal, Sentence, SentenceKind, TimeSentence};
 use crate::{DecodeStats, Decoder};
 
 /// Longest sentence accepted, `$` through the checksum (the standard allows 82 with CR LF;
 /// some receivers exceed it).
 pub const MAX_LINE: usize = 160;
 
-/// Decodes ZDA and RMC sentences into [`TimeSentence`]s.
+/// Decodes ZDA and RMC sentences into times and GGA into positions ([`Sentence`]).
 ///
 /// Counts: `bad_checksum` (wrong or missing `*hh`), `ignored` (any other well-formed sentence,
-/// talker or proprietary: not an error), `not_available` (empty time or date: no fix yet),
+/// talker or proprietary: not an error), `not_available` (empty time or date: no fix yet; a
+/// GGA of quality 0 or without coordinates),
 /// `invalid` (an unreadable or out-of-range field), `overflow` (no line end within
 /// [`MAX_LINE`]), `resyncs`/`skipped_bytes` (bytes outside sentences; a `$` inside a
 /// sentence restarts it).
@@ -37,7 +38,7 @@ impl NmeaDecoder {
         self.stats.skipped_bytes += n;
     }
 
-    fn sentence(&mut self) -> Option<TimeSentence> {
+    fn sentence(&mut self) -> Option<Sentence> {
         let line = std::mem::take(&mut self.line);
         let r = parse(&line, &mut self.stats);
         self.line = line;
@@ -46,7 +47,7 @@ impl NmeaDecoder {
     }
 }
 
-fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
+fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<Sentence> {
     // line = body '*' hh (the '$' and CR LF already stripped)
     let star = line.iter().rposition(|&b| b == b'*');
     let ok = star.is_some_and(|s| checksum_field(&line[s + 1..]) == Some(checksum(&line[..s])));
@@ -61,6 +62,15 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
     let (talker, kind) = match addr {
         [a, b, b'Z', b'D', b'A'] if *a != b'P' => ([*a, *b], SentenceKind::Zda),
         [a, b, b'R', b'M', b'C'] if *a != b'P' => ([*a, *b], SentenceKind::Rmc),
+        [a, b, b'G', b'G', b'A'] if *a != b'P' => {
+            let r = gga(fields).map(|position| {
+                Sentence::Gga(Gga {
+                    talker: [*a, *b],
+                    position,
+                })
+            });
+            return counted(r, stats);
+        }
         _ => {
             stats.ignored += 1;
             return None;
@@ -70,15 +80,23 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
         SentenceKind::Zda => zda(fields),
         SentenceKind::Rmc => rmc(fields).map(|mark| (mark, None)),
     };
+    let r = r.map(|(mark, local_offset_min)| {
+        Sentence::Time(TimeSentence {
+            kind,
+            talker,
+            mark,
+            local_offset_min,
+        })
+    });
+    counted(r, stats)
+}
+
+/// Counts a sentence read (a frame) or refused (why).
+fn counted(r: Result<Sentence, Refusal>, stats: &mut DecodeStats) -> Option<Sentence> {
     match r {
-        Ok((mark, local_offset_min)) => {
+        Ok(s) => {
             stats.frames += 1;
-            Some(TimeSentence {
-                kind,
-                talker,
-                mark,
-                local_offset_min,
-            })
+            Some(s)
         }
         Err(Refusal::NotAvailable) => {
             stats.not_available += 1;
@@ -91,8 +109,8 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<TimeSentence> {
     }
 }
 
-/// The address and up to `FIELDS - 1` fields, on the stack: `zda` and `rmc` read no field past
-/// the ninth, so the fields past them (a sentence may have up to MAX_LINE commas) change
+/// The address and up to `FIELDS - 1` fields, on the stack: `zda`, `rmc` and `gga` read no
+/// field past the twelfth, so the fields past them (a sentence may have up to MAX_LINE commas) change
 /// nothing.
 const FIELDS: usize = 17;
 
@@ -145,7 +163,7 @@ fn checksum_field(hh: &[u8]) -> Option<u8> {
 
 /// `out.push(s)`, allocating the first slot exactly: a read mostly carries one sentence, and
 /// `with_capacity` is a plain allocation where the first `push` takes the growth path.
-fn push(out: &mut Vec<TimeSentence>, s: TimeSentence) {
+fn push(out: &mut Vec<Sentence>, s: Sentence) {
     if out.capacity() == 0 {
         *out = Vec::with_capacity(1);
     }
@@ -153,9 +171,9 @@ fn push(out: &mut Vec<TimeSentence>, s: TimeSentence) {
 }
 
 impl Decoder for NmeaDecoder {
-    type Frame = TimeSentence;
+    type Frame = Sentence;
 
-    fn feed(&mut self, bytes: &[u8]) -> Vec<TimeSentence> {
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Sentence> {
         let mut out = Vec::new();
         let mut rest = bytes;
         // Runs between the bytes that change the state (`$`, CR, LF) are handled whole: a

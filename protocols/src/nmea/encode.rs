@@ -1,6 +1,6 @@
 //! Encoder (simulator, tests).
 
-use super::frame::{checksum, SentenceKind, TimeSentence};
+use super::frame::{checksum, Gga, SentenceKind, TimeSentence};
 use crate::Error;
 
 /// Appends `s` as a sentence with `decimals` (0–6) digits of seconds and CR LF. RMC is written
@@ -61,6 +61,88 @@ pub fn encode(s: &TimeSentence, decimals: u8, out: &mut Vec<u8>) -> Result<(), E
             )
         }
     };
+    out.push(b'$');
+    out.extend_from_slice(body.as_bytes());
+    out.extend_from_slice(format!("*{:02X}\r\n", checksum(body.as_bytes())).as_bytes());
+    Ok(())
+}
+
+/// Appends `g` as a GGA sentence with CR LF: the time with two decimals of seconds (empty
+/// when `second_of_day` is None), the coordinates with `decimals` (0–9) digits of minutes
+/// (7 is 0.2 mm of latitude), HDOP and heights with one and empty fields where absent.
+pub fn encode_gga(g: &Gga, decimals: u8, out: &mut Vec<u8>) -> Result<(), Error> {
+    let p = &g.position;
+    if decimals > 9 {
+        return Err(Error::Unencodable {
+            field: "decimals",
+            reason: "at most 9".into(),
+        });
+    }
+    if !(p.lat_deg.abs() <= 90.0 && p.lon_deg.abs() <= 180.0) {
+        return Err(Error::Unencodable {
+            field: "position",
+            reason: format!("{}, {} outside ±90°, ±180°", p.lat_deg, p.lon_deg),
+        });
+    }
+    if p.quality > 9 {
+        return Err(Error::Unencodable {
+            field: "quality",
+            reason: "one digit".into(),
+        });
+    }
+    let time = match p.second_of_day {
+        None => String::new(),
+        Some(s) if (0.0..86401.0).contains(&s) => {
+            let cs = (s * 100.0).round() as u64;
+            let (whole, frac) = (cs / 100, cs % 100);
+            let (h, mi, sec) = if whole >= 86_400 {
+                (23, 59, whole - 86_340)
+            } else {
+                (whole / 3600, whole / 60 % 60, whole % 60)
+            };
+            format!("{h:02}{mi:02}{sec:02}.{frac:02}")
+        }
+        Some(s) => {
+            return Err(Error::Unencodable {
+                field: "second_of_day",
+                reason: format!("{s} outside [0, 86401)"),
+            })
+        }
+    };
+    // Degrees and minutes from the angle rounded to the written unit, so 59.9999… minutes
+    // never prints as 60.
+    let dm = |v: f64, width: usize| {
+        let unit = 10f64.powi(i32::from(decimals));
+        let total = (v.abs() * 60.0 * unit).round();
+        let per_deg = 60.0 * unit;
+        let deg = (total / per_deg).floor();
+        let min = (total - deg * per_deg) / unit;
+        let w = if decimals > 0 {
+            3 + usize::from(decimals)
+        } else {
+            2
+        };
+        format!(
+            "{:0width$}{:0w$.d$}",
+            deg as u64,
+            min,
+            d = usize::from(decimals)
+        )
+    };
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.1}")).unwrap_or_default();
+    let talker = String::from_utf8_lossy(&g.talker);
+    let body = format!(
+        "{talker}GGA,{time},{},{},{},{},{},{},{},{},M,{},M,,",
+        dm(p.lat_deg, 2),
+        if p.lat_deg < 0.0 { 'S' } else { 'N' },
+        dm(p.lon_deg, 3),
+        if p.lon_deg < 0.0 { 'W' } else { 'E' },
+        p.quality,
+        p.satellites.map(|n| format!("{n:02}")).unwrap_or_default(),
+        opt(p.hdop),
+        opt(p.altitude_m),
+        opt(p.geoid_separation_m),
+    );
     out.push(b'$');
     out.extend_from_slice(body.as_bytes());
     out.extend_from_slice(format!("*{:02X}\r\n", checksum(body.as_bytes())).as_bytes());

@@ -1,6 +1,6 @@
-//! A decoded time sentence and the field parsers.
+//! A decoded sentence (a time from ZDA or RMC, a position from GGA) and the field parsers.
 
-use crate::{Observation, TimeMark};
+use crate::{Observation, Position, TimeMark};
 
 /// Which sentence carried the time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,6 +28,58 @@ impl TimeSentence {
     /// The common observation.
     pub fn observation(&self) -> Option<Observation> {
         Some(Observation::Time(self.mark))
+    }
+}
+
+/// GGA: the receiver's position fix (`$--GGA,hhmmss.ss,llll.ll,a,yyyyy.yy,a,q,nn,h.h,a.a,M,
+/// g.g,M,age,station*hh`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gga {
+    /// Talker id (`GP`, `GN`, …).
+    pub talker: [u8; 2],
+    /// The position, quality, HDOP and heights as read.
+    pub position: Position,
+}
+
+impl Gga {
+    /// The common observation.
+    pub fn observation(&self) -> Option<Observation> {
+        Some(Observation::Position(self.position))
+    }
+}
+
+/// One decoded sentence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sentence {
+    /// A time from ZDA or RMC.
+    Time(TimeSentence),
+    /// A position from GGA.
+    Gga(Gga),
+}
+
+impl Sentence {
+    /// The common observation.
+    pub fn observation(&self) -> Option<Observation> {
+        match self {
+            Sentence::Time(t) => t.observation(),
+            Sentence::Gga(g) => g.observation(),
+        }
+    }
+
+    /// The time sentence, if this is one.
+    pub fn time(&self) -> Option<&TimeSentence> {
+        match self {
+            Sentence::Time(t) => Some(t),
+            Sentence::Gga(_) => None,
+        }
+    }
+
+    /// The GGA sentence, if this is one.
+    pub fn gga(&self) -> Option<&Gga> {
+        match self {
+            Sentence::Gga(g) => Some(g),
+            Sentence::Time(_) => None,
+        }
     }
 }
 
@@ -214,5 +266,108 @@ pub(crate) fn rmc(fields: &[&[u8]]) -> Result<TimeMark, Refusal> {
         day,
         second_of_day: sod,
         valid,
+    })
+}
+
+/// A decimal number as NMEA writes it (`-12.5`, `0.9`): optional sign, digits, optional
+/// fraction; `None` for an empty field. No exponents, no `inf`/`nan` (`str::parse` takes them).
+fn decimal(f: &[u8]) -> Result<Option<f64>, Refusal> {
+    if f.is_empty() {
+        return Ok(None);
+    }
+    let body = match f {
+        [b'-' | b'+', rest @ ..] => rest,
+        _ => f,
+    };
+    let ok = !body.is_empty()
+        && body.len() <= 24
+        && body.iter().filter(|&&b| b == b'.').count() <= 1
+        && body.iter().all(|&b| b.is_ascii_digit() || b == b'.')
+        && body.iter().any(u8::is_ascii_digit);
+    if !ok {
+        return Err(Refusal::Invalid);
+    }
+    let s = std::str::from_utf8(f).map_err(|_| Refusal::Invalid)?;
+    s.parse::<f64>().map(Some).map_err(|_| Refusal::Invalid)
+}
+
+/// `ddmm.mmm` (latitude, `degree_digits` 2) or `dddmm.mmm` (longitude, 3) and its hemisphere
+/// → degrees; minutes must be below 60.
+fn angle(f: &[u8], hemi: &[u8], degree_digits: usize, max: f64) -> Result<f64, Refusal> {
+    if f.is_empty() || hemi.is_empty() {
+        return Err(Refusal::NotAvailable);
+    }
+    let point = f.iter().position(|&b| b == b'.').unwrap_or(f.len());
+    if point != degree_digits + 2 {
+        return Err(Refusal::Invalid);
+    }
+    let deg = digits(&f[..degree_digits]).ok_or(Refusal::Invalid)?;
+    let min = decimal(&f[degree_digits..])?.ok_or(Refusal::Invalid)?;
+    if !(0.0..60.0).contains(&min) {
+        return Err(Refusal::Invalid);
+    }
+    let v = f64::from(deg) + min / 60.0;
+    if v > max {
+        return Err(Refusal::Invalid);
+    }
+    match (hemi, degree_digits) {
+        (b"N", 2) | (b"E", 3) => Ok(v),
+        (b"S", 2) | (b"W", 3) => Ok(-v),
+        _ => Err(Refusal::Invalid),
+    }
+}
+
+/// Reads GGA's fields (after the address). Quality 0 (no fix) and empty coordinates are
+/// `NotAvailable`: a receiver without a fix is no position.
+pub(crate) fn gga(fields: &[&[u8]]) -> Result<Position, Refusal> {
+    if fields.len() < 11 {
+        return Err(Refusal::Invalid);
+    }
+    let second_of_day = match time_of_day(fields[0]) {
+        Ok(s) => Some(s),
+        Err(Refusal::NotAvailable) => None,
+        Err(e) => return Err(e),
+    };
+    let quality = match fields[5] {
+        [d] if d.is_ascii_digit() => d - b'0',
+        [] => return Err(Refusal::NotAvailable),
+        _ => return Err(Refusal::Invalid),
+    };
+    let lat_deg = angle(fields[1], fields[2], 2, 90.0);
+    let lon_deg = angle(fields[3], fields[4], 3, 180.0);
+    if quality == 0 {
+        return Err(Refusal::NotAvailable);
+    }
+    let (lat_deg, lon_deg) = (lat_deg?, lon_deg?);
+    let satellites = match fields[6] {
+        [] => None,
+        f => Some(
+            digits(f)
+                .and_then(|n| u8::try_from(n).ok())
+                .ok_or(Refusal::Invalid)?,
+        ),
+    };
+    let hdop = decimal(fields[7])?;
+    if hdop.is_some_and(|h| h < 0.0) {
+        return Err(Refusal::Invalid);
+    }
+    let metres = |v: &[u8], unit: &[u8]| -> Result<Option<f64>, Refusal> {
+        match (decimal(v)?, unit) {
+            (None, _) => Ok(None),
+            (Some(x), b"M" | b"") => Ok(Some(x)),
+            _ => Err(Refusal::Invalid),
+        }
+    };
+    let altitude_m = metres(fields[8], fields[9])?;
+    let geoid_separation_m = metres(fields[10], fields.get(11).copied().unwrap_or(b""))?;
+    Ok(Position {
+        second_of_day,
+        lat_deg,
+        lon_deg,
+        quality,
+        satellites,
+        hdop,
+        altitude_m,
+        geoid_separation_m,
     })
 }

@@ -1,4 +1,5 @@
-//! NMEA 0183 time sentences: ZDA and RMC, checksum mandatory.
+//! NMEA 0183 time and position sentences: ZDA and RMC (a time), GGA (a geodetic position, the
+//! reference for a measured deflection of the vertical); checksum mandatory.
 //!
 //! Hand-written rather than the `nmea` crate: nmea 0.8 parses both sentences, but its time
 //! parser (`sentences/utils.rs` `parse_hms`) rejects seconds ≥ 60, so a receiver's leap second
@@ -7,12 +8,15 @@
 //!
 //! `$--ZDA,hhmmss.ss,dd,mm,yyyy,zh,zm*hh` and `$--RMC,hhmmss.ss,A,lat,N,lon,E,sog,cog,ddmmyy,
 //! magvar,E[,mode]*hh`; the checksum is the XOR of every character between `$` and `*`. RMC's
-//! two-digit year is read as 1980–2079 (GPS began in 1980).
+//! two-digit year is read as 1980–2079 (GPS began in 1980). `$--GGA,hhmmss.ss,ddmm.mm,N,
+//! dddmm.mm,E,q,nn,hdop,alt,M,sep,M,age,station*hh`: latitude, longitude, fix quality (0: no
+//! fix, counted `not_available`), satellites, HDOP, altitude above the geoid and the geoid's
+//! separation above the ellipsoid.
 
 mod decode;
 mod encode;
 mod frame;
 
 pub use decode::{NmeaDecoder, MAX_LINE};
-pub use encode::encode;
-pub use frame::{checksum, SentenceKind, TimeSentence};
+pub use encode::{encode, encode_gga};
+pub use frame::{checksum, Gga, Sentence, SentenceKind, TimeSentence};

@@ -193,6 +193,12 @@ impl Observe for crate::nmea::TimeSentence {
     }
 }
 
+impl Observe for crate::nmea::Sentence {
+    fn observation(&self) -> Option<Observation> {
+        crate::nmea::Sentence::observation(self)
+    }
+}
+
 impl<F: Observe> Stamped<F> {
     /// The inner observation, with the receive time filled in where the frame has none.
     pub fn observation(&self) -> Option<Observation> {
