@@ -91,6 +91,44 @@ pub struct Calibration {
     pub sigma_arcsec: [f64; 2],
 }
 
+/// The deflection of the vertical geodetic output used (`deflection_model`): the model's
+/// name (`config` for a configured ξ, η), ξ and η at the geodetic position and the model's own
+/// 1σ per component, arcsec.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DeflectionModel {
+    /// The model's name, or `config`.
+    pub model: String,
+    /// ξ, arcsec.
+    pub xi_arcsec: f64,
+    /// η, arcsec.
+    pub eta_arcsec: f64,
+    /// 1σ per component, arcsec.
+    pub sigma_arcsec: f64,
+}
+
+/// The deflection of the vertical measured against a geodetic reference (`deflection`):
+/// ξ = Φ − φ_ref, η = (Λ − λ_ref) cos φ_ref, arcsec, with their 1σ (the astronomical position's
+/// without `[errors] gravity_ug`, and the reference's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeasuredDeflection {
+    /// ξ, arcsec.
+    pub xi_arcsec: f64,
+    /// η, arcsec.
+    pub eta_arcsec: f64,
+    /// 1σ of ξ, arcsec.
+    pub sigma_xi_arcsec: f64,
+    /// 1σ of η, arcsec.
+    pub sigma_eta_arcsec: f64,
+    /// `gga` (a time source's GNSS position) or `site` (`[site] geodetic_lat_deg`, …).
+    pub reference: String,
+    /// The reference's geodetic latitude, degrees.
+    pub reference_lat: f64,
+    /// The reference's geodetic longitude, degrees.
+    pub reference_lon: f64,
+    /// The reference's 1σ per horizontal axis, m.
+    pub reference_sigma_m: f64,
+}
+
 /// A published fix (docs/interface.md fields first).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Fix {
@@ -124,6 +162,13 @@ pub struct Fix {
     /// Geodetic longitude, degrees (only with `[site]` deflection).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lon_geodetic: Option<f64>,
+    /// 1σ north of the geodetic position, m: `sigma_n_m` with the model's σ in place of
+    /// `[errors] gravity_ug`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geodetic_sigma_n_m: Option<f64>,
+    /// 1σ east of the geodetic position, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geodetic_sigma_e_m: Option<f64>,
     /// Inclinometer samples used.
     pub samples: usize,
     /// First tracker frame of the window, ISO-8601 UTC.
@@ -155,6 +200,12 @@ pub struct Fix {
     pub cov_level: [f64; 9],
     /// The `[calibration]` removed from this window's tilt (`tilt_deg` is after it), or null.
     pub calibration: Option<Calibration>,
+    /// The deflection geodetic output used (with `[site]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection_model: Option<DeflectionModel>,
+    /// The deflection measured against a geodetic reference (GGA or `[site]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deflection: Option<MeasuredDeflection>,
 }
 
 /// A window that was not published as a fix, and why.
@@ -243,6 +294,24 @@ pub struct Session {
     pub dof: usize,
     /// Probability of a χ² at least this large if the faces agree (null without dof).
     pub p_upper: Option<f64>,
+    /// Geodetic latitude, degrees (with `[site]`'s deflection).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lat_geodetic: Option<f64>,
+    /// Geodetic longitude, degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lon_geodetic: Option<f64>,
+    /// 1σ north of the geodetic position, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geodetic_sigma_n_m: Option<f64>,
+    /// 1σ east of the geodetic position, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geodetic_sigma_e_m: Option<f64>,
+    /// The deflection geodetic output used, at the session's geodetic position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deflection_model: Option<DeflectionModel>,
+    /// The deflection measured against its windows' mean geodetic reference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deflection: Option<MeasuredDeflection>,
 }
 
 /// One pipeline output.
@@ -393,6 +462,8 @@ mod tests {
             rejected: 3,
             lat_geodetic: None,
             lon_geodetic: None,
+            geodetic_sigma_n_m: None,
+            geodetic_sigma_e_m: None,
             samples: 1200,
             start: "2024-06-15T13:45:00.000000Z".into(),
             end: "2024-06-15T13:46:00.000000Z".into(),
@@ -430,6 +501,8 @@ mod tests {
             cov_white: [0.0; 9],
             cov_level: [0.0; 9],
             calibration: None,
+            deflection_model: None,
+            deflection: None,
         }
     }
 
@@ -455,7 +528,14 @@ mod tests {
         }
         assert_eq!(j["class"], "FIX");
         assert_eq!(j["cov"].as_array().map(Vec::len), Some(9));
-        assert!(j.get("lat_geodetic").is_none());
+        for k in [
+            "lat_geodetic",
+            "geodetic_sigma_n_m",
+            "deflection_model",
+            "deflection",
+        ] {
+            assert!(j.get(k).is_none(), "{k}");
+        }
     }
 
     #[test]

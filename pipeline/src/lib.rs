@@ -20,6 +20,8 @@
 //! - `window`, `solve`: a window's frames and samples, and its solve through fusion.
 //! - `eop`: the IERS files → the reducer, and what the table covers.
 //! - `fixout`: FIX / WINDOW objects (NDJSON, CSV, GeoJSON); `session`: faces adjusted together.
+//! - `gravity`: `[site]`'s gravity model (bundled EGM96 or GeographicLib's files), the
+//!   geodetic position it gives, and the geodetic references (GGA, `[site]`).
 //! - `timefmt`: ISO-8601 text of every time the crate writes, and its parse.
 //!
 //! ```text
@@ -60,6 +62,7 @@ pub mod decoders;
 pub mod eop;
 mod error;
 pub mod fixout;
+pub mod gravity;
 mod job;
 mod pipeline;
 pub mod recording;

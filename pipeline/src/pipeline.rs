@@ -41,6 +41,47 @@ pub struct Counters {
     pub discarded: u64,
 }
 
+/// The GGA positions received while the open window was open (`[site] gga_reference`).
+#[derive(Debug, Default)]
+struct GgaMean {
+    /// The first position of the window, the sum of the offsets from it (degrees, so the
+    /// antimeridian does not split a mean) and of the σ, and the count.
+    first: Option<[f64; 2]>,
+    sum: [f64; 3],
+    n: u32,
+    /// The last window's reference, for a window without a GGA of its own.
+    last: Option<crate::gravity::Reference>,
+}
+
+impl GgaMean {
+    fn add(&mut self, r: crate::gravity::Reference) {
+        let f = *self.first.get_or_insert([r.lat_deg, r.lon_deg]);
+        self.sum[0] += r.lat_deg - f[0];
+        self.sum[1] += crate::gravity::wrap180(r.lon_deg - f[1]);
+        self.sum[2] += r.sigma_m;
+        self.n += 1;
+    }
+
+    /// The reference of a window that closes now: the mean of its GGAs, each of whose σ it
+    /// keeps (a receiver's errors are correlated over minutes: averaging a window's fixes is
+    /// no √n gain), else the previous window's.
+    fn take(&mut self) -> Option<crate::gravity::Reference> {
+        if let (Some(f), true) = (self.first, self.n > 0) {
+            let n = f64::from(self.n);
+            self.last = Some(crate::gravity::Reference {
+                kind: "gga",
+                lat_deg: f[0] + self.sum[0] / n,
+                lon_deg: crate::gravity::wrap180(f[1] + self.sum[1] / n),
+                sigma_m: self.sum[2] / n,
+            });
+        }
+        self.first = None;
+        self.sum = [0.0; 3];
+        self.n = 0;
+        self.last
+    }
+}
+
 /// The pipeline state. See the module doc for the order of calls.
 #[derive(Debug)]
 pub struct Pipeline {
@@ -70,6 +111,8 @@ pub struct Pipeline {
     window_seq: u64,
     counters: Counters,
     finished: bool,
+    /// GGA positions for the open window's reference.
+    gga: GgaMean,
 }
 
 impl Pipeline {
@@ -109,6 +152,7 @@ impl Pipeline {
                 ..Counters::default()
             },
             finished: false,
+            gga: GgaMean::default(),
         }
     }
 
@@ -177,7 +221,19 @@ impl Pipeline {
             }
             _ => input,
         };
+        let gga = self
+            .ctx
+            .settings
+            .site
+            .as_ref()
+            .is_some_and(|s| s.gga_reference);
         match (role, input.0) {
+            (Role::Time, InputKind::Observation(Observation::Position(p))) if gga => {
+                match crate::gravity::gga_reference(&p) {
+                    Some(r) => self.gga.add(r),
+                    None => self.count_ignored(source),
+                }
+            }
             (Role::Time, InputKind::Observation(Observation::Time(mark))) => {
                 if self.clock.handle_mark(source, receive_us, &mark).is_err() {
                     self.count_untimed(source);
@@ -237,6 +293,7 @@ impl Pipeline {
         if !self.current.frames.is_empty() || !self.current.dropped.is_empty() {
             let mut w = std::mem::take(&mut self.current);
             w.partial = true;
+            w.reference = self.gga.take();
             self.pending
                 .push_back((w, Arc::clone(&self.current_reducer)));
         }
@@ -311,6 +368,7 @@ impl Pipeline {
         if !self.current.frames.is_empty() {
             let mut w = std::mem::take(&mut self.current);
             w.partial = true;
+            w.reference = self.gga.take();
             self.pending
                 .push_back((w, Arc::clone(&self.current_reducer)));
         }
@@ -366,7 +424,8 @@ impl Pipeline {
     }
 
     fn close(&mut self) {
-        let w = std::mem::take(&mut self.current);
+        let mut w = std::mem::take(&mut self.current);
+        w.reference = self.gga.take();
         self.pending
             .push_back((w, Arc::clone(&self.current_reducer)));
         self.turn_ref = None;

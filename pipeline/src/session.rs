@@ -12,7 +12,9 @@
 //!   `face_tolerance_deg` (10°) of its own; otherwise it opens a new face.
 //! - **New station.** A window farther from the current session than `new_station_sigma` (5)
 //!   σ — the Mahalanobis distance with the session's and the window's full covariances added —
-//!   starts a new session: the rig has been moved. A reset does the same on request.
+//!   starts a new session: the rig has been moved. So does a window whose GGA reference lies
+//!   more than [`GGA_JUMP_M`] (or 5σ of the two references) from the previous window's. A
+//!   reset does the same on request.
 //! - **Calibration.** Windows are taken back to the raw tilt (the calibration they applied
 //!   added back, exactly) and the adjustment starts from the configured calibration, so the
 //!   bias it finds is the total, ready to copy into `[calibration]`.
@@ -29,7 +31,15 @@ use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::config;
-use crate::fixout::{Calibration, Fix, Session as SessionObject, SessionFace};
+use crate::fixout::{Calibration, Fix, MeasuredDeflection, Session as SessionObject, SessionFace};
+use crate::gravity::Reference;
+
+/// A window's GGA reference this far (m) from the previous window's, or 5σ of the two
+/// references together if that is more, is a new station. An autonomous receiver at HDOP 1
+/// wanders ~3.5 m per axis (HDOP × UERE / √2, [`crate::gravity::gga_uere_m`]): 25 m is
+/// beyond its noise and far below what the astronomical position alone can tell (its σ is
+/// tens of metres per window and the Mahalanobis test needs 5 of them).
+pub const GGA_JUMP_M: f64 = 25.0;
 
 /// Windows a face keeps: two hours of 30 s windows. Their white-noise part of the session
 /// σ is then σ_window/√240 (29 m → 1.9 m for the Table 1 tracker and inclinometer), far
@@ -69,6 +79,9 @@ pub struct WindowRecord {
     /// The calibration the window applied.
     #[serde(default)]
     pub calibration: Option<Calibration>,
+    /// The deflection it measured against a geodetic reference (with the reference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deflection: Option<MeasuredDeflection>,
 }
 
 impl WindowRecord {
@@ -88,6 +101,7 @@ impl WindowRecord {
             tilt_deg: f.tilt_deg,
             frames: f.frames,
             calibration: f.calibration,
+            deflection: f.deflection.clone(),
         }
     }
 
@@ -147,6 +161,10 @@ pub struct SessionSettings {
     pub calibration: Option<config::Calibration>,
     /// Windows a face keeps ([`MAX_WINDOWS_PER_FACE`]).
     pub max_windows_per_face: usize,
+    /// `[site]`: the deflection for the session's geodetic position.
+    pub site: Option<config::Site>,
+    /// `[errors] gravity_ug`: its part of the session's σ, which the model's σ replaces.
+    pub gravity_ug: f64,
 }
 
 impl SessionSettings {
@@ -163,6 +181,8 @@ impl SessionSettings {
             mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
             calibration: c.calibration,
             max_windows_per_face: MAX_WINDOWS_PER_FACE,
+            site: c.site.clone(),
+            gravity_ug: c.errors.gravity_ug,
         }
     }
 }
@@ -340,10 +360,59 @@ impl SessionState {
         }
     }
 
+    /// Whether `w`'s GGA reference lies farther than [`GGA_JUMP_M`] (or 5σ of the two) from
+    /// the last GGA reference of the session: the receiver, and with it the rig, moved.
+    fn reference_jumped(&self, w: &WindowRecord) -> bool {
+        let Some(a) = w.deflection.as_ref().filter(|d| d.reference == "gga") else {
+            return false;
+        };
+        let Some(b) = self
+            .windows
+            .iter()
+            .rev()
+            .find_map(|(p, _)| p.deflection.as_ref().filter(|d| d.reference == "gga"))
+        else {
+            return false;
+        };
+        let dn = (a.reference_lat - b.reference_lat).to_radians();
+        let de = wrap_pi((a.reference_lon - b.reference_lon).to_radians())
+            * b.reference_lat.to_radians().cos();
+        let d = EARTH_RADIUS_M * dn.hypot(de);
+        d > GGA_JUMP_M.max(5.0 * a.reference_sigma_m.hypot(b.reference_sigma_m))
+    }
+
+    /// The mean geodetic reference of the session's windows, if they have one (its kind the
+    /// latest window's; its σ their mean: a reference's errors are not independent from one
+    /// window to the next).
+    fn reference(&self) -> Option<Reference> {
+        let refs: Vec<&MeasuredDeflection> = self
+            .windows
+            .iter()
+            .filter_map(|(w, _)| w.deflection.as_ref())
+            .collect();
+        let last = refs.last()?;
+        let n = refs.len() as f64;
+        let (lat0, lon0) = (refs[0].reference_lat, refs[0].reference_lon);
+        let mean =
+            |f: &dyn Fn(&MeasuredDeflection) -> f64| refs.iter().map(|d| f(d)).sum::<f64>() / n;
+        Some(Reference {
+            kind: if last.reference == "gga" {
+                "gga"
+            } else {
+                "site"
+            },
+            lat_deg: lat0 + mean(&|d| d.reference_lat - lat0),
+            lon_deg: crate::gravity::wrap180(
+                lon0 + mean(&|d| crate::gravity::wrap180(d.reference_lon - lon0)),
+            ),
+            sigma_m: mean(&|d| d.reference_sigma_m),
+        })
+    }
+
     /// Adds a window and returns the new SESSION object (`None` only when not even the
     /// weighted mean can be formed: a singular covariance, which a FIX never has).
     pub fn handle_fix(&mut self, w: WindowRecord) -> Option<SessionObject> {
-        if self.moved(&w) {
+        if self.moved(&w) || self.reference_jumped(&w) {
             self.reset();
         }
         let face = self.face_for(w.azimuth);
@@ -466,6 +535,17 @@ impl SessionState {
             (Some(s), Some(e)) => crate::timefmt::iso_posix_micros(s + (e - s) / 2, false),
             _ => start.clone(),
         };
+        let astro = [a.lat.to_degrees(), a.lon.to_degrees()];
+        let var = [a.cov[(0, 0)], a.cov[(1, 1)]];
+        // Every window's gravity part is (R σg)² on each axis (see `crate::job::geodetic`),
+        // and no number of windows or faces averages it: the session carries it whole.
+        let g = (EARTH_RADIUS_M * self.settings.gravity_ug * 1e-6).powi(2);
+        let geo = self.settings.site.as_ref().and_then(|site| {
+            crate::job::geodetic(site, self.settings.gravity_ug, astro, var, [g, g], None)
+        });
+        let deflection = self
+            .reference()
+            .map(|r| crate::job::measured(&r, astro, var, [g, g]));
         SessionObject {
             class: "SESSION".into(),
             seq: self.seq,
@@ -491,6 +571,12 @@ impl SessionState {
             chi2: a.chi2,
             dof: a.dof,
             p_upper: a.consistency.map(|c| c.p_upper),
+            lat_geodetic: geo.as_ref().map(|g| g.lat),
+            lon_geodetic: geo.as_ref().map(|g| g.lon),
+            geodetic_sigma_n_m: geo.as_ref().map(|g| g.sigma_m[0]),
+            geodetic_sigma_e_m: geo.as_ref().map(|g| g.sigma_m[1]),
+            deflection_model: geo.map(|g| g.model),
+            deflection,
         }
     }
 }
@@ -540,6 +626,7 @@ mod tests {
             tilt_deg: [read.roll.to_degrees(), read.pitch.to_degrees()],
             frames: 300,
             calibration: None,
+            deflection: None,
         }
     }
 
@@ -549,6 +636,8 @@ mod tests {
             mount: Mount::zenith(),
             calibration: None,
             max_windows_per_face: MAX_WINDOWS_PER_FACE,
+            site: None,
+            gravity_ug: 50.0,
         }
     }
 

@@ -115,7 +115,7 @@ impl Settings {
             window: c.window,
             errors: c.errors,
             mount_deg: [m.roll_deg, m.pitch_deg, m.yaw_deg],
-            site: c.site,
+            site: c.site.clone(),
             clock: c.clock,
             refraction: c.refraction.model,
             sources: c.sources.iter().map(SourceSpec::from_config).collect(),

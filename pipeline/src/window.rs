@@ -62,6 +62,9 @@ pub struct Closed {
     pub dropped: Vec<Dropped>,
     /// Closed at the end of the recording, shorter than configured.
     pub partial: bool,
+    /// The geodetic reference of the window: the mean of the GGA positions received while
+    /// it was open (`[site] gga_reference`), else the last one before it.
+    pub reference: Option<crate::gravity::Reference>,
 }
 
 impl Closed {

@@ -34,9 +34,7 @@ pub mod stamped;
 pub mod stats;
 
 pub use error::Error;
-pub use observation::{
-    Attitude, DeviceTime, Observation, Position, Tilt, TimeMark, TimeScale,
-};
+pub use observation::{Attitude, DeviceTime, Observation, Position, Tilt, TimeMark, TimeScale};
 pub use stats::DecodeStats;
 
 /// A decoder of a byte stream (serial port, raw capture).

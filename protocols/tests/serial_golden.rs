@@ -187,14 +187,22 @@ fn jewell_worked_frame() {
 fn nmea_one(line: &str) -> (Vec<nmea::TimeSentence>, protocols::DecodeStats) {
     let mut d = nmea::NmeaDecoder::new();
     let out = d.feed(format!("{line}\r\n").as_bytes());
-    let times = out.iter().filter_map(nmea::Sentence::time).copied().collect();
+    let times = out
+        .iter()
+        .filter_map(nmea::Sentence::time)
+        .copied()
+        .collect();
     (times, d.stats().clone())
 }
 
 fn gga_one(line: &str) -> (Vec<nmea::Gga>, protocols::DecodeStats) {
     let mut d = nmea::NmeaDecoder::new();
     let out = d.feed(format!("{line}\r\n").as_bytes());
-    let ggas = out.iter().filter_map(nmea::Sentence::gga).copied().collect();
+    let ggas = out
+        .iter()
+        .filter_map(nmea::Sentence::gga)
+        .copied()
+        .collect();
     (ggas, d.stats().clone())
 }
 
@@ -208,7 +216,10 @@ fn nmea_gga_vector() {
     assert!((p.lat_deg - (48.0 + 7.038 / 60.0)).abs() < 1e-12);
     assert!((p.lon_deg - (11.0 + 31.0 / 60.0)).abs() < 1e-12);
     assert_eq!((p.quality, p.satellites, p.hdop), (1, Some(8), Some(0.9)));
-    assert_eq!((p.altitude_m, p.geoid_separation_m), (Some(545.4), Some(46.9)));
+    assert_eq!(
+        (p.altitude_m, p.geoid_separation_m),
+        (Some(545.4), Some(46.9))
+    );
     assert_eq!(p.second_of_day, Some(45319.0));
     assert_eq!(g[0].talker, *b"GP");
     // Southern and western hemispheres; an encoded GGA reads back.
@@ -240,7 +251,11 @@ fn nmea_gga_capture() {
     assert!((p.lon_deg + (151.0 + 12.918 / 60.0)).abs() < 1e-12);
     assert_eq!(p.second_of_day, Some(72900.0));
     let st = d.stats();
-    assert_eq!((st.frames, st.not_available, st.invalid), (4, 2, 0), "{st:?}");
+    assert_eq!(
+        (st.frames, st.not_available, st.invalid),
+        (4, 2, 0),
+        "{st:?}"
+    );
 }
 
 #[test]
@@ -357,7 +372,10 @@ fn nmea_real_receiver_sentences_are_ignored_not_errors() {
         assert!((p.lat_deg - (59.0 + 57.0062 / 60.0)).abs() < 1e-12);
         assert!((p.lon_deg - (11.0 + 0.6429 / 60.0)).abs() < 1e-12);
         assert_eq!((p.quality, p.hdop), (2, Some(1.3)));
-        assert_eq!((p.altitude_m, p.geoid_separation_m), (Some(168.9), Some(39.5)));
+        assert_eq!(
+            (p.altitude_m, p.geoid_separation_m),
+            (Some(168.9), Some(39.5))
+        );
     }
     let out: Vec<_> = out.iter().filter_map(nmea::Sentence::time).collect();
     let got: Vec<_> = out

@@ -180,7 +180,10 @@ pub fn serial_schedule(bytes: &[u8], pace: SerialPace) -> Vec<(i64, Vec<u8>)> {
                 let t: Option<i64> = match p {
                     FrameTimes::Sagitta => sag.feed(b).last().map(|s| s.time_us as i64),
                     FrameTimes::Native => nat.feed(b).last().map(|s| s.time.micros),
-                    FrameTimes::Nmea => nm.feed(b).last().and_then(|s| mark_us(&s.mark)),
+                    FrameTimes::Nmea => nm
+                        .feed(b)
+                        .last()
+                        .and_then(|s| s.time().and_then(|t| mark_us(&t.mark))),
                 };
                 if let Some(t) = t {
                     // A frame whose time goes back is sent with the previous one.

@@ -39,7 +39,7 @@ pub use publish::{
 };
 pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
-    WindowLength, WARN_DAYS_DEFAULT,
+    WindowLength, GEODETIC_SIGMA_M_DEFAULT, WARN_DAYS_DEFAULT,
 };
 pub use session::{Calibration, Session};
 pub use source::{
@@ -165,7 +165,7 @@ impl Config {
         };
         let site = match top.opt::<Table>("site")? {
             None => None,
-            Some(t) => Some(rig::parse_site(file, t)?),
+            Some(t) => Some(rig::parse_site(file, t, dir)?),
         };
         let clock = match top.opt::<Table>("clock")? {
             None => ClockConfig::default(),

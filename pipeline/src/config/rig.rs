@@ -7,6 +7,7 @@ use serde::Deserialize;
 use toml::Table;
 
 use super::reader::Reader;
+use crate::gravity::{Deflections, Reference, SharedDeflections};
 use crate::ConfigError;
 
 /// `[eop]`: Earth orientation data.
@@ -141,13 +142,63 @@ impl Default for Errors {
     }
 }
 
-/// `[site]`: deflection of the vertical, for geodetic output.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// `[site]`: the deflection of the vertical for geodetic output (a gravity model or a
+/// configured ξ, η) and a geodetic reference for a measured deflection.
+#[derive(Debug, Clone)]
 pub struct Site {
-    /// ξ, north-south component, arcsec.
+    /// ξ, north-south component, arcsec (a configured deflection).
     pub deflection_xi_arcsec: f64,
     /// η, east-west component, arcsec.
     pub deflection_eta_arcsec: f64,
+    /// `gravity_model` as written, when given.
+    pub gravity_model: Option<String>,
+    /// The deflection geodetic output uses: the model, or the configured ξ, η (also when
+    /// `[site]` names neither a model nor a reference, as before models existed); None when
+    /// `[site]` has only a reference.
+    pub deflections: Option<SharedDeflections>,
+    /// `height_m`: ellipsoidal height where the model is evaluated, m.
+    pub height_m: f64,
+    /// `model_sigma_arcsec`: overrides the model's own 1σ per component.
+    pub model_sigma_arcsec: Option<f64>,
+    /// `geodetic_lat_deg`, `geodetic_lon_deg`, `geodetic_sigma_m`: a known geodetic position.
+    pub reference: Option<Reference>,
+    /// `gga_reference`: a time source's GGA positions are the geodetic reference.
+    pub gga_reference: bool,
+}
+
+/// Default of `[site] geodetic_sigma_m`: a coordinate from a GNSS survey or a published
+/// control point, per axis.
+pub const GEODETIC_SIGMA_M_DEFAULT: f64 = 1.0;
+
+impl Site {
+    /// The deflection's own 1σ per component, arcsec: `model_sigma_arcsec`, else the model's
+    /// by its degree ([`crate::gravity::default_sigma_arcsec`]); a configured deflection is
+    /// known no better than `[errors] gravity_ug` says unless `model_sigma_arcsec` is given.
+    pub fn model_sigma_arcsec(&self, gravity_ug: f64) -> f64 {
+        if let Some(s) = self.model_sigma_arcsec {
+            return s;
+        }
+        match self.deflections.as_ref().and_then(|d| d.max_degree()) {
+            Some(n) => crate::gravity::default_sigma_arcsec(n),
+            // g·(δg/g): µg of horizontal gravity are µrad of the plumb line.
+            None => gravity_ug * 1e-6 / fusion::units::ARCSEC,
+        }
+    }
+}
+
+impl PartialEq for Site {
+    // The model by name (its coefficients are the files it was read from).
+    fn eq(&self, o: &Self) -> bool {
+        self.deflection_xi_arcsec == o.deflection_xi_arcsec
+            && self.deflection_eta_arcsec == o.deflection_eta_arcsec
+            && self.gravity_model == o.gravity_model
+            && self.deflections.as_ref().map(|d| d.name().to_string())
+                == o.deflections.as_ref().map(|d| d.name().to_string())
+            && self.height_m == o.height_m
+            && self.model_sigma_arcsec == o.model_sigma_arcsec
+            && self.reference == o.reference
+            && self.gga_reference == o.gga_reference
+    }
 }
 
 /// `[clock]`: the clock model.
@@ -299,14 +350,84 @@ pub(super) fn parse_errors(file: &str, t: Table) -> Result<Errors, ConfigError> 
     Ok(v)
 }
 
-pub(super) fn parse_site(file: &str, t: Table) -> Result<Site, ConfigError> {
+pub(super) fn parse_site(file: &str, t: Table, dir: &Path) -> Result<Site, ConfigError> {
     let mut r = Reader::new(file, "site", t);
-    let v = Site {
-        deflection_xi_arcsec: r.f64_in("deflection_xi_arcsec", 0.0, -3600.0, 3600.0)?,
-        deflection_eta_arcsec: r.f64_in("deflection_eta_arcsec", 0.0, -3600.0, 3600.0)?,
+    let configured = r.table.contains_key("deflection_xi_arcsec")
+        || r.table.contains_key("deflection_eta_arcsec");
+    let xi = r.f64_in("deflection_xi_arcsec", 0.0, -3600.0, 3600.0)?;
+    let eta = r.f64_in("deflection_eta_arcsec", 0.0, -3600.0, 3600.0)?;
+    let gravity_model: Option<String> = r.opt("gravity_model")?;
+    let height_m = r.f64_in("height_m", 0.0, -11_000.0, 100_000.0)?;
+    let model_sigma_arcsec = match r.opt::<f64>("model_sigma_arcsec")? {
+        Some(v) => Some(r.check_range("model_sigma_arcsec", v, 0.0, 3600.0)?),
+        None => None,
+    };
+    let lat: Option<f64> = r.opt("geodetic_lat_deg")?;
+    let lon: Option<f64> = r.opt("geodetic_lon_deg")?;
+    let sigma: Option<f64> = r.opt("geodetic_sigma_m")?;
+    let reference = match (lat, lon) {
+        (Some(lat), Some(lon)) => Some(Reference {
+            kind: "site",
+            lat_deg: r.check_range("geodetic_lat_deg", lat, -90.0, 90.0)?,
+            lon_deg: r.check_range("geodetic_lon_deg", lon, -360.0, 360.0)?,
+            sigma_m: r.check_range(
+                "geodetic_sigma_m",
+                sigma.unwrap_or(GEODETIC_SIGMA_M_DEFAULT),
+                0.0,
+                1e6,
+            )?,
+        }),
+        (None, None) if sigma.is_some() => {
+            return Err(r.err(
+                "geodetic_sigma_m",
+                "only meaningful with geodetic_lat_deg and geodetic_lon_deg",
+            ))
+        }
+        (None, None) => None,
+        (Some(_), None) => return Err(r.err("geodetic_lon_deg", "missing: give both or neither")),
+        (None, Some(_)) => return Err(r.err("geodetic_lat_deg", "missing: give both or neither")),
+    };
+    let gga_reference: bool = r.or("gga_reference", false)?;
+    if gravity_model.is_some() && configured {
+        return Err(r.err(
+            "gravity_model",
+            "give either a gravity model or deflection_xi_arcsec/deflection_eta_arcsec, not both",
+        ));
+    }
+    if gravity_model.is_none() && r.table.contains_key("height_m") {
+        return Err(r.err("height_m", "only meaningful with gravity_model"));
+    }
+    let deflections = match &gravity_model {
+        Some(name) => {
+            let dirs = crate::gravity::search_dirs(
+                std::env::var_os("GEOGRAPHICLIB_GRAVITY_PATH"),
+                std::env::var_os("GEOGRAPHICLIB_DATA"),
+            );
+            let model = crate::gravity::load(name, dir, &dirs)
+                .map_err(|reason| r.err("gravity_model", reason))?;
+            Some(Deflections::model(model, height_m))
+        }
+        // A [site] with neither a model nor a reference is the configured deflection (0, 0
+        // by default), as it always was.
+        None if configured || (reference.is_none() && !gga_reference) => {
+            Some(Deflections::Configured {
+                xi_arcsec: xi,
+                eta_arcsec: eta,
+            })
+        }
+        None => None,
     };
     r.finish()?;
-    Ok(v)
+    Ok(Site {
+        deflection_xi_arcsec: xi,
+        deflection_eta_arcsec: eta,
+        gravity_model,
+        deflections: deflections.map(std::sync::Arc::new),
+        height_m,
+        model_sigma_arcsec,
+        reference,
+        gga_reference,
+    })
 }
 
 pub(super) fn parse_clock(file: &str, t: Table) -> Result<ClockConfig, ConfigError> {
