@@ -51,6 +51,33 @@ pub fn default_sigma_arcsec(max_degree: usize) -> f64 {
     (SIGMA_AT_360 * (360.0 / n).powf(p)).clamp(1.0, 10.0)
 }
 
+/// The geodetic 1σ (north, east, m) of a position whose astronomical σ is `all` and whose
+/// `[errors] gravity_ug` part of it is `gravity` (a budget's `all` and `gravity` rows): σg's
+/// part replaced by a model's `model_sigma_arcsec` per component. What a model buys against
+/// σg, for `starfix budget`.
+pub fn geodetic_sigma_m(all: [f64; 2], gravity: [f64; 2], model_sigma_arcsec: f64) -> [f64; 2] {
+    let m = fusion::covariance::EARTH_RADIUS_M * model_sigma_arcsec * fusion::units::ARCSEC;
+    [0, 1].map(|i| {
+        (all[i] * all[i] - gravity[i] * gravity[i] + m * m)
+            .max(0.0)
+            .sqrt()
+    })
+}
+
+/// [`geodetic_sigma_m`] of a budget's rows (its `all` and `gravity` rows), if it has both.
+pub fn geodetic_budget(rows: &[fusion::budget::Row], model_sigma_arcsec: f64) -> Option<[f64; 2]> {
+    let pick = |name: &str| {
+        rows.iter()
+            .find(|r| r.name() == name)
+            .map(|r| [r.sigma_n_m, r.sigma_e_m])
+    };
+    Some(geodetic_sigma_m(
+        pick("all")?,
+        pick("gravity")?,
+        model_sigma_arcsec,
+    ))
+}
+
 /// The directories a model name is looked up in, in order, given the two environment
 /// variables GeographicLib reads.
 pub fn search_dirs(gravity_path: Option<OsString>, data: Option<OsString>) -> Vec<PathBuf> {
@@ -326,6 +353,49 @@ mod tests {
         assert_eq!(default_sigma_arcsec(2), 10.0);
         assert_eq!(default_sigma_arcsec(100_000), 1.0);
         assert!(default_sigma_arcsec(180) > 4.0);
+    }
+
+    #[test]
+    fn budget_with_egm96_against_sigma_g() {
+        // σg = 50 µg alone: 319 m, and EGM96's 4″ instead: 124 m.
+        let spec = fusion::covariance::ErrorSpec {
+            tracker_cross_arcsec: 0.0,
+            tracker_roll_arcsec: 0.0,
+            accel_ug: 0.0,
+            alignment_deg: 0.0,
+            gravity_ug: 50.0,
+            clock_s: 0.0,
+        };
+        let rig = fusion::covariance::Rig::at(
+            &fusion::solver::Solution {
+                lat: 35f64.to_radians(),
+                lon: 50f64.to_radians(),
+                azimuth: 0.3,
+            },
+            fusion::tilt::Tilt::from_degrees(0.5, -0.2),
+            fusion::solver::Mount::zenith(),
+        );
+        let rows = fusion::budget::analytic(
+            &rig,
+            &spec,
+            fusion::covariance::Averaging {
+                frames: 1,
+                samples: 1,
+            },
+        )
+        .expect("budget");
+        let g = geodetic_budget(&rows, default_sigma_arcsec(360)).expect("rows");
+        let astro = rows
+            .iter()
+            .find(|r| r.name() == "all")
+            .expect("all")
+            .sigma_n_m;
+        assert!((astro - 319.0).abs() < 1.0, "{astro}");
+        assert!(g[0] > 15.0 && g[0] < 0.8 * astro, "{g:?}");
+        assert!(
+            (g[0] - 123.7).abs() < 0.5 && (g[1] - 123.7).abs() < 0.5,
+            "{g:?}"
+        );
     }
 
     #[test]
