@@ -725,6 +725,47 @@ mod tests {
         assert!(WindowRecord::from_json(&serde_json::json!({"class":"FIX","seq":1})).is_none());
     }
 
+    fn with_gga(mut r: WindowRecord, lat: f64, lon: f64, sigma_m: f64) -> WindowRecord {
+        r.deflection = Some(MeasuredDeflection {
+            xi_arcsec: 0.0,
+            eta_arcsec: 0.0,
+            sigma_xi_arcsec: 1.0,
+            sigma_eta_arcsec: 1.0,
+            reference: "gga".into(),
+            reference_lat: lat,
+            reference_lon: lon,
+            reference_sigma_m: sigma_m,
+        });
+        r
+    }
+
+    #[test]
+    fn a_gga_reference_that_jumps_starts_a_new_station() {
+        let mut s = SessionState::new(settings());
+        s.handle_fix(with_gga(record(1, 30.0, [0.0; 2]), 35.0, 50.0, 0.5));
+        // 10 m north: the receiver's noise, the same station.
+        let same = s
+            .handle_fix(with_gga(record(2, 30.0, [0.0; 2]), 35.00009, 50.0, 0.5))
+            .expect("session");
+        assert_eq!((same.station, same.windows), (1, 2));
+        let d = same.deflection.expect("deflection");
+        assert_eq!(d.reference, "gga");
+        assert!((d.reference_lat - 35.000045).abs() < 1e-9, "{d:?}");
+        // 40 m east (beyond 25 m and 5σ): moved, though the astronomical position cannot
+        // tell (its σ is 1.1 km here).
+        let moved = s
+            .handle_fix(with_gga(record(3, 30.0, [0.0; 2]), 35.00009, 50.00044, 0.5))
+            .expect("session");
+        assert_eq!((moved.station, moved.windows), (2, 1));
+        // With a poor receiver (σ 10 m each) 40 m is within 5σ: not a move.
+        let mut s = SessionState::new(settings());
+        s.handle_fix(with_gga(record(1, 30.0, [0.0; 2]), 35.0, 50.0, 10.0));
+        let same = s
+            .handle_fix(with_gga(record(2, 30.0, [0.0; 2]), 35.0, 50.00044, 10.0))
+            .expect("session");
+        assert_eq!(same.station, 1);
+    }
+
     #[test]
     fn state_text_restores_the_same_session() {
         let mut s = SessionState::new(settings());

@@ -354,6 +354,7 @@ pub(super) fn parse_site(file: &str, t: Table, dir: &Path) -> Result<Site, Confi
     let mut r = Reader::new(file, "site", t);
     let configured = r.table.contains_key("deflection_xi_arcsec")
         || r.table.contains_key("deflection_eta_arcsec");
+    let height_given = r.table.contains_key("height_m");
     let xi = r.f64_in("deflection_xi_arcsec", 0.0, -3600.0, 3600.0)?;
     let eta = r.f64_in("deflection_eta_arcsec", 0.0, -3600.0, 3600.0)?;
     let gravity_model: Option<String> = r.opt("gravity_model")?;
@@ -394,7 +395,7 @@ pub(super) fn parse_site(file: &str, t: Table, dir: &Path) -> Result<Site, Confi
             "give either a gravity model or deflection_xi_arcsec/deflection_eta_arcsec, not both",
         ));
     }
-    if gravity_model.is_none() && r.table.contains_key("height_m") {
+    if gravity_model.is_none() && height_given {
         return Err(r.err("height_m", "only meaningful with gravity_model"));
     }
     let deflections = match &gravity_model {

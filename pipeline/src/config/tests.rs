@@ -327,3 +327,69 @@ fn replay_takes_a_list_or_a_glob_sorted_by_name() {
     assert_eq!(e.key, "source[0].replay");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn site_keys_models_and_references() {
+    let site = |body: &str| parse(&format!("[site]\n{body}\n")).map(|c| c.site.expect("site"));
+    // Legacy: an empty [site] is the configured deflection 0, 0.
+    let s = site("").expect("empty");
+    assert_eq!(s.deflections.as_ref().map(|d| d.name()), Some("config"));
+    assert!(s.reference.is_none() && !s.gga_reference);
+    // A reference alone: no deflection for geodetic output, the default σ.
+    let s = site("geodetic_lat_deg = 48.2\ngeodetic_lon_deg = 16.4").expect("reference");
+    assert!(s.deflections.is_none());
+    let r = s.reference.expect("reference");
+    assert_eq!(
+        (r.kind, r.lat_deg, r.sigma_m),
+        ("site", 48.2, GEODETIC_SIGMA_M_DEFAULT)
+    );
+    assert!(site("gga_reference = true")
+        .expect("gga")
+        .deflections
+        .is_none());
+    // The bundled model, its σ by degree, an override.
+    let s = site("gravity_model = \"egm96\"\nheight_m = 500.0").expect("egm96");
+    assert_eq!(
+        s.deflections.as_ref().and_then(|d| d.max_degree()),
+        Some(360)
+    );
+    assert_eq!(s.model_sigma_arcsec(50.0), 4.0);
+    let s = site("gravity_model = \"egm96\"\nmodel_sigma_arcsec = 2.5").expect("egm96");
+    assert_eq!(s.model_sigma_arcsec(50.0), 2.5);
+    // A configured deflection is known as well as σg says.
+    let s = site("deflection_xi_arcsec = 1.0").expect("config");
+    assert!((s.model_sigma_arcsec(50.0) - 10.313_240_312_354_818).abs() < 1e-9);
+    for (body, key) in [
+        (
+            "gravity_model = \"egm96\"\ndeflection_xi_arcsec = 1.0",
+            "site.gravity_model",
+        ),
+        ("height_m = 10.0", "site.height_m"),
+        ("geodetic_lat_deg = 48.2", "site.geodetic_lon_deg"),
+        ("geodetic_sigma_m = 1.0", "site.geodetic_sigma_m"),
+        (
+            "geodetic_lat_deg = 91.0\ngeodetic_lon_deg = 0.0",
+            "site.geodetic_lat_deg",
+        ),
+        (
+            "gravity_model = \"egm96\"\nmodel_sigma_arcsec = -1.0",
+            "site.model_sigma_arcsec",
+        ),
+        ("gravity_model = \"no such model\"", "site.gravity_model"),
+        (
+            "gravity_model = \"missing/model.egm\"",
+            "site.gravity_model",
+        ),
+        ("gga_reference = 1", "site.gga_reference"),
+    ] {
+        let e = site(body).expect_err(body);
+        assert_eq!(e.key, key, "{body}: {e}");
+    }
+    // A name not found names every directory searched; a path names the file.
+    let e = site("gravity_model = \"egm2008-nowhere\"").expect_err("missing");
+    for d in crate::gravity::SYSTEM_DIRS {
+        assert!(e.reason.contains(d), "{e}");
+    }
+    let e = site("gravity_model = \"missing/model.egm\"").expect_err("missing");
+    assert!(e.reason.contains("/rigs/missing/model.egm"), "{e}");
+}
