@@ -135,8 +135,9 @@ fn time_logs() {
 #[test]
 fn real_receiver_nmea_counts_other_sentences_as_ignored() {
     // Three epochs of a Furuno GT-88 from gpsd's regression logs
-    // (protocols/src/nmea/testdata/furuno-gt88.md): one $GNRMC and one $GPZDA per second
-    // among 18 or so other well-formed sentences ($GNGGA, $GNGNS, $GLGSV, $PERD…).
+    // (protocols/src/nmea/testdata/furuno-gt88.md): one $GNRMC, one $GPZDA and one $GNGGA
+    // (a position, printed as OTHER) per second among 17 or so other well-formed sentences
+    // ($GNGNS, $GLGSV, $PERD…).
     let file = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../protocols/src/nmea/testdata/furuno-gt88.nmea");
     let sentences = std::fs::read_to_string(&file)
@@ -146,8 +147,12 @@ fn real_receiver_nmea_counts_other_sentences_as_ignored() {
         .count() as u64;
     let r = decode("nmea", &file, &[]);
     assert_eq!(r.code, 0, "{}", r.stderr);
-    let times: Vec<&str> = r.lines[..r.lines.len() - 1]
+    let frames = &r.lines[..r.lines.len() - 1];
+    let positions = frames.iter().filter(|l| l["class"] == "OTHER").count() as u64;
+    assert_eq!(positions, 3);
+    let times: Vec<&str> = frames
         .iter()
+        .filter(|l| l["class"] != "OTHER")
         .map(|l| {
             assert_eq!(l["class"], "TIME");
             assert_eq!(l["valid"], true);
@@ -160,9 +165,13 @@ fn real_receiver_nmea_counts_other_sentences_as_ignored() {
         .collect();
     assert_eq!(times, want);
     let s = summary(&r);
-    assert_eq!(s["frames"], want.len() as u64);
+    assert_eq!(s["frames"], want.len() as u64 + positions);
     assert_eq!(s["errors"], 0, "{s}");
-    assert_eq!(s["ignored"], sentences - want.len() as u64, "{s}");
+    assert_eq!(
+        s["ignored"],
+        sentences - want.len() as u64 - positions,
+        "{s}"
+    );
 }
 
 #[test]

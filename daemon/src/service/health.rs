@@ -416,9 +416,9 @@ mod tests {
     #[test]
     fn source_counts_valid_but_not_for_us_apart_from_errors() {
         use protocols::Decoder;
-        // A real receiver's output (gpsd's Furuno GT-88 log, three epochs): 6 ZDA/RMC among
-        // 53 other well-formed sentences; then one sentence with a broken checksum (the
-        // protocol-facts.md ZDA whose `*60` should be `*68`).
+        // A real receiver's output (gpsd's Furuno GT-88 log, three epochs): 6 ZDA/RMC and 3
+        // GGA among 50 other well-formed sentences; then one sentence with a broken checksum
+        // (the protocol-facts.md ZDA whose `*60` should be `*68`).
         let mut d = protocols::nmea::NmeaDecoder::new();
         let n = d
             .feed(include_bytes!(
@@ -429,13 +429,13 @@ mod tests {
         let h = SourceHealth::new(info());
         h.record_read(0, n, SystemTime::now(), d.stats());
         let j = h.to_json(None);
-        assert_eq!(j["frames"], 6);
-        assert_eq!(j["ignored"], 53);
+        assert_eq!(j["frames"], 9);
+        assert_eq!(j["ignored"], 50);
         assert_eq!(j["errors"], 1);
         assert_eq!(j["decode"]["bad_checksum"], 1);
-        assert_eq!(j["decode"]["ignored"], 53);
+        assert_eq!(j["decode"]["ignored"], 50);
         assert_eq!(
-            j["decode"]["unknown"], 53,
+            j["decode"]["unknown"], 50,
             "the deprecated name stays a release"
         );
     }
