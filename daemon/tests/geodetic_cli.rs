@@ -25,7 +25,10 @@ fn rig_with(site: &str, name: &str) -> std::path::PathBuf {
 
 #[test]
 fn a_missing_gravity_model_exits_78_naming_the_paths_searched() {
-    let cfg = rig_with("[site]\ngravity_model = \"egm2008-missing\"\n", "geo-missing");
+    let cfg = rig_with(
+        "[site]\ngravity_model = \"egm2008-missing\"\n",
+        "geo-missing",
+    );
     let searched = scratch("geo-missing-models");
     let out = Command::new(env!("CARGO_BIN_EXE_starfix"))
         .args(["solve", "--quiet", "--config"])
@@ -47,13 +50,39 @@ fn a_missing_gravity_model_exits_78_naming_the_paths_searched() {
     }
 }
 
+/// Every FIX and SESSION of `objs` validates against docs/schema.
+fn validate(objs: &[serde_json::Value]) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/schema");
+    for class in ["fix", "session"] {
+        let text =
+            std::fs::read_to_string(root.join(format!("{class}.schema.json"))).expect("schema");
+        let schema: serde_json::Value = serde_json::from_str(&text).expect("json");
+        let v = jsonschema::validator_for(&schema).expect("schema");
+        for o in objs.iter().filter(|o| o["class"] == class.to_uppercase()) {
+            if let Err(e) = v.validate(o) {
+                panic!("{class}: {e}: {o:#}");
+            }
+        }
+    }
+}
+
 #[test]
 fn the_bundled_model_solves_through_the_binary() {
-    let cfg = rig_with("[site]\ngravity_model = \"egm96\"\n", "geo-egm96");
+    // With a known point too: the FIX carries both deflections.
+    let cfg = rig_with(
+        "[site]\ngravity_model = \"egm96\"\ngeodetic_lat_deg = 34.999\ngeodetic_lon_deg = 50.0\n",
+        "geo-egm96",
+    );
     let objs = solve_binary(&cfg, &[]);
+    validate(&objs);
     let fix = objs.iter().find(|o| o["class"] == "FIX").expect("a FIX");
     assert_eq!(fix["deflection_model"]["model"], "egm96", "{fix:#}");
     assert!(fix["geodetic_sigma_n_m"].as_f64().is_some(), "{fix:#}");
-    let session = objs.iter().find(|o| o["class"] == "SESSION").expect("a SESSION");
+    assert_eq!(fix["deflection"]["reference"], "site", "{fix:#}");
+    let session = objs
+        .iter()
+        .find(|o| o["class"] == "SESSION")
+        .expect("a SESSION");
     assert!(session["lat_geodetic"].as_f64().is_some(), "{session:#}");
+    assert_eq!(session["deflection"]["reference"], "site", "{session:#}");
 }

@@ -43,6 +43,9 @@ pub struct Keys {
     leaps: LeapTable,
     /// (UTC day, TAI − UTC µs) of the last key placed.
     day: Option<(i64, i64)>,
+    /// The last key an observation's own time gave: a GGA (a time of day, no date) in a
+    /// raw capture is placed there, beside the ZDA or RMC its receiver sent with it.
+    last_own: Option<i64>,
 }
 
 impl Keys {
@@ -51,6 +54,7 @@ impl Keys {
         Keys {
             leaps: leaps.clone(),
             day: None,
+            last_own: None,
         }
     }
 
@@ -91,15 +95,18 @@ impl Keys {
             // TAI (and, as in the clock model, any other continuous scale).
             _ => Some(t.micros),
         };
-        match obs {
+        let key = match obs {
             Observation::Attitude(a) => a.time.and_then(&mut device),
             Observation::Tilt(t) => t.time.and_then(&mut device),
             Observation::Time(m) => {
                 let u = Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
                 Some(utc_key_us(u, self.dat_us(u.mjd)))
             }
-            // A GGA's time of day has no date: placed by its receive time, as untimed.
-            Observation::Position(_) => None,
+            Observation::Position(_) => return self.last_own,
+        };
+        if key.is_some() {
+            self.last_own = key;
         }
+        key
     }
 }
