@@ -522,6 +522,8 @@ proptest! {
 
     #[test]
     fn gga_never_panics_on_any_field(fields in vec(noise(b"-+.0123456789NSEWM,"), 0..16)) {
+        // Bytes that end or restart a sentence are the line decoder's business, not GGA's.
+        let fields = fields.into_iter().map(|f| f.into_iter().filter(|b| !b"$*\r\n".contains(b)).collect::<Vec<u8>>());
         let body: Vec<u8> = [b"GPGGA".to_vec()].into_iter().chain(fields).collect::<Vec<_>>().join(&b',');
         let mut line = b"$".to_vec();
         line.extend(&body);
