@@ -3,13 +3,11 @@
 //! cannot be sought is read whole, and a window before the rows read is solved with the
 //! whole file (`covers`, `WindowJob::with_reducer`: what the solver thread does).
 
-use starfix_testkit as support;
-
 use std::sync::Arc;
 
 use pipeline::config::Config;
 use pipeline::eop::{covers, load_from, MARGIN_DAYS};
-use support::*;
+use starfix_testkit::{eop_file, fixes, record, reducer, run_pipeline, scratch, solve, write, Rig};
 
 /// MJD of a POSIX time (µs), whole days: 1970-01-01 is MJD 40587.
 fn mjd_of(us: i64) -> i64 {
@@ -19,7 +17,7 @@ fn mjd_of(us: i64) -> i64 {
 /// 300 frames at 5 Hz in 100-frame windows, no refraction: the config path.
 fn rig_config(name: &str, eop_text: Option<&str>) -> std::path::PathBuf {
     let rig = Rig::zenith();
-    let rec = record(&rig, &reducer(fusion::correct::Refraction::None));
+    let rec = record(&rig, &reducer(fusion::sky::Refraction::None));
     let dir = scratch(name);
     let path = write(
         &dir,

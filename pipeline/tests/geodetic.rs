@@ -15,9 +15,8 @@
 
 use std::path::Path;
 
-use fusion::correct::Refraction;
-use starfix_testkit as support;
-use support::*;
+use fusion::sky::Refraction;
+use starfix_testkit::{fixes, record, reducer, scratch, solve, solve_session, write, Rig};
 
 const BENNETT: Refraction = Refraction::Bennett {
     pressure_kpa: 101.0,

@@ -104,3 +104,10 @@ pub enum Observation {
     /// A geodetic position from a GNSS receiver (a time source's NMEA GGA).
     Position(Position),
 }
+
+/// A frame that maps to the common observation: what a frame wrapped with its receive time
+/// (`stamped::Stamped`) needs of it. Each protocol implements it next to its frame type.
+pub trait Observe {
+    /// The frame's observation, if it has one.
+    fn observation(&self) -> Option<Observation>;
+}

@@ -31,6 +31,12 @@ impl TimeSentence {
     }
 }
 
+impl crate::Observe for TimeSentence {
+    fn observation(&self) -> Option<Observation> {
+        TimeSentence::observation(self)
+    }
+}
+
 /// GGA: the receiver's position fix (`$--GGA,hhmmss.ss,llll.ll,a,yyyyy.yy,a,q,nn,h.h,a.a,M,
 /// g.g,M,age,station*hh`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,6 +86,18 @@ impl Sentence {
             Sentence::Gga(g) => Some(g),
             Sentence::Time(_) => None,
         }
+    }
+}
+
+impl crate::Observe for Gga {
+    fn observation(&self) -> Option<Observation> {
+        Gga::observation(self)
+    }
+}
+
+impl crate::Observe for Sentence {
+    fn observation(&self) -> Option<Observation> {
+        Sentence::observation(self)
     }
 }
 
