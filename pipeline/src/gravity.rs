@@ -15,7 +15,11 @@ use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
+use fusion::covariance::EARTH_RADIUS_M;
 use fusion::gravity::GravityModel;
+use fusion::units::ARCSEC;
+
+use crate::fixout::{DeflectionModel, MeasuredDeflection};
 
 /// The bundled EGM96 (degree 360), GeographicLib's format.
 const EGM96_EGM: &str = include_str!("../../data/gravity/egm96.egm");
@@ -327,6 +331,82 @@ pub fn gga_reference(p: &protocols::Position) -> Option<Reference> {
         lon_deg: p.lon_deg,
         sigma_m: hdop * uere / std::f64::consts::SQRT_2,
     })
+}
+
+/// A geodetic position, its σ and the deflection that gave it.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct GeodeticOut {
+    /// Latitude, longitude, degrees.
+    pub(crate) lat: f64,
+    pub(crate) lon: f64,
+    /// 1σ north, east, m.
+    pub(crate) sigma_m: [f64; 2],
+    pub(crate) model: DeflectionModel,
+}
+
+/// The geodetic position of astronomical `astro` (degrees) with deflection `d`, and its σ: the
+/// astronomical variance `var` (north, east, m²) less its `[errors] gravity_ug` part
+/// `gravity_var`, plus the model's own σ `sigma` (arcsec; its position effect is R·σ on each axis, as σg's
+/// is R·σg: both tilt the plumb line the solve levels to). `fused`: what the solve's
+/// configured deflection gave (kept to the bit for a configured deflection).
+pub(crate) fn geodetic(
+    d: &Deflections,
+    sigma: f64,
+    astro: [f64; 2],
+    var: [f64; 2],
+    gravity_var: [f64; 2],
+    fused: Option<&fusion::solver::Geodetic>,
+) -> GeodeticOut {
+    let (lat, lon, xe) = match (d, fused) {
+        (Deflections::Configured { .. }, Some(g)) => (
+            g.lat.to_degrees(),
+            g.lon.to_degrees(),
+            d.at(astro[0], astro[1]),
+        ),
+        _ => d.geodetic(astro[0], astro[1]),
+    };
+    let model_var = (EARTH_RADIUS_M * sigma * ARCSEC).powi(2);
+    let sd = |i: usize| (var[i] - gravity_var[i] + model_var).max(0.0).sqrt();
+    GeodeticOut {
+        lat,
+        lon,
+        sigma_m: [sd(0), sd(1)],
+        model: DeflectionModel {
+            model: d.name().to_string(),
+            xi_arcsec: xe.xi_arcsec,
+            eta_arcsec: xe.eta_arcsec,
+            sigma_arcsec: sigma,
+        },
+    }
+}
+
+/// The deflection measured at astronomical `astro` (degrees) against `r`: ξ = Φ − φ,
+/// η = (Λ − λ) cos φ, with the astronomical variance less its gravity part (the quantity
+/// measured is the plumb line itself) and the reference's σ.
+pub(crate) fn measured(
+    r: &Reference,
+    astro: [f64; 2],
+    var: [f64; 2],
+    gravity_var: [f64; 2],
+) -> MeasuredDeflection {
+    let xi = (astro[0] - r.lat_deg) * 3600.0;
+    let dlon = crate::gravity::wrap180(astro[1] - r.lon_deg);
+    let eta = dlon * 3600.0 * r.lat_deg.to_radians().cos();
+    let sd = |i: usize| {
+        ((var[i] - gravity_var[i]).max(0.0) + r.sigma_m * r.sigma_m).sqrt()
+            / EARTH_RADIUS_M
+            / ARCSEC
+    };
+    MeasuredDeflection {
+        xi_arcsec: xi,
+        eta_arcsec: eta,
+        sigma_xi_arcsec: sd(0),
+        sigma_eta_arcsec: sd(1),
+        reference: r.kind.to_string(),
+        reference_lat: r.lat_deg,
+        reference_lon: r.lon_deg,
+        reference_sigma_m: r.sigma_m,
+    }
 }
 
 /// `x` in (−180, 180].

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use fusion::correct::Reducer;
-use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas, Source, EARTH_RADIUS_M};
+use fusion::covariance::{ErrorSpec, Inconsistency, Sigmas, Source};
 use fusion::fix::FixConfig;
 use fusion::solver::{Deflection, Mount};
 use fusion::units::ARCSEC;
@@ -14,10 +14,9 @@ use fusion::units::ARCSEC;
 use crate::clock::Clock;
 use crate::config::{self, RefractionModel, Role};
 use crate::fixout::{
-    ClockInfo, Corrections, DeflectionModel, Discarded, EopInfo, Fix, MeasuredDeflection, Output,
-    Scatter, SourceCount,
+    ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
-use crate::gravity::{Deflections, Reference};
+use crate::gravity::{geodetic, measured, Deflections};
 use crate::settings::Settings;
 use crate::window::{
     is_motion, screen_tilt, Closed, Sample, TiltScreen, TILT_GATE_FLOOR_ARCSEC,
@@ -487,14 +486,16 @@ impl WindowJob {
         let var = [s.cov[(0, 0)], s.cov[(1, 1)]];
         let gravity_var = [gravity[(0, 0)], gravity[(1, 1)]];
         let geo = settings.site.as_ref().and_then(|site| {
-            geodetic(
-                site,
-                settings.errors.gravity_ug,
+            let sigma = site.model_sigma_arcsec(settings.errors.gravity_ug);
+            let d = site.deflections.as_deref()?;
+            Some(geodetic(
+                d,
+                sigma,
                 astro,
                 var,
                 gravity_var,
                 s.geodetic.as_ref(),
-            )
+            ))
         });
         let reference = w
             .reference
@@ -589,84 +590,6 @@ impl WindowJob {
             );
         }
         Output::Fix(Box::new(fix))
-    }
-}
-
-/// A geodetic position, its σ and the deflection that gave it.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct GeodeticOut {
-    /// Latitude, longitude, degrees.
-    pub(crate) lat: f64,
-    pub(crate) lon: f64,
-    /// 1σ north, east, m.
-    pub(crate) sigma_m: [f64; 2],
-    pub(crate) model: DeflectionModel,
-}
-
-/// The geodetic position of astronomical `astro` (degrees) with `site`'s deflection, and its
-/// σ: the astronomical variance `var` (north, east, m²) less its `[errors] gravity_ug` part
-/// `gravity_var`, plus the model's own σ (its position effect is R·σ on each axis, as σg's
-/// is R·σg: both tilt the plumb line the solve levels to). `fused`: what the solve's
-/// configured deflection gave (kept to the bit for a configured deflection).
-pub(crate) fn geodetic(
-    site: &config::Site,
-    gravity_ug: f64,
-    astro: [f64; 2],
-    var: [f64; 2],
-    gravity_var: [f64; 2],
-    fused: Option<&fusion::solver::Geodetic>,
-) -> Option<GeodeticOut> {
-    let d = site.deflections.as_ref()?;
-    let sigma = site.model_sigma_arcsec(gravity_ug);
-    let (lat, lon, xe) = match (d.as_ref(), fused) {
-        (Deflections::Configured { .. }, Some(g)) => (
-            g.lat.to_degrees(),
-            g.lon.to_degrees(),
-            d.at(astro[0], astro[1]),
-        ),
-        _ => d.geodetic(astro[0], astro[1]),
-    };
-    let model_var = (EARTH_RADIUS_M * sigma * ARCSEC).powi(2);
-    let sd = |i: usize| (var[i] - gravity_var[i] + model_var).max(0.0).sqrt();
-    Some(GeodeticOut {
-        lat,
-        lon,
-        sigma_m: [sd(0), sd(1)],
-        model: DeflectionModel {
-            model: d.name().to_string(),
-            xi_arcsec: xe.xi_arcsec,
-            eta_arcsec: xe.eta_arcsec,
-            sigma_arcsec: sigma,
-        },
-    })
-}
-
-/// The deflection measured at astronomical `astro` (degrees) against `r`: ξ = Φ − φ,
-/// η = (Λ − λ) cos φ, with the astronomical variance less its gravity part (the quantity
-/// measured is the plumb line itself) and the reference's σ.
-pub(crate) fn measured(
-    r: &Reference,
-    astro: [f64; 2],
-    var: [f64; 2],
-    gravity_var: [f64; 2],
-) -> MeasuredDeflection {
-    let xi = (astro[0] - r.lat_deg) * 3600.0;
-    let dlon = crate::gravity::wrap180(astro[1] - r.lon_deg);
-    let eta = dlon * 3600.0 * r.lat_deg.to_radians().cos();
-    let sd = |i: usize| {
-        ((var[i] - gravity_var[i]).max(0.0) + r.sigma_m * r.sigma_m).sqrt()
-            / EARTH_RADIUS_M
-            / ARCSEC
-    };
-    MeasuredDeflection {
-        xi_arcsec: xi,
-        eta_arcsec: eta,
-        sigma_xi_arcsec: sd(0),
-        sigma_eta_arcsec: sd(1),
-        reference: r.kind.to_string(),
-        reference_lat: r.lat_deg,
-        reference_lon: r.lon_deg,
-        reference_sigma_m: r.sigma_m,
     }
 }
 

@@ -618,15 +618,17 @@ impl SessionState {
         };
         let astro = [a.lat.to_degrees(), a.lon.to_degrees()];
         let var = [a.cov[(0, 0)], a.cov[(1, 1)]];
-        // Every window's gravity part is (R σg)² on each axis (see `crate::job::geodetic`),
+        // Every window's gravity part is (R σg)² on each axis (`crate::gravity::geodetic`),
         // and no number of windows or faces averages it: the session carries it whole.
         let g = (EARTH_RADIUS_M * self.settings.gravity_ug * 1e-6).powi(2);
         let geo = self.settings.site.as_ref().and_then(|site| {
-            crate::job::geodetic(site, self.settings.gravity_ug, astro, var, [g, g], None)
+            let sigma = site.model_sigma_arcsec(self.settings.gravity_ug);
+            let d = site.deflections.as_deref()?;
+            Some(crate::gravity::geodetic(d, sigma, astro, var, [g, g], None))
         });
         let deflection = self
             .reference()
-            .map(|r| crate::job::measured(&r, astro, var, [g, g]));
+            .map(|r| crate::gravity::measured(&r, astro, var, [g, g]));
         SessionObject {
             class: "SESSION".into(),
             seq: self.seq,
