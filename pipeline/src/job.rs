@@ -16,6 +16,7 @@ use crate::config::{self, RefractionModel, Role};
 use crate::fixout::{
     ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
+use crate::gravity::{geodetic, measured, Deflections};
 use crate::settings::Settings;
 use crate::window::{
     is_motion, screen_tilt, Closed, Sample, TiltScreen, TILT_GATE_FLOOR_ARCSEC,
@@ -71,11 +72,21 @@ impl JobContext {
     /// The context of `settings`: its mount and deflection of the vertical built once.
     pub(crate) fn new(settings: Settings) -> Self {
         let [r, p, y] = settings.mount_deg;
+        // A configured deflection goes through the solve (`fusion::fix`), as it always did;
+        // a model's depends on the position and is applied after it (`geodetic`).
+        let deflection = settings
+            .site
+            .as_ref()
+            .and_then(|s| match s.deflections.as_deref() {
+                Some(Deflections::Configured {
+                    xi_arcsec,
+                    eta_arcsec,
+                }) => Some(Deflection::from_arcsec(*xi_arcsec, *eta_arcsec)),
+                _ => None,
+            });
         JobContext {
             mount: Mount::from_degrees(r, p, y),
-            deflection: settings
-                .site
-                .map(|s| Deflection::from_arcsec(s.deflection_xi_arcsec, s.deflection_eta_arcsec)),
+            deflection,
             settings,
         }
     }
@@ -465,6 +476,31 @@ impl WindowJob {
             .get(w.frames.len() / 2)
             .map_or("device", |f| f.basis.name());
         let deg = f64::to_degrees;
+        let gravity = s
+            .per_source
+            .iter()
+            .filter(|(src, _)| matches!(src, Source::Gravity))
+            .map(|(_, m)| *m)
+            .sum::<nalgebra::Matrix3<f64>>();
+        let astro = [deg(s.solution.lat), deg(s.solution.lon)];
+        let var = [s.cov[(0, 0)], s.cov[(1, 1)]];
+        let gravity_var = [gravity[(0, 0)], gravity[(1, 1)]];
+        let geo = settings.site.as_ref().and_then(|site| {
+            let sigma = site.model_sigma_arcsec(settings.errors.gravity_ug);
+            let d = site.deflections.as_deref()?;
+            Some(geodetic(
+                d,
+                sigma,
+                astro,
+                var,
+                gravity_var,
+                s.geodetic.as_ref(),
+            ))
+        });
+        let reference = w
+            .reference
+            .or_else(|| settings.site.as_ref().and_then(|site| site.reference));
+        let measured = reference.map(|r| measured(&r, astro, var, gravity_var));
         let fix = Fix {
             class: "FIX",
             // Numbered when handed back, in order (`Pipeline::complete`).
@@ -487,8 +523,10 @@ impl WindowJob {
             cov,
             frames: s.frames,
             rejected: s.rejected.len() + w.dropped.len(),
-            lat_geodetic: s.geodetic.map(|g| deg(g.lat)),
-            lon_geodetic: s.geodetic.map(|g| deg(g.lon)),
+            lat_geodetic: geo.as_ref().map(|g| g.lat),
+            lon_geodetic: geo.as_ref().map(|g| g.lon),
+            geodetic_sigma_n_m: geo.as_ref().map(|g| g.sigma_m[0]),
+            geodetic_sigma_e_m: geo.as_ref().map(|g| g.sigma_m[1]),
             samples: samples.len() - screen.rejected.len(),
             tilt_rejected: screen.rejected.len(),
             start: iso(start).unwrap_or_default(),
@@ -540,6 +578,8 @@ impl WindowJob {
                 tilt_offset_arcsec: c.tilt_offset_arcsec,
                 sigma_arcsec: c.sigma_arcsec,
             }),
+            deflection_model: geo.map(|g| g.model),
+            deflection: measured,
         };
         if let Some(field) = non_finite(&fix) {
             // Never a NaN or ∞ where a number is promised (it would print as null): the
@@ -558,7 +598,7 @@ fn non_finite(f: &Fix) -> Option<&'static str> {
     let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
     let sc = &f.scatter;
     let c = &f.corrections;
-    let fields: [(&'static str, bool); 13] = [
+    let fields: [(&'static str, bool); 14] = [
         ("position", bad(&[f.lat, f.lon, f.azimuth])),
         (
             "sigma",
@@ -569,7 +609,27 @@ fn non_finite(f: &Fix) -> Option<&'static str> {
         ("cov_level", bad(&f.cov_level)),
         (
             "geodetic position",
-            bad(&[f.lat_geodetic.unwrap_or(0.0), f.lon_geodetic.unwrap_or(0.0)]),
+            bad(&[
+                f.lat_geodetic.unwrap_or(0.0),
+                f.lon_geodetic.unwrap_or(0.0),
+                f.geodetic_sigma_n_m.unwrap_or(0.0),
+                f.geodetic_sigma_e_m.unwrap_or(0.0),
+            ]),
+        ),
+        (
+            "deflection",
+            bad(&f
+                .deflection_model
+                .as_ref()
+                .map_or([0.0; 2], |d| [d.xi_arcsec, d.eta_arcsec]))
+                || bad(&f.deflection.as_ref().map_or([0.0; 4], |d| {
+                    [
+                        d.xi_arcsec,
+                        d.eta_arcsec,
+                        d.sigma_xi_arcsec,
+                        d.sigma_eta_arcsec,
+                    ]
+                })),
         ),
         ("tilt_deg", bad(&f.tilt_deg)),
         ("scatter", bad(&sc.tracker_arcsec) || bad(&sc.tilt_arcsec)),

@@ -15,7 +15,9 @@
 //!   The covariance of the difference holds the windows' white noise and the body-fixed
 //!   bias as it depends on the face (a bias turns with the rig: two faces 180° apart differ
 //!   by twice it), from `[errors] alignment_deg` or the calibration's σ
-//!   ([`fusion::session::Session::station_test`]). A reset does the same on request.
+//!   ([`fusion::session::Session::station_test`]). So does a window whose GGA reference lies
+//!   more than [`GGA_JUMP_M`] (or 5σ of the two references) from the previous window's. A
+//!   reset does the same on request.
 //! - **Weights.** An error model of zeros (noise-free data) cannot weigh the windows: they
 //!   are weighted equally and the SESSION is flagged `weights-equal`.
 //! - **Calibration.** Windows are taken back to the raw tilt (the calibration they applied
@@ -25,16 +27,24 @@
 //!   out (a rig runs for months: every window kept, and re-adjusted on every FIX, grew
 //!   memory ~0.5 kB and the adjustment's work by one window per FIX without end).
 
-use fusion::covariance::Inconsistency;
+use fusion::covariance::{Inconsistency, EARTH_RADIUS_M};
 use fusion::session::{self, Adjustment, Mode};
-use fusion::solver::{Mount, Solution};
+use fusion::solver::{wrap_pi, Mount, Solution};
 use fusion::tilt::Tilt;
 use fusion::units::ARCSEC;
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::config;
-use crate::fixout::{Calibration, Fix, Session as SessionObject, SessionFace};
+use crate::fixout::{Calibration, Fix, MeasuredDeflection, Session as SessionObject, SessionFace};
+use crate::gravity::Reference;
+
+/// A window's GGA reference this far (m) from the previous window's, or 5σ of the two
+/// references together if that is more, is a new station. An autonomous receiver at HDOP 1
+/// wanders ~3.5 m per axis (HDOP × UERE / √2, [`crate::gravity::gga_uere_m`]): 25 m is
+/// beyond its noise and far below what the astronomical position alone can tell (its σ is
+/// tens of metres per window and the Mahalanobis test needs 5 of them).
+pub const GGA_JUMP_M: f64 = 25.0;
 
 /// Windows a face keeps: two hours of 30 s windows. Their white-noise part of the session
 /// σ is then σ_window/√240 (29 m → 1.9 m for the Table 1 tracker and inclinometer), far
@@ -74,6 +84,9 @@ pub struct WindowRecord {
     /// The calibration the window applied.
     #[serde(default)]
     pub calibration: Option<Calibration>,
+    /// The deflection it measured against a geodetic reference (with the reference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deflection: Option<MeasuredDeflection>,
 }
 
 impl WindowRecord {
@@ -93,6 +106,7 @@ impl WindowRecord {
             tilt_deg: f.tilt_deg,
             frames: f.frames,
             calibration: f.calibration,
+            deflection: f.deflection.clone(),
         }
     }
 
@@ -155,6 +169,10 @@ pub struct SessionSettings {
     /// `[errors] alignment_deg`: the prior σ of the body-fixed bias per axis in the
     /// new-station test (without a calibration; 0: [`UNMODELLED_BIAS_DEG`]).
     pub alignment_deg: f64,
+    /// `[site]`: the deflection for the session's geodetic position.
+    pub site: Option<config::Site>,
+    /// `[errors] gravity_ug`: its part of the session's σ, which the model's σ replaces.
+    pub gravity_ug: f64,
 }
 
 /// How far, as a fraction of its prior σ, the body-fixed bias of a new window may have moved
@@ -185,6 +203,8 @@ impl SessionSettings {
             calibration: c.calibration,
             max_windows_per_face: MAX_WINDOWS_PER_FACE,
             alignment_deg: c.errors.alignment_deg,
+            site: c.site.clone(),
+            gravity_ug: c.errors.gravity_ug,
         }
     }
 
@@ -395,10 +415,59 @@ impl SessionState {
         }
     }
 
+    /// Whether `w`'s GGA reference lies farther than [`GGA_JUMP_M`] (or 5σ of the two) from
+    /// the last GGA reference of the session: the receiver, and with it the rig, moved.
+    fn reference_jumped(&self, w: &WindowRecord) -> bool {
+        let Some(a) = w.deflection.as_ref().filter(|d| d.reference == "gga") else {
+            return false;
+        };
+        let Some(b) = self
+            .windows
+            .iter()
+            .rev()
+            .find_map(|(p, _)| p.deflection.as_ref().filter(|d| d.reference == "gga"))
+        else {
+            return false;
+        };
+        let dn = (a.reference_lat - b.reference_lat).to_radians();
+        let de = wrap_pi((a.reference_lon - b.reference_lon).to_radians())
+            * b.reference_lat.to_radians().cos();
+        let d = EARTH_RADIUS_M * dn.hypot(de);
+        d > GGA_JUMP_M.max(5.0 * a.reference_sigma_m.hypot(b.reference_sigma_m))
+    }
+
+    /// The mean geodetic reference of the session's windows, if they have one (its kind the
+    /// latest window's; its σ their mean: a reference's errors are not independent from one
+    /// window to the next).
+    fn reference(&self) -> Option<Reference> {
+        let refs: Vec<&MeasuredDeflection> = self
+            .windows
+            .iter()
+            .filter_map(|(w, _)| w.deflection.as_ref())
+            .collect();
+        let last = refs.last()?;
+        let n = refs.len() as f64;
+        let (lat0, lon0) = (refs[0].reference_lat, refs[0].reference_lon);
+        let mean =
+            |f: &dyn Fn(&MeasuredDeflection) -> f64| refs.iter().map(|d| f(d)).sum::<f64>() / n;
+        Some(Reference {
+            kind: if last.reference == "gga" {
+                "gga"
+            } else {
+                "site"
+            },
+            lat_deg: lat0 + mean(&|d| d.reference_lat - lat0),
+            lon_deg: crate::gravity::wrap180(
+                lon0 + mean(&|d| crate::gravity::wrap180(d.reference_lon - lon0)),
+            ),
+            sigma_m: mean(&|d| d.reference_sigma_m),
+        })
+    }
+
     /// Adds a window and returns the new SESSION object (`None` only when not even the
     /// weighted mean can be formed: a singular covariance, which a FIX never has).
     pub fn handle_fix(&mut self, w: WindowRecord) -> Option<SessionObject> {
-        if self.moved(&w) {
+        if self.moved(&w) || self.reference_jumped(&w) {
             self.reset();
         }
         let face = self.face_for(w.azimuth);
@@ -547,6 +616,19 @@ impl SessionState {
             (Some(s), Some(e)) => crate::timefmt::iso_posix_micros(s + (e - s) / 2, false),
             _ => start.clone(),
         };
+        let astro = [a.lat.to_degrees(), a.lon.to_degrees()];
+        let var = [a.cov[(0, 0)], a.cov[(1, 1)]];
+        // Every window's gravity part is (R σg)² on each axis (`crate::gravity::geodetic`),
+        // and no number of windows or faces averages it: the session carries it whole.
+        let g = (EARTH_RADIUS_M * self.settings.gravity_ug * 1e-6).powi(2);
+        let geo = self.settings.site.as_ref().and_then(|site| {
+            let sigma = site.model_sigma_arcsec(self.settings.gravity_ug);
+            let d = site.deflections.as_deref()?;
+            Some(crate::gravity::geodetic(d, sigma, astro, var, [g, g], None))
+        });
+        let deflection = self
+            .reference()
+            .map(|r| crate::gravity::measured(&r, astro, var, [g, g]));
         SessionObject {
             class: "SESSION".into(),
             seq: self.seq,
@@ -572,6 +654,12 @@ impl SessionState {
             chi2: a.chi2,
             dof: a.dof,
             p_upper: a.consistency.map(|c| c.p_upper),
+            lat_geodetic: geo.as_ref().map(|g| g.lat),
+            lon_geodetic: geo.as_ref().map(|g| g.lon),
+            geodetic_sigma_n_m: geo.as_ref().map(|g| g.sigma_m[0]),
+            geodetic_sigma_e_m: geo.as_ref().map(|g| g.sigma_m[1]),
+            deflection_model: geo.map(|g| g.model),
+            deflection,
         }
     }
 }
@@ -621,6 +709,7 @@ mod tests {
             tilt_deg: [read.roll.to_degrees(), read.pitch.to_degrees()],
             frames: 300,
             calibration: None,
+            deflection: None,
         }
     }
 
@@ -631,6 +720,8 @@ mod tests {
             calibration: None,
             max_windows_per_face: MAX_WINDOWS_PER_FACE,
             alignment_deg: 0.01,
+            site: None,
+            gravity_ug: 50.0,
         }
     }
 
@@ -716,6 +807,47 @@ mod tests {
         let back = WindowRecord::from_json(&serde_json::Value::Object(v)).expect("record");
         assert_eq!(back, r);
         assert!(WindowRecord::from_json(&serde_json::json!({"class":"FIX","seq":1})).is_none());
+    }
+
+    fn with_gga(mut r: WindowRecord, lat: f64, lon: f64, sigma_m: f64) -> WindowRecord {
+        r.deflection = Some(MeasuredDeflection {
+            xi_arcsec: 0.0,
+            eta_arcsec: 0.0,
+            sigma_xi_arcsec: 1.0,
+            sigma_eta_arcsec: 1.0,
+            reference: "gga".into(),
+            reference_lat: lat,
+            reference_lon: lon,
+            reference_sigma_m: sigma_m,
+        });
+        r
+    }
+
+    #[test]
+    fn a_gga_reference_that_jumps_starts_a_new_station() {
+        let mut s = SessionState::new(settings());
+        s.handle_fix(with_gga(record(1, 30.0, [0.0; 2]), 35.0, 50.0, 0.5));
+        // 10 m north: the receiver's noise, the same station.
+        let same = s
+            .handle_fix(with_gga(record(2, 30.0, [0.0; 2]), 35.00009, 50.0, 0.5))
+            .expect("session");
+        assert_eq!((same.station, same.windows), (1, 2));
+        let d = same.deflection.expect("deflection");
+        assert_eq!(d.reference, "gga");
+        assert!((d.reference_lat - 35.000045).abs() < 1e-9, "{d:?}");
+        // 40 m east (beyond 25 m and 5σ): moved, though the astronomical position cannot
+        // tell (its σ is 1.1 km here).
+        let moved = s
+            .handle_fix(with_gga(record(3, 30.0, [0.0; 2]), 35.00009, 50.00044, 0.5))
+            .expect("session");
+        assert_eq!((moved.station, moved.windows), (2, 1));
+        // With a poor receiver (σ 10 m each) 40 m is within 5σ: not a move.
+        let mut s = SessionState::new(settings());
+        s.handle_fix(with_gga(record(1, 30.0, [0.0; 2]), 35.0, 50.0, 10.0));
+        let same = s
+            .handle_fix(with_gga(record(2, 30.0, [0.0; 2]), 35.0, 50.00044, 10.0))
+            .expect("session");
+        assert_eq!(same.station, 1);
     }
 
     #[test]

@@ -48,7 +48,9 @@ pub mod stamped;
 pub mod stats;
 
 pub use error::Error;
-pub use observation::{Attitude, DeviceTime, Observation, Observe, Tilt, TimeMark, TimeScale};
+pub use observation::{
+    Attitude, DeviceTime, Observation, Observe, Position, Tilt, TimeMark, TimeScale,
+};
 pub use stats::DecodeStats;
 
 /// A decoder of a byte stream (serial port, raw capture).
