@@ -14,6 +14,7 @@ for p in ./usr/bin/starfixd ./usr/bin/starfix \
     ./usr/lib/sysusers.d/starfix.conf ./usr/lib/tmpfiles.d/starfix.conf \
     ./etc/starfix/rig.toml \
     ./usr/share/starfix/finals2000A.all ./usr/share/starfix/Leap_Second.dat \
+    ./usr/share/starfix/gravity/egm96.egm ./usr/share/starfix/gravity/egm96.egm.cof \
     ./usr/share/doc/starfix/copyright; do
     grep -q " $p\$" <<<"$contents" || fail "missing $p"
 done
