@@ -2,8 +2,10 @@
 //! analytic and by Monte Carlo through the same averaging and solve code, and the Fig. 5
 //! curves.
 //!
-//! Reads only `[mount]`, `[errors]` and `[budget]` of the configuration. The inclinometer is
-//! taken to deliver one sample per tracker frame (`[budget] frames` for both).
+//! Reads only `[mount]`, `[errors]`, `[budget]` and `[site]` of the configuration. The
+//! inclinometer is taken to deliver one sample per tracker frame (`[budget] frames` for both).
+//! With a `[site]` deflection (a gravity model), also the geodetic σ: the `gravity` row's part
+//! replaced by the model's own σ (`pipeline::gravity::geodetic_budget`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -16,6 +18,7 @@ use serde::Serialize;
 
 use crate::plot::{self, Figure, Panel, PanelRow};
 use pipeline::config::Config;
+use pipeline::gravity::{geodetic_budget, geodetic_sigma_m};
 use pipeline::ConfigError;
 
 /// Arguments of `starfix budget`.
@@ -55,6 +58,25 @@ struct TwoFaceDto {
     mc_sigma_e_m: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     mc_nees: Option<f64>,
+    /// The session's geodetic σ, with a `[site]` deflection.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    geodetic_sigma_n_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    geodetic_sigma_e_m: Option<f64>,
+}
+
+/// What the `[site]` deflection buys: the `all` row's σ with the `gravity` row's part
+/// replaced by the deflection's own σ (docs/deflection.md "What a model buys").
+#[derive(Debug, Serialize)]
+struct GeodeticDto {
+    /// The model's name (`config` for a configured ξ, η).
+    model: String,
+    /// Its 1σ per component, arcsec.
+    sigma_arcsec: f64,
+    /// The σg it replaces, µg.
+    gravity_ug: f64,
+    sigma_n_m: f64,
+    sigma_e_m: f64,
 }
 
 /// A row as printed (docs/interface.md: `source`, `sigma_n_m`, `sigma_e_m`, and the `mc_` pair only
@@ -76,6 +98,8 @@ struct Output {
     rows: Vec<RowDto>,
     #[serde(skip_serializing_if = "Option::is_none")]
     two_face: Option<TwoFaceDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    geodetic: Option<GeodeticDto>,
 }
 
 impl From<&Row> for RowDto {
@@ -96,6 +120,8 @@ struct Setup {
     rig: Rig,
     spec: ErrorSpec,
     avg: Averaging,
+    /// The `[site]` deflection's name and 1σ per component (arcsec), if geodetic output is on.
+    deflection: Option<(String, f64)>,
 }
 
 fn setup(config: &Config) -> Result<Setup, ConfigError> {
@@ -131,6 +157,10 @@ fn setup(config: &Config) -> Result<Setup, ConfigError> {
     .validated()
     .map_err(|err| bad("errors", err.to_string()))?;
     let frames = b.frames as usize;
+    let deflection = config.site.as_ref().and_then(|site| {
+        let d = site.deflections.as_ref()?;
+        Some((d.name().to_string(), site.model_sigma_arcsec(e.gravity_ug)))
+    });
     Ok(Setup {
         rig: Rig {
             lat: b.latitude_deg.to_radians(),
@@ -144,6 +174,7 @@ fn setup(config: &Config) -> Result<Setup, ConfigError> {
             frames,
             samples: frames,
         },
+        deflection,
     })
 }
 
@@ -181,21 +212,39 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             ),
             None => None,
         };
+        // Two faces keep the gravity row's part whole, so the model replaces it alike.
+        let geo = s.deflection.as_ref().and_then(|(_, sigma)| {
+            let g = gravity_row(&rows)?;
+            Some(geodetic_sigma_m([a.sigma_n_m, a.sigma_e_m], g, *sigma))
+        });
         Some(TwoFaceDto {
             sigma_n_m: a.sigma_n_m,
             sigma_e_m: a.sigma_e_m,
             mc_sigma_n_m: mc.map(|m| m.rms_n_m),
             mc_sigma_e_m: mc.map(|m| m.rms_e_m),
             mc_nees: mc.map(|m| m.nees),
+            geodetic_sigma_n_m: geo.map(|g| g[0]),
+            geodetic_sigma_e_m: geo.map(|g| g[1]),
         })
     } else {
         None
     };
+    let geodetic = s.deflection.as_ref().and_then(|(model, sigma)| {
+        let [n, e] = geodetic_budget(&rows, *sigma)?;
+        Some(GeodeticDto {
+            model: model.clone(),
+            sigma_arcsec: *sigma,
+            gravity_ug: s.spec.gravity_ug,
+            sigma_n_m: n,
+            sigma_e_m: e,
+        })
+    });
 
     if args.json {
         let out = Output {
             rows: rows.iter().map(RowDto::from).collect(),
             two_face,
+            geodetic,
         };
         println!("{}", serde_json::to_string(&out)?);
     } else {
@@ -210,6 +259,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             println!();
         }
+        if let Some(g) = &geodetic {
+            println!(
+                "{:<14} {:>10.1} {:>10.1} {:>10}   ({} deflection σ {:.1}″ in place of \
+                 gravity {} µg)",
+                "geodetic", g.sigma_n_m, g.sigma_e_m, "", g.model, g.sigma_arcsec, g.gravity_ug
+            );
+            if let Some((n, e)) = two_face
+                .as_ref()
+                .and_then(|t| Some((t.geodetic_sigma_n_m?, t.geodetic_sigma_e_m?)))
+            {
+                println!(
+                    "{:<14} {:>10.1} {:>10.1} {:>10}   (two faces)",
+                    "geodetic", n, e, ""
+                );
+            }
+        }
     }
 
     if let Some(path) = &args.plot {
@@ -220,6 +285,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The `gravity` row's σ (north, east), m.
+fn gravity_row(rows: &[Row]) -> Option<[f64; 2]> {
+    rows.iter()
+        .find(|r| r.name() == "gravity")
+        .map(|r| [r.sigma_n_m, r.sigma_e_m])
 }
 
 fn print_table(s: &Setup, rows: &[Row], mc: Option<usize>) {

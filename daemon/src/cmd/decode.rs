@@ -3,7 +3,8 @@
 //!
 //! Input: a `candump -l` log for CAN protocols; for serial ones a raw capture, or a
 //! time-stamped serial recording (detected by its `# starfix-stamped` header line).
-//! Output, one JSON object per line: `ATTITUDE`, `TILT` or `TIME` per frame, then `SUMMARY`.
+//! Output, one JSON object per line: `ATTITUDE`, `TILT`, `TIME` or `POSITION` (an NMEA GGA)
+//! per frame, then `SUMMARY`.
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Read, Write};
@@ -117,7 +118,33 @@ fn observation_json(o: &Observation, rx: Option<DeviceTime>) -> Value {
             m.insert("time".into(), timefmt::iso_mark(t).into());
             m.insert("valid".into(), t.valid.into());
         }
-        // Observation is exhaustive today; a new kind is printed by its debug form.
+        Observation::Position(p) => {
+            m.insert("class".into(), "POSITION".into());
+            if let Some(s) = p.second_of_day.and_then(time_of_day) {
+                m.insert("time_of_day".into(), s.into());
+            }
+            m.insert("lat".into(), json!(p.lat_deg));
+            m.insert("lon".into(), json!(p.lon_deg));
+            m.insert("quality".into(), p.quality.into());
+            m.insert("fix".into(), gga_fix_name(p.quality).into());
+            if let Some(n) = p.satellites {
+                m.insert("satellites".into(), n.into());
+            }
+            for (k, v) in [
+                ("hdop", p.hdop),
+                ("altitude_m", p.altitude_m),
+                ("geoid_separation_m", p.geoid_separation_m),
+            ] {
+                if let Some(v) = v {
+                    m.insert(k.into(), json!(v));
+                }
+            }
+            // The σ it has as a `[site] gga_reference` (docs/deflection.md), if it is one.
+            if let Some(r) = pipeline::gravity::gga_reference(p) {
+                m.insert("reference_sigma_m".into(), json!(r.sigma_m));
+            }
+        }
+        // A kind added to Observation later is printed by its debug form.
         #[allow(unreachable_patterns)]
         other => {
             m.insert("class".into(), "OTHER".into());
@@ -128,6 +155,39 @@ fn observation_json(o: &Observation, rx: Option<DeviceTime>) -> Value {
         m.insert("rx_time".into(), timefmt::iso_device_time(&rx).into());
     }
     Value::Object(m)
+}
+
+/// A GGA's seconds of the UTC day as `HH:MM:SS.sss` (rounded to the millisecond first, so
+/// 59.9999 s carries into the minute); None out of [0, 86 401) s (a leap second is 23:59:60).
+fn time_of_day(s: f64) -> Option<String> {
+    if !(0.0..86_401.0).contains(&s) {
+        return None;
+    }
+    let ms = (s * 1000.0).round() as u64;
+    let h = (ms / 3_600_000).min(23);
+    let rest = ms - h * 3_600_000;
+    let m = (rest / 60_000).min(59);
+    let rest = rest - m * 60_000;
+    Some(format!(
+        "{h:02}:{m:02}:{:02}.{:03}",
+        rest / 1000,
+        rest % 1000
+    ))
+}
+
+/// The GGA fix quality's name (NMEA 0183).
+fn gga_fix_name(quality: u8) -> &'static str {
+    match quality {
+        1 => "autonomous",
+        2 => "differential",
+        3 => "pps",
+        4 => "rtk-fixed",
+        5 => "rtk-float",
+        6 => "estimated",
+        7 => "manual",
+        8 => "simulator",
+        _ => "other",
+    }
 }
 
 fn scale_name(s: TimeScale) -> &'static str {
@@ -331,6 +391,15 @@ mod tests {
         assert_eq!(t["swap_axes"].as_str(), Some("true"));
         assert!(split_rest(&words("--node-id 3")).is_err());
         assert!(split_rest(&words("a b")).is_err());
+    }
+
+    #[test]
+    fn time_of_day_rounds_and_keeps_the_leap_second() {
+        assert_eq!(time_of_day(75_601.5).as_deref(), Some("21:00:01.500"));
+        assert_eq!(time_of_day(59.9999).as_deref(), Some("00:01:00.000"));
+        assert_eq!(time_of_day(86_400.25).as_deref(), Some("23:59:60.250"));
+        assert_eq!(time_of_day(-1.0), None);
+        assert_eq!(time_of_day(f64::NAN), None);
     }
 
     #[test]

@@ -6,7 +6,8 @@
 //! ```
 //!
 //! What it shows comes only from the stream: the latest `FIX`, the latest `SESSION` (or
-//! "no session yet"), every source from `DEVICES`/`SOURCE`, the service from `STATUS`, and a
+//! "no session yet"), each with its geodetic position and deflection of the vertical where
+//! `[site]` gives them, every source from `DEVICES`/`SOURCE`, the service from `STATUS`, and a
 //! plot of the recent fixes' north/east offsets from their mean. [`State`] and [`render`]
 //! need no terminal (tested with ratatui's `TestBackend`); [`run`] adds crossterm and the
 //! socket.
@@ -174,6 +175,49 @@ fn text(v: &Value, k: &str) -> String {
     }
 }
 
+/// The geodetic position with its σ and the deflection of the vertical of a FIX or SESSION,
+/// where it has them: the measured `deflection` (marked with its reference), else the
+/// `deflection_model` (marked with the model's name). None of it without `[site]`.
+fn geodetic_lines(v: &Value, dms: bool) -> Vec<Line<'static>> {
+    let mut out = Vec::new();
+    if let (Some(lat), Some(lon)) = (v["lat_geodetic"].as_f64(), v["lon_geodetic"].as_f64()) {
+        out.push(Line::from(format!(
+            "geodetic lat {}  lon {}",
+            angle(lat, dms, 'N', 'S'),
+            angle(lon, dms, 'E', 'W')
+        )));
+        out.push(Line::from(format!(
+            "geodetic σ north {} m   σ east {} m",
+            num(v, "geodetic_sigma_n_m", 2),
+            num(v, "geodetic_sigma_e_m", 2)
+        )));
+    }
+    let arcsec = |d: &Value, k: &str, digits: usize| {
+        d[k].as_f64()
+            .map_or_else(|| "—".into(), |x| format!("{x:+.digits$}″"))
+    };
+    let (m, d) = (&v["deflection"], &v["deflection_model"]);
+    if m.is_object() {
+        out.push(Line::from(format!(
+            "ξ {}  η {}  σ {}″, {}″  measured ({})",
+            arcsec(m, "xi_arcsec", 2),
+            arcsec(m, "eta_arcsec", 2),
+            num(m, "sigma_xi_arcsec", 2),
+            num(m, "sigma_eta_arcsec", 2),
+            text(m, "reference")
+        )));
+    } else if d.is_object() {
+        out.push(Line::from(format!(
+            "ξ {}  η {}  σ {}″  model {}",
+            arcsec(d, "xi_arcsec", 2),
+            arcsec(d, "eta_arcsec", 2),
+            num(d, "sigma_arcsec", 1),
+            text(d, "model")
+        )));
+    }
+    out
+}
+
 fn fix_lines(s: &State) -> Vec<Line<'static>> {
     let Some(f) = &s.fix else {
         return vec![Line::from("no fix yet")];
@@ -189,6 +233,7 @@ fn fix_lines(s: &State) -> Vec<Line<'static>> {
         format!("{:.6}°", ((x * 1e6).round() / 1e6).rem_euclid(360.0))
     });
     let bold = Style::default().add_modifier(Modifier::BOLD);
+    let geodetic = geodetic_lines(f, s.dms);
     let flags = f["flags"]
         .as_array()
         .map(|a| {
@@ -198,7 +243,7 @@ fn fix_lines(s: &State) -> Vec<Line<'static>> {
                 .join(", ")
         })
         .unwrap_or_default();
-    vec![
+    let mut out = vec![
         Line::from(format!("FIX {}  {}", text(f, "seq"), text(f, "time"))),
         Line::from(vec![Span::raw("lat  "), Span::styled(lat, bold)]),
         Line::from(vec![Span::raw("lon  "), Span::styled(lon, bold)]),
@@ -221,7 +266,9 @@ fn fix_lines(s: &State) -> Vec<Line<'static>> {
                 format!("flags: {flags}")
             }
         )),
-    ]
+    ];
+    out.extend(geodetic);
+    out
 }
 
 fn session_lines(s: &State) -> Vec<Line<'static>> {
@@ -248,6 +295,7 @@ fn session_lines(s: &State) -> Vec<Line<'static>> {
             num(v, "sigma_e_m", 2)
         )),
     ];
+    out.extend(geodetic_lines(v, s.dms));
     let faces = v["faces"].as_array().cloned().unwrap_or_default();
     let faces: Vec<String> = faces
         .iter()
@@ -299,9 +347,15 @@ pub fn render(f: &mut Frame, s: &State) {
     );
     let [left, plot] =
         Layout::horizontal([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(top);
-    let [fix, session] = Layout::vertical([Constraint::Length(8), Constraint::Min(4)]).areas(left);
+    // The fix pane grows by the geodetic lines, when there are any.
+    let fix_text = fix_lines(s);
+    let [fix, session] = Layout::vertical([
+        Constraint::Length((fix_text.len() as u16).max(6) + 2),
+        Constraint::Min(4),
+    ])
+    .areas(left);
     f.render_widget(
-        Paragraph::new(fix_lines(s)).block(Block::bordered().title(" fix ")),
+        Paragraph::new(fix_text).block(Block::bordered().title(" fix ")),
         fix,
     );
     f.render_widget(
@@ -560,6 +614,61 @@ mod tests {
             "{out}"
         );
         assert!(out.contains("[12.3,-45.6]"), "{out}");
+    }
+
+    #[test]
+    fn shows_the_geodetic_position_and_the_deflection() {
+        let mut s = State::new("x".into());
+        s.apply(FIX);
+        let plain = screen(&s);
+        assert!(
+            !plain.contains("geodetic") && !plain.contains('ξ'),
+            "{plain}"
+        );
+        // The model's deflection, with `[site] gravity_model`.
+        let model = FIX.replace(
+            r#""frames":20"#,
+            r#""lat_geodetic":52.4991789,"lon_geodetic":13.4019,"geodetic_sigma_n_m":124.25,"geodetic_sigma_e_m":125.5,"deflection_model":{"model":"egm96","xi_arcsec":3.0,"eta_arcsec":-4.1,"sigma_arcsec":4.0},"frames":20"#,
+        );
+        s.apply(&model);
+        let out = screen(&s);
+        assert!(
+            out.contains("geodetic lat 52.49917890°  lon 13.40190000°"),
+            "{out}"
+        );
+        assert!(
+            out.contains("geodetic σ north 124.25 m   σ east 125.50 m"),
+            "{out}"
+        );
+        assert!(
+            out.contains("ξ +3.00″  η -4.10″  σ 4.0″  model egm96"),
+            "{out}"
+        );
+        // The existing lines are all still there.
+        assert!(out.contains("frames 20 (rejected 1)"), "{out}");
+        // A measured deflection is shown instead, with its reference.
+        s.apply(&model.replace(
+            r#""frames":20"#,
+            r#""deflection":{"xi_arcsec":2.5,"eta_arcsec":-3.75,"sigma_xi_arcsec":0.5,"sigma_eta_arcsec":0.6,"reference":"gga","reference_lat":52.4991,"reference_lon":13.4019,"reference_sigma_m":3.5},"frames":20"#,
+        ));
+        let out = screen(&s);
+        assert!(
+            out.contains("ξ +2.50″  η -3.75″  σ 0.50″, 0.60″  measured (gga)"),
+            "{out}"
+        );
+        assert!(!out.contains("model egm96"), "{out}");
+        s.dms = true;
+        assert!(screen(&s).contains("geodetic lat 52°29′57.0440″N"));
+        // The session's, in its own pane.
+        s.dms = false;
+        s.apply(r#"{"class":"SESSION","seq":2,"time":"t","start":"a","end":"b","lat":52.5,"lon":13.4,"sigma_n_m":1.5,"sigma_e_m":2.0,"cov":[1,0,0,1],"windows":4,"faces":[],"calibration":null,"flags":[],"lat_geodetic":52.4995,"lon_geodetic":13.401,"geodetic_sigma_n_m":123.5,"geodetic_sigma_e_m":123.5,"deflection":{"xi_arcsec":1.25,"eta_arcsec":0.5,"sigma_xi_arcsec":0.25,"sigma_eta_arcsec":0.25,"reference":"site","reference_lat":52.4995,"reference_lon":13.401,"reference_sigma_m":0.05}}"#);
+        let out = screen(&s);
+        assert!(
+            out.contains("geodetic lat 52.49950000°  lon 13.40100000°"),
+            "{out}"
+        );
+        assert!(out.contains("measured (site)"), "{out}");
+        assert!(out.contains("bias: not separable yet"), "{out}");
     }
 
     #[test]

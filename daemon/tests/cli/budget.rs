@@ -319,3 +319,120 @@ fn configuration_errors_exit_78_naming_file_and_key() {
     let out = budget(&["--config", typo.to_str().unwrap(), "--json"]);
     assert_eq!(out.status.code(), Some(78));
 }
+
+#[test]
+fn a_site_model_adds_the_geodetic_sigma_and_keeps_the_rows() {
+    // σg alone: the `gravity` and `all` rows are R·10.3″ = 319 m; EGM96's 4″ leaves
+    // R·4″ = 124 m (R the equatorial radius), a configured 1.3″ (EGM2008's) 40 m (docs/deflection.md).
+    let only_gravity = RIG
+        .replace("tracker_cross_arcsec = 15.0", "tracker_cross_arcsec = 0.0")
+        .replace("tracker_roll_arcsec = 100.0", "tracker_roll_arcsec = 0.0")
+        .replace("accel_ug = 100.0", "accel_ug = 0.0")
+        .replace("alignment_deg = 0.01", "alignment_deg = 0.0")
+        .replace("clock_s = 0.5", "clock_s = 0.0");
+    let json = |text: &str, name: &str, extra: &[&str]| -> Value {
+        let cfg = write(name, text);
+        let mut args = vec!["--config", cfg.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let out = budget(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let plain = json(&only_gravity, "geo0.toml", &["--two-face"]);
+    assert!(plain.get("geodetic").is_none(), "{plain}");
+    assert!(
+        plain["two_face"].get("geodetic_sigma_n_m").is_none(),
+        "{plain}"
+    );
+
+    let egm96 = format!("{only_gravity}\n[site]\ngravity_model = \"egm96\"\n");
+    let v = json(&egm96, "geo1.toml", &["--two-face"]);
+    // The rows keep their shape and numbers.
+    assert_eq!(v["rows"], plain["rows"]);
+    for row in v["rows"].as_array().unwrap() {
+        let mut keys: Vec<&str> = row
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        keys.sort_unstable();
+        assert_eq!(
+            keys,
+            ["sigma_azimuth_arcsec", "sigma_e_m", "sigma_n_m", "source"]
+        );
+    }
+    check(
+        v["rows"][6]["sigma_n_m"].as_f64().unwrap(),
+        319.0,
+        0.01,
+        "all",
+    );
+    let g = &v["geodetic"];
+    assert_eq!(g["model"], "egm96", "{g}");
+    assert_eq!(g["sigma_arcsec"], 4.0, "{g}");
+    assert_eq!(g["gravity_ug"], 50.0, "{g}");
+    check(
+        g["sigma_n_m"].as_f64().unwrap(),
+        123.69,
+        0.005,
+        "geodetic N",
+    );
+    check(
+        g["sigma_e_m"].as_f64().unwrap(),
+        123.69,
+        0.005,
+        "geodetic E",
+    );
+    // Two faces keep σg whole, so the model replaces it there too.
+    let t = &v["two_face"];
+    check(t["sigma_n_m"].as_f64().unwrap(), 319.0, 0.01, "two faces");
+    check(
+        t["geodetic_sigma_n_m"].as_f64().unwrap(),
+        123.69,
+        0.005,
+        "two faces geodetic",
+    );
+
+    let sharper = format!("{egm96}model_sigma_arcsec = 1.3\n");
+    let v = json(&sharper, "geo2.toml", &[]);
+    check(
+        v["geodetic"]["sigma_e_m"].as_f64().unwrap(),
+        40.20,
+        0.005,
+        "1.3″",
+    );
+
+    // The paper's rig: √(1399² − 319² + 124²) = 1368 m north.
+    let v = json(
+        &format!("{RIG}\n[site]\ngravity_model = \"egm96\"\n"),
+        "geo3.toml",
+        &[],
+    );
+    check(
+        v["geodetic"]["sigma_n_m"].as_f64().unwrap(),
+        1368.0,
+        0.01,
+        "Table 1",
+    );
+
+    // The table says it in a row of its own.
+    let cfg = write("geo4.toml", &egm96);
+    let out = budget(&["--config", cfg.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("geodetic"))
+        .unwrap_or_else(|| panic!("no geodetic row: {text}"));
+    assert!(
+        row.contains("123.7") && row.contains("egm96 deflection σ 4.0″") && row.contains("50 µg"),
+        "{row}"
+    );
+    let cfg = write("geo5.toml", &only_gravity);
+    let out = budget(&["--config", cfg.to_str().unwrap()]);
+    assert!(!String::from_utf8(out.stdout).unwrap().contains("geodetic"));
+}

@@ -136,7 +136,7 @@ fn time_logs() {
 fn real_receiver_nmea_counts_other_sentences_as_ignored() {
     // Three epochs of a Furuno GT-88 from gpsd's regression logs
     // (protocols/src/nmea/testdata/furuno-gt88.md): one $GNRMC, one $GPZDA and one $GNGGA
-    // (a position, printed as OTHER) per second among 17 or so other well-formed sentences
+    // (a POSITION) per second among 17 or so other well-formed sentences
     // ($GNGNS, $GLGSV, $PERD…).
     let file = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../protocols/src/nmea/testdata/furuno-gt88.nmea");
@@ -148,11 +148,11 @@ fn real_receiver_nmea_counts_other_sentences_as_ignored() {
     let r = decode("nmea", &file, &[]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     let frames = &r.lines[..r.lines.len() - 1];
-    let positions = frames.iter().filter(|l| l["class"] == "OTHER").count() as u64;
+    let positions = frames.iter().filter(|l| l["class"] == "POSITION").count() as u64;
     assert_eq!(positions, 3);
     let times: Vec<&str> = frames
         .iter()
-        .filter(|l| l["class"] != "OTHER")
+        .filter(|l| l["class"] != "POSITION")
         .map(|l| {
             assert_eq!(l["class"], "TIME");
             assert_eq!(l["valid"], true);
@@ -172,6 +172,44 @@ fn real_receiver_nmea_counts_other_sentences_as_ignored() {
         sentences - want.len() as u64 - positions,
         "{s}"
     );
+}
+
+#[test]
+fn gga_is_a_position() {
+    // The log's first $GNGGA: 120213.000,5957.0062,N,01100.6429,E,2,00,1.3,168.9,M,39.5,M.
+    let file = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../protocols/src/nmea/testdata/furuno-gt88.nmea");
+    let r = decode("nmea", &file, &[]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let p = r
+        .lines
+        .iter()
+        .find(|l| l["class"] == "POSITION")
+        .expect("a POSITION");
+    close(&p["lat"], 59.0 + 57.0062 / 60.0);
+    close(&p["lon"], 11.0 + 0.6429 / 60.0);
+    assert_eq!(p["quality"], 2);
+    assert_eq!(p["fix"], "differential");
+    assert_eq!(p["satellites"], 0);
+    close(&p["hdop"], 1.3);
+    close(&p["altitude_m"], 168.9);
+    close(&p["geoid_separation_m"], 39.5);
+    assert_eq!(p["time_of_day"], "12:02:13.000");
+    // As a reference: HDOP × UERE (1 m differential) / √2.
+    close(&p["reference_sigma_m"], 1.3 / std::f64::consts::SQRT_2);
+    // It validates against its schema, whose required fields it has.
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/schema");
+    let schema: Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("position.schema.json")).unwrap())
+            .unwrap();
+    let v = jsonschema::validator_for(&schema).unwrap();
+    assert!(v.is_valid(p), "{p}");
+    let mut bad = p.clone();
+    bad["lat"] = serde_json::json!(91.0);
+    assert!(!v.is_valid(&bad));
+    bad = p.clone();
+    bad.as_object_mut().unwrap().remove("quality");
+    assert!(!v.is_valid(&bad));
 }
 
 #[test]
