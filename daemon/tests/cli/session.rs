@@ -128,3 +128,101 @@ fn bad_calibration_or_known_point_exits_78_naming_the_key() {
         }
     }
 }
+
+/// Two windows of one face as a fix log, with the geodetic fields a `[site]` gives (or
+/// without them).
+fn geodetic_log(name: &str, geodetic: bool) -> std::path::PathBuf {
+    let mut lines = String::new();
+    for (seq, lat) in [(1u64, 35.001), (2, 35.0012)] {
+        let mut v = serde_json::json!({
+            "class": "FIX", "seq": seq,
+            "time": format!("2026-03-20T21:0{seq}:05.000000Z"),
+            "start": format!("2026-03-20T21:0{seq}:00.000000Z"),
+            "end": format!("2026-03-20T21:0{seq}:10.000000Z"),
+            "lat": lat, "lon": 50.0, "azimuth": 10.0, "sigma_n_m": 500.0, "sigma_e_m": 500.0,
+            "cov": [250000.0, 0.0, 0.0, 0.0, 250000.0, 0.0, 0.0, 0.0, 1e-8],
+            "cov_white": [150000.0, 0.0, 0.0, 0.0, 150000.0, 0.0, 0.0, 0.0, 5e-9],
+            "cov_level": [101761.0, 0.0, 0.0, 0.0, 101761.0, 0.0, 0.0, 0.0, 0.0],
+            "tilt_deg": [0.0, 0.0], "frames": 300, "flags": []
+        });
+        if geodetic {
+            v["lat_geodetic"] = serde_json::json!(lat - 0.002);
+            v["lon_geodetic"] = serde_json::json!(50.003);
+            v["geodetic_sigma_n_m"] = serde_json::json!(430.0);
+            v["geodetic_sigma_e_m"] = serde_json::json!(430.0);
+            v["deflection_model"] = serde_json::json!(
+                {"model": "egm96", "xi_arcsec": -3.7, "eta_arcsec": 9.5, "sigma_arcsec": 4.0});
+            v["deflection"] = serde_json::json!({
+                "xi_arcsec": 3.6, "eta_arcsec": 0.0, "sigma_xi_arcsec": 13.0,
+                "sigma_eta_arcsec": 13.0, "reference": "gga", "reference_lat": 35.0,
+                "reference_lon": 50.0, "reference_sigma_m": 3.5});
+        }
+        lines.push_str(&format!("{v}\n"));
+    }
+    write(name, &lines)
+}
+
+/// `starfix session --plot` on `log` with `rig`: the one SESSION, the SVG and stderr.
+fn session_and_plot(rig: &str, log: &std::path::Path, svg: &str) -> (Value, String, String) {
+    let cfg = write(&format!("{svg}.toml"), rig);
+    let svg = cfg.with_file_name(svg);
+    let out = run(
+        env!("CARGO_BIN_EXE_starfix"),
+        &[
+            "session",
+            "--config",
+            cfg.to_str().expect("path"),
+            log.to_str().expect("path"),
+            "--plot",
+            svg.to_str().expect("path"),
+        ],
+    );
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert_eq!(text.lines().count(), 1, "{text}");
+    let v = serde_json::from_str(&text).expect("json");
+    (v, std::fs::read_to_string(&svg).expect("svg"), err)
+}
+
+#[test]
+fn session_carries_the_geodetic_fields_and_plots_them() {
+    let log = geodetic_log("geo.ndjson", true);
+    // The configuration's model, as the service does.
+    let rig = "[mount]\nroll_deg = 180.0\n\n[site]\ngravity_model = \"egm96\"\n";
+    let (s, svg, _) = session_and_plot(rig, &log, "geo1.svg");
+    assert_eq!(s["deflection_model"]["model"], "egm96", "{s}");
+    let lat = s["lat_geodetic"].as_f64().expect("lat_geodetic");
+    // EGM96's ξ near (35°, 50°) is a few arcsec: the geodetic position within 30″ of the
+    // astronomical one.
+    assert!(
+        (lat - s["lat"].as_f64().expect("lat")).abs() < 30.0 / 3600.0,
+        "{s}"
+    );
+    assert!(s["geodetic_sigma_n_m"].as_f64().is_some(), "{s}");
+    // The measured deflection, from the FIXes' GGA references.
+    assert_eq!(s["deflection"]["reference"], "gga", "{s}");
+    assert_eq!(s["deflection"]["reference_lat"], 35.0, "{s}");
+    assert!(svg.contains("session 1σ"), "{svg}");
+    assert!(svg.contains("geodetic (egm96) 1σ") && svg.contains("reference (gga)"));
+
+    // Without a [site] deflection, the one the FIXes used (their model by name, their σ).
+    let (s2, _, err) = session_and_plot("[mount]\nroll_deg = 180.0\n", &log, "geo2.svg");
+    assert!(err.contains("the fixes' (egm96, σ 4″)"), "{err}");
+    for k in ["lat_geodetic", "lon_geodetic", "geodetic_sigma_n_m"] {
+        let (a, b) = (s2[k].as_f64().expect(k), s[k].as_f64().expect(k));
+        assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{k}: {a} vs {b}");
+    }
+    assert_eq!(s2["deflection_model"], s["deflection_model"]);
+
+    // A log without them: none in the SESSION nor on the plot.
+    let plain = geodetic_log("plain.ndjson", false);
+    let (s3, svg, _) = session_and_plot("[mount]\nroll_deg = 180.0\n", &plain, "geo3.svg");
+    for k in ["lat_geodetic", "deflection_model", "deflection"] {
+        assert!(s3.get(k).is_none(), "{k}: {s3}");
+    }
+    assert!(
+        svg.contains("session 1σ") && !svg.contains("geodetic"),
+        "{svg}"
+    );
+}
