@@ -1,6 +1,10 @@
-//! The MQTT sink against a real mosquitto (Debian's `mosquitto` package): each test starts
-//! its own broker on a free loopback port with its own configuration, and its own
-//! `mosquitto_sub` as the fleet's collector.
+//! The MQTT sink against real brokers.
+//!
+//! - `embedded`: rumqttd, a broker crate of the rumqttc family, in a child process of this
+//!   test binary (so a test can kill it for an outage and start it again): runs everywhere.
+//! - `mosquitto`: the same checks against Debian's mosquitto, for interoperability: run where
+//!   `mosquitto`, `mosquitto_sub` and `mosquitto_passwd` are on PATH; elsewhere each says on
+//!   stderr that it was not run, or fails under `STARFIX_REQUIRE_MOSQUITTO=1` (`.ci/run`).
 //!
 //! The rig is a simulated recording (`starfix simulate`) replayed by starfixd with
 //! `pace = "realtime"` (a CiA 410 inclinometer: its candump log is paced by its own time
@@ -9,148 +13,18 @@
 
 mod support;
 
-use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
+#[path = "mqtt/embedded.rs"]
+mod embedded;
+#[path = "mqtt/mosquitto.rs"]
+mod mosquitto;
+
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use support::{free_port, replay_rig, scratch, sigterm, start, wait_exit, Client, Daemon};
-
-/// A mosquitto process, stopped when dropped.
-struct Broker {
-    child: Child,
-    conf: PathBuf,
-    port: u16,
-}
-
-impl Broker {
-    /// Writes `mosquitto.conf` in `dir` (listener on `port`, persistence in `dir`, then
-    /// `extra`) and starts the broker.
-    fn start(dir: &Path, port: u16, extra: &str) -> Broker {
-        let conf = dir.join("mosquitto.conf");
-        std::fs::write(
-            &conf,
-            format!(
-                "listener {port} 127.0.0.1\npersistence true\npersistence_location {}/\n\
-                 user root\n{extra}\n",
-                dir.display()
-            ),
-        )
-        .expect("write mosquitto.conf");
-        Broker::run(conf, port)
-    }
-
-    fn run(conf: PathBuf, port: u16) -> Broker {
-        let log = std::fs::File::create(conf.with_extension("log")).expect("broker log");
-        let child = Command::new("mosquitto")
-            .arg("-c")
-            .arg(&conf)
-            .stdout(Stdio::null())
-            .stderr(log)
-            .spawn()
-            .expect("mosquitto (apt-get install mosquitto)");
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(
-                Instant::now() < deadline,
-                "mosquitto did not listen on {port}"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        Broker { child, conf, port }
-    }
-
-    /// SIGTERM (mosquitto saves its persistent sessions) and wait.
-    fn stop(mut self) -> (PathBuf, u16) {
-        sigterm(self.child.id());
-        let _ = wait_exit(&mut self.child, Duration::from_secs(10));
-        (self.conf.clone(), self.port)
-    }
-}
-
-impl Drop for Broker {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-/// `mosquitto_sub` with a persistent QoS 1 session (so what arrives while it is
-/// reconnecting after a broker restart is kept for it): every `topic payload` line, with
-/// the instant it arrived.
-struct Sub {
-    child: Child,
-    lines: Arc<Mutex<Vec<(Instant, String, String)>>>,
-}
-
-impl Sub {
-    fn start(port: u16, args: &[&str]) -> Sub {
-        let mut child = Command::new("mosquitto_sub")
-            .args(["-h", "127.0.0.1", "-p", &port.to_string()])
-            .args([
-                "-t",
-                "starfix/rig/#",
-                "-q",
-                "1",
-                "-v",
-                "-c",
-                "-i",
-                "collector",
-            ])
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("mosquitto_sub (apt-get install mosquitto-clients)");
-        let out = child.stdout.take().expect("stdout");
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        let l = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(out).lines() {
-                let Ok(line) = line else { break };
-                let (topic, payload) = line.split_once(' ').unwrap_or((&line, ""));
-                l.lock().unwrap_or_else(|p| p.into_inner()).push((
-                    Instant::now(),
-                    topic.to_string(),
-                    payload.to_string(),
-                ));
-            }
-        });
-        // Give it time to subscribe before anything is published.
-        std::thread::sleep(Duration::from_millis(300));
-        Sub { child, lines }
-    }
-
-    /// The `seq` of every FIX received, in arrival order.
-    fn fix_seqs(&self) -> Vec<u64> {
-        self.of("starfix/rig/fix")
-            .iter()
-            .filter_map(|v| v["seq"].as_u64())
-            .collect()
-    }
-
-    fn of(&self, topic: &str) -> Vec<Value> {
-        self.lines
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .iter()
-            .filter(|(_, t, _)| t == topic)
-            .filter_map(|(_, _, p)| serde_json::from_str(p).ok())
-            .collect()
-    }
-}
-
-impl Drop for Sub {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
+use support::{replay_rig, sigterm, wait_exit, Client, Daemon};
 
 /// The replayed rig with `[publish.mqtt]` keys `mqtt`.
 fn rig(dir: &Path, name: &str, start: &str, duration_s: f64, tcp: u16, mqtt: &str) -> PathBuf {
@@ -172,15 +46,46 @@ fn mqtt_keys(port: u16, spool: &Path, extra: &str) -> String {
     )
 }
 
+/// `[publish.mqtt]` keys for `mqtts://localhost:{port}` trusting `ca`.
+fn tls_keys(port: u16, ca: &Path, spool: &Path) -> String {
+    format!(
+        "url = \"mqtts://localhost:{port}\"\nca_file = {:?}\nclient_id = \"starfix-rig\"\n\
+         topic_prefix = \"starfix/rig\"\nqos = 1\nspool_dir = {:?}\n",
+        ca.display().to_string(),
+        spool.display().to_string()
+    )
+}
+
+/// The `[publish.mqtt]` keys of a starfixd that logs in as `rig` with `password` (the first
+/// line of the password file it is given).
+fn login_keys(dir: &Path, port: u16, password: &str) -> String {
+    let pw = dir.join("pw");
+    std::fs::write(&pw, format!("{password}\nignored second line\n")).expect("pw");
+    mqtt_keys(
+        port,
+        &dir.join("spool"),
+        &format!(
+            "username = \"rig\"\npassword_file = {:?}\n",
+            pw.display().to_string()
+        ),
+    )
+}
+
 /// The FIX `seq`s in the file log: everything starfixd published.
 fn logged(rig: &Path) -> Vec<u64> {
-    let log = rig.with_file_name("fixes.ndjson");
-    std::fs::read_to_string(log)
+    logged_fixes(rig)
+        .iter()
+        .filter_map(|v| v["seq"].as_u64())
+        .collect()
+}
+
+/// The FIXes in the file log.
+fn logged_fixes(rig: &Path) -> Vec<Value> {
+    std::fs::read_to_string(rig.with_file_name("fixes.ndjson"))
         .unwrap_or_default()
         .lines()
         .filter_map(|l| serde_json::from_str::<Value>(l).ok())
         .filter(|v| v["class"] == "FIX")
-        .filter_map(|v| v["seq"].as_u64())
         .collect()
 }
 
@@ -196,40 +101,6 @@ fn status(tcp: u16) -> Value {
     c.next_class("STATUS", Duration::from_secs(5)).1
 }
 
-fn password_file(dir: &Path, user: &str, password: &str) -> PathBuf {
-    let f = dir.join("passwd");
-    let ok = Command::new("mosquitto_passwd")
-        .args(["-b", "-c"])
-        .arg(&f)
-        .args([user, password])
-        .status()
-        .expect("mosquitto_passwd");
-    assert!(ok.success());
-    f
-}
-
-/// A broker accepting only user `rig` with password `s3cret`, and the `[publish.mqtt]` keys
-/// of a starfixd that logs in with `client_password` (the first line of its password file).
-fn password_broker(dir: &Path, port: u16, client_password: &str) -> (Broker, String) {
-    let passwd = password_file(dir, "rig", "s3cret");
-    let broker = Broker::start(
-        dir,
-        port,
-        &format!("allow_anonymous false\npassword_file {}", passwd.display()),
-    );
-    let pw = dir.join("pw");
-    std::fs::write(&pw, format!("{client_password}\nignored second line\n")).expect("pw");
-    let keys = mqtt_keys(
-        port,
-        &dir.join("spool"),
-        &format!(
-            "username = \"rig\"\npassword_file = {:?}\n",
-            pw.display().to_string()
-        ),
-    );
-    (broker, keys)
-}
-
 fn wait_until(what: &str, within: Duration, mut f: impl FnMut() -> bool) {
     let deadline = Instant::now() + within;
     while !f() {
@@ -238,148 +109,24 @@ fn wait_until(what: &str, within: Duration, mut f: impl FnMut() -> bool) {
     }
 }
 
+fn wait_listening(what: &str, port: u16) {
+    wait_until(
+        &format!("{what} to listen on {port}"),
+        Duration::from_secs(10),
+        || std::net::TcpStream::connect(("127.0.0.1", port)).is_ok(),
+    );
+}
+
 fn stop_daemon(mut d: Daemon) {
     sigterm(d.child.id());
     let st = wait_exit(&mut d.child, Duration::from_secs(5)).expect("starfixd exits");
     assert!(st.0.success());
 }
 
-#[test]
-fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
-    let dir = scratch("mqtt-outage");
-    let port = free_port();
-    let (broker, keys) = password_broker(&dir, port, "s3cret");
-    let sub = Sub::start(port, &["-u", "rig", "-P", "s3cret"]);
-    let tcp = free_port();
-    // 40 s of recording: 20 windows of 2 s.
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 40.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    wait_until("three fixes at the broker", Duration::from_secs(30), || {
-        sub.fix_seqs().len() >= 3
-    });
-    // The password was accepted: connected, and the retained online flag is true.
-    let st = status(tcp);
-    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
-    assert!(sub.of("starfix/rig/online").contains(&Value::Bool(true)));
-
-    // The broker goes away for 10 s while fixes keep coming (5 windows).
-    let (conf, port) = broker.stop();
-    std::thread::sleep(Duration::from_secs(5));
-    let st = status(tcp);
-    assert_ne!(st["mqtt"]["state"], "connected", "{st}");
-    assert!(st["mqtt"]["last_error"].is_string(), "{st}");
-    assert!(st["mqtt"]["spooled"].as_u64() >= Some(1), "{st}");
-    std::thread::sleep(Duration::from_secs(5));
-    let _broker = Broker::run(conf, port);
-
-    // The recording plays out; everything logged arrives.
-    wait_until("the recording to play out", Duration::from_secs(60), || {
-        logged(&cfg).len() >= 19
-    });
-    let expected = logged(&cfg);
-    wait_until(
-        "every logged fix at the broker",
-        Duration::from_secs(30),
-        || first_arrivals(&sub.fix_seqs()).len() >= expected.len(),
-    );
-    let got = sub.fix_seqs();
-    assert_eq!(first_arrivals(&got), expected, "arrivals {got:?}");
-    let st = status(tcp);
-    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
-    assert_eq!(st["mqtt"]["spooled"], 0, "{st}");
-    assert_eq!(st["mqtt"]["dropped"], 0, "{st}");
-    // Retained status reached the broker too.
-    assert!(!sub.of("starfix/rig/status").is_empty());
-    stop_daemon(daemon);
-    // A clean stop says so.
-    wait_until("online = false", Duration::from_secs(5), || {
-        sub.of("starfix/rig/online").last() == Some(&Value::Bool(false))
-    });
-}
-
-#[test]
-fn a_wrong_password_is_reported_in_status() {
-    let dir = scratch("mqtt-badpw");
-    let port = free_port();
-    let (_broker, keys) = password_broker(&dir, port, "wrong");
-    let tcp = free_port();
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 20.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    let mut st = Value::Null;
-    wait_until("STATUS.mqtt refused", Duration::from_secs(20), || {
-        st = status(tcp);
-        st["mqtt"]["state"] == "refused"
-    });
-    let err = st["mqtt"]["last_error"].as_str().unwrap_or("");
-    // rumqttc's ConnectReturnCode for CONNACK 4 (MQTT 3.1.1 §3.2.2.3) or 5.
-    assert!(
-        err.contains("BadUserNamePassword") || err.contains("NotAuthorized"),
-        "{st}"
-    );
-    stop_daemon(daemon);
-}
-
-#[test]
-fn a_spool_left_by_a_stopped_starfixd_is_delivered_by_the_next() {
-    let dir = scratch("mqtt-restart");
-    let port = free_port();
-    let spool = dir.join("spool");
-    // No broker yet: run 1 spools its fixes and stops.
-    let tcp = free_port();
-    let cfg1 = rig(
-        &dir,
-        "run1",
-        "2026-03-20T21:00:00Z",
-        8.0,
-        tcp,
-        &mqtt_keys(port, &spool, ""),
-    );
-    let d1 = start(&cfg1, &dir);
-    wait_until("run 1's fixes", Duration::from_secs(30), || {
-        logged(&cfg1).len() >= 3
-    });
-    let st = status(tcp);
-    assert!(st["mqtt"]["spooled"].as_u64() >= Some(3), "{st}");
-    stop_daemon(d1);
-    let run1: Vec<String> = std::fs::read_to_string(cfg1.with_file_name("fixes.ndjson"))
-        .expect("log")
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-        .filter(|v| v["class"] == "FIX")
-        .filter_map(|v| v["time"].as_str().map(String::from))
-        .collect();
-    assert!(
-        std::fs::read_dir(&spool).expect("spool").count() > 1,
-        "segments and head on disk"
-    );
-
-    // Broker up, then run 2 (another recording, an hour later): run 1's fixes come first.
-    let _broker = Broker::start(&dir, port, "allow_anonymous true");
-    let sub = Sub::start(port, &[]);
-    let cfg2 = rig(
-        &dir,
-        "run2",
-        "2026-03-20T22:00:00Z",
-        8.0,
-        tcp,
-        &mqtt_keys(port, &spool, ""),
-    );
-    let d2 = start(&cfg2, &dir);
-    wait_until("run 1's spooled fixes", Duration::from_secs(30), || {
-        sub.of("starfix/rig/fix").len() > run1.len()
-    });
-    let times: Vec<String> = sub
-        .of("starfix/rig/fix")
-        .iter()
-        .filter_map(|v| v["time"].as_str().map(String::from))
-        .collect();
-    assert_eq!(
-        times[..run1.len()],
-        run1[..],
-        "spooled fixes first, in order"
-    );
-    assert!(times[run1.len()].starts_with("2026-03-20T22"), "{times:?}");
-    stop_daemon(d2);
+/// Says on stderr that `test` was not run and why. Written to the stream itself rather than
+/// with `eprintln!`, which the test harness captures and shows only for failures.
+fn not_run(test: &str, why: &str) {
+    let _ = writeln!(std::io::stderr(), "{test} was not run: {why}");
 }
 
 /// A CA and a server certificate for localhost / 127.0.0.1 made with the openssl CLI.
@@ -456,144 +203,4 @@ fn make_ca(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
         dir.join("server.pem"),
         dir.join("server.key"),
     )
-}
-
-#[test]
-fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
-    let dir = scratch("mqtt-tls");
-    let (ca, cert, key) = make_ca(&dir);
-    let port = free_port();
-    let _broker = Broker::start(
-        &dir,
-        port,
-        &format!(
-            "allow_anonymous true\ncafile {}\ncertfile {}\nkeyfile {}",
-            ca.display(),
-            cert.display(),
-            key.display()
-        ),
-    );
-    let sub = Sub::start(port, &["--cafile", &ca.display().to_string()]);
-    let tcp = free_port();
-    let keys = format!(
-        "url = \"mqtts://localhost:{port}\"\nca_file = {:?}\nclient_id = \"starfix-rig\"\n\
-         topic_prefix = \"starfix/rig\"\nqos = 1\nspool_dir = {:?}\n",
-        ca.display().to_string(),
-        dir.join("spool").display().to_string()
-    );
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    wait_until("a fix over TLS", Duration::from_secs(30), || {
-        !sub.fix_seqs().is_empty()
-    });
-    assert_eq!(
-        status(tcp)["mqtt"]["broker"],
-        format!("mqtts://localhost:{port}")
-    );
-    stop_daemon(daemon);
-
-    // The same broker with a CA starfixd does not trust: refused by the TLS handshake,
-    // reported, nothing delivered, everything kept in the spool.
-    let other = dir.join("other");
-    std::fs::create_dir_all(&other).expect("dir");
-    let (other_ca, _, _) = make_ca(&other);
-    let tcp = free_port();
-    let keys = keys
-        .replace(
-            &format!("{:?}", ca.display().to_string()),
-            &format!("{:?}", other_ca.display().to_string()),
-        )
-        .replace("spool\"", "spool2\"");
-    let cfg = rig(&dir, "rec2", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    let mut st = Value::Null;
-    wait_until("a TLS error in STATUS", Duration::from_secs(30), || {
-        st = status(tcp);
-        st["mqtt"]["last_error"]
-            .as_str()
-            .is_some_and(|e| e.contains("TLS") || e.contains("certificate"))
-    });
-    assert_eq!(st["mqtt"]["state"], "down", "{st}");
-    assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
-    stop_daemon(daemon);
-}
-
-/// The figures for the closing note, run by hand:
-/// `cargo build --release -p starfix-daemon --bins` then
-/// `STARFIXD=target/release/starfixd cargo test -p starfix-daemon --test mqtt_broker -- --ignored --nocapture`
-/// (without `STARFIXD`, the debug starfixd of this test build is measured):
-/// MQTT delivery latency after the FIX (the instant the FIX reaches a TCP watcher, which the
-/// fusion task serves at the same moment it hands the FIX to the MQTT sink, to the instant
-/// mosquitto_sub prints it), and starfixd's CPU and RSS with MQTT on, 10 Hz tracker and
-/// 100 Hz inclinometer, over 60 s of real-time replay.
-#[test]
-#[ignore = "measurement: 60 s"]
-fn mqtt_latency_and_service_cost() {
-    let dir = scratch("mqtt-figures");
-    let port = free_port();
-    let _broker = Broker::start(&dir, port, "allow_anonymous true");
-    let sub = Sub::start(port, &[]);
-    let tcp = free_port();
-    let cfg = rig(
-        &dir,
-        "rec",
-        "2026-03-20T21:00:00Z",
-        64.0,
-        tcp,
-        &mqtt_keys(port, &dir.join("spool"), ""),
-    );
-    let bin = std::env::var("STARFIXD").unwrap_or_else(|_| env!("CARGO_BIN_EXE_starfixd").into());
-    let log = std::fs::File::create(dir.join("starfixd.log")).expect("log");
-    let child = Command::new(&bin)
-        .arg("--config")
-        .arg(&cfg)
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .expect("spawn starfixd");
-    let daemon = Daemon { child };
-    let pid = daemon.child.id();
-    let mut c = Client::connect(tcp);
-    c.send("?WATCH={\"enable\":true};\n");
-    let ticks0 = support::cpu_ticks(pid);
-    let t0 = Instant::now();
-    let mut on_tcp = BTreeMap::new();
-    while t0.elapsed() < Duration::from_secs(60) {
-        let (at, v) = c.next_class("FIX", Duration::from_secs(10));
-        if let Some(seq) = v["seq"].as_u64() {
-            on_tcp.insert(seq, at);
-        }
-    }
-    let cpu_s = (support::cpu_ticks(pid) - ticks0) as f64 / 100.0; // USER_HZ = 100
-    let wall = t0.elapsed().as_secs_f64();
-    let rss = support::rss_kb(pid);
-    std::thread::sleep(Duration::from_millis(500));
-    let lines = sub.lines.lock().unwrap_or_else(|p| p.into_inner()).clone();
-    let mut lat_ms: Vec<f64> = lines
-        .iter()
-        .filter(|(_, t, _)| t == "starfix/rig/fix")
-        .filter_map(|(at, _, p)| {
-            let v: Value = serde_json::from_str(p).ok()?;
-            let sent = on_tcp.get(&v["seq"].as_u64()?)?;
-            // Signed: the two readers are independent threads, so a sub-millisecond MQTT
-            // delivery may be seen before the TCP watcher's line.
-            Some(match at.checked_duration_since(*sent) {
-                Some(d) => d.as_secs_f64() * 1e3,
-                None => -(sent.duration_since(*at).as_secs_f64() * 1e3),
-            })
-        })
-        .collect();
-    lat_ms.sort_by(f64::total_cmp);
-    assert!(lat_ms.len() >= 20, "{} fixes measured", lat_ms.len());
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    println!("{bin}");
-    println!(
-        "mqtt latency after the FIX over {} fixes: median {:.2} ms, max {:.2} ms; starfixd CPU {:.2}% of a core over {wall:.0} s, RSS {rss} kB; loadavg {}",
-        lat_ms.len(),
-        lat_ms[lat_ms.len() / 2],
-        lat_ms[lat_ms.len() - 1],
-        100.0 * cpu_s / wall,
-        load.trim()
-    );
-    stop_daemon(daemon);
 }
