@@ -387,6 +387,20 @@ proptest! {
 // ---------------------------------------------------------------------------------------------
 // GeographicLib live.
 
+/// Says that `Gravity` was not run and why, on stderr itself (the harness captures
+/// `eprintln!` of passing tests), or fails under `STARFIX_REQUIRE_GRAVITY=1` (`.ci/run`, which
+/// installs it).
+fn not_run(why: &str) {
+    assert!(
+        std::env::var_os("STARFIX_REQUIRE_GRAVITY").is_none_or(|v| v != "1"),
+        "STARFIX_REQUIRE_GRAVITY=1 but GeographicLib's Gravity cannot run: {why}"
+    );
+    let _ = writeln!(
+        std::io::stderr(),
+        "GeographicLib's Gravity was not run ({why}): install geographiclib-tools"
+    );
+}
+
 /// `Gravity` with `args` on `input`, or None (and why, printed) when it is not installed.
 fn gravity(args: &[&str], input: &str) -> Option<Vec<Vec<f64>>> {
     let mut child = match Command::new("Gravity")
@@ -397,7 +411,7 @@ fn gravity(args: &[&str], input: &str) -> Option<Vec<Vec<f64>>> {
     {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("GeographicLib's Gravity was not run ({e}): install geographiclib-tools");
+            not_run(&e.to_string());
             return None;
         }
     };
@@ -467,7 +481,7 @@ fn live_geographiclib_on_the_bundled_model() {
 #[test]
 fn live_geographiclib_on_synthetic_models() {
     if Command::new("Gravity").arg("--version").output().is_err() {
-        eprintln!("GeographicLib's Gravity was not run (not on PATH): install geographiclib-tools");
+        not_run("not on PATH");
         return;
     }
     let dir = std::env::temp_dir().join(format!("starfix-gravity-{}", std::process::id()));

@@ -15,8 +15,8 @@
 //! while a σ understated by 25 % fails with probability > 97 %. The seed is `Rig`'s
 //! default (1), fixed before looking at the result.
 
-use fusion::sky::Refraction;
 use fusion::covariance::EARTH_RADIUS_M;
+use fusion::sky::Refraction;
 use nalgebra::{Matrix2, Vector2};
 use starfix_testkit::{fixes, record, reducer, scratch, solve, write, Rig};
 

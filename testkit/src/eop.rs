@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 
 use fusion::correct::Reducer;
-use fusion::sky::Refraction;
 use fusion::earth::Earth;
 use fusion::eop::EopTable;
+use fusion::sky::Refraction;
 use fusion::time::LeapTable;
 
 /// The repository's bundled IERS files (data/eop), so the tests need nothing outside the checkout.

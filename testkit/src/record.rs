@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use fusion::correct::Reducer;
-use fusion::sky::Refraction;
 use fusion::rotation;
+use fusion::sky::Refraction;
 use fusion::solver;
 use fusion::tilt::Tilt;
 use fusion::units::ARCSEC;
