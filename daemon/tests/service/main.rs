@@ -4,7 +4,8 @@
 //!
 //! Two more test binaries live in this directory and share [`support`]: `service_soak`
 //! (`soak.rs`, ignored by default: minutes each, release builds) and `mqtt_broker`
-//! (`mqtt_broker.rs`, needs mosquitto); both are named in daemon/Cargo.toml.
+//! (`mqtt_broker.rs` and `mqtt/`: an embedded rumqttd, and mosquitto where installed); both
+//! are named in daemon/Cargo.toml.
 
 mod support;
 
