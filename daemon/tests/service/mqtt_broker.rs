@@ -95,6 +95,25 @@ fn first_arrivals(seqs: &[u64]) -> Vec<u64> {
     seqs.iter().copied().filter(|s| seen.insert(*s)).collect()
 }
 
+/// Waits until the FIXes that reached the collector (`seqs`, in arrival order; repeats of
+/// re-sent ones allowed) are exactly those of the file log, in its order, and returns them.
+/// Both are compared at once, since the last window's FIX may still be coming.
+fn all_delivered(rig: &Path, within: Duration, seqs: impl Fn() -> Vec<u64>) -> Vec<u64> {
+    let deadline = Instant::now() + within;
+    loop {
+        let got = seqs();
+        let expected = logged(rig);
+        if first_arrivals(&got) == expected {
+            return expected;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "file log {expected:?}, arrivals at the broker {got:?}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 fn status(tcp: u16) -> Value {
     let mut c = Client::connect(tcp);
     c.send("?STATUS;\n");

@@ -259,24 +259,18 @@ fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
     assert!(st["mqtt"]["last_error"].is_string(), "{st}");
     assert!(st["mqtt"]["spooled"].as_u64() >= Some(1), "{st}");
     std::thread::sleep(Duration::from_secs(5));
+    let during = logged(&cfg);
+    assert!(
+        during.len() >= before.len() + 3,
+        "fixes made while the broker was away: {before:?} delivered before, {during:?} logged"
+    );
     broker.restart();
 
     // The recording plays out; everything logged arrives, in order, the outage's fixes too.
     wait_until("the recording to play out", Duration::from_secs(60), || {
         logged(&cfg).len() >= 19
     });
-    let expected = logged(&cfg);
-    wait_until(
-        "every logged fix at the broker",
-        Duration::from_secs(30),
-        || first_arrivals(&broker.fix_seqs()).len() >= expected.len(),
-    );
-    let got = broker.fix_seqs();
-    assert_eq!(first_arrivals(&got), expected, "arrivals {got:?}");
-    assert!(
-        expected.len() >= before.len() + 5,
-        "the outage's fixes are among them: {before:?} before, {expected:?} in all"
-    );
+    all_delivered(&cfg, Duration::from_secs(30), || broker.fix_seqs());
     let st = status(tcp);
     assert_eq!(st["mqtt"]["state"], "connected", "{st}");
     assert_eq!(st["mqtt"]["connects"], 2, "{st}");

@@ -241,14 +241,7 @@ fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
     wait_until("the recording to play out", Duration::from_secs(60), || {
         logged(&cfg).len() >= 19
     });
-    let expected = logged(&cfg);
-    wait_until(
-        "every logged fix at the broker",
-        Duration::from_secs(30),
-        || first_arrivals(&sub.fix_seqs()).len() >= expected.len(),
-    );
-    let got = sub.fix_seqs();
-    assert_eq!(first_arrivals(&got), expected, "arrivals {got:?}");
+    all_delivered(&cfg, Duration::from_secs(30), || sub.fix_seqs());
     let st = status(tcp);
     assert_eq!(st["mqtt"]["state"], "connected", "{st}");
     assert_eq!(st["mqtt"]["spooled"], 0, "{st}");
