@@ -1,5 +1,5 @@
 //! The MQTT sink against mosquitto (Debian's `mosquitto` and `mosquitto-clients`), for
-//! interoperability with the broker fleets run most: each test starts its own broker on a
+//! interoperability with a widely deployed broker: each test starts its own broker on a
 //! free loopback port with its own configuration, and its own `mosquitto_sub` as the fleet's
 //! collector. Where the programs are not on PATH each test says so on stderr and passes, or
 //! fails under `STARFIX_REQUIRE_MOSQUITTO=1` (`.ci/run`, which installs them).
@@ -398,7 +398,7 @@ fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
 
 /// The figures for the closing note, run by hand:
 /// `cargo build --release -p starfix-daemon --bins` then
-/// `STARFIXD=target/release/starfixd cargo test -p starfix-daemon --test mqtt_broker -- --ignored --nocapture`
+/// `STARFIXD=target/release/starfixd cargo test -p starfix-daemon --test mqtt_broker -- --ignored --nocapture mqtt_latency`
 /// (without `STARFIXD`, the debug starfixd of this test build is measured):
 /// MQTT delivery latency after the FIX (the instant the FIX reaches a TCP watcher, which the
 /// fusion task serves at the same moment it hands the FIX to the MQTT sink, to the instant
