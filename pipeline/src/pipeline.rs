@@ -258,7 +258,7 @@ impl Pipeline {
             .settings
             .site
             .as_ref()
-            .is_some_and(|s| s.gga_reference);
+            .is_none_or(|s| s.gga_reference);
         match (role, input.0) {
             (Role::Time, InputKind::Observation(Observation::Position(p))) if gga => {
                 match crate::gravity::gga_reference(&p) {

@@ -250,12 +250,7 @@ fn gga_at_the_geodetic_truth_measures_the_true_deflection() {
     let mut rec = record(&rig, &red);
     rec.nmea = with_gga(&rec.nmea, glat, glon, 4);
     let dir = scratch("geodetic-gga");
-    let cfg = write(
-        &dir,
-        &rig,
-        &rec,
-        "[window]\nframes = 100\n\n[site]\ngga_reference = true\n",
-    );
+    let cfg = write(&dir, &rig, &rec, "[window]\nframes = 100\n");
     let (out, session) = solve_session(&cfg);
     let f = fixes(&out);
     assert_eq!(f.len(), 3, "{out:#?}");
@@ -286,7 +281,7 @@ fn gga_at_the_geodetic_truth_measures_the_true_deflection() {
 }
 
 #[test]
-fn gga_without_a_fix_and_without_the_key_give_no_deflection() {
+fn gga_without_a_fix_or_turned_off_gives_no_deflection() {
     let rig = Rig::zenith();
     let red = reducer(BENNETT);
     let mut rec = record(&rig, &red);
@@ -294,7 +289,9 @@ fn gga_without_a_fix_and_without_the_key_give_no_deflection() {
     for (quality, site) in [
         (0, "[site]\ngga_reference = true\n"),
         (6, "[site]\ngga_reference = true\n"),
-        (1, ""),
+        // Turned off, with no other key: no reference, so no measured deflection. (A `[site]`
+        // with no model and no reference is the configured deflection 0, 0, as it always was.)
+        (1, "[site]\ngga_reference = false\n"),
     ] {
         rec.nmea = with_gga(&nmea, 35.0, 50.0, quality);
         let dir = scratch(&format!("geodetic-gga-q{quality}"));
@@ -307,12 +304,17 @@ fn gga_without_a_fix_and_without_the_key_give_no_deflection() {
         let out = solve(&cfg);
         let f = fixes(&out);
         assert_eq!(f.len(), 1, "{out:#?}");
-        for k in [
-            "deflection",
-            "deflection_model",
-            "lat_geodetic",
-            "geodetic_sigma_n_m",
-        ] {
+        let keys: &[&str] = if quality == 1 {
+            &["deflection"]
+        } else {
+            &[
+                "deflection",
+                "deflection_model",
+                "lat_geodetic",
+                "geodetic_sigma_n_m",
+            ]
+        };
+        for k in keys {
             assert!(
                 f[0].get(k).is_none(),
                 "quality {quality}: {k} in {:#}",

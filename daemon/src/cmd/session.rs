@@ -150,7 +150,7 @@ fn site_from_log(cfg: &Config, text: &str) -> Option<Site> {
         height_m: 0.0,
         model_sigma_arcsec: Some(used.sigma_arcsec),
         reference: base.and_then(|s| s.reference),
-        gga_reference: base.is_some_and(|s| s.gga_reference),
+        gga_reference: base.is_none_or(|s| s.gga_reference),
     })
 }
 

@@ -162,7 +162,7 @@ pub struct Site {
     pub model_sigma_arcsec: Option<f64>,
     /// `geodetic_lat_deg`, `geodetic_lon_deg`, `geodetic_sigma_m`: a known geodetic position.
     pub reference: Option<Reference>,
-    /// `gga_reference`: a time source's GGA positions are the geodetic reference.
+    /// `gga_reference` (default true): a time source's GGA positions are the geodetic reference.
     pub gga_reference: bool,
 }
 
@@ -388,7 +388,10 @@ pub(super) fn parse_site(file: &str, t: Table, dir: &Path) -> Result<Site, Confi
         (Some(_), None) => return Err(r.err("geodetic_lon_deg", "missing: give both or neither")),
         (None, Some(_)) => return Err(r.err("geodetic_lat_deg", "missing: give both or neither")),
     };
-    let gga_reference: bool = r.or("gga_reference", false)?;
+    // On by default: the GNSS receiver that gives the time usually sends GGA too, and its
+    // position is what a deflection is measured against. `false` ignores it.
+    let gga_key: Option<bool> = r.opt("gga_reference")?;
+    let gga_reference = gga_key.unwrap_or(true);
     if gravity_model.is_some() && configured {
         return Err(r.err(
             "gravity_model",
@@ -410,7 +413,7 @@ pub(super) fn parse_site(file: &str, t: Table, dir: &Path) -> Result<Site, Confi
         }
         // A [site] with neither a model nor a reference is the configured deflection (0, 0
         // by default), as it always was.
-        None if configured || (reference.is_none() && !gga_reference) => {
+        None if configured || (reference.is_none() && gga_key != Some(true)) => {
             Some(Deflections::Configured {
                 xi_arcsec: xi,
                 eta_arcsec: eta,

@@ -334,7 +334,8 @@ fn site_keys_models_and_references() {
     // Legacy: an empty [site] is the configured deflection 0, 0.
     let s = site("").expect("empty");
     assert_eq!(s.deflections.as_ref().map(|d| d.name()), Some("config"));
-    assert!(s.reference.is_none() && !s.gga_reference);
+    assert!(s.reference.is_none() && s.gga_reference);
+    assert!(!site("gga_reference = false").expect("off").gga_reference);
     // A reference alone: no deflection for geodetic output, the default σ.
     let s = site("geodetic_lat_deg = 48.2\ngeodetic_lon_deg = 16.4").expect("reference");
     assert!(s.deflections.is_none());
