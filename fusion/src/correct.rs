@@ -17,7 +17,7 @@
 //! neglected second order is below 0.001″.
 
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -125,7 +125,8 @@ fn site_key(s: &Site) -> [u64; 3] {
 /// `Send + Sync`: the knot cache sits behind a `Mutex`; use through `&self`.
 #[derive(Debug)]
 pub struct Reducer {
-    earth: Earth,
+    /// Shared by the reducers of one table with another air ([`Reducer::with_refraction`]).
+    earth: Arc<Earth>,
     refraction: Refraction,
     fov_rad: f64,
     knot_s: f64,
@@ -146,7 +147,7 @@ impl Reducer {
         refraction.check()?;
         let fov_rad = 20f64.to_radians();
         Ok(Reducer {
-            earth,
+            earth: Arc::new(earth),
             refraction,
             fov_rad,
             knot_s: 4.0,
@@ -187,6 +188,31 @@ impl Reducer {
         self.reuse_tol_rad = reuse_tol_arcsec * ARCSEC;
         self.clear_cache();
         Ok(self)
+    }
+
+    /// This reducer (same Earth orientation table, field of view and knots) with another
+    /// refraction model: a window solved with the air measured during it. Its knot cache
+    /// starts empty (knots of one air do not serve another).
+    /// Errors: a refraction model out of range.
+    pub fn with_refraction(&self, refraction: Refraction) -> Result<Reducer, Error> {
+        refraction.check()?;
+        Ok(Reducer {
+            earth: Arc::clone(&self.earth),
+            refraction,
+            fov_rad: self.fov_rad,
+            knot_s: self.knot_s,
+            reuse_tol_rad: self.reuse_tol_rad,
+            field: self.field.clone(),
+            cache: Mutex::new(Vec::with_capacity(CACHE_KNOTS)),
+            skies: Mutex::new(Vec::with_capacity(CACHE_SKIES)),
+            ephemeris: Mutex::new(
+                self.ephemeris
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .clone(),
+            ),
+            knots_computed: AtomicU64::new(0),
+        })
     }
 
     fn clear_cache(&self) {

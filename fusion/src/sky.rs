@@ -3,12 +3,13 @@
 //!
 //! Aberration is ERFA's `ab` (relativistic, Earth barycentric velocity from `epv00` plus the
 //! site's rotation velocity, [`site_velocity`]); refraction is Bennett's formula, the paper's
-//! equation (2) ([`Refraction`]), applied along the vertical circle. The reducer (`correct`)
+//! equation (2), or ERFA's `refco` (`ΔZ = A tan Z + B tan³ Z`) ([`Refraction`]), applied along
+//! the vertical circle. The reducer (`correct`)
 //! removes what this model adds to a reported attitude; the simulated tracker (`starfield`)
 //! adds it.
 
 use nalgebra::{Rotation3, Vector3};
-use sofars::astro::ab;
+use sofars::astro::{ab, refco};
 use sofars::coords::gd2gc;
 use sofars::eph::epv00;
 
@@ -69,12 +70,66 @@ pub enum Refraction {
         /// Temperature, °C.
         temperature_c: f64,
     },
+    /// ERFA `refco` (Green 1987; Hohenkerk & Sinclair 1985): `ΔZ = A tan Z + B tan³ Z` with Z
+    /// the observed zenith distance, A and B from the air ([`Refraction::erfa`]).
+    Erfa {
+        /// The air the constants were computed for.
+        air: Air,
+        /// ERFA's A, radians.
+        a: f64,
+        /// ERFA's B, radians.
+        b: f64,
+    },
+}
+
+/// The air refraction is computed for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Air {
+    /// Pressure at the observer, hPa.
+    pub pressure_hpa: f64,
+    /// Air temperature, °C.
+    pub temperature_c: f64,
+    /// Relative humidity, percent (0–100).
+    pub humidity_pct: f64,
+    /// Effective wavelength of the tracker's passband, µm.
+    pub wavelength_um: f64,
+}
+
+impl Air {
+    fn check(&self) -> Result<(), Error> {
+        let ok = (0.0..=2000.0).contains(&self.pressure_hpa)
+            && (-100.0..=100.0).contains(&self.temperature_c)
+            && (0.0..=100.0).contains(&self.humidity_pct)
+            && (0.3..=100.0).contains(&self.wavelength_um);
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::InvalidInput {
+                what: "refraction",
+                reason: format!("{self:?} out of range"),
+            })
+        }
+    }
 }
 
 impl Refraction {
+    /// ERFA's model for `air` (`refco`, optical/IR branch below 100 µm). Errors: air out of
+    /// range (pressure 0–2000 hPa, −100…100 °C, 0–100 %, 0.3–100 µm).
+    pub fn erfa(air: Air) -> Result<Refraction, Error> {
+        air.check()?;
+        let (a, b) = refco(
+            air.pressure_hpa,
+            air.temperature_c,
+            air.humidity_pct / 100.0,
+            air.wavelength_um,
+        );
+        Ok(Refraction::Erfa { air, a, b })
+    }
+
     pub(crate) fn check(&self) -> Result<(), Error> {
         match *self {
             Refraction::None => Ok(()),
+            Refraction::Erfa { air, .. } => air.check(),
             Refraction::Bennett {
                 pressure_kpa,
                 temperature_c,
@@ -110,6 +165,7 @@ impl Refraction {
                 let k = Self::bennett_k(pressure_kpa, temperature_c);
                 (k * (bennett_cot(el_app.to_degrees()) - bennett_cot(90.0))).to_radians()
             }
+            Refraction::Erfa { a, b, .. } => erfa_r(a, b, el_app).0,
         }
     }
 
@@ -132,14 +188,33 @@ impl Refraction {
     /// for a nearby direction: one step then suffices); also returns dR/del′ at the last
     /// step (for [`StarRefraction`]'s linearisation).
     fn solve_elevation(&self, el: f64, guess: f64) -> (f64, f64) {
-        let Refraction::Bennett {
-            pressure_kpa,
-            temperature_c,
-        } = *self
-        else {
-            return (el, 0.0);
-        };
-        let k = Self::bennett_k(pressure_kpa, temperature_c);
+        match *self {
+            Refraction::None => (el, 0.0),
+            Refraction::Bennett {
+                pressure_kpa,
+                temperature_c,
+            } => Self::solve_bennett(Self::bennett_k(pressure_kpa, temperature_c), el, guess),
+            Refraction::Erfa { a, b, .. } => {
+                // The same Newton iteration on el′ − R(el′) = el; |dR/del′| ≈ A(1 + tan² z)
+                // is < 0.03 above 5°, and the stopping rule's bound is the same.
+                let mut e = if guess.is_finite() { guess } else { el };
+                let mut dr = 0.0;
+                for _ in 0..8 {
+                    let (r, slope) = erfa_r(a, b, e);
+                    dr = slope;
+                    let step = (e - r - el) / (1.0 - dr);
+                    e -= step;
+                    if step.abs() < 1e-6 {
+                        break;
+                    }
+                }
+                (e, dr)
+            }
+        }
+    }
+
+    /// [`Refraction::solve_elevation`] for Bennett's factor `k`.
+    fn solve_bennett(k: f64, el: f64, guess: f64) -> (f64, f64) {
         let c90 = bennett_cot(90.0);
         let mut e = if guess.is_finite() { guess } else { el };
         let mut dr = 0.0;
@@ -162,6 +237,21 @@ impl Refraction {
         }
         (e, dr)
     }
+}
+
+/// ERFA's refraction `R = A tan z + B tan³ z` (`refco`'s model, z = 90° − el′ the observed
+/// zenith distance) at apparent elevation `el_app`, and dR/del′ = −(A + 3B tan² z)(1 + tan² z).
+/// Below 3° elevation tan z is held at its 87° value (as ERFA's `atoiq` caps the model).
+fn erfa_r(a: f64, b: f64, el_app: f64) -> (f64, f64) {
+    let floor = 3f64.to_radians();
+    let t = (std::f64::consts::FRAC_PI_2 - el_app.max(floor)).tan();
+    let t2 = t * t;
+    let slope = if el_app > floor {
+        -(a + 3.0 * b * t2) * (1.0 + t2)
+    } else {
+        0.0
+    };
+    (t * (a + b * t2), slope)
 }
 
 /// The Earth's barycentric velocity / c (GCRS ≈ BCRS axes) and the Sun–Earth distance (au)
@@ -297,9 +387,12 @@ impl Sky {
         if effects != Effects::All {
             return Ok(a);
         }
-        let (Some(up), Refraction::Bennett { .. }) = (self.up, self.refraction) else {
+        let Some(up) = self.up else {
             return Ok(a);
         };
+        if self.refraction == Refraction::None {
+            return Ok(a);
+        }
         let sin_el = a.dot(&up).clamp(-1.0, 1.0);
         let cos_ref = (1.0 - star.sin_el * star.sin_el).sqrt();
         let (el, dr) = if linear && star.known && cos_ref > 1e-3 {
@@ -402,6 +495,42 @@ mod tests {
         assert!(sky
             .apparent(&Vector3::new(1.0, 0.0, -0.01).normalize(), Effects::All)
             .is_err());
+    }
+
+    #[test]
+    fn erfa_refraction_is_refco_at_the_observed_zenith_distance() {
+        let air = |p: f64, t: f64| Air {
+            pressure_hpa: p,
+            temperature_c: t,
+            humidity_pct: 50.0,
+            wavelength_um: 0.6,
+        };
+        let r30 = |air: Air| {
+            let refr = Refraction::erfa(air).unwrap();
+            let el = 60f64.to_radians();
+            (refr.apparent_elevation(el) - el).to_degrees() * 3600.0
+        };
+        // 1013 hPa, 10 °C, 50 %, 0.6 µm, 30° from the zenith: 33.5″; +1 hPa +0.033″,
+        // +1 K −0.120″ (refco's A ≈ 58.1″, B ≈ −0.067″ there).
+        let r = r30(air(1013.0, 10.0));
+        assert!((r - 33.5).abs() < 0.1, "{r}");
+        let dp = r30(air(1014.0, 10.0)) - r;
+        let dt = r30(air(1013.0, 11.0)) - r;
+        assert!((dp - 0.033).abs() < 0.002, "{dp}");
+        assert!((dt + 0.120).abs() < 0.005, "{dt}");
+        // The root satisfies el′ − (A tan z′ + B tan³ z′) = el with z′ = 90° − el′.
+        let refr = Refraction::erfa(air(836.0, 5.0)).unwrap();
+        let Refraction::Erfa { a, b, .. } = refr else {
+            unreachable!()
+        };
+        let el = 0.9;
+        let e = refr.apparent_elevation(el);
+        let tz = (std::f64::consts::FRAC_PI_2 - e).tan();
+        assert!((e - (a * tz + b * tz.powi(3)) - el).abs() < 1e-15);
+        assert!((refr.r(e) - (e - el)).abs() < 1e-15);
+        // Out-of-range air is refused.
+        assert!(Refraction::erfa(air(f64::NAN, 10.0)).is_err());
+        assert!(Refraction::erfa(air(1013.0, 150.0)).is_err());
     }
 
     #[test]

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use fusion::correct::Reducer;
 use fusion::eop::EopTable;
 
-use crate::config::{Config, Eop, Refraction, RefractionModel};
+use crate::config::{Config, Eop, Refraction};
 use crate::ConfigError;
 
 /// Why the IERS files could not be loaded: which file, which line (when a line is at fault)
@@ -193,14 +193,9 @@ fn read_rows(
 /// The reducer of `table` with `[refraction]` and the pipeline's knots.
 fn reducer_of(table: EopTable, eop: &Eop, refraction: &Refraction) -> Result<Reducer, LoadError> {
     let earth = fusion::earth::Earth::new(table);
-    let refraction_model = match refraction.model {
-        RefractionModel::None => fusion::sky::Refraction::None,
-        RefractionModel::Bennett => fusion::sky::Refraction::Bennett {
-            pressure_kpa: refraction.pressure_kpa,
-            temperature_c: refraction.temperature_c,
-        },
-    };
-    Reducer::new(earth, refraction_model)
+    refraction
+        .model_for(None)
+        .and_then(|m| Reducer::new(earth, m))
         .and_then(|r| r.with_knots(KNOT_S, KNOT_REUSE_ARCSEC))
         .map_err(|e| LoadError {
             file: eop.file.clone(),

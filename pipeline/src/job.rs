@@ -12,7 +12,7 @@ use fusion::solver::{Deflection, Mount};
 use fusion::units::ARCSEC;
 
 use crate::clock::Clock;
-use crate::config::{self, RefractionModel, Role};
+use crate::config::{self, Role};
 use crate::fixout::{
     ClockInfo, Corrections, Discarded, EopInfo, Fix, Output, Scatter, SourceCount,
 };
@@ -557,10 +557,7 @@ impl WindowJob {
                 diurnal_aberration_arcsec: s.applied.diurnal_arcsec,
                 refraction_arcsec: s.applied.refraction_arcsec,
                 total_arcsec: s.applied.total_arcsec,
-                refraction_model: match settings.refraction {
-                    RefractionModel::Bennett => "bennett",
-                    RefractionModel::None => "none",
-                },
+                refraction_model: settings.refraction.name(),
             },
             eop: EopInfo {
                 age_days: eop.map_or(f64::NAN, |e| e.age_days),

@@ -86,8 +86,21 @@ impl Default for Window {
 pub enum RefractionModel {
     /// Bennett's formula, paper equation (2).
     Bennett,
+    /// ERFA's `refco` (`A tan z + B tan³ z`): pressure, temperature, humidity, wavelength.
+    Erfa,
     /// No refraction correction.
     None,
+}
+
+impl RefractionModel {
+    /// The model's name in the configuration and the FIX.
+    pub fn name(self) -> &'static str {
+        match self {
+            RefractionModel::Bennett => "bennett",
+            RefractionModel::Erfa => "erfa",
+            RefractionModel::None => "none",
+        }
+    }
 }
 
 /// `[refraction]`.
@@ -99,7 +112,48 @@ pub struct Refraction {
     pub pressure_kpa: f64,
     /// Air temperature, °C.
     pub temperature_c: f64,
+    /// Relative humidity, percent (`erfa` only).
+    pub humidity_pct: f64,
+    /// Effective wavelength of the tracker's passband, µm (`erfa` only).
+    pub wavelength_um: f64,
 }
+
+impl Refraction {
+    /// The fusion model for this configured air, or for `air` measured (pressure hPa,
+    /// temperature °C, humidity %) in its place. Errors: air out of range.
+    pub fn model_for(
+        &self,
+        air: Option<(f64, f64, f64)>,
+    ) -> Result<fusion::sky::Refraction, fusion::Error> {
+        let (p_hpa, t_c, rh) = air.unwrap_or((
+            self.pressure_kpa * 10.0,
+            self.temperature_c,
+            self.humidity_pct,
+        ));
+        match self.model {
+            RefractionModel::None => Ok(fusion::sky::Refraction::None),
+            RefractionModel::Bennett => Ok(fusion::sky::Refraction::Bennett {
+                // The configured kPa as given (not through hPa: the same bits as before).
+                pressure_kpa: if air.is_some() {
+                    p_hpa / 10.0
+                } else {
+                    self.pressure_kpa
+                },
+                temperature_c: t_c,
+            }),
+            RefractionModel::Erfa => fusion::sky::Refraction::erfa(fusion::sky::Air {
+                pressure_hpa: p_hpa,
+                temperature_c: t_c,
+                humidity_pct: rh,
+                wavelength_um: self.wavelength_um,
+            }),
+        }
+    }
+}
+
+/// The default effective wavelength, µm: an unfiltered silicon detector (0.4–1.0 µm, peak
+/// response 0.6–0.7 µm) on the solar-type stars a tracker mostly identifies.
+pub const DEFAULT_WAVELENGTH_UM: f64 = 0.65;
 
 impl Default for Refraction {
     fn default() -> Self {
@@ -107,6 +161,8 @@ impl Default for Refraction {
             model: RefractionModel::Bennett,
             pressure_kpa: 101.0,
             temperature_c: 10.0,
+            humidity_pct: 50.0,
+            wavelength_um: DEFAULT_WAVELENGTH_UM,
         }
     }
 }
@@ -329,6 +385,8 @@ pub(super) fn parse_refraction(file: &str, t: Table) -> Result<Refraction, Confi
         model: r.or("model", d.model)?,
         pressure_kpa: r.f64_in("pressure_kpa", d.pressure_kpa, 0.0, 200.0)?,
         temperature_c: r.f64_in("temperature_c", d.temperature_c, -100.0, 100.0)?,
+        humidity_pct: r.f64_in("humidity_pct", d.humidity_pct, 0.0, 100.0)?,
+        wavelength_um: r.f64_in("wavelength_um", d.wavelength_um, 0.3, 100.0)?,
     };
     r.finish()?;
     Ok(v)

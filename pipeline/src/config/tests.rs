@@ -154,6 +154,14 @@ fn bad_values_are_named() {
         err("[refraction]\nmodel = \"saastamoinen\"\n").key,
         "refraction.model"
     );
+    assert_eq!(
+        err("[refraction]\nmodel = \"erfa\"\nhumidity_pct = 120.0\n").key,
+        "refraction.humidity_pct"
+    );
+    assert_eq!(
+        err("[refraction]\nmodel = \"erfa\"\nwavelength_um = 0.1\n").key,
+        "refraction.wavelength_um"
+    );
     assert_eq!(err("[errors]\naccel_ug = -1.0\n").key, "errors.accel_ug");
     assert_eq!(err("[publish]\ntcp = \"localhost\"\n").key, "publish.tcp");
     assert_eq!(
