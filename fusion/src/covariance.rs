@@ -304,6 +304,26 @@ impl Rig {
     }
 }
 
+/// Covariance of (north m, east m, azimuth rad) from a refraction error of 1σ `sigma_rad`:
+/// refraction turns the apparent field about the horizontal axis `up × b` (b the boresight,
+/// sensor +z, in the Earth frame), i.e. `Ĉ_s^e = exp([δR h×]) C_s^e = C_s^e exp([δR C_s^eᵀh ×])`,
+/// a cross-boresight tracker error along `C_s^eᵀh`, propagated with [`Rig::jacobian`]'s tracker
+/// columns. Zero with the boresight at the zenith.
+pub fn refraction(rig: &Rig, sigma_rad: f64) -> Result<Matrix3<f64>, Error> {
+    let c = rig.true_c_s_e(&Vector3::zeros());
+    let (sl, cl) = rig.lat.sin_cos();
+    let (so, co) = rig.lon.sin_cos();
+    let up = Vector3::new(cl * co, cl * so, sl);
+    let h = up.cross(&(c * Vector3::z()));
+    if h.norm() < 1e-9 || sigma_rad == 0.0 {
+        return Ok(Matrix3::zeros());
+    }
+    let a = c.inverse() * h.normalize();
+    let j = rig.jacobian()?;
+    let v = j.fixed_columns::<3>(0) * a * sigma_rad;
+    Ok(v * v.transpose())
+}
+
 /// How many independent frames and samples a window averaged.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Averaging {

@@ -193,7 +193,8 @@ pub struct Fix {
     pub clock: ClockInfo,
     /// `partial` (end of recording or a turn, shorter than configured), `eop-predicted`,
     /// `eop-expiring` (fewer than `[eop] warn_days` left in the table),
-    /// `scatter-too-large`, `scatter-too-small`, `tilt-degraded`, `calibrated`.
+    /// `scatter-too-large`, `scatter-too-small`, `tilt-degraded`, `calibrated`,
+    /// `air-configured` (a meteo source sent nothing usable during the window).
     pub flags: Vec<&'static str>,
     /// The white-noise part of `cov` (tracker σc, σb, accelerometer σa over the window),
     /// row-major 3×3 like `cov`: what a session weights the window by.
@@ -208,6 +209,10 @@ pub struct Fix {
     /// The deflection measured against a geodetic reference (GGA or `[site]`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deflection: Option<MeasuredDeflection>,
+    /// The air the window's refraction was computed with (a meteo source or
+    /// `[refraction] model = "erfa"` configured).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refraction: Option<crate::air::AirReport>,
 }
 
 /// A window that was not published as a fix, and why.
@@ -506,6 +511,7 @@ mod tests {
             calibration: None,
             deflection_model: None,
             deflection: None,
+            refraction: None,
         }
     }
 

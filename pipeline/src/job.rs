@@ -292,7 +292,25 @@ impl WindowJob {
                 })
                 .collect(),
         };
-        let mut solved = match crate::solve::solve(&self.reducer, &fcfg, &w.frames, &calibrated) {
+        // The air measured during the window: its own refraction (a reducer sharing the
+        // table, its knots its own); the configured air is the captured reducer's.
+        let windowed;
+        let reducer: &Reducer = match w.air {
+            Some(a) if a.measured.iter().any(|m| *m) => {
+                match a
+                    .model(&settings.refraction)
+                    .and_then(|m| self.reducer.with_refraction(m))
+                {
+                    Ok(r) => {
+                        windowed = r;
+                        &windowed
+                    }
+                    Err(err) => return self.discard("solve-failed", err.to_string()),
+                }
+            }
+            _ => &self.reducer,
+        };
+        let mut solved = match crate::solve::solve(reducer, &fcfg, &w.frames, &calibrated) {
             Ok(s) => s,
             Err(err) => return self.discard("solve-failed", err.to_string()),
         };
@@ -317,6 +335,42 @@ impl WindowJob {
                 Err(err) => return self.discard("solve-failed", err.to_string()),
             }
         }
+        // The refraction's own σ (the air's and the formula's) at the boresight.
+        let air_report = match w.air {
+            Some(a) => {
+                let sigma =
+                    a.sigma_arcsec(&settings.refraction, solved.fix.applied.refraction_arcsec);
+                let rig = fusion::covariance::Rig::at(
+                    &solved.fix.solution,
+                    solved.fix.tilt.tilt,
+                    self.ctx.mount,
+                );
+                match fusion::covariance::refraction(&rig, sigma * ARCSEC) {
+                    Ok(c) => {
+                        solved.fix.cov += c;
+                        solved.fix.sigmas = Sigmas::of(&solved.fix.cov);
+                    }
+                    Err(err) => return self.discard("solve-failed", err.to_string()),
+                }
+                let source = a
+                    .source
+                    .and_then(|i| settings.sources.get(i))
+                    .map_or_else(|| "config".to_string(), |s| s.name.clone());
+                Some((
+                    crate::air::AirReport {
+                        model: settings.refraction.model.name(),
+                        pressure_hpa: a.pressure_hpa,
+                        temperature_c: a.temperature_c,
+                        humidity_pct: a.humidity_pct,
+                        source,
+                        samples: a.samples,
+                        sigma_arcsec: sigma,
+                    },
+                    !a.all_measured() && settings.sources.iter().any(|s| s.role == Role::Meteo),
+                ))
+            }
+            None => None,
+        };
         if solved.fix.frames < cfg.min_frames as usize {
             let detail = format!(
                 "{} frames left after rejecting {} outliers, minimum {}",
@@ -358,7 +412,7 @@ impl WindowJob {
         if let Some(detail) = unsteady(&solved, &e, cfg.max_scatter_ratio, w.frames.len()) {
             return self.discard("motion", detail);
         }
-        self.publish(solved.fix, sigma_t, &screen)
+        self.publish(solved.fix, sigma_t, &screen, air_report)
     }
 
     fn discard(&self, reason: &'static str, detail: String) -> Output {
@@ -378,7 +432,13 @@ impl WindowJob {
         }))
     }
 
-    fn publish(&self, s: fusion::fix::Fix, sigma_t: f64, screen: &TiltScreen) -> Output {
+    fn publish(
+        &self,
+        s: fusion::fix::Fix,
+        sigma_t: f64,
+        screen: &TiltScreen,
+        air_report: Option<(crate::air::AirReport, bool)>,
+    ) -> Output {
         let (w, samples) = (&self.w, &self.samples);
         let settings = &self.ctx.settings;
         let [start, end, mid] = self.utc;
@@ -420,16 +480,15 @@ impl WindowJob {
                     "inclinometer",
                     samples.iter().filter(|x| x.source == i).count(),
                 ),
-                Role::Time => ("time", 0),
+                // A time or meteo source's contribution is in `clock` and `refraction`.
+                Role::Time | Role::Meteo => continue,
             };
-            if role != "time" {
-                sources.push(SourceCount {
-                    name: spec.name.clone(),
-                    role,
-                    count,
-                    rejected: rej_per_source.get(i).copied().unwrap_or(0),
-                });
-            }
+            sources.push(SourceCount {
+                name: spec.name.clone(),
+                role,
+                count,
+                rejected: rej_per_source.get(i).copied().unwrap_or(0),
+            });
         }
         let mw = Sigmas::of(&s.scatter.model_white);
         let ew = Sigmas::of(&s.scatter.empirical_white);
@@ -457,6 +516,12 @@ impl WindowJob {
         }
         if settings.calibration.is_some() {
             flags.push("calibrated");
+        }
+        if air_report
+            .as_ref()
+            .is_some_and(|(_, configured)| *configured)
+        {
+            flags.push("air-configured");
         }
         let flat = |m: nalgebra::Matrix3<f64>| {
             let mut c = [0.0; 9];
@@ -557,7 +622,7 @@ impl WindowJob {
                 diurnal_aberration_arcsec: s.applied.diurnal_arcsec,
                 refraction_arcsec: s.applied.refraction_arcsec,
                 total_arcsec: s.applied.total_arcsec,
-                refraction_model: settings.refraction.name(),
+                refraction_model: settings.refraction.model.name(),
             },
             eop: EopInfo {
                 age_days: eop.map_or(f64::NAN, |e| e.age_days),
@@ -577,6 +642,7 @@ impl WindowJob {
             }),
             deflection_model: geo.map(|g| g.model),
             deflection: measured,
+            refraction: air_report.map(|(r, _)| r),
         };
         if let Some(field) = non_finite(&fix) {
             // Never a NaN or ∞ where a number is promised (it would print as null): the

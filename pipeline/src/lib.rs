@@ -56,6 +56,7 @@
 //! angles taken to a specific force) then [`Pipeline::handle_input`]; a caller with a
 //! thread to spare does the first where it reads (`starfix solve` does).
 
+pub mod air;
 pub mod clock;
 pub mod config;
 pub mod decoders;

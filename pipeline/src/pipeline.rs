@@ -71,6 +71,8 @@ pub struct Counters {
     pub fixes: u64,
     /// Windows discarded.
     pub discarded: u64,
+    /// Meteo readings out of physical range (skipped), per source.
+    pub air_out_of_range: Vec<u64>,
 }
 
 /// The GGA positions received while the open window was open (`[site] gga_reference`).
@@ -145,6 +147,7 @@ pub struct Pipeline {
     finished: bool,
     /// GGA positions for the open window's reference.
     gga: GgaMean,
+    air: crate::air::AirMean,
 }
 
 impl Pipeline {
@@ -181,10 +184,12 @@ impl Pipeline {
                 observations: vec![0; n],
                 untimed: vec![0; n],
                 ignored: vec![0; n],
+                air_out_of_range: vec![0; n],
                 ..Counters::default()
             },
             finished: false,
             gga: GgaMean::default(),
+            air: crate::air::AirMean::default(),
         }
     }
 
@@ -266,6 +271,15 @@ impl Pipeline {
                     None => self.count_ignored(source),
                 }
             }
+            (Role::Meteo, InputKind::Observation(Observation::Air(a))) => {
+                let (bad, took) = self.air.add(source, spec, &a);
+                if let Some(c) = self.counters.air_out_of_range.get_mut(source) {
+                    *c += bad;
+                }
+                if !took {
+                    self.count_ignored(source);
+                }
+            }
             (Role::Time, InputKind::Observation(Observation::Time(mark))) => {
                 if self.clock.handle_mark(source, receive_us, &mark).is_err() {
                     self.count_untimed(source);
@@ -326,6 +340,7 @@ impl Pipeline {
             let mut w = std::mem::take(&mut self.current);
             w.partial = true;
             w.reference = self.gga.take();
+            w.air = self.take_air();
             self.pending
                 .push_back((w, Arc::clone(&self.current_reducer)));
         }
@@ -371,6 +386,17 @@ impl Pipeline {
         if let Some(c) = self.counters.untimed.get_mut(source) {
             *c += 1;
         }
+    }
+
+    /// The air of the window closing now, when FIXes report theirs.
+    fn take_air(&mut self) -> Option<crate::air::WindowAir> {
+        let s = &self.ctx.settings;
+        s.report_air.then(|| self.air.take(&s.refraction))
+    }
+
+    /// The air the last closed window was given (STATUS), when FIXes report theirs.
+    pub fn last_air(&self) -> Option<crate::air::WindowAir> {
+        self.air.last
     }
 
     fn count_ignored(&mut self, source: usize) {
@@ -429,10 +455,12 @@ impl Pipeline {
                     dropped: w.dropped,
                     partial: false,
                     reference: None,
+                    air: None,
                 };
             } else {
                 w.partial = true;
                 w.reference = self.gga.take();
+                w.air = self.take_air();
                 self.pending
                     .push_back((w, Arc::clone(&self.current_reducer)));
                 self.current.frames = rest;
@@ -492,6 +520,7 @@ impl Pipeline {
     fn close(&mut self) {
         let mut w = std::mem::take(&mut self.current);
         w.reference = self.gga.take();
+        w.air = self.take_air();
         self.pending
             .push_back((w, Arc::clone(&self.current_reducer)));
         self.swing = Swing::default();

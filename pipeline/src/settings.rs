@@ -5,7 +5,7 @@ use fusion::tilt::{self, Convention};
 use protocols::Observation;
 
 use crate::clock::SourceClock;
-use crate::config::{self, Config, RefractionModel, Role};
+use crate::config::{self, Config, Role};
 
 /// One source as the pipeline sees it.
 #[derive(Debug, Clone, PartialEq)]
@@ -18,6 +18,8 @@ pub struct SourceSpec {
     pub convention: Convention,
     /// Clock settings.
     pub clock: SourceClock,
+    /// A meteo source's transducer ids: temperature, pressure, humidity (`None`: the first).
+    pub meteo_ids: [Option<Vec<u8>>; 3],
 }
 
 impl SourceSpec {
@@ -38,6 +40,7 @@ impl SourceSpec {
                 mark_latency_s: s.time.latency_s,
                 pps: s.time.pps.as_ref().map(|_| s.time.pps_pairing),
             },
+            meteo_ids: s.meteo_ids.clone().map(|id| id.map(String::into_bytes)),
         }
     }
 }
@@ -74,8 +77,11 @@ pub struct Settings {
     pub site: Option<config::Site>,
     /// `[clock]`.
     pub clock: config::ClockConfig,
-    /// The refraction model's name, for reports.
-    pub refraction: RefractionModel,
+    /// `[refraction]`: the model, the configured air and the meteo sources' σ.
+    pub refraction: config::Refraction,
+    /// Whether every FIX reports the air it was solved with (a meteo source or
+    /// `model = "erfa"` configured).
+    pub report_air: bool,
     /// Sources, in configuration order.
     pub sources: Vec<SourceSpec>,
     /// `[eop] warn_days`: fixes with fewer days left in the table are flagged `eop-expiring`.
@@ -117,7 +123,9 @@ impl Settings {
             mount_deg: [m.roll_deg, m.pitch_deg, m.yaw_deg],
             site: c.site.clone(),
             clock: c.clock,
-            refraction: c.refraction.model,
+            refraction: c.refraction,
+            report_air: c.refraction.model == config::RefractionModel::Erfa
+                || c.sources.iter().any(|s| s.role == Role::Meteo),
             sources: c.sources.iter().map(SourceSpec::from_config).collect(),
             eop_warn_days: c
                 .eop

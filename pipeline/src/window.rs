@@ -73,6 +73,9 @@ pub struct Closed {
     /// The geodetic reference of the window: the mean of the GGA positions received while
     /// it was open (`[site] gga_reference`), else the last one before it.
     pub reference: Option<crate::gravity::Reference>,
+    /// The air measured while it was open (when a FIX reports its air: a meteo source or
+    /// `[refraction] model = "erfa"`).
+    pub air: Option<crate::air::WindowAir>,
 }
 
 impl Closed {

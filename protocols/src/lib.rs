@@ -49,7 +49,8 @@ pub mod stats;
 
 pub use error::Error;
 pub use observation::{
-    Attitude, DeviceTime, Observation, Observe, Position, Tilt, TimeMark, TimeScale,
+    Air, Attitude, DeviceTime, Observation, Observe, Position, Quantity, Reading, Tilt, TimeMark,
+    TimeScale, TransducerId, AIR_READINGS,
 };
 pub use stats::DecodeStats;
 

@@ -92,6 +92,87 @@ pub struct Position {
     pub geoid_separation_m: Option<f64>,
 }
 
+/// What a meteorological transducer measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Air temperature, °C.
+    Temperature,
+    /// Air pressure, hPa.
+    Pressure,
+    /// Relative humidity, percent.
+    Humidity,
+}
+
+/// A transducer's name as sent (NMEA XDR's id field), up to 8 bytes; empty when not sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TransducerId {
+    bytes: [u8; 8],
+    len: u8,
+}
+
+impl TransducerId {
+    /// The id of `s`, or `None` when longer than 8 bytes.
+    pub fn new(s: &[u8]) -> Option<Self> {
+        let mut bytes = [0; 8];
+        bytes.get_mut(..s.len())?.copy_from_slice(s);
+        Some(Self {
+            bytes,
+            len: s.len() as u8,
+        })
+    }
+
+    /// The id's bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..usize::from(self.len)]
+    }
+}
+
+/// One transducer reading, in °C, hPa or percent whatever unit it was sent in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading {
+    /// What it measures.
+    pub quantity: Quantity,
+    /// The value in the quantity's unit.
+    pub value: f64,
+    /// The transducer's id.
+    pub id: TransducerId,
+}
+
+/// Most readings one air observation keeps (a WXT sends five in one XDR).
+pub const AIR_READINGS: usize = 8;
+
+/// A meteorological sensor's readings (NMEA XDR or MDA): what refraction needs of the air.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Air {
+    /// The readings in the order sent; `None` past the last.
+    pub readings: [Option<Reading>; AIR_READINGS],
+}
+
+impl Air {
+    /// Adds a reading; false when full.
+    pub fn push(&mut self, r: Reading) -> bool {
+        match self.readings.iter_mut().find(|x| x.is_none()) {
+            Some(slot) => {
+                *slot = Some(r);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The readings sent.
+    pub fn iter(&self) -> impl Iterator<Item = &Reading> {
+        self.readings.iter().flatten()
+    }
+
+    /// The first reading of `quantity`, from transducer `id` when given.
+    pub fn get(&self, quantity: Quantity, id: Option<&[u8]>) -> Option<f64> {
+        self.iter()
+            .find(|r| r.quantity == quantity && id.is_none_or(|i| r.id.as_bytes() == i))
+            .map(|r| r.value)
+    }
+}
+
 /// One decoded reading, protocol-independent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Observation {
@@ -103,6 +184,8 @@ pub enum Observation {
     Time(TimeMark),
     /// A geodetic position from a GNSS receiver (a time source's NMEA GGA).
     Position(Position),
+    /// Air temperature, pressure and humidity from a meteorological sensor (NMEA XDR, MDA).
+    Air(Air),
 }
 
 /// A frame that maps to the common observation: what a frame wrapped with its receive time

@@ -44,6 +44,7 @@ fn observation_line(o: &Observation) -> String {
         ),
         Observation::Attitude(a) => format!("ATTITUDE {:?}", a.q),
         Observation::Position(p) => format!("POSITION {:.9} {:.9}", p.lat_deg, p.lon_deg),
+        Observation::Air(a) => format!("AIR {}", a.iter().count()),
     }
 }
 

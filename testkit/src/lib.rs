@@ -14,7 +14,9 @@
 //!   [`leap_table`].
 //! - `rig`: [`Rig`], [`Faults`] and the rig's [`truth`].
 //! - `wire`: SSI2 and ZDA recording lines.
-//! - `record`: [`record`], [`record_faces`], [`write()`], [`campaign`].
+//! - `record`: [`record`], [`record_with`] (the air changing), [`record_faces`], [`write()`],
+//!   [`campaign`].
+//! - `wire`: also [`stamped_xdr`], a meteo sensor's stamped XDR recording.
 //! - `leap`: [`record_across`] and [`write_across`] (a leap second).
 //! - `solve`: [`solve`], [`run_pipeline`], [`solve_session`], [`scratch`], error measures.
 
@@ -27,9 +29,9 @@ mod wire;
 
 pub use eop::{eop_file, leap_table, reducer, reducer_from, trimmed_finals, EOP_DIR};
 pub use leap::{record_across, write_across, Across, Host, Label};
-pub use record::{campaign, record, record_faces, write, Recordings};
+pub use record::{campaign, record, record_faces, record_with, write, Recordings};
 pub use rig::{truth, Faults, Rig};
 pub use solve::{
     errors_arcsec, fixes, position_error_arcsec, run_pipeline, scratch, solve, solve_session,
 };
-pub use wire::SSI2_LSB_DEG;
+pub use wire::{stamped_xdr, SSI2_LSB_DEG};

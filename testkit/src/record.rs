@@ -33,6 +33,16 @@ pub struct Recordings {
 
 /// Simulates the rig.
 pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
+    record_with(rig, reducer, |_| None)
+}
+
+/// Simulates the rig, the tracker seeing at POSIX µs `t` the refraction `refraction_at(t)`
+/// (the air changing over the recording; `None`: `reducer`'s own).
+pub fn record_with(
+    rig: &Rig,
+    reducer: &Reducer,
+    refraction_at: impl Fn(i64) -> Option<Refraction>,
+) -> Recordings {
     let mut rng = StdRng::seed_from_u64(rig.seed);
     let (lat, lon) = (rig.lat_deg.to_radians(), rig.lon_deg.to_radians());
     let tilt = rig.tilt();
@@ -58,8 +68,16 @@ pub fn record(rig: &Rig, reducer: &Reducer) -> Recordings {
         } else {
             c_s_e
         };
+        let aired;
+        let red = match refraction_at(t_us) {
+            Some(r) => {
+                aired = reducer.with_refraction(r).expect("refraction");
+                &aired
+            }
+            None => reducer,
+        };
         let mut c_s_i: Rotation3<f64> =
-            fusion::starfield::tracker_report(reducer, t, &c_s_e, &site).expect("report");
+            fusion::starfield::tracker_report(red, t, &c_s_e, &site).expect("report");
         if rig.sigma_cross_arcsec > 0.0 || rig.sigma_roll_arcsec > 0.0 {
             // Paper eq. (1): Ĉ = C (I + [δθ×]), per sensor axis, drawn as the simulator does.
             let d = Vector3::new(

@@ -74,3 +74,18 @@ pub(crate) fn stamped_header(protocol: &str, device: &str) -> String {
 pub(crate) fn nmea_header() -> String {
     stamped_header("nmea", "/dev/ttyS1")
 }
+
+/// A stamped recording of XDR sentences (`WIXDR`, pressure in hPa, Vaisala's `H`) from a
+/// meteo sensor on `/dev/ttyS2`: one line per `(receive POSIX µs, air)`.
+pub fn stamped_xdr(samples: &[(i64, protocols::Air)]) -> String {
+    let mut out = stamped_header("nmea", "/dev/ttyS2");
+    for (r_us, air) in samples {
+        let mut line = Vec::new();
+        protocols::nmea::encode_xdr(*b"WI", air, protocols::nmea::PressureUnit::Hpa, &mut line)
+            .expect("xdr");
+        let mut rec = Vec::new();
+        protocols::stamped::encode(*r_us, &line, &mut rec).expect("stamped");
+        out.push_str(std::str::from_utf8(&rec).expect("ascii"));
+    }
+    out
+}

@@ -215,7 +215,7 @@ fn obs_time_us(obs: &Observation) -> Option<i64> {
         Observation::Attitude(a) => a.time,
         Observation::Tilt(t) => t.time,
         Observation::Time(m) => return pipeline::timefmt::mark_posix_micros(m),
-        Observation::Position(_) => None,
+        Observation::Position(_) | Observation::Air(_) => None,
     }?;
     // Only the spacing matters for pacing; TAI and GPS are brought near UTC by their
     // offsets at the time of writing (37 s, 18 s) so mixed sources stay close.

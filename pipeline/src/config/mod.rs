@@ -39,7 +39,8 @@ pub use publish::{
 };
 pub use rig::{
     Budget, ClockConfig, Eop, Errors, Mount, Refraction, RefractionModel, Site, Window,
-    WindowLength, GEODETIC_SIGMA_M_DEFAULT, WARN_DAYS_DEFAULT,
+    WindowLength, CONFIGURED_AIR_SIGMA, DEFAULT_WAVELENGTH_UM, GEODETIC_SIGMA_M_DEFAULT,
+    WARN_DAYS_DEFAULT,
 };
 pub use session::{Calibration, Session};
 pub use source::{

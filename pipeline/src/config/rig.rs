@@ -116,7 +116,17 @@ pub struct Refraction {
     pub humidity_pct: f64,
     /// Effective wavelength of the tracker's passband, µm (`erfa` only).
     pub wavelength_um: f64,
+    /// 1σ of a meteo source's pressure, hPa.
+    pub pressure_sigma_hpa: f64,
+    /// 1σ of a meteo source's temperature, °C.
+    pub temperature_sigma_c: f64,
+    /// 1σ of a meteo source's relative humidity, percent.
+    pub humidity_sigma_pct: f64,
 }
+
+/// 1σ of the configured air when it stands in for a measured one (a site's weather over a
+/// season: ±10 hPa, ±5 °C, ±20 %).
+pub const CONFIGURED_AIR_SIGMA: [f64; 3] = [10.0, 5.0, 20.0];
 
 impl Refraction {
     /// The fusion model for this configured air, or for `air` measured (pressure hPa,
@@ -163,6 +173,11 @@ impl Default for Refraction {
             temperature_c: 10.0,
             humidity_pct: 50.0,
             wavelength_um: DEFAULT_WAVELENGTH_UM,
+            // A Vaisala PTB330 class B barometer (±0.3 hPa); a Pt100/Pt1000 air probe in a
+            // radiation shield (±0.3 °C); a HUMICAP (±3 %, taken as 5 over its drift).
+            pressure_sigma_hpa: 0.3,
+            temperature_sigma_c: 0.3,
+            humidity_sigma_pct: 5.0,
         }
     }
 }
@@ -387,6 +402,9 @@ pub(super) fn parse_refraction(file: &str, t: Table) -> Result<Refraction, Confi
         temperature_c: r.f64_in("temperature_c", d.temperature_c, -100.0, 100.0)?,
         humidity_pct: r.f64_in("humidity_pct", d.humidity_pct, 0.0, 100.0)?,
         wavelength_um: r.f64_in("wavelength_um", d.wavelength_um, 0.3, 100.0)?,
+        pressure_sigma_hpa: r.f64_in("pressure_sigma_hpa", d.pressure_sigma_hpa, 0.0, 100.0)?,
+        temperature_sigma_c: r.f64_in("temperature_sigma_c", d.temperature_sigma_c, 0.0, 50.0)?,
+        humidity_sigma_pct: r.f64_in("humidity_sigma_pct", d.humidity_sigma_pct, 0.0, 100.0)?,
     };
     r.finish()?;
     Ok(v)

@@ -21,6 +21,8 @@ pub enum Role {
     Inclinometer,
     /// UTC time marks.
     Time,
+    /// The air (pressure, temperature, humidity) refraction is computed with.
+    Meteo,
 }
 
 /// Serial parity.
@@ -219,6 +221,9 @@ pub struct Source {
     pub latency_s: f64,
     /// Time-source options (role `time` only; defaults otherwise).
     pub time: TimeOptions,
+    /// Which transducers a meteo source's readings come from (XDR ids: `temperature_id`,
+    /// `pressure_id`, `humidity_id`; `None`: the first of each kind).
+    pub meteo_ids: [Option<String>; 3],
     /// Keys this module does not know: the protocol's own, for its decoder.
     pub protocol_keys: Table,
 }
@@ -255,7 +260,8 @@ pub(super) fn parse_source(
     };
     let expected_role_ok = match protocol.as_str() {
         "sagitta" | "native" | "native-can" => role == Role::Tracker,
-        "nmea" | "j1939-time" | "canopen-time" => role == Role::Time,
+        "nmea" => matches!(role, Role::Time | Role::Meteo),
+        "j1939-time" | "canopen-time" => role == Role::Time,
         "cia410" | "j1939-ssi2" | "j1939-ssi" | "nivel" | "jewell" => role == Role::Inclinometer,
         _ => true,
     };
@@ -412,6 +418,26 @@ pub(super) fn parse_source(
     let time_latency_s = time_latency.unwrap_or(0.0);
     let time_latency_s = r.check_range("time_latency_s", time_latency_s, -10.0, 10.0)?;
 
+    let meteo_ids = [
+        r.opt::<String>("temperature_id")?,
+        r.opt::<String>("pressure_id")?,
+        r.opt::<String>("humidity_id")?,
+    ];
+    for (k, id) in ["temperature_id", "pressure_id", "humidity_id"]
+        .iter()
+        .zip(&meteo_ids)
+    {
+        match id {
+            Some(_) if role != Role::Meteo => {
+                return Err(r.err(k, "only meaningful with role = \"meteo\""))
+            }
+            Some(v) if v.len() > 8 || v.contains([',', '*']) => {
+                return Err(r.err(k, "an XDR transducer id: up to 8 characters, no , or *"))
+            }
+            _ => {}
+        }
+    }
+
     // What is left is the protocol's own: its decoder says whether it can use it.
     if let Err(e) = crate::decoders::SourceDecoder::new(&protocol, &r.table) {
         return Err(e.into_config_error(file, &r.prefix));
@@ -430,6 +456,7 @@ pub(super) fn parse_source(
             sigma_s,
             latency_s: time_latency_s,
         },
+        meteo_ids,
         // What is left is the protocol's own; its decoder validates it.
         protocol_keys: r.table,
     })

@@ -102,7 +102,9 @@ impl Keys {
                 let u = Utc::from_calendar(m.year, m.month, m.day, m.second_of_day).ok()?;
                 Some(utc_key_us(u, self.dat_us(u.mjd)))
             }
-            Observation::Position(_) => return self.last_own,
+            // Undated (GGA's time of day alone, XDR and MDA none): keyed at the source's last
+            // own key, as its receive time would place it.
+            Observation::Position(_) | Observation::Air(_) => return self.last_own,
         };
         if key.is_some() {
             self.last_own = key;

@@ -1,13 +1,17 @@
 //! Line decoder: `$` … `*hh` CR LF.
 
-use super::frame::{checksum, gga, rmc, zda, Gga, Refusal, Sentence, SentenceKind, TimeSentence};
+use super::frame::{
+    checksum, gga, mda, rmc, xdr, zda, AirKind, AirSentence, Gga, Refusal, Sentence, SentenceKind,
+    TimeSentence,
+};
 use crate::{DecodeStats, Decoder};
 
 /// Longest sentence accepted, `$` through the checksum (the standard allows 82 with CR LF;
 /// some receivers exceed it).
 pub const MAX_LINE: usize = 160;
 
-/// Decodes ZDA and RMC sentences into times and GGA into positions ([`Sentence`]).
+/// Decodes ZDA and RMC sentences into times, GGA into positions and XDR and MDA into the air
+/// ([`Sentence`]).
 ///
 /// Counts: `bad_checksum` (wrong or missing `*hh`), `ignored` (any other well-formed sentence,
 /// talker or proprietary: not an error), `not_available` (empty time or date: no fix yet; a
@@ -71,6 +75,23 @@ fn parse(line: &[u8], stats: &mut DecodeStats) -> Option<Sentence> {
             });
             return counted(r, stats);
         }
+        [a, b, x, y, z]
+            if *a != b'P' && matches!([*x, *y, *z], [b'X', b'D', b'R'] | [b'M', b'D', b'A']) =>
+        {
+            let (kind, r) = if *x == b'X' {
+                (AirKind::Xdr, xdr(fields))
+            } else {
+                (AirKind::Mda, mda(fields))
+            };
+            let r = r.map(|air| {
+                Sentence::Air(AirSentence {
+                    kind,
+                    talker: [*a, *b],
+                    air,
+                })
+            });
+            return counted(r, stats);
+        }
         _ => {
             stats.ignored += 1;
             return None;
@@ -110,9 +131,10 @@ fn counted(r: Result<Sentence, Refusal>, stats: &mut DecodeStats) -> Option<Sent
 }
 
 /// The address and up to `FIELDS - 1` fields, on the stack: `zda`, `rmc` and `gga` read no
-/// field past the twelfth, so the fields past them (a sentence may have up to MAX_LINE commas) change
-/// nothing.
-const FIELDS: usize = 17;
+/// field past the twelfth, `mda` none past the ninth, and `xdr` reads eight quadruples (the
+/// readings an `Air` keeps), so the fields past them (a sentence may have up to MAX_LINE
+/// commas) change nothing.
+const FIELDS: usize = 33;
 
 /// Splits `body` at its commas into `out` as `body.split(|&b| b == b',')` would, stopping at
 /// `FIELDS` pieces; returns how many were written (at least one).

@@ -2,6 +2,7 @@
 
 use super::frame::{checksum, Gga, SentenceKind, TimeSentence};
 use crate::Error;
+use crate::{Air, Quantity};
 
 /// Appends `s` as a sentence with `decimals` (0–6) digits of seconds and CR LF. RMC is written
 /// with empty position fields and needs a year in 1980–2079.
@@ -146,5 +147,96 @@ pub fn encode_gga(g: &Gga, decimals: u8, out: &mut Vec<u8>) -> Result<(), Error>
     out.push(b'$');
     out.extend_from_slice(body.as_bytes());
     out.extend_from_slice(format!("*{:02X}\r\n", checksum(body.as_bytes())).as_bytes());
+    Ok(())
+}
+
+/// Pressure units XDR may be written in ([`encode_xdr`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PressureUnit {
+    /// `B`, bar (NMEA's own), 5 decimals.
+    Bar,
+    /// `H`, hPa (Vaisala), 2 decimals.
+    Hpa,
+    /// `P`, Pa, 0 decimals.
+    Pa,
+}
+
+fn finish(body: &str, out: &mut Vec<u8>) {
+    out.push(b'$');
+    out.extend_from_slice(body.as_bytes());
+    out.extend_from_slice(format!("*{:02X}\r\n", checksum(body.as_bytes())).as_bytes());
+}
+
+/// Appends `air` as an XDR sentence with CR LF: one quadruple per reading, temperature and
+/// humidity with 2 decimals, pressure in `unit`. Errors: a non-finite value, no reading, an
+/// id with a comma or `*`.
+pub fn encode_xdr(
+    talker: [u8; 2],
+    air: &Air,
+    unit: PressureUnit,
+    out: &mut Vec<u8>,
+) -> Result<(), Error> {
+    let mut body = format!("{}XDR", String::from_utf8_lossy(&talker));
+    let mut n = 0;
+    for r in air.iter() {
+        let id = r.id.as_bytes();
+        if !r.value.is_finite()
+            || id
+                .iter()
+                .any(|b| matches!(b, b',' | b'*' | b'$' | b'\r' | b'\n'))
+        {
+            return Err(Error::Unencodable {
+                field: "reading",
+                reason: format!("{r:?} cannot be written"),
+            });
+        }
+        let id = String::from_utf8_lossy(id);
+        let v = r.value;
+        let q = match (r.quantity, unit) {
+            (Quantity::Temperature, _) => format!("C,{v:.2},C"),
+            (Quantity::Humidity, _) => format!("H,{v:.2},P"),
+            (Quantity::Pressure, PressureUnit::Bar) => format!("P,{:.5},B", v / 1000.0),
+            (Quantity::Pressure, PressureUnit::Hpa) => format!("P,{v:.2},H"),
+            (Quantity::Pressure, PressureUnit::Pa) => format!("P,{:.0},P", v * 100.0),
+        };
+        body.push_str(&format!(",{q},{id}"));
+        n += 1;
+    }
+    if n == 0 {
+        return Err(Error::Unencodable {
+            field: "air",
+            reason: "no reading".into(),
+        });
+    }
+    finish(&body, out);
+    Ok(())
+}
+
+/// Appends `air`'s first temperature, pressure and humidity as an MDA sentence with CR LF
+/// (pressure in inHg to 0.01 and bar to 0.001, as MDA carries it; the wind fields empty).
+/// Errors: a non-finite value.
+pub fn encode_mda(talker: [u8; 2], air: &Air, out: &mut Vec<u8>) -> Result<(), Error> {
+    let get = |q| air.get(q, None);
+    let (t, p, h) = (
+        get(Quantity::Temperature),
+        get(Quantity::Pressure),
+        get(Quantity::Humidity),
+    );
+    if [t, p, h].iter().flatten().any(|v| !v.is_finite()) {
+        return Err(Error::Unencodable {
+            field: "air",
+            reason: "non-finite value".into(),
+        });
+    }
+    let f = |v: Option<f64>, d: usize| v.map(|x| format!("{x:.d$}")).unwrap_or_default();
+    let body = format!(
+        "{}MDA,{},I,{},B,{},C,,C,{},,,C,,T,,M,,N,,M",
+        String::from_utf8_lossy(&talker),
+        f(p.map(|p| p / super::frame::HPA_PER_INHG), 2),
+        f(p.map(|p| p / 1000.0), 3),
+        f(t, 1),
+        f(h, 1),
+    );
+    finish(&body, out);
     Ok(())
 }

@@ -1,6 +1,7 @@
-//! A decoded sentence (a time from ZDA or RMC, a position from GGA) and the field parsers.
+//! A decoded sentence (a time from ZDA or RMC, a position from GGA, the air from XDR or MDA)
+//! and the field parsers.
 
-use crate::{Observation, Position, TimeMark};
+use crate::{Air, Observation, Position, Quantity, Reading, TimeMark, TransducerId};
 
 /// Which sentence carried the time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,6 +55,26 @@ impl Gga {
     }
 }
 
+/// Which sentence carried the air.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AirKind {
+    /// XDR: transducer measurements (type, value, unit, id).
+    Xdr,
+    /// MDA: meteorological composite (pressure to 0.001 bar).
+    Mda,
+}
+
+/// The air from XDR or MDA: temperature, pressure and humidity readings with their ids.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AirSentence {
+    /// Which sentence.
+    pub kind: AirKind,
+    /// Talker id (`WI`, `YX`, …).
+    pub talker: [u8; 2],
+    /// The readings, in °C, hPa and percent.
+    pub air: Air,
+}
+
 /// One decoded sentence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sentence {
@@ -61,6 +82,8 @@ pub enum Sentence {
     Time(TimeSentence),
     /// A position from GGA.
     Gga(Gga),
+    /// The air from XDR or MDA.
+    Air(AirSentence),
 }
 
 impl Sentence {
@@ -69,6 +92,7 @@ impl Sentence {
         match self {
             Sentence::Time(t) => t.observation(),
             Sentence::Gga(g) => g.observation(),
+            Sentence::Air(a) => Some(Observation::Air(a.air)),
         }
     }
 
@@ -76,7 +100,7 @@ impl Sentence {
     pub fn time(&self) -> Option<&TimeSentence> {
         match self {
             Sentence::Time(t) => Some(t),
-            Sentence::Gga(_) => None,
+            _ => None,
         }
     }
 
@@ -84,7 +108,15 @@ impl Sentence {
     pub fn gga(&self) -> Option<&Gga> {
         match self {
             Sentence::Gga(g) => Some(g),
-            Sentence::Time(_) => None,
+            _ => None,
+        }
+    }
+
+    /// The air sentence, if this is one.
+    pub fn air(&self) -> Option<&AirSentence> {
+        match self {
+            Sentence::Air(a) => Some(a),
+            _ => None,
         }
     }
 }
@@ -388,4 +420,92 @@ pub(crate) fn gga(fields: &[&[u8]]) -> Result<Position, Refusal> {
         altitude_m,
         geoid_separation_m,
     })
+}
+
+/// hPa per inch of mercury (at 0 °C; NMEA's `I`).
+pub(crate) const HPA_PER_INHG: f64 = 33.863_886_666_7;
+/// hPa per millimetre of mercury (`M`).
+pub(crate) const HPA_PER_MMHG: f64 = 1.333_223_684;
+
+/// Reads XDR's quadruples `type,value,unit,id` (after the address): C (temperature, unit C),
+/// P (pressure: B bar, H hPa, P Pa, I inHg, M mmHg) and H (humidity, unit P percent) are kept;
+/// other transducer types are skipped, an empty value is not sent. A sentence with none of
+/// the three is `NotAvailable`; an unknown unit, an unreadable value or an id over 8 bytes is
+/// `Invalid`. The last quadruple may lack its id.
+pub(crate) fn xdr(fields: &[&[u8]]) -> Result<Air, Refusal> {
+    if fields.is_empty() || fields.len() % 4 == 1 || fields.len() % 4 == 2 {
+        return Err(Refusal::Invalid);
+    }
+    let mut air = Air::default();
+    for q in fields.chunks(4) {
+        let (ty, value, unit) = (q[0], q[1], q[2]);
+        let id = TransducerId::new(q.get(3).copied().unwrap_or(b"")).ok_or(Refusal::Invalid)?;
+        let quantity = match ty {
+            b"C" => Quantity::Temperature,
+            b"P" => Quantity::Pressure,
+            b"H" => Quantity::Humidity,
+            _ => continue,
+        };
+        let Some(v) = decimal(value)? else {
+            continue;
+        };
+        let value = match (quantity, unit) {
+            (Quantity::Temperature, b"C") => v,
+            (Quantity::Pressure, b"B") => v * 1000.0,
+            (Quantity::Pressure, b"H") => v,
+            (Quantity::Pressure, b"P") => v / 100.0,
+            (Quantity::Pressure, b"I") => v * HPA_PER_INHG,
+            (Quantity::Pressure, b"M") => v * HPA_PER_MMHG,
+            (Quantity::Humidity, b"P") => v,
+            _ => return Err(Refusal::Invalid),
+        };
+        // Past `AIR_READINGS` the rest are dropped (no sensor sends that many).
+        air.push(Reading {
+            quantity,
+            value,
+            id,
+        });
+    }
+    if air.iter().next().is_none() {
+        return Err(Refusal::NotAvailable);
+    }
+    Ok(air)
+}
+
+/// Reads MDA's pressure (bar, else inches of mercury), air temperature and relative humidity
+/// (`inHg,I,bar,B,Tair,C,Twater,C,RH,…`). None of them: `NotAvailable`.
+pub(crate) fn mda(fields: &[&[u8]]) -> Result<Air, Refusal> {
+    if fields.len() < 9 {
+        return Err(Refusal::Invalid);
+    }
+    let unit = |i: usize, u: &[u8]| fields[i] == u || fields[i].is_empty();
+    if !(unit(1, b"I") && unit(3, b"B") && unit(5, b"C")) {
+        return Err(Refusal::Invalid);
+    }
+    let mut air = Air::default();
+    let id = TransducerId::default();
+    let pressure = match (decimal(fields[2])?, decimal(fields[0])?) {
+        (Some(bar), _) => Some(bar * 1000.0),
+        (None, Some(inhg)) => Some(inhg * HPA_PER_INHG),
+        (None, None) => None,
+    };
+    let t = decimal(fields[4])?;
+    let rh = decimal(fields[8])?;
+    for (quantity, v) in [
+        (Quantity::Temperature, t),
+        (Quantity::Pressure, pressure),
+        (Quantity::Humidity, rh),
+    ] {
+        if let Some(value) = v {
+            air.push(Reading {
+                quantity,
+                value,
+                id,
+            });
+        }
+    }
+    if air.iter().next().is_none() {
+        return Err(Refusal::NotAvailable);
+    }
+    Ok(air)
 }

@@ -12,11 +12,16 @@
 //! dddmm.mm,E,q,nn,hdop,alt,M,sep,M,age,station*hh`: latitude, longitude, fix quality (0: no
 //! fix, counted `not_available`), satellites, HDOP, altitude above the geoid and the geoid's
 //! separation above the ellipsoid.
+//!
+//! `$--XDR,type,value,unit,id,…*hh` (one quadruple per transducer: C temperature in C, P
+//! pressure in B bar, H hPa, P Pa, I inHg or M mmHg, H humidity in P percent; other types
+//! skipped) and `$--MDA,inHg,I,bar,B,Tair,C,Twater,C,RH,…*hh`: the air, in °C, hPa and percent
+//! ([`crate::Air`]), XDR's transducer ids kept.
 
 mod decode;
 mod encode;
 mod frame;
 
 pub use decode::{NmeaDecoder, MAX_LINE};
-pub use encode::{encode, encode_gga};
-pub use frame::{checksum, Gga, Sentence, SentenceKind, TimeSentence};
+pub use encode::{encode, encode_gga, encode_mda, encode_xdr, PressureUnit};
+pub use frame::{checksum, AirKind, AirSentence, Gga, Sentence, SentenceKind, TimeSentence};
