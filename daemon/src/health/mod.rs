@@ -266,6 +266,8 @@ pub struct HealthBoard {
     session: Mutex<Option<Value>>,
     /// The MQTT sink's state (`STATUS.mqtt`), when `[publish.mqtt]` is configured.
     mqtt: Mutex<Option<Value>>,
+    /// STATUS `air`: the last FIX's `refraction` (when FIXes carry one) and its time.
+    air: Mutex<Option<Value>>,
 }
 
 impl HealthBoard {
@@ -282,6 +284,7 @@ impl HealthBoard {
             last_fix: Mutex::new(None),
             session: Mutex::new(None),
             mqtt: Mutex::new(None),
+            air: Mutex::new(None),
         }
     }
 
@@ -326,6 +329,26 @@ impl HealthBoard {
         self.counters.fixes.fetch_add(1, Ordering::Relaxed);
         *self.last_fix.lock().unwrap_or_else(|p| p.into_inner()) =
             Some((SystemTime::now(), summary));
+    }
+
+    /// Records the air a published FIX (its NDJSON `line`) was solved with, for STATUS
+    /// `air`: only FIXes with a `refraction` object (a meteo source or `model = "erfa"`).
+    pub fn record_air(&self, line: &str) {
+        if !line.contains("\"refraction\":{") {
+            return;
+        }
+        let Ok(fix) = serde_json::from_str::<Value>(line) else {
+            return;
+        };
+        let mut air = fix["refraction"].clone();
+        air["time"] = fix["time"].clone();
+        air["flags"] = json!(fix["flags"]
+            .as_array()
+            .is_some_and(|f| f.iter().any(|x| x == "air-configured"))
+            .then_some("air-configured")
+            .into_iter()
+            .collect::<Vec<_>>());
+        *self.air.lock().unwrap_or_else(|p| p.into_inner()) = Some(air);
     }
 
     /// Records the MQTT sink's state, published as `STATUS.mqtt`.
@@ -375,6 +398,9 @@ impl HealthBoard {
         if let Some(m) = self.mqtt.lock().unwrap_or_else(|p| p.into_inner()).clone() {
             o["mqtt"] = m;
         }
+        if let Some(a) = self.air.lock().unwrap_or_else(|p| p.into_inner()).clone() {
+            o["air"] = a;
+        }
         Event::new("STATUS", &o)
     }
 }
@@ -391,6 +417,23 @@ mod tests {
             transport: "serial",
             path: "/dev/ttyUSB0".into(),
         }
+    }
+
+    #[test]
+    fn status_shows_the_last_fixs_air() {
+        let b = HealthBoard::new(vec![info()]);
+        b.record_air(r#"{"class":"FIX","time":"t0","flags":[]}"#);
+        let status = || serde_json::from_str::<Value>(&b.status().line).unwrap();
+        assert!(status()["air"].is_null());
+        b.record_air(
+            r#"{"class":"FIX","time":"t1","flags":["air-configured"],"refraction":{"model":"erfa","pressure_hpa":836.2,"temperature_c":9.0,"humidity_pct":47.5,"source":"ptu","samples":6,"sigma_arcsec":0.03}}"#,
+        );
+        let s = status();
+        let a = &s["air"];
+        assert_eq!(a["pressure_hpa"], 836.2);
+        assert_eq!(a["source"], "ptu");
+        assert_eq!(a["time"], "t1");
+        assert_eq!(a["flags"][0], "air-configured");
     }
 
     #[test]

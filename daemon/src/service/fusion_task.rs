@@ -140,6 +140,7 @@ impl Fusion {
         while let Some(out) = self.core.poll_output() {
             match out {
                 Output::Fix { line, summary } => {
+                    self.health.record_air(&line);
                     // Checked to be one JSON object on one line: never publish invalid JSON.
                     let Some(e) = Event::from_line("FIX", line) else {
                         tracing::error!(
