@@ -3,9 +3,14 @@
 //! refraction model it gives and that refraction's 1σ ([`WindowAir`]).
 
 use protocols::{Air, Quantity};
-use serde::Serialize;
 
-use crate::config::{self, RefractionModel};
+use fusion::correct::Reducer;
+use fusion::solver::Mount;
+use fusion::units::ARCSEC;
+
+use crate::config::{self, RefractionModel, Role};
+use crate::fixout::AirReport;
+use crate::settings::Settings;
 use crate::settings::SourceSpec;
 
 /// Physical range of a reading: pressure hPa (5500 m to below sea level), temperature °C,
@@ -167,22 +172,50 @@ impl WindowAir {
     }
 }
 
-/// The FIX's `refraction`: the model and the air a window was solved with.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct AirReport {
-    /// `bennett`, `erfa` or `none`.
-    pub model: &'static str,
-    /// Pressure, hPa.
-    pub pressure_hpa: f64,
-    /// Temperature, °C.
-    pub temperature_c: f64,
-    /// Relative humidity, %.
-    pub humidity_pct: f64,
-    /// The meteo source's name, or `config` when the configured air stood in (for any of
-    /// the three: the FIX is flagged `air-configured` when a meteo source is configured).
-    pub source: String,
-    /// Readings averaged over the window.
-    pub samples: u32,
-    /// 1σ of the refraction applied, arcsec (in `cov`).
-    pub sigma_arcsec: f64,
+/// The reducer a window with `air` is solved with: `captured` (the configured air) unless
+/// the window measured some of it, then one for its own air sharing `captured`'s table.
+/// Errors: measured air out of the model's range.
+pub(crate) fn reducer_for(
+    air: Option<&WindowAir>,
+    cfg: &config::Refraction,
+    captured: &Reducer,
+) -> Result<Option<Reducer>, fusion::Error> {
+    match air {
+        Some(a) if a.measured.iter().any(|m| *m) => {
+            Ok(Some(captured.with_refraction(a.model(cfg)?)?))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// The FIX's `refraction` for a window solved with `air`, and whether the configured air
+/// stood in for a meteo source; the refraction's σ added to `fix`'s covariance (as a
+/// rotation about the horizontal axis normal to the boresight's vertical circle).
+pub(crate) fn report(
+    air: &WindowAir,
+    settings: &Settings,
+    mount: Mount,
+    fix: &mut fusion::fix::Fix,
+) -> Result<(AirReport, bool), fusion::Error> {
+    let sigma = air.sigma_arcsec(&settings.refraction, fix.applied.refraction_arcsec);
+    let rig = fusion::covariance::Rig::at(&fix.solution, fix.tilt.tilt, mount);
+    fix.cov += fusion::covariance::refraction(&rig, sigma * ARCSEC)?;
+    fix.sigmas = fusion::covariance::Sigmas::of(&fix.cov);
+    let source = air
+        .source
+        .and_then(|i| settings.sources.get(i))
+        .map_or_else(|| "config".to_string(), |s| s.name.clone());
+    let meteo = settings.sources.iter().any(|s| s.role == Role::Meteo);
+    Ok((
+        AirReport {
+            model: settings.refraction.model.name(),
+            pressure_hpa: air.pressure_hpa,
+            temperature_c: air.temperature_c,
+            humidity_pct: air.humidity_pct,
+            source,
+            samples: air.samples,
+            sigma_arcsec: sigma,
+        },
+        meteo && !air.all_measured(),
+    ))
 }

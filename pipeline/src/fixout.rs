@@ -212,7 +212,7 @@ pub struct Fix {
     /// The air the window's refraction was computed with (a meteo source or
     /// `[refraction] model = "erfa"` configured).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub refraction: Option<crate::air::AirReport>,
+    pub refraction: Option<AirReport>,
 }
 
 /// A window that was not published as a fix, and why.
@@ -566,4 +566,24 @@ mod tests {
             serde_json::from_slice(&w.finish().expect("finish")).expect("json");
         assert_eq!(doc["features"][0]["geometry"]["coordinates"][1], 35.0);
     }
+}
+
+/// The FIX's `refraction`: the model and the air a window was solved with.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AirReport {
+    /// `bennett`, `erfa` or `none`.
+    pub model: &'static str,
+    /// Pressure, hPa.
+    pub pressure_hpa: f64,
+    /// Temperature, °C.
+    pub temperature_c: f64,
+    /// Relative humidity, %.
+    pub humidity_pct: f64,
+    /// The meteo source's name, or `config` when the configured air stood in (for any of
+    /// the three: the FIX is flagged `air-configured` when a meteo source is configured).
+    pub source: String,
+    /// Readings averaged over the window.
+    pub samples: u32,
+    /// 1σ of the refraction applied, arcsec (in `cov`).
+    pub sigma_arcsec: f64,
 }

@@ -294,22 +294,12 @@ impl WindowJob {
         };
         // The air measured during the window: its own refraction (a reducer sharing the
         // table, its knots its own); the configured air is the captured reducer's.
-        let windowed;
-        let reducer: &Reducer = match w.air {
-            Some(a) if a.measured.iter().any(|m| *m) => {
-                match a
-                    .model(&settings.refraction)
-                    .and_then(|m| self.reducer.with_refraction(m))
-                {
-                    Ok(r) => {
-                        windowed = r;
-                        &windowed
-                    }
-                    Err(err) => return self.discard("solve-failed", err.to_string()),
-                }
-            }
-            _ => &self.reducer,
-        };
+        let windowed =
+            match crate::air::reducer_for(w.air.as_ref(), &settings.refraction, &self.reducer) {
+                Ok(r) => r,
+                Err(err) => return self.discard("solve-failed", err.to_string()),
+            };
+        let reducer = windowed.as_ref().unwrap_or(&self.reducer);
         let mut solved = match crate::solve::solve(reducer, &fcfg, &w.frames, &calibrated) {
             Ok(s) => s,
             Err(err) => return self.discard("solve-failed", err.to_string()),
@@ -336,40 +326,14 @@ impl WindowJob {
             }
         }
         // The refraction's own σ (the air's and the formula's) at the boresight.
-        let air_report = match w.air {
-            Some(a) => {
-                let sigma =
-                    a.sigma_arcsec(&settings.refraction, solved.fix.applied.refraction_arcsec);
-                let rig = fusion::covariance::Rig::at(
-                    &solved.fix.solution,
-                    solved.fix.tilt.tilt,
-                    self.ctx.mount,
-                );
-                match fusion::covariance::refraction(&rig, sigma * ARCSEC) {
-                    Ok(c) => {
-                        solved.fix.cov += c;
-                        solved.fix.sigmas = Sigmas::of(&solved.fix.cov);
-                    }
-                    Err(err) => return self.discard("solve-failed", err.to_string()),
-                }
-                let source = a
-                    .source
-                    .and_then(|i| settings.sources.get(i))
-                    .map_or_else(|| "config".to_string(), |s| s.name.clone());
-                Some((
-                    crate::air::AirReport {
-                        model: settings.refraction.model.name(),
-                        pressure_hpa: a.pressure_hpa,
-                        temperature_c: a.temperature_c,
-                        humidity_pct: a.humidity_pct,
-                        source,
-                        samples: a.samples,
-                        sigma_arcsec: sigma,
-                    },
-                    !a.all_measured() && settings.sources.iter().any(|s| s.role == Role::Meteo),
-                ))
-            }
+        let air_report = match w
+            .air
+            .as_ref()
+            .map(|a| crate::air::report(a, settings, self.ctx.mount, &mut solved.fix))
+        {
             None => None,
+            Some(Ok(r)) => Some(r),
+            Some(Err(err)) => return self.discard("solve-failed", err.to_string()),
         };
         if solved.fix.frames < cfg.min_frames as usize {
             let detail = format!(
@@ -437,7 +401,7 @@ impl WindowJob {
         s: fusion::fix::Fix,
         sigma_t: f64,
         screen: &TiltScreen,
-        air_report: Option<(crate::air::AirReport, bool)>,
+        air_report: Option<(crate::fixout::AirReport, bool)>,
     ) -> Output {
         let (w, samples) = (&self.w, &self.samples);
         let settings = &self.ctx.settings;

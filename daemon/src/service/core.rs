@@ -119,6 +119,11 @@ impl Core {
         self.pipeline.handle_observation(source, received_us, obs);
     }
 
+    /// A PPS edge of time source `source` at host time `host_us` (POSIX µs).
+    pub fn handle_pps(&mut self, source: usize, host_us: i64) {
+        self.pipeline.handle_pps(source, host_us);
+    }
+
     /// The next output, if any; call until `None` after every input.
     pub fn poll_output(&mut self) -> Option<Output> {
         if let Some(o) = self.queued.pop_front() {

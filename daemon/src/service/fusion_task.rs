@@ -207,6 +207,7 @@ impl Fusion {
                 self.core.handle_observation(source, received_us, obs);
                 self.drain();
             }
+            Input::Pps { source, host_us } => self.core.handle_pps(source, host_us),
             Input::State { source } => {
                 if let Some(h) = self.health.sources.get(source) {
                     let clock = self.core.clock_state();

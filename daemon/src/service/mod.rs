@@ -209,6 +209,24 @@ pub async fn run(
             sim_ctxs.push(ctx);
             continue;
         }
+        if let (Some(pps), SourceInput::Serial(_) | SourceInput::Can { .. }, Ok(decoder)) = (
+            &src.time.pps,
+            &src.input,
+            pipeline::decoders::SourceDecoder::new(&src.protocol, &src.protocol_keys),
+        ) {
+            // The pulse of a live time source: its own blocking thread (PPS_FETCH waits).
+            let pctx = SourceCtx {
+                index: i,
+                health: ctx.health.clone(),
+                decoder,
+                tx: input_tx.clone(),
+                shutdown: shutdown_rx.clone(),
+            };
+            let path = pps.clone();
+            source_tasks.push(tokio::task::spawn_blocking(move || {
+                sources::pps::run(path, pctx)
+            }));
+        }
         let task = match &src.input {
             SourceInput::Serial(port) => tokio::spawn(sources::serial::run(port.clone(), ctx)),
             SourceInput::Can { iface } => {

@@ -8,6 +8,7 @@
 //! use `send().await`, so `pace = "fast"` plays as fast as fusion consumes and drops nothing.
 
 pub mod can;
+pub mod pps;
 pub mod replay;
 pub mod serial;
 pub mod sim;
@@ -33,6 +34,13 @@ pub enum Input {
         received_us: Option<i64>,
         /// What was decoded.
         obs: Observation,
+    },
+    /// A PPS assert edge of a time source's `pps` device.
+    Pps {
+        /// Source index (the time source the device belongs to).
+        source: usize,
+        /// The kernel's stamp of the edge, POSIX microseconds.
+        host_us: i64,
     },
     /// A source changed state (open, down, finished): publish its `SOURCE` object.
     State {
