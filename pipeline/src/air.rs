@@ -219,3 +219,100 @@ pub(crate) fn report(
         meteo && !air.all_measured(),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocols::{Reading, TransducerId};
+
+    fn spec(ids: [Option<&str>; 3]) -> SourceSpec {
+        SourceSpec {
+            name: "ptu".into(),
+            role: Role::Meteo,
+            convention: fusion::tilt::Convention::Slopes,
+            clock: crate::clock::SourceClock {
+                timestamps: config::Timestamps::Receive,
+                latency_s: 0.0,
+                mark_sigma_s: 0.02,
+                mark_latency_s: 0.0,
+                pps: None,
+            },
+            meteo_ids: ids.map(|i| i.map(|s| s.as_bytes().to_vec())),
+        }
+    }
+
+    fn air(readings: &[(Quantity, f64, &str)]) -> Air {
+        let mut a = Air::default();
+        for (quantity, value, id) in readings {
+            a.push(Reading {
+                quantity: *quantity,
+                value: *value,
+                id: TransducerId::new(id.as_bytes()).unwrap(),
+            });
+        }
+        a
+    }
+
+    #[test]
+    fn a_window_averages_its_readings_skips_the_impossible_and_falls_back() {
+        let cfg = config::Refraction::default();
+        let s = spec([Some("0"), None, None]);
+        let mut m = AirMean::default();
+        let q = |t, p, h| {
+            air(&[
+                (Quantity::Temperature, 99.0, "1"),
+                (Quantity::Temperature, t, "0"),
+                (Quantity::Pressure, p, "B"),
+                (Quantity::Humidity, h, "H"),
+            ])
+        };
+        assert_eq!(m.add(3, &s, &q(10.0, 836.0, 40.0)), (0, true));
+        assert_eq!(m.add(3, &s, &q(12.0, 838.0, 50.0)), (0, true));
+        // 5000 hPa is no air: skipped and counted; the rest of the sentence is taken.
+        assert_eq!(m.add(3, &s, &q(11.0, 5000.0, 45.0)), (1, true));
+        let w = m.take(&cfg);
+        assert_eq!(
+            (w.temperature_c, w.pressure_hpa, w.humidity_pct),
+            (11.0, 837.0, 45.0)
+        );
+        assert!(w.all_measured());
+        assert_eq!((w.source, w.samples), (Some(3), 3));
+        // A silent window: the configured air, no source.
+        let w = m.take(&cfg);
+        assert_eq!(w.pressure_hpa, 1010.0);
+        assert_eq!(w.temperature_c, 10.0);
+        assert!(!w.measured.iter().any(|x| *x));
+        assert_eq!(w.source, None);
+        assert_eq!(m.last, Some(w));
+    }
+
+    #[test]
+    fn the_refractions_sigma_follows_the_air_and_the_formula() {
+        let mut cfg = config::Refraction {
+            model: RefractionModel::Erfa,
+            ..config::Refraction::default()
+        };
+        let w = WindowAir {
+            temperature_c: 10.0,
+            pressure_hpa: 1013.0,
+            humidity_pct: 50.0,
+            measured: [true; 3],
+            source: Some(0),
+            samples: 6,
+        };
+        // 33.5″ at 30°: 0.3 K → 0.036″, 0.3 hPa → 0.010″, 5 % → 0.003″, refco 0.008″.
+        let s = w.sigma_arcsec(&cfg, 33.5);
+        assert!((s - 0.039).abs() < 0.003, "{s}");
+        // The configured air (±10 hPa, ±5 K): 0.6″.
+        let c = WindowAir {
+            measured: [false; 3],
+            ..w
+        };
+        let s = c.sigma_arcsec(&cfg, 33.5);
+        assert!((s - 0.64).abs() < 0.05, "{s}");
+        cfg.model = RefractionModel::Bennett;
+        assert!(w.sigma_arcsec(&cfg, 33.5) > 1.0);
+        cfg.model = RefractionModel::None;
+        assert_eq!(w.sigma_arcsec(&cfg, 33.5), 0.0);
+    }
+}

@@ -20,6 +20,7 @@
 //! - `window`, `solve`: a window's frames and samples, and its solve through fusion.
 //! - `eop`: the IERS files → the reducer, and what the table covers.
 //! - `fixout`: FIX / WINDOW objects (NDJSON, CSV, GeoJSON); `session`: faces adjusted together.
+//! - `air`: a meteo source's readings averaged per window; the refraction and σ they give.
 //! - `gravity`: `[site]`'s gravity model (bundled EGM96 or GeographicLib's files), the
 //!   geodetic position it gives, and the geodetic references (GGA, `[site]`).
 //! - `timefmt`: ISO-8601 text of every time the crate writes, and its parse.

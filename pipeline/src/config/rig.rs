@@ -125,8 +125,8 @@ pub struct Refraction {
 }
 
 /// 1σ of the configured air when it stands in for a measured one (a site's weather over a
-/// season: ±10 hPa, ±5 °C, ±20 %).
-pub const CONFIGURED_AIR_SIGMA: [f64; 3] = [10.0, 5.0, 20.0];
+/// season): temperature ±5 °C, pressure ±10 hPa, humidity ±20 %, in that order.
+pub const CONFIGURED_AIR_SIGMA: [f64; 3] = [5.0, 10.0, 20.0];
 
 impl Refraction {
     /// The fusion model for this configured air, or for `air` measured (pressure hPa,
