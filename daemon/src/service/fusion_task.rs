@@ -140,6 +140,7 @@ impl Fusion {
         while let Some(out) = self.core.poll_output() {
             match out {
                 Output::Fix { line, summary } => {
+                    self.health.record_air(&line);
                     // Checked to be one JSON object on one line: never publish invalid JSON.
                     let Some(e) = Event::from_line("FIX", line) else {
                         tracing::error!(
@@ -206,6 +207,7 @@ impl Fusion {
                 self.core.handle_observation(source, received_us, obs);
                 self.drain();
             }
+            Input::Pps { source, host_us } => self.core.handle_pps(source, host_us),
             Input::State { source } => {
                 if let Some(h) = self.health.sources.get(source) {
                     let clock = self.core.clock_state();
