@@ -304,6 +304,16 @@ impl Rig {
     }
 }
 
+/// Elevation of the tracker's boresight (sensor +z) above the horizon, radians: where the
+/// tracker looks through the air, for the refraction it sees.
+pub fn boresight_elevation(rig: &Rig) -> f64 {
+    let b = rig.true_c_s_e(&Vector3::zeros()) * Vector3::z();
+    let (sl, cl) = rig.lat.sin_cos();
+    let (so, co) = rig.lon.sin_cos();
+    let up = Vector3::new(cl * co, cl * so, sl);
+    up.dot(&b).clamp(-1.0, 1.0).asin()
+}
+
 /// Covariance of (north m, east m, azimuth rad) from a refraction error of 1σ `sigma_rad`:
 /// refraction turns the apparent field about the horizontal axis `up × b` (b the boresight,
 /// sensor +z, in the Earth frame), i.e. `Ĉ_s^e = exp([δR h×]) C_s^e = C_s^e exp([δR C_s^eᵀh ×])`,

@@ -79,6 +79,24 @@ struct GeodeticDto {
     sigma_e_m: f64,
 }
 
+/// The refraction's own σ at the rig's boresight (a `refraction` line beside the rows, with
+/// `[refraction] model = "erfa"` or a meteo source).
+#[derive(Debug, Serialize)]
+struct RefractionDto {
+    /// `erfa` or `bennett`.
+    model: &'static str,
+    /// Where the air comes from: `meteo` (a sensor's σ) or `config` (the configured air's).
+    air: &'static str,
+    /// Boresight zenith distance, degrees.
+    zenith_distance_deg: f64,
+    /// The refraction there, arcsec.
+    refraction_arcsec: f64,
+    /// Its 1σ, arcsec.
+    sigma_arcsec: f64,
+    sigma_n_m: f64,
+    sigma_e_m: f64,
+}
+
 /// A row as printed (docs/interface.md: `source`, `sigma_n_m`, `sigma_e_m`, and the `mc_` pair only
 /// with `--monte-carlo`).
 #[derive(Debug, Serialize)]
@@ -94,12 +112,14 @@ struct RowDto {
 }
 
 #[derive(Debug, Serialize)]
-struct Output {
+struct Output<'a> {
     rows: Vec<RowDto>,
     #[serde(skip_serializing_if = "Option::is_none")]
     two_face: Option<TwoFaceDto>,
     #[serde(skip_serializing_if = "Option::is_none")]
     geodetic: Option<GeodeticDto>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    refraction: Option<&'a RefractionDto>,
 }
 
 impl From<&Row> for RowDto {
@@ -122,6 +142,8 @@ struct Setup {
     avg: Averaging,
     /// The `[site]` deflection's name and 1σ per component (arcsec), if geodetic output is on.
     deflection: Option<(String, f64)>,
+    /// The refraction's own σ, with `[refraction] model = "erfa"` or a meteo source.
+    refraction: Option<RefractionDto>,
 }
 
 fn setup(config: &Config) -> Result<Setup, ConfigError> {
@@ -161,21 +183,60 @@ fn setup(config: &Config) -> Result<Setup, ConfigError> {
         let d = site.deflections.as_ref()?;
         Some((d.name().to_string(), site.model_sigma_arcsec(e.gravity_ug)))
     });
+    let rig = Rig {
+        lat: b.latitude_deg.to_radians(),
+        lon: b.longitude_deg.to_radians(),
+        azimuth: b.yaw_deg.to_radians(),
+        tilt: Tilt::from_degrees(b.roll_deg, b.pitch_deg),
+        mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
+    };
+    let refraction = refraction_line(config, &rig).map_err(|err| bad("refraction", err))?;
     Ok(Setup {
-        rig: Rig {
-            lat: b.latitude_deg.to_radians(),
-            lon: b.longitude_deg.to_radians(),
-            azimuth: b.yaw_deg.to_radians(),
-            tilt: Tilt::from_degrees(b.roll_deg, b.pitch_deg),
-            mount: Mount::from_degrees(m.roll_deg, m.pitch_deg, m.yaw_deg),
-        },
+        rig,
         spec,
         avg: Averaging {
             frames,
             samples: frames,
         },
         deflection,
+        refraction,
     })
+}
+
+/// The refraction line: the configured air's model at the boresight, its σ from a meteo
+/// sensor's σ (when a `meteo` source is configured) or the configured air's
+/// (`pipeline::air::WindowAir::sigma_arcsec`), propagated as `fusion::covariance::refraction`.
+fn refraction_line(config: &Config, rig: &Rig) -> Result<Option<RefractionDto>, String> {
+    use pipeline::config::{RefractionModel, Role};
+    let cfg = &config.refraction;
+    let meteo = config.sources.iter().any(|s| s.role == Role::Meteo);
+    let model = match cfg.model {
+        RefractionModel::Erfa => "erfa",
+        RefractionModel::Bennett if meteo => "bennett",
+        _ => return Ok(None),
+    };
+    let air = pipeline::air::WindowAir {
+        temperature_c: cfg.temperature_c,
+        pressure_hpa: cfg.pressure_kpa * 10.0,
+        humidity_pct: cfg.humidity_pct,
+        measured: [meteo; 3],
+        source: None,
+        samples: 0,
+    };
+    let el = fusion::covariance::boresight_elevation(rig);
+    let r_arcsec = air.model(cfg).map_err(|e| e.to_string())?.r(el) / fusion::units::ARCSEC;
+    let sigma = air.sigma_arcsec(cfg, r_arcsec);
+    let cov = fusion::covariance::refraction(rig, sigma * fusion::units::ARCSEC)
+        .map_err(|e| e.to_string())?;
+    Ok(Some(RefractionDto {
+        model,
+        air: if meteo { "meteo" } else { "config" },
+        zenith_distance_deg: 90.0 - el.to_degrees(),
+        refraction_arcsec: r_arcsec,
+        sigma_arcsec: sigma,
+        sigma_n_m: cov[(0, 0)].max(0.0).sqrt(),
+        sigma_e_m: cov[(1, 1)].max(0.0).sqrt(),
+    }))
 }
 
 /// Runs `starfix budget`.
@@ -245,6 +306,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             rows: rows.iter().map(RowDto::from).collect(),
             two_face,
             geodetic,
+            refraction: s.refraction.as_ref(),
         };
         println!("{}", serde_json::to_string(&out)?);
     } else {
@@ -274,6 +336,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     "geodetic", n, e, ""
                 );
             }
+        }
+        if let Some(r) = &s.refraction {
+            println!(
+                "{:<14} {:>10.1} {:>10.1} {:>10}   ({} at {:.1}° from the zenith: R {:.2}″ ± {:.3}″, \
+                 {} air)",
+                "refraction",
+                r.sigma_n_m,
+                r.sigma_e_m,
+                "",
+                r.model,
+                r.zenith_distance_deg,
+                r.refraction_arcsec,
+                r.sigma_arcsec,
+                r.air
+            );
         }
     }
 

@@ -436,3 +436,59 @@ fn a_site_model_adds_the_geodetic_sigma_and_keeps_the_rows() {
     let out = budget(&["--config", cfg.to_str().unwrap()]);
     assert!(!String::from_utf8(out.stdout).unwrap().contains("geodetic"));
 }
+
+#[test]
+fn erfa_refraction_adds_a_refraction_line_and_keeps_the_rows() {
+    // The tracker 30° from the zenith. ERFA's refco there: ∂R/∂P ≈ 0.033″/hPa, ∂R/∂T ≈
+    // −0.12″/K (docs/air-and-pulse.md), so the configured air's σ (10 hPa, 5 K, 20 %) is
+    // √(0.33² + 0.6²) ≈ 0.68″ before humidity and the formula's 8 mas; a meteo sensor's σ
+    // (0.3 hPa, 0.3 K, 5 % by default) leaves a few hundredths.
+    let tilted = RIG.replace(
+        "pitch_deg = 0.0\nyaw_deg = 0.0\n\n[errors]",
+        "pitch_deg = 30.0\nyaw_deg = 0.0\n\n[errors]",
+    );
+    assert_ne!(tilted, RIG);
+    let json = |text: &str, name: &str| -> Value {
+        let cfg = write(name, text);
+        let out = budget(&["--config", cfg.to_str().unwrap(), "--json"]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let plain = json(&tilted, "refr0.toml");
+    assert!(plain.get("refraction").is_none(), "{plain}");
+
+    let erfa = format!("{tilted}\n[refraction]\nmodel = \"erfa\"\n");
+    let v = json(&erfa, "refr1.toml");
+    assert_eq!(v["rows"], plain["rows"], "the rows keep their numbers");
+    let r = &v["refraction"];
+    assert_eq!(r["model"], "erfa", "{r}");
+    assert_eq!(r["air"], "config", "{r}");
+    check(r["zenith_distance_deg"].as_f64().unwrap(), 30.0, 1e-6, "z");
+    let sigma = r["sigma_arcsec"].as_f64().unwrap();
+    assert!((0.6..0.8).contains(&sigma), "configured air σ {sigma}″");
+    // A rotation of σ″ about the horizontal axis moves the fix by σ″ on the ground.
+    let ground = r["sigma_n_m"]
+        .as_f64()
+        .unwrap()
+        .hypot(r["sigma_e_m"].as_f64().unwrap());
+    let per_arcsec = 6_378_137.0 * std::f64::consts::PI / 648_000.0;
+    check(ground, sigma * per_arcsec, 0.1, "refraction on the ground");
+
+    let meteo = format!(
+        "{erfa}\n[[source]]\nname = \"ptu\"\nrole = \"meteo\"\nprotocol = \"nmea\"\ndevice = \"/dev/ttyUSB9\"\n"
+    );
+    let m = json(&meteo, "refr2.toml");
+    assert_eq!(m["refraction"]["air"], "meteo", "{m}");
+    let s = m["refraction"]["sigma_arcsec"].as_f64().unwrap();
+    assert!(s < 0.1 && s < sigma / 5.0, "a sensor's air σ {s}″");
+
+    // The text table has the line.
+    let cfg = write("refr3.toml", &erfa);
+    let out = budget(&["--config", cfg.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.lines().any(|l| l.starts_with("refraction")), "{text}");
+}
