@@ -268,7 +268,24 @@ fn fix_lines(s: &State) -> Vec<Line<'static>> {
         )),
     ];
     out.extend(geodetic);
+    out.extend(air_line(&f["refraction"]));
     out
+}
+
+/// The air a FIX's refraction was computed with (`refraction`, or STATUS `air`): model, air,
+/// its source and the refraction's σ. Nothing without a meteo source or `model = "erfa"`.
+fn air_line(r: &Value) -> Option<Line<'static>> {
+    r.is_object().then(|| {
+        Line::from(format!(
+            "air {} hPa {} °C {} % ({})  σR {}″ {}",
+            num(r, "pressure_hpa", 1),
+            num(r, "temperature_c", 1),
+            num(r, "humidity_pct", 0),
+            text(r, "source"),
+            num(r, "sigma_arcsec", 3),
+            text(r, "model")
+        ))
+    })
 }
 
 fn session_lines(s: &State) -> Vec<Line<'static>> {
@@ -387,6 +404,17 @@ pub fn render(f: &mut Frame, s: &State) {
             )
         } else {
             String::new()
+        };
+        let air = &st["air"];
+        let mqtt = if air.is_object() {
+            format!(
+                "{mqtt}, air {} hPa {} °C ({})",
+                num(air, "pressure_hpa", 1),
+                num(air, "temperature_c", 1),
+                text(air, "source")
+            )
+        } else {
+            mqtt
         };
         format!(
             " — {} fixes, {} clients{mqtt}",
@@ -614,6 +642,25 @@ mod tests {
             "{out}"
         );
         assert!(out.contains("[12.3,-45.6]"), "{out}");
+    }
+
+    #[test]
+    fn shows_the_air_of_the_fix_and_of_status() {
+        let mut s = State::new("x".into());
+        s.apply(FIX);
+        assert!(!screen(&s).contains("air "), "{}", screen(&s));
+        s.apply(&FIX.replace(
+            r#""frames":"#,
+            r#""refraction":{"model":"erfa","pressure_hpa":834.5,"temperature_c":5.0,"humidity_pct":48.0,"source":"ptu","samples":6,"sigma_arcsec":0.034},"frames":"#,
+        ));
+        let out = screen(&s);
+        assert!(
+            out.contains("air 834.5 hPa 5.0 °C 48 % (ptu)  σR 0.034″ erfa"),
+            "{out}"
+        );
+        s.apply(r#"{"class":"STATUS","fixes":7,"clients":1,"air":{"model":"erfa","pressure_hpa":834.5,"temperature_c":5.0,"humidity_pct":48.0,"source":"ptu","samples":6,"sigma_arcsec":0.034,"flags":[]}}"#);
+        let out = screen(&s);
+        assert!(out.contains("air 834.5 hPa 5.0 °C (ptu)"), "{out}");
     }
 
     #[test]
