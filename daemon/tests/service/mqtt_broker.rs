@@ -5,6 +5,7 @@
 //! - `mosquitto`: the same checks against Debian's mosquitto, for interoperability: run where
 //!   `mosquitto`, `mosquitto_sub` and `mosquitto_passwd` are on PATH; elsewhere each says on
 //!   stderr that it was not run, or fails under `STARFIX_REQUIRE_MOSQUITTO=1` (`.ci/run`).
+//! - `scenarios`: the scenarios both run, given how each starts its broker and collects.
 //!
 //! The rig is a simulated recording (`starfix simulate`) replayed by starfixd with
 //! `pace = "realtime"` (a CiA 410 inclinometer: its candump log is paced by its own time
@@ -17,6 +18,8 @@ mod support;
 mod embedded;
 #[path = "mqtt/mosquitto.rs"]
 mod mosquitto;
+#[path = "mqtt/scenarios.rs"]
+mod scenarios;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -15,9 +15,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use rumqttd::{ConnectionSettings, Notification, RouterConfig, ServerSettings, TlsConfig};
-use serde_json::Value;
 
-use super::support::{free_port, scratch, start};
+use super::scenarios::{self, status_when, Collector};
+use super::support::{free_port, scratch};
 use super::*;
 
 /// The environment variable carrying the child's rumqttd configuration (JSON).
@@ -180,34 +180,11 @@ impl Broker {
             let _ = c.wait();
         }
     }
+}
 
-    /// The `seq` of every FIX received, in arrival order.
-    fn fix_seqs(&self) -> Vec<u64> {
-        self.of("starfix/rig/fix")
-            .iter()
-            .filter_map(|v| v["seq"].as_u64())
-            .collect()
-    }
-
-    /// Every topic received, once, in order of first arrival.
-    fn topics(&self) -> Vec<String> {
-        let mut seen = Vec::new();
-        for (t, _) in self.lines.lock().unwrap_or_else(|p| p.into_inner()).iter() {
-            if !seen.contains(t) {
-                seen.push(t.clone());
-            }
-        }
-        seen
-    }
-
-    fn of(&self, topic: &str) -> Vec<Value> {
-        self.lines
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .iter()
-            .filter(|(t, _)| t == topic)
-            .filter_map(|(_, p)| serde_json::from_str(p).ok())
-            .collect()
+impl Collector for Broker {
+    fn messages(&self) -> Vec<(String, String)> {
+        self.lines.lock().unwrap_or_else(|p| p.into_inner()).clone()
     }
 }
 
@@ -222,67 +199,27 @@ fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
     let dir = scratch("rumqttd-outage");
     let port = free_port();
     let mut broker = Broker::start(&dir, port, Some(("rig", "s3cret")), None);
-    let tcp = free_port();
-    // 40 s of recording: 20 windows of 2 s.
-    let cfg = rig(
-        &dir,
-        "rec",
-        "2026-03-20T21:00:00Z",
-        40.0,
-        tcp,
-        &login_keys(&dir, port, "s3cret"),
-    );
-    let daemon = start(&cfg, &dir);
-    wait_until("three fixes at the broker", Duration::from_secs(30), || {
-        broker.fix_seqs().len() >= 3
-    });
-    // The password was accepted: connected, and the retained online flag is true.
-    let st = status(tcp);
-    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
-    assert!(
-        broker.of("starfix/rig/online").contains(&Value::Bool(true)),
-        "{:?}",
-        broker.topics()
-    );
-
-    // The broker dies just after a fix reached the collector, so that nothing it acknowledged
-    // is still on its way there, and is away for 10 s while fixes keep coming (5 windows).
-    let n = broker.fix_seqs().len();
-    wait_until("another fix", Duration::from_secs(10), || {
-        broker.fix_seqs().len() > n
-    });
-    broker.kill();
-    let before = broker.fix_seqs();
-    std::thread::sleep(Duration::from_secs(5));
-    let st = status(tcp);
-    assert_ne!(st["mqtt"]["state"], "connected", "{st}");
-    assert!(st["mqtt"]["last_error"].is_string(), "{st}");
-    assert!(st["mqtt"]["spooled"].as_u64() >= Some(1), "{st}");
-    std::thread::sleep(Duration::from_secs(5));
-    let during = logged(&cfg);
-    assert!(
-        during.len() >= before.len() + 3,
-        "fixes made while the broker was away: {before:?} delivered before, {during:?} logged"
-    );
-    broker.restart();
-
-    // The recording plays out; everything logged arrives, in order, the outage's fixes too.
-    wait_until("the recording to play out", Duration::from_secs(60), || {
-        logged(&cfg).len() >= 19
-    });
-    all_delivered(&cfg, Duration::from_secs(30), || broker.fix_seqs());
-    let st = status(tcp);
-    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
+    let keys = login_keys(&dir, port, "s3cret");
+    let down = |broker: &mut Broker| {
+        // Just after a fix reached the collector, so that nothing the broker acknowledged is
+        // still on its way there.
+        let n = broker.fix_seqs().len();
+        wait_until("another fix", Duration::from_secs(10), || {
+            broker.fix_seqs().len() > n
+        });
+        broker.kill();
+        broker.fix_seqs()
+    };
+    let up = |broker: &mut Broker, before: Vec<u64>, cfg: &Path| {
+        let during = logged(cfg);
+        assert!(
+            during.len() >= before.len() + 3,
+            "fixes made while the broker was away: {before:?} delivered before, {during:?} logged"
+        );
+        broker.restart();
+    };
+    let st = scenarios::outage(&dir, &keys, &mut broker, down, up);
     assert_eq!(st["mqtt"]["connects"], 2, "{st}");
-    assert_eq!(st["mqtt"]["spooled"], 0, "{st}");
-    assert_eq!(st["mqtt"]["dropped"], 0, "{st}");
-    // Retained status reached the broker too.
-    assert!(!broker.of("starfix/rig/status").is_empty());
-    stop_daemon(daemon);
-    // A clean stop says so.
-    wait_until("online = false", Duration::from_secs(5), || {
-        broker.of("starfix/rig/online").last() == Some(&Value::Bool(false))
-    });
 }
 
 #[test]
@@ -290,89 +227,30 @@ fn a_wrong_password_is_refused_and_nothing_is_delivered() {
     let dir = scratch("rumqttd-badpw");
     let port = free_port();
     let broker = Broker::start(&dir, port, Some(("rig", "s3cret")), None);
-    let tcp = free_port();
-    let cfg = rig(
-        &dir,
-        "rec",
-        "2026-03-20T21:00:00Z",
-        20.0,
-        tcp,
-        &login_keys(&dir, port, "wrong"),
-    );
-    let daemon = start(&cfg, &dir);
-    // rumqttd closes the connection without a CONNACK return code (mosquitto answers with
-    // one: the `mosquitto` module checks `refused`), so STATUS says `down`, with the reason.
-    let mut st = Value::Null;
-    wait_until("fixes spooled, not sent", Duration::from_secs(30), || {
-        st = status(tcp);
-        st["mqtt"]["spooled"].as_u64() >= Some(3)
+    let keys = login_keys(&dir, port, "wrong");
+    scenarios::wrong_password(&dir, &keys, |tcp| {
+        // rumqttd closes the connection without a CONNACK return code (mosquitto answers with
+        // one: the `mosquitto` module checks `refused`), so STATUS says `down`, with the reason.
+        let st = status_when(
+            tcp,
+            "fixes spooled, not sent",
+            Duration::from_secs(30),
+            |st| st["mqtt"]["spooled"].as_u64() >= Some(3),
+        );
+        assert_ne!(st["mqtt"]["state"], "connected", "{st}");
+        assert_eq!(st["mqtt"]["connects"], 0, "{st}");
+        assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
+        assert!(st["mqtt"]["last_error"].is_string(), "{st}");
+        assert!(broker.of("starfix/rig/online").is_empty());
+        assert!(broker.fix_seqs().is_empty());
     });
-    assert_ne!(st["mqtt"]["state"], "connected", "{st}");
-    assert_eq!(st["mqtt"]["connects"], 0, "{st}");
-    assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
-    assert!(st["mqtt"]["last_error"].is_string(), "{st}");
-    assert!(broker.of("starfix/rig/online").is_empty());
-    assert!(broker.fix_seqs().is_empty());
-    stop_daemon(daemon);
 }
 
 #[test]
 fn a_spool_left_by_a_stopped_starfixd_is_delivered_by_the_next() {
     let dir = scratch("rumqttd-restart");
     let port = free_port();
-    let spool = dir.join("spool");
-    // No broker yet: run 1 spools its fixes and stops.
-    let tcp = free_port();
-    let cfg1 = rig(
-        &dir,
-        "run1",
-        "2026-03-20T21:00:00Z",
-        8.0,
-        tcp,
-        &mqtt_keys(port, &spool, ""),
-    );
-    let d1 = start(&cfg1, &dir);
-    wait_until("run 1's fixes", Duration::from_secs(30), || {
-        logged(&cfg1).len() >= 3
-    });
-    let st = status(tcp);
-    assert!(st["mqtt"]["spooled"].as_u64() >= Some(3), "{st}");
-    stop_daemon(d1);
-    let run1: Vec<String> = logged_fixes(&cfg1)
-        .iter()
-        .filter_map(|v| v["time"].as_str().map(String::from))
-        .collect();
-    assert!(
-        std::fs::read_dir(&spool).expect("spool").count() > 1,
-        "segments and head on disk"
-    );
-
-    // Broker up, then run 2 (another recording, an hour later): run 1's fixes come first.
-    let broker = Broker::start(&dir, port, None, None);
-    let cfg2 = rig(
-        &dir,
-        "run2",
-        "2026-03-20T22:00:00Z",
-        8.0,
-        tcp,
-        &mqtt_keys(port, &spool, ""),
-    );
-    let d2 = start(&cfg2, &dir);
-    wait_until("run 1's spooled fixes", Duration::from_secs(30), || {
-        broker.of("starfix/rig/fix").len() > run1.len()
-    });
-    let times: Vec<String> = broker
-        .of("starfix/rig/fix")
-        .iter()
-        .filter_map(|v| v["time"].as_str().map(String::from))
-        .collect();
-    assert_eq!(
-        times[..run1.len()],
-        run1[..],
-        "spooled fixes first, in order"
-    );
-    assert!(times[run1.len()].starts_with("2026-03-20T22"), "{times:?}");
-    stop_daemon(d2);
+    scenarios::spool_across_restart(&dir, port, || Broker::start(&dir, port, None, None));
 }
 
 #[test]
@@ -381,36 +259,5 @@ fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
     let (ca, cert, key) = make_ca(&dir);
     let port = free_port();
     let broker = Broker::start(&dir, port, None, Some((&cert, &key)));
-    let tcp = free_port();
-    let keys = tls_keys(port, &ca, &dir.join("spool"));
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    wait_until("a fix over TLS", Duration::from_secs(30), || {
-        !broker.fix_seqs().is_empty()
-    });
-    assert_eq!(
-        status(tcp)["mqtt"]["broker"],
-        format!("mqtts://localhost:{port}")
-    );
-    stop_daemon(daemon);
-
-    // The same broker with a CA starfixd does not trust: refused by the TLS handshake,
-    // reported, nothing delivered, everything kept in the spool.
-    let other = dir.join("other");
-    std::fs::create_dir_all(&other).expect("dir");
-    let (other_ca, _, _) = make_ca(&other);
-    let tcp = free_port();
-    let keys = tls_keys(port, &other_ca, &dir.join("spool2"));
-    let cfg = rig(&dir, "rec2", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    let mut st = Value::Null;
-    wait_until("a TLS error in STATUS", Duration::from_secs(30), || {
-        st = status(tcp);
-        st["mqtt"]["last_error"]
-            .as_str()
-            .is_some_and(|e| e.contains("TLS") || e.contains("certificate"))
-    });
-    assert_eq!(st["mqtt"]["state"], "down", "{st}");
-    assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
-    stop_daemon(daemon);
+    scenarios::tls(&dir, port, &ca, &broker);
 }

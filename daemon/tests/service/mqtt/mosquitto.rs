@@ -13,7 +13,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use super::support::{self, free_port, scratch, sigterm, start, wait_exit, Client, Daemon};
+use super::scenarios::{self, status_when, Collector};
+use super::support::{self, free_port, scratch, sigterm, wait_exit, Client, Daemon};
 use super::*;
 
 /// Whether mosquitto's programs are on PATH; if not, `test` says so (or fails when CI
@@ -155,23 +156,23 @@ impl Sub {
         std::thread::sleep(Duration::from_millis(300));
         Sub { child, lines }
     }
+}
 
-    /// The `seq` of every FIX received, in arrival order.
-    fn fix_seqs(&self) -> Vec<u64> {
-        self.of("starfix/rig/fix")
-            .iter()
-            .filter_map(|v| v["seq"].as_u64())
-            .collect()
-    }
-
-    fn of(&self, topic: &str) -> Vec<Value> {
+impl Collector for Sub {
+    fn messages(&self) -> Vec<(String, String)> {
         self.lines
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .iter()
-            .filter(|(_, t, _)| t == topic)
-            .filter_map(|(_, _, p)| serde_json::from_str(p).ok())
+            .map(|(_, t, p)| (t.clone(), p.clone()))
             .collect()
+    }
+}
+
+/// A broker and its collector, stopped together.
+impl Collector for (Broker, Sub) {
+    fn messages(&self) -> Vec<(String, String)> {
+        self.1.messages()
     }
 }
 
@@ -214,45 +215,14 @@ fn every_fix_reaches_the_broker_in_order_across_a_ten_second_outage() {
     let dir = scratch("mqtt-outage");
     let port = free_port();
     let (broker, keys) = password_broker(&dir, port, "s3cret");
-    let sub = Sub::start(port, &["-u", "rig", "-P", "s3cret"]);
-    let tcp = free_port();
-    // 40 s of recording: 20 windows of 2 s.
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 40.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    wait_until("three fixes at the broker", Duration::from_secs(30), || {
-        sub.fix_seqs().len() >= 3
-    });
-    // The password was accepted: connected, and the retained online flag is true.
-    let st = status(tcp);
-    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
-    assert!(sub.of("starfix/rig/online").contains(&Value::Bool(true)));
-
-    // The broker goes away for 10 s while fixes keep coming (5 windows).
-    let (conf, port) = broker.stop();
-    std::thread::sleep(Duration::from_secs(5));
-    let st = status(tcp);
-    assert_ne!(st["mqtt"]["state"], "connected", "{st}");
-    assert!(st["mqtt"]["last_error"].is_string(), "{st}");
-    assert!(st["mqtt"]["spooled"].as_u64() >= Some(1), "{st}");
-    std::thread::sleep(Duration::from_secs(5));
-    let _broker = Broker::run(conf, port);
-
-    // The recording plays out; everything logged arrives.
-    wait_until("the recording to play out", Duration::from_secs(60), || {
-        logged(&cfg).len() >= 19
-    });
-    all_delivered(&cfg, Duration::from_secs(30), || sub.fix_seqs());
-    let st = status(tcp);
-    assert_eq!(st["mqtt"]["state"], "connected", "{st}");
-    assert_eq!(st["mqtt"]["spooled"], 0, "{st}");
-    assert_eq!(st["mqtt"]["dropped"], 0, "{st}");
-    // Retained status reached the broker too.
-    assert!(!sub.of("starfix/rig/status").is_empty());
-    stop_daemon(daemon);
-    // A clean stop says so.
-    wait_until("online = false", Duration::from_secs(5), || {
-        sub.of("starfix/rig/online").last() == Some(&Value::Bool(false))
-    });
+    let mut sub = Sub::start(port, &["-u", "rig", "-P", "s3cret"]);
+    scenarios::outage(
+        &dir,
+        &keys,
+        &mut sub,
+        move |_| broker.stop(),
+        |_, (conf, port), _| Broker::run(conf, port),
+    );
 }
 
 #[test]
@@ -263,21 +233,17 @@ fn a_wrong_password_is_reported_in_status() {
     let dir = scratch("mqtt-badpw");
     let port = free_port();
     let (_broker, keys) = password_broker(&dir, port, "wrong");
-    let tcp = free_port();
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 20.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    let mut st = Value::Null;
-    wait_until("STATUS.mqtt refused", Duration::from_secs(20), || {
-        st = status(tcp);
-        st["mqtt"]["state"] == "refused"
+    scenarios::wrong_password(&dir, &keys, |tcp| {
+        let st = status_when(tcp, "STATUS.mqtt refused", Duration::from_secs(20), |st| {
+            st["mqtt"]["state"] == "refused"
+        });
+        let err = st["mqtt"]["last_error"].as_str().unwrap_or("");
+        // rumqttc's ConnectReturnCode for CONNACK 4 (MQTT 3.1.1 §3.2.2.3) or 5.
+        assert!(
+            err.contains("BadUserNamePassword") || err.contains("NotAuthorized"),
+            "{st}"
+        );
     });
-    let err = st["mqtt"]["last_error"].as_str().unwrap_or("");
-    // rumqttc's ConnectReturnCode for CONNACK 4 (MQTT 3.1.1 §3.2.2.3) or 5.
-    assert!(
-        err.contains("BadUserNamePassword") || err.contains("NotAuthorized"),
-        "{st}"
-    );
-    stop_daemon(daemon);
 }
 
 #[test]
@@ -287,60 +253,10 @@ fn a_spool_left_by_a_stopped_starfixd_is_delivered_by_the_next() {
     }
     let dir = scratch("mqtt-restart");
     let port = free_port();
-    let spool = dir.join("spool");
-    // No broker yet: run 1 spools its fixes and stops.
-    let tcp = free_port();
-    let cfg1 = rig(
-        &dir,
-        "run1",
-        "2026-03-20T21:00:00Z",
-        8.0,
-        tcp,
-        &mqtt_keys(port, &spool, ""),
-    );
-    let d1 = start(&cfg1, &dir);
-    wait_until("run 1's fixes", Duration::from_secs(30), || {
-        logged(&cfg1).len() >= 3
+    scenarios::spool_across_restart(&dir, port, || {
+        let broker = Broker::start(&dir, port, "allow_anonymous true");
+        (broker, Sub::start(port, &[]))
     });
-    let st = status(tcp);
-    assert!(st["mqtt"]["spooled"].as_u64() >= Some(3), "{st}");
-    stop_daemon(d1);
-    let run1: Vec<String> = logged_fixes(&cfg1)
-        .iter()
-        .filter_map(|v| v["time"].as_str().map(String::from))
-        .collect();
-    assert!(
-        std::fs::read_dir(&spool).expect("spool").count() > 1,
-        "segments and head on disk"
-    );
-
-    // Broker up, then run 2 (another recording, an hour later): run 1's fixes come first.
-    let _broker = Broker::start(&dir, port, "allow_anonymous true");
-    let sub = Sub::start(port, &[]);
-    let cfg2 = rig(
-        &dir,
-        "run2",
-        "2026-03-20T22:00:00Z",
-        8.0,
-        tcp,
-        &mqtt_keys(port, &spool, ""),
-    );
-    let d2 = start(&cfg2, &dir);
-    wait_until("run 1's spooled fixes", Duration::from_secs(30), || {
-        sub.of("starfix/rig/fix").len() > run1.len()
-    });
-    let times: Vec<String> = sub
-        .of("starfix/rig/fix")
-        .iter()
-        .filter_map(|v| v["time"].as_str().map(String::from))
-        .collect();
-    assert_eq!(
-        times[..run1.len()],
-        run1[..],
-        "spooled fixes first, in order"
-    );
-    assert!(times[run1.len()].starts_with("2026-03-20T22"), "{times:?}");
-    stop_daemon(d2);
 }
 
 #[test]
@@ -362,38 +278,7 @@ fn fixes_reach_a_tls_broker_trusting_only_the_configured_ca() {
         ),
     );
     let sub = Sub::start(port, &["--cafile", &ca.display().to_string()]);
-    let tcp = free_port();
-    let keys = tls_keys(port, &ca, &dir.join("spool"));
-    let cfg = rig(&dir, "rec", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    wait_until("a fix over TLS", Duration::from_secs(30), || {
-        !sub.fix_seqs().is_empty()
-    });
-    assert_eq!(
-        status(tcp)["mqtt"]["broker"],
-        format!("mqtts://localhost:{port}")
-    );
-    stop_daemon(daemon);
-
-    // The same broker with a CA starfixd does not trust: refused by the TLS handshake,
-    // reported, nothing delivered, everything kept in the spool.
-    let other = dir.join("other");
-    std::fs::create_dir_all(&other).expect("dir");
-    let (other_ca, _, _) = make_ca(&other);
-    let tcp = free_port();
-    let keys = tls_keys(port, &other_ca, &dir.join("spool2"));
-    let cfg = rig(&dir, "rec2", "2026-03-20T21:00:00Z", 8.0, tcp, &keys);
-    let daemon = start(&cfg, &dir);
-    let mut st = Value::Null;
-    wait_until("a TLS error in STATUS", Duration::from_secs(30), || {
-        st = status(tcp);
-        st["mqtt"]["last_error"]
-            .as_str()
-            .is_some_and(|e| e.contains("TLS") || e.contains("certificate"))
-    });
-    assert_eq!(st["mqtt"]["state"], "down", "{st}");
-    assert_eq!(st["mqtt"]["delivered"], 0, "{st}");
-    stop_daemon(daemon);
+    scenarios::tls(&dir, port, &ca, &sub);
 }
 
 /// The figures for the closing note, run by hand:
