@@ -7,6 +7,7 @@ Run from anywhere: `python3 scripts/check_architecture.py`. Exit 1 with every fi
 """
 import pathlib
 import re
+import subprocess
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -103,6 +104,20 @@ def cycles(edges):
     return found
 
 
+def repository_files():
+    """The files of the repository: git's tracked and untracked-but-not-ignored files in a
+    checkout (what a commit would hold, not build output or caches), else every file."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            check=True, capture_output=True,
+        ).stdout.decode()
+        files = [ROOT / p for p in out.split("\0") if p]
+    except (OSError, subprocess.CalledProcessError):
+        files = [f for f in ROOT.rglob("*") if ".git" not in f.parts and "target" not in f.parts]
+    return sorted(f for f in files if f.is_file())
+
+
 def main() -> int:
     problems = []
     for crate in CRATES:
@@ -116,11 +131,8 @@ def main() -> int:
                 problems.append(f"{f.relative_to(ROOT)}: {n} non-test lines (> {MAX_LINES})")
 
     outside = re.compile(r"\.\./shared|/work/|/home/[a-z]|\bCONTRACT(\.md)?\b|NOTES\.md")
-    skip_dirs = {".git", "target", "fuzz/target", "fuzz/corpus", "fuzz/artifacts"}
-    for f in sorted(ROOT.rglob("*")):
+    for f in repository_files():
         rel = f.relative_to(ROOT)
-        if not f.is_file() or any(p in skip_dirs for p in rel.parts) or "target" in rel.parts:
-            continue
         if rel == pathlib.Path("scripts/check_architecture.py"):
             continue
         if f.suffix in (".all", ".dat", ".bin", ".gz", ".svg", ".png", ".egm", ".cof", ".lock") or "LICENSE" in f.name:
