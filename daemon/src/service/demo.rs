@@ -116,11 +116,7 @@ pub(crate) fn config(sc: &Scenario, keys: &[toml::Table], tcp: &str) -> anyhow::
         sc.errors.gravity_ug
     );
     for (s, k) in sc.sensors.iter().zip(keys) {
-        let role = match s.role {
-            ::sim::kinds::Role::Tracker => "tracker",
-            ::sim::kinds::Role::Inclinometer => "inclinometer",
-            ::sim::kinds::Role::Time => "time",
-        };
+        let role = s.role.key();
         t.push_str(&format!(
             "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = \"sim:{}\"\n",
             s.name, s.protocol, s.name

@@ -6,23 +6,7 @@ use std::process::Command;
 
 use serde_json::Value;
 
-const RIG: &str = r#"
-[mount]
-roll_deg = 180.0
-
-[errors]
-tracker_cross_arcsec = 15.0
-tracker_roll_arcsec = 100.0
-accel_ug = 100.0
-alignment_deg = 0.01
-gravity_ug = 50.0
-clock_s = 0.5
-
-[budget]
-latitude_deg = 35.0
-longitude_deg = 50.0
-frames = 1
-"#;
+use crate::support::TABLE1_RIG as RIG;
 
 fn write(name: &str, text: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("starfix-session-cli-{}", std::process::id()));

@@ -17,3 +17,28 @@ pub fn tempdir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The paper's Table 1 rig: zenith mount, the six `[errors]` of Table 1, φ 35°, λ 50°, level,
+/// one frame (the budget and session tools' tests).
+pub const TABLE1_RIG: &str = r#"
+[mount]
+roll_deg = 180.0
+pitch_deg = 0.0
+yaw_deg = 0.0
+
+[errors]
+tracker_cross_arcsec = 15.0
+tracker_roll_arcsec = 100.0
+accel_ug = 100.0
+alignment_deg = 0.01
+gravity_ug = 50.0
+clock_s = 0.5
+
+[budget]
+latitude_deg = 35.0
+longitude_deg = 50.0
+roll_deg = 0.0
+pitch_deg = 0.0
+yaw_deg = 0.0
+frames = 1
+"#;

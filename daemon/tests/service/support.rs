@@ -216,11 +216,7 @@ pub fn config(dir: &Path, sc: &Scenario, links: &[PathBuf], port: u16, frames: u
         eop_file().display().to_string()
     );
     for ((s, link), k) in sc.sensors.iter().zip(links).zip(&keys) {
-        let role = match s.role {
-            sim::kinds::Role::Tracker => "tracker",
-            sim::kinds::Role::Inclinometer => "inclinometer",
-            sim::kinds::Role::Time => "time",
-        };
+        let role = s.role.key();
         t.push_str(&format!(
             "\n[[source]]\nname = {:?}\nrole = \"{role}\"\nprotocol = {:?}\ndevice = {:?}\nbaud = 115200\n",
             s.name,
