@@ -174,16 +174,17 @@ impl Coefficients {
         let uq2 = uq * uq;
         let tu = t / u;
 
-        // Outer accumulators, v[m+1] and v[m+2], for the value and the three derivatives.
-        let (mut vc, mut vc2, mut vs, mut vs2) = (0.0, 0.0, 0.0, 0.0);
-        let (mut vrc, mut vrc2, mut vrs, mut vrs2) = (0.0, 0.0, 0.0, 0.0);
-        let (mut vtc, mut vtc2, mut vts, mut vts2) = (0.0, 0.0, 0.0, 0.0);
-        let (mut vlc, mut vlc2, mut vls, mut vls2) = (0.0, 0.0, 0.0, 0.0);
+        // Outer accumulators, [v[m+1], v[m+2]], for the value and the three derivatives.
+        let (mut vc, mut vs) = ([0.0; 2], [0.0; 2]);
+        let (mut vrc, mut vrs) = ([0.0; 2], [0.0; 2]);
+        let (mut vtc, mut vts) = ([0.0; 2], [0.0; 2]);
+        let (mut vlc, mut vls) = ([0.0; 2], [0.0; 2]);
 
         for m in (0..=self.m).rev() {
-            let (mut wc, mut wc2, mut ws, mut ws2) = (0.0, 0.0, 0.0, 0.0);
-            let (mut wrc, mut wrc2, mut wrs, mut wrs2) = (0.0, 0.0, 0.0, 0.0);
-            let (mut wtc, mut wtc2, mut wts, mut wts2) = (0.0, 0.0, 0.0, 0.0);
+            // Inner accumulators, [y_{n+1}, y_{n+2}].
+            let (mut wc, mut ws) = ([0.0; 2], [0.0; 2]);
+            let (mut wrc, mut wrs) = ([0.0; 2], [0.0; 2]);
+            let (mut wtc, mut wts) = ([0.0; 2], [0.0; 2]);
             let k = self.index(m, m);
             let len = nmax - m + 1;
             let cc = &self.c[k..k + len];
@@ -216,30 +217,18 @@ impl Coefficients {
                 };
                 let al = t * ax;
                 let rc = cnm * SCALE;
-                let w = al * wc + b * wc2 + rc;
-                wc2 = wc;
-                wc = w;
+                clenshaw(&mut wc, al, b, rc);
                 if GRAD {
-                    let w = al * wrc + b * wrc2 + (n + 1) as f64 * rc;
-                    wrc2 = wrc;
-                    wrc = w;
-                    // d/dθ of α_n is −sin θ·q·aₙ₊₁,ₘ; wc2 now holds y_{n+1}.
-                    let w = al * wtc + b * wtc2 - u * ax * wc2;
-                    wtc2 = wtc;
-                    wtc = w;
+                    clenshaw(&mut wrc, al, b, (n + 1) as f64 * rc);
+                    // d/dθ of α_n is −sin θ·q·aₙ₊₁,ₘ; wc[1] now holds y_{n+1}.
+                    clenshaw(&mut wtc, al, b, -(u * ax * wc[1]));
                 }
                 if m > 0 {
                     let rs = ss[i] * SCALE;
-                    let w = al * ws + b * ws2 + rs;
-                    ws2 = ws;
-                    ws = w;
+                    clenshaw(&mut ws, al, b, rs);
                     if GRAD {
-                        let w = al * wrs + b * wrs2 + (n + 1) as f64 * rs;
-                        wrs2 = wrs;
-                        wrs = w;
-                        let w = al * wts + b * wts2 - u * ax * ws2;
-                        wts2 = wts;
-                        wts = w;
+                        clenshaw(&mut wrs, al, b, (n + 1) as f64 * rs);
+                        clenshaw(&mut wts, al, b, -(u * ax * ws[1]));
                     }
                 }
             }
@@ -257,35 +246,19 @@ impl Coefficients {
                     }
                 };
                 let al = cl * v * uq;
-                let w = al * vc + b * vc2 + wc;
-                vc2 = vc;
-                vc = w;
-                let w = al * vs + b * vs2 + ws;
-                vs2 = vs;
-                vs = w;
+                clenshaw(&mut vc, al, b, wc[0]);
+                clenshaw(&mut vs, al, b, ws[0]);
                 if GRAD {
                     // d/dθ sinᵐθ = m (cos θ / sin θ) sinᵐθ: the Pₘₘ factor's derivative.
-                    wtc += m as f64 * tu * wc;
-                    wts += m as f64 * tu * ws;
-                    let w = al * vrc + b * vrc2 + wrc;
-                    vrc2 = vrc;
-                    vrc = w;
-                    let w = al * vrs + b * vrs2 + wrs;
-                    vrs2 = vrs;
-                    vrs = w;
-                    let w = al * vtc + b * vtc2 + wtc;
-                    vtc2 = vtc;
-                    vtc = w;
-                    let w = al * vts + b * vts2 + wts;
-                    vts2 = vts;
-                    vts = w;
+                    wtc[0] += m as f64 * tu * wc[0];
+                    wts[0] += m as f64 * tu * ws[0];
+                    clenshaw(&mut vrc, al, b, wrc[0]);
+                    clenshaw(&mut vrs, al, b, wrs[0]);
+                    clenshaw(&mut vtc, al, b, wtc[0]);
+                    clenshaw(&mut vts, al, b, wts[0]);
                     // d/dλ (Sc cos mλ + Ss sin mλ) = m Ss cos mλ − m Sc sin mλ.
-                    let w = al * vlc + b * vlc2 + m as f64 * ws;
-                    vlc2 = vlc;
-                    vlc = w;
-                    let w = al * vls + b * vls2 - m as f64 * wc;
-                    vls2 = vls;
-                    vls = w;
+                    clenshaw(&mut vlc, al, b, m as f64 * ws[0]);
+                    clenshaw(&mut vls, al, b, -(m as f64 * wc[0]));
                 }
             } else {
                 // The last step: F₀ = (1, 0), F₁ = P₁₁/sin θ·uq·(cos λ, sin λ).
@@ -294,15 +267,16 @@ impl Coefficients {
                     Normalization::Schmidt => (uq, -root[3] / 2.0 * uq2),
                 };
                 let mut qs = q / SCALE;
-                vc = qs * (wc + al * (cl * vc + sl * vs) + b * vc2);
+                vc[0] = qs * (wc[0] + al * (cl * vc[0] + sl * vs[0]) + b * vc[1]);
                 if GRAD {
                     qs /= r;
-                    vrc = -qs * (wrc + al * (cl * vrc + sl * vrs) + b * vrc2);
-                    vtc = qs * (wtc + al * (cl * vtc + sl * vts) + b * vtc2);
-                    vlc = qs / u * (al * (cl * vlc + sl * vls) + b * vlc2);
+                    vrc[0] = -qs * (wrc[0] + al * (cl * vrc[0] + sl * vrs[0]) + b * vrc[1]);
+                    vtc[0] = qs * (wtc[0] + al * (cl * vtc[0] + sl * vts[0]) + b * vtc[1]);
+                    vlc[0] = qs / u * (al * (cl * vlc[0] + sl * vls[0]) + b * vlc[1]);
                 }
             }
         }
+        let (vc, vrc, vtc, vlc) = (vc[0], vrc[0], vtc[0], vlc[0]);
         if !GRAD {
             return (vc, [0.0; 3]);
         }
@@ -313,6 +287,14 @@ impl Coefficients {
             [cl * h - sl * vlc, sl * h + cl * vlc, t * vrc - u * vtc],
         )
     }
+}
+
+/// One Clenshaw step on `y = [y_{k+1}, y_{k+2}]`: y_k = α y_{k+1} + β y_{k+2} + r, shifted in.
+#[inline(always)]
+fn clenshaw(y: &mut [f64; 2], al: f64, b: f64, r: f64) {
+    let w = al * y[0] + b * y[1] + r;
+    y[1] = y[0];
+    y[0] = w;
 }
 
 #[cfg(test)]
