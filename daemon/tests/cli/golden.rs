@@ -291,19 +291,7 @@ fn torture_sagitta(path: &Path) {
 }
 
 fn resimulate(case: &Path) {
-    let out = Command::new(BIN)
-        .args(["simulate", "--scenario"])
-        .arg(case.join("scenario.toml"))
-        .arg("--out")
-        .arg(case)
-        .output()
-        .expect("run starfix simulate");
-    assert!(
-        out.status.success(),
-        "{}: {}",
-        case.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::support::simulate(Path::new(BIN), &case.join("scenario.toml"), case);
     let name = case.file_name().and_then(|n| n.to_str()).unwrap_or("");
     match name {
         "faults-sagitta-cia410" => torture_sagitta(&case.join("tracker.bin")),

@@ -3,7 +3,6 @@
 //! and in a development build the checkout's `data/eop`.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use crate::support::{repo, tempdir, BIN};
 
@@ -33,18 +32,7 @@ rate_hz = 10.0
 
 /// Runs `exe simulate` without `--eop`; the `[eop] file` of the rig.toml it wrote.
 fn simulate_without_eop(exe: &Path, dir: &Path) -> String {
-    let out = Command::new(exe)
-        .args(["simulate", "--scenario"])
-        .arg(scenario(dir))
-        .arg("--out")
-        .arg(dir.join("out"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::support::simulate(exe, &scenario(dir), &dir.join("out"));
     let rig: toml::Table = std::fs::read_to_string(dir.join("out/rig.toml"))
         .unwrap()
         .parse()

@@ -3,6 +3,7 @@
 //! number of frames `truth.json` says were written, with no decoder errors, and the times
 //! and angles the scenario implies. Bad scenarios are configuration errors (exit 78).
 
+use std::path::Path;
 use std::process::Command;
 
 use crate::support::{tempdir, BIN};
@@ -42,18 +43,7 @@ pitch_deg = -2.0
         ));
     }
     std::fs::write(dir.join("s.toml"), scen).unwrap();
-    let out = Command::new(BIN)
-        .args(["simulate", "--scenario"])
-        .arg(dir.join("s.toml"))
-        .arg("--out")
-        .arg(dir.join("out"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::support::simulate(Path::new(BIN), &dir.join("s.toml"), &dir.join("out"));
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/truth.json")).unwrap())
             .unwrap();

@@ -3,6 +3,7 @@
 //! path runs in tests/vcan/run.sh's VM).
 
 use std::io::{BufRead, BufReader, Read};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 use crate::support::{tempdir, BIN};
@@ -23,18 +24,7 @@ longitude_deg = 50.0
         ),
     )
     .unwrap();
-    let out = Command::new(BIN)
-        .args(["simulate", "--scenario"])
-        .arg(&scen)
-        .arg("--out")
-        .arg(dir.join("out"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::support::simulate(Path::new(BIN), &scen, &dir.join("out"));
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! What the `starfix` tool tests share: the binary, the repository, scratch directories.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 /// The `starfix` binary of this build.
 pub const BIN: &str = env!("CARGO_BIN_EXE_starfix");
@@ -42,3 +43,21 @@ pitch_deg = 0.0
 yaw_deg = 0.0
 frames = 1
 "#;
+
+/// `EXE simulate --scenario SCENARIO --out OUT`; fails the test, with its stderr, unless it
+/// exits 0.
+pub fn simulate(exe: &Path, scenario: &Path, out: &Path) {
+    let o = Command::new(exe)
+        .args(["simulate", "--scenario"])
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run starfix simulate");
+    assert!(
+        o.status.success(),
+        "{}: {}",
+        scenario.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
