@@ -378,7 +378,7 @@ fn egm96_geodetic_sigma_against_gravity_ug() {
         let g = num(f[0], k);
         assert!(g > 15.0 && g < 0.8 * astro, "{k} {g} against σg's {astro}");
         // 4.0″ of EGM96 at R = 6378137 m.
-        assert!((g - 4.0 * 6_378_137.0 * std::f64::consts::PI / 648_000.0).abs() < 0.5);
+        assert!((g - 4.0 * 6_378_137.0 * fusion::units::ARCSEC).abs() < 0.5);
     }
     // The budget's view of the same (what `starfix budget` can print).
     let g = pipeline::gravity::geodetic_sigma_m([astro, astro], [astro, astro], 4.0);

@@ -235,7 +235,7 @@ fn two_faces_with_drawn_biases_are_one_station_and_a_move_is_another() {
         );
         assert_eq!(s["windows"], 2, "session {k}");
         let e = position_error_arcsec(&s, &rig);
-        let m = EARTH_RADIUS_M * std::f64::consts::PI / 648_000.0;
+        let m = EARTH_RADIUS_M * fusion::units::ARCSEC;
         let e = Vector2::new(e[0] * m, e[1] * m);
         let c: Vec<f64> = s["cov"]
             .as_array()

@@ -454,7 +454,7 @@ fn erfa_refraction_adds_a_refraction_line_and_keeps_the_rows() {
         .as_f64()
         .unwrap()
         .hypot(r["sigma_e_m"].as_f64().unwrap());
-    let per_arcsec = 6_378_137.0 * std::f64::consts::PI / 648_000.0;
+    let per_arcsec = 6_378_137.0 * fusion::units::ARCSEC;
     check(ground, sigma * per_arcsec, 0.1, "refraction on the ground");
 
     let meteo = format!(
