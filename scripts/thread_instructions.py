@@ -1,0 +1,90 @@
+#!/usr/bin/env python3
+"""Instructions per thread of one `starfix solve` run, by callgrind: the load-independent
+measure docs/performance.md compares commits by.
+
+    scripts/thread_instructions.py STARFIX CONFIG [TOP]
+
+Runs `STARFIX solve --quiet --config CONFIG` under `valgrind --tool=callgrind
+--separate-threads=yes` in a scratch directory and prints, per thread, its instructions and its
+TOP (default 8) costliest functions by self cost. Valgrind numbers threads by slot, and a slot is
+reused once its thread has ended: the `eop` thread ends before `solve` starts, so they share one
+file, told apart here by what ran in it.
+"""
+
+import glob
+import os
+import re
+import subprocess
+import sys
+import tempfile
+
+# What marks each thread's file: a function that takes most of that thread and no other.
+ROLES = [
+    ("read", "Merge<L>::next_event"),
+    ("solve", "WindowJob::solve"),
+    ("main", "starfix::main"),
+]
+
+
+def annotate(path, inclusive):
+    out = subprocess.run(
+        ["callgrind_annotate", f"--inclusive={'yes' if inclusive else 'no'}", path],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    rows = []
+    for line in out.splitlines():
+        m = re.match(r"^\s*([\d,]+) \(\s*[\d.]+%\)\s+(.*)$", line)
+        if m:
+            rows.append((int(m.group(1).replace(",", "")), m.group(2)))
+    return out, rows
+
+
+def short(name):
+    """`path/file.rs:function [object]` → `file.rs: function` (the file is where the code was
+    written, the function where it was inlined into)."""
+    name = re.sub(r"\s+\[[^\]]*\]$", "", name)
+    path, sep, func = name.partition(":")
+    if not sep or "/" not in path:
+        return name[:100]
+    file = "/".join(path.split("/")[-2:]) if path.endswith(".rs") else os.path.basename(path)
+    return f"{file}: {func}"[:100]
+
+
+def main():
+    if len(sys.argv) < 3:
+        sys.exit(__doc__)
+    starfix, config = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
+    top = int(sys.argv[3]) if len(sys.argv) > 3 else 8
+    with tempfile.TemporaryDirectory() as d:
+        subprocess.run(
+            ["valgrind", "--tool=callgrind", "--separate-threads=yes",
+             f"--callgrind-out-file={d}/cg.out", starfix, "solve", "--quiet", "--config", config],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            check=True,
+        )
+        total = 0
+        table = []
+        for path in sorted(glob.glob(f"{d}/cg.out-*")):
+            text, rows = annotate(path, inclusive=True)
+            if not rows:
+                continue
+            n = rows[0][0]
+            total += n
+            most = [f for c, f in rows if c >= n / 2]
+            role = next((r for r, mark in ROLES if any(mark in f for f in most)), "other")
+            if role == "solve" and any("eop::load_from" in f for c, f in rows if c > 0):
+                role = "eop, then solve"
+            _, selfrows = annotate(path, inclusive=False)
+            table.append((role, n, [(c, short(f)) for c, f in selfrows[1 : top + 1]]))
+    print(f"instructions, {os.path.basename(config)}: {total / 1e6:.1f} M in all")
+    for role, n, rows in table:
+        print(f"  {role:>16}: {n / 1e6:7.1f} M ({100 * n / total:4.1f} %)")
+        for c, f in rows:
+            print(f"  {'':>16}  {c / 1e6:6.2f} M  {f}")
+
+
+if __name__ == "__main__":
+    main()
