@@ -20,7 +20,7 @@ import tempfile
 
 # What marks each thread's file: a function that takes most of that thread and no other.
 ROLES = [
-    ("read", "Merge<L>::next_event"),
+    ("read", "recording::merge::"),
     ("solve", "WindowJob::solve"),
     ("main", "starfix::main"),
 ]
