@@ -518,6 +518,51 @@ impl LeapTable {
         Ok(s)
     }
 
+    /// [`LeapTable::seconds_since_on`] of `Utc::from_posix_micros(micros, false)` (a host
+    /// receive time, a device's UTC stamp): `day` keeps that UTC day's first microsecond and
+    /// what [`LeapTable::seconds_since`] computes once per day, so an instant of it is one
+    /// subtraction, a product and three sums, the same operations on the same values, so the
+    /// same bits. Anything else takes the full path. `day` must be reset when the table or
+    /// the origin changes.
+    #[inline]
+    pub fn posix_seconds_since_on(
+        &self,
+        a: &TaiOrigin,
+        micros: i64,
+        day: &mut Option<PosixDay>,
+    ) -> Result<f64, Error> {
+        if let Some(d) = day {
+            // `start_us` is within ±1e7 days of the epoch: the sum cannot overflow.
+            if micros >= d.start_us && micros < d.start_us + POSIX_DAY_US {
+                // `from_posix_micros`'s `rem_euclid`, for an instant of this day.
+                let sod = (micros - d.start_us) as f64 * 1e-6;
+                if sod < d.length {
+                    return Ok(d.base + ((sod + d.tai_minus_utc) - a.tai_s));
+                }
+            }
+        }
+        self.posix_seconds_since_slow(a, micros, day)
+    }
+
+    #[cold]
+    fn posix_seconds_since_slow(
+        &self,
+        a: &TaiOrigin,
+        micros: i64,
+        day: &mut Option<PosixDay>,
+    ) -> Result<f64, Error> {
+        let b = Utc::from_posix_micros(micros, false)?;
+        let s = self.seconds_since(a, b)?;
+        // `seconds_since` checked the day: within the table and ±1e7 days.
+        *day = Some(PosixDay {
+            start_us: (b.mjd - MJD_POSIX) * POSIX_DAY_US,
+            base: (b.mjd - a.day) as f64 * DAY_S,
+            tai_minus_utc: self.tai_minus_utc(b.mjd)?,
+            length: self.day_length(b.mjd)?,
+        });
+        Ok(s)
+    }
+
     /// The UTC instant `tai_s` SI seconds after MJD 0 on the TAI scale (the count of
     /// `mjd · 86400 + sod + (TAI − UTC)`); whole seconds give an exact instant.
     pub fn utc_of_tai_seconds(&self, tai_s: f64) -> Result<Utc, Error> {
@@ -583,8 +628,9 @@ impl LeapTable {
         if let Some(h) = *day {
             let (d, s) = (t.day, t.tai_s + dt);
             // `add_to`'s range test (dt finite, the shift within 1e7 days) holds for any
-            // instant inside a day of the table.
-            if dt.is_finite() && (-1e7..1e7).contains(&(s / DAY_S).floor()) {
+            // instant inside a day of the table; `⌊x⌋ ∈ [−1e7, 1e7)` exactly when
+            // `x ∈ [−1e7, 1e7)` (integer bounds), without the floor's libm call.
+            if dt.is_finite() && (-1e7..1e7).contains(&(s / DAY_S)) {
                 let rel = (d - h.mjd) as f64 * DAY_S + s - h.tai_minus_utc;
                 let next = (d - (h.mjd + 1)) as f64 * DAY_S + s - h.next_tai_minus_utc;
                 if rel >= 0.0 && next < 0.0 {
@@ -625,6 +671,20 @@ pub struct UtcDay {
     mjd: i64,
     tai_minus_utc: f64,
     next_tai_minus_utc: f64,
+    length: f64,
+}
+
+/// Microseconds in a POSIX day.
+const POSIX_DAY_US: i64 = 86_400_000_000;
+
+/// One UTC day's first POSIX microsecond with what [`LeapTable::seconds_since`] computes per
+/// day against an origin: `(mjd − origin day) · 86400`, TAI − UTC and the day's length. Kept
+/// by [`LeapTable::posix_seconds_since_on`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PosixDay {
+    start_us: i64,
+    base: f64,
+    tai_minus_utc: f64,
     length: f64,
 }
 
@@ -770,6 +830,35 @@ mod tests {
                         (Ok(x), Ok(y)) => prop_assert_eq!(x.to_bits(), y.to_bits()),
                         (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
                         (x, y) => prop_assert!(false, "{:?} vs {:?} at {:?}", x, y, b),
+                    }
+                }
+            }
+
+            /// The POSIX day memo gives the bits and errors of `seconds_since` of
+            /// `from_posix_micros` for any run of µs: days around the 2016-12-31 leap second
+            /// (MJD 57753, 86 401 s long), before the table and far out of range.
+            #[test]
+            fn posix_seconds_since_on_is_seconds_since(
+                origin in (57740i64..57760, 0.0f64..86400.0),
+                run in prop::collection::vec(
+                    prop_oneof![
+                        // 2016-12-29 to 2017-01-03, any µs.
+                        1_482_969_600_000_000i64..1_483_401_600_000_000,
+                        // Day boundaries ± 2 µs.
+                        (1_483_142_400i64..1_483_401_600).prop_map(|s| (s / 86_400) * 86_400_000_000 + s % 5 - 2),
+                        Just(0i64), Just(i64::MIN), Just(i64::MAX), Just(-1i64),
+                    ],
+                    1..40),
+            ) {
+                let l = LeapTable::builtin();
+                let a = l.origin(Utc { mjd: origin.0, sod: origin.1 }).unwrap();
+                let mut day = None;
+                for us in run {
+                    let full = Utc::from_posix_micros(us, false).and_then(|b| l.seconds_since(&a, b));
+                    match (full, l.posix_seconds_since_on(&a, us, &mut day)) {
+                        (Ok(x), Ok(y)) => prop_assert_eq!(x.to_bits(), y.to_bits()),
+                        (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
+                        (x, y) => prop_assert!(false, "{:?} vs {:?} at {}", x, y, us),
                     }
                 }
             }

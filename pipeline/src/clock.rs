@@ -24,7 +24,7 @@
 use std::cell::Cell;
 use std::collections::VecDeque;
 
-use fusion::time::{LeapTable, TaiOrigin, UtcDay};
+use fusion::time::{LeapTable, PosixDay, TaiOrigin, UtcDay};
 use fusion::Utc;
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
@@ -261,6 +261,7 @@ impl LineFit {
 
     /// Ordinary least squares; with fewer than three points (or all at one x) the offset
     /// only.
+    #[inline]
     fn predict(&self, x: f64) -> Option<Predicted> {
         let l = match self.line.get() {
             Some(l) => l,
@@ -283,6 +284,22 @@ impl LineFit {
         })
     }
 
+    /// [`LineFit::predict`]'s `y` alone (the same arithmetic).
+    #[inline]
+    fn predict_y(&self, x: f64) -> Option<f64> {
+        let l = match self.line.get() {
+            Some(l) => l,
+            None => {
+                let l = self.fit_line()?;
+                self.line.set(Some(l));
+                l
+            }
+        };
+        let u = x - l.x0;
+        Some(l.y0_ym + l.slope * (u - l.xm))
+    }
+
+    #[cold]
     fn fit_line(&self) -> Option<Line> {
         let (x0, y0) = self.origin?;
         let n = self.pts.len();
@@ -335,6 +352,9 @@ pub struct Clock {
     /// The UTC day of the latest conversion from `origin` (see
     /// [`LeapTable::seconds_since_on`]); reset with the table.
     day: Option<UtcDay>,
+    /// The UTC day of the latest POSIX µs time stamp converted from `origin` (see
+    /// [`LeapTable::posix_seconds_since_on`]); reset with the table.
+    posix_day: Option<PosixDay>,
     /// The UTC day of the latest conversion back to UTC ([`LeapTable::add_to_on`]; a
     /// `Cell`, as [`Clock::utc_at`] takes `&self`); reset with the table.
     utc_day: Cell<Option<UtcDay>>,
@@ -369,6 +389,7 @@ impl Clock {
             epoch: None,
             origin: None,
             day: None,
+            posix_day: None,
             utc_day: Cell::new(None),
             host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
             devices: (0..n)
@@ -416,6 +437,7 @@ impl Clock {
         self.origin = self.epoch.and_then(|e| self.leaps.origin(e).ok());
         // A new step may end the day in use with a leap second: its length is read again.
         self.day = None;
+        self.posix_day = None;
         self.utc_day.set(None);
         true
     }
@@ -455,18 +477,29 @@ impl Clock {
     }
 
     /// Continuous seconds of a host POSIX µs time stamp.
+    #[inline(always)]
     fn host_cont(&mut self, posix_us: i64) -> Result<f64, ClockError> {
-        let u = Self::conv(Utc::from_posix_micros(posix_us, false))?;
+        self.posix_cont(posix_us, false)
+    }
+
+    /// Continuous seconds of POSIX µs `micros` (`leap`: inside 23:59:60, see
+    /// [`Utc::from_posix_micros`]): `cont` of it, with the day kept for the next.
+    #[inline(always)]
+    fn posix_cont(&mut self, micros: i64, leap: bool) -> Result<f64, ClockError> {
+        if let (false, Some(o)) = (leap, &self.origin) {
+            return Self::conv(
+                self.leaps
+                    .posix_seconds_since_on(o, micros, &mut self.posix_day),
+            );
+        }
+        let u = Self::conv(Utc::from_posix_micros(micros, leap))?;
         self.cont(u)
     }
 
     /// Continuous seconds of a device time stamp.
     fn device_cont(&mut self, d: &DeviceTime) -> Result<f64, ClockError> {
         match d.scale {
-            TimeScale::Utc => {
-                let u = Self::conv(Utc::from_posix_micros(d.micros, d.leap))?;
-                self.cont(u)
-            }
+            TimeScale::Utc => self.posix_cont(d.micros, d.leap),
             _ => {
                 // Counted from 1970-01-01T00:00:00 on that scale. Split the TAI count into
                 // day and µs (exact), then let the leap table place it: 0h UTC of that day
@@ -568,6 +601,7 @@ impl Clock {
     /// [`Clock::stamp`] without the UTC instant: what an inclinometer sample needs (its
     /// continuous seconds place it in a window; the conversion back to UTC was a third of
     /// the clock's cost at 100 Hz). Errors as `stamp`, and a time that is not finite.
+    #[inline]
     pub fn seconds(
         &mut self,
         src: usize,
@@ -582,6 +616,7 @@ impl Clock {
         }
     }
 
+    #[inline]
     fn seconds_unchecked(
         &mut self,
         src: usize,
@@ -636,6 +671,36 @@ impl Clock {
                 },
             }),
             (None, None) => Err(ClockError::NoTime),
+        }
+    }
+
+    /// [`Clock::seconds`]'s continuous seconds alone: what an inclinometer sample needs (they
+    /// place it in a window), without its σ and basis. The same value and errors.
+    #[inline]
+    pub fn seconds_t(
+        &mut self,
+        src: usize,
+        receive_us: Option<i64>,
+        device: Option<DeviceTime>,
+    ) -> Result<f64, ClockError> {
+        let sc = self.sources.get(src);
+        let use_device = sc.is_none_or(|s| s.timestamps == Timestamps::Device);
+        match (receive_us, device.filter(|_| use_device)) {
+            // A receive time only: `seconds_unchecked`'s receive path without σ.
+            (Some(r), None) => {
+                let latency = sc.map_or(0.0, |s| s.latency_s);
+                let h = self.host_cont(r)? - latency;
+                let t = match self.host.predict_y(h) {
+                    Some(y) => h + y,
+                    None => h,
+                };
+                if t.is_finite() {
+                    Ok(t)
+                } else {
+                    Err(ClockError::NoTime)
+                }
+            }
+            _ => self.seconds(src, receive_us, device).map(|s| s.t),
         }
     }
 
