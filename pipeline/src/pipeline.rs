@@ -26,6 +26,12 @@ const TILT_KEEP_S: f64 = 10.0;
 /// Most tilt samples buffered (a day-long window at 1 kHz would need more; none is that long).
 const TILT_MAX: usize = 4_000_000;
 
+/// Pruned tilt samples at the front of the buffer before it is compacted.
+const TILT_COMPACT: usize = 1024;
+
+/// Most frames reserved for a window ahead (a window configured longer grows past them).
+const FRAMES_RESERVED_MAX: usize = 1 << 14;
+
 /// The swing test's state for the open window.
 #[derive(Debug, Clone, Default)]
 struct Swing {
@@ -133,9 +139,16 @@ pub struct Pipeline {
     completed: u64,
     /// Windows handed back before one ahead of them.
     early: BTreeMap<u64, Output>,
-    tilts: VecDeque<Sample>,
+    /// Tilt samples not yet matched to a window, in arrival order: `tilts[tilts_head..]`
+    /// (those before are pruned). The vector becomes the next job's samples.
+    tilts: Vec<Sample>,
+    tilts_head: usize,
+    /// Capacity of the next window's tilt buffer (what the last one held, and a margin).
+    tilts_reserve: usize,
     latest_tilt: f64,
     latest_frame: f64,
+    /// Frames of the last window closed (the next one's capacity).
+    last_frames: usize,
     /// Time of the last valid tracker frame (a long silence or invalid run is a turn).
     last_valid: f64,
     /// The swing test's state for the open window (a swing away from it is a turn).
@@ -172,9 +185,12 @@ impl Pipeline {
             jobs: VecDeque::new(),
             completed: 0,
             early: BTreeMap::new(),
-            tilts: VecDeque::new(),
+            tilts: Vec::new(),
+            tilts_head: 0,
+            tilts_reserve: 0,
             latest_tilt: f64::NEG_INFINITY,
             latest_frame: f64::NEG_INFINITY,
+            last_frames: 0,
             last_valid: f64::NEG_INFINITY,
             swing: Swing::default(),
             out: VecDeque::new(),
@@ -241,7 +257,14 @@ impl Pipeline {
     /// [`Pipeline::handle_observation`] of an observation made ready ahead, by
     /// [`Settings::input`] of this pipeline's settings (e.g. on a reading thread): the same
     /// result.
+    #[inline]
     pub fn handle_input(&mut self, source: usize, receive_us: Option<i64>, input: Input) {
+        self.handle_input_ref(source, receive_us, &input);
+    }
+
+    /// [`Pipeline::handle_input`] by reference: the input is read where it lies (an input
+    /// is some hundred bytes, a copy per event costs more than its bookkeeping).
+    pub fn handle_input_ref(&mut self, source: usize, receive_us: Option<i64>, input: &Input) {
         let Some(spec) = self.ctx.settings.sources.get(source) else {
             return;
         };
@@ -249,40 +272,26 @@ impl Pipeline {
         if let Some(c) = self.counters.observations.get_mut(source) {
             *c += 1;
         }
-        // A tilt not taken to a force (an input made by other settings, in which this
-        // source is not an inclinometer) is taken here; a force made for a source that is
-        // not an inclinometer here is ignored below, as its tilt would be.
-        let input = match input.0 {
-            InputKind::Observation(obs @ Observation::Tilt(_)) if role == Role::Inclinometer => {
-                self.ctx.settings.input(source, obs)
-            }
-            _ => input,
-        };
-        let gga = self
-            .ctx
-            .settings
-            .site
-            .as_ref()
-            .is_none_or(|s| s.gga_reference);
-        match (role, input.0) {
-            (Role::Time, InputKind::Observation(Observation::Position(p))) if gga => {
-                match crate::gravity::gga_reference(&p) {
-                    Some(r) => self.gga.add(r),
-                    None => self.count_ignored(source),
-                }
-            }
-            (Role::Meteo, InputKind::Observation(Observation::Air(a))) => {
-                let (bad, took) = self.air.add(source, spec, &a);
-                if let Some(c) = self.counters.air_out_of_range.get_mut(source) {
-                    *c += bad;
-                }
-                if !took {
-                    self.count_ignored(source);
-                }
-            }
-            (Role::Time, InputKind::Observation(Observation::Time(mark))) => {
-                if self.clock.handle_mark(source, receive_us, &mark).is_err() {
-                    self.count_untimed(source);
+        match (role, &input.0) {
+            (
+                Role::Inclinometer,
+                &InputKind::Tilt {
+                    time,
+                    sensed,
+                    degraded,
+                },
+            ) => self.tilt_input(source, receive_us, time, sensed, degraded),
+            // A tilt not taken to a force (an input made by other settings, in which this
+            // source is not an inclinometer) is taken here; a force made for a source that
+            // is not an inclinometer here is ignored below, as its tilt would be.
+            (Role::Inclinometer, &InputKind::Observation(obs @ Observation::Tilt(_))) => {
+                match self.ctx.settings.input(source, obs).0 {
+                    InputKind::Tilt {
+                        time,
+                        sensed,
+                        degraded,
+                    } => self.tilt_input(source, receive_us, time, sensed, degraded),
+                    InputKind::Observation(_) => self.ignored(source),
                 }
             }
             (Role::Tracker, InputKind::Observation(Observation::Attitude(a))) => {
@@ -291,34 +300,76 @@ impl Pipeline {
                     Err(_) => return self.count_untimed(source),
                 };
                 self.frame(source, stamp, a.q, a.valid);
+                self.drain(false);
             }
-            (
-                Role::Inclinometer,
-                InputKind::Tilt {
-                    time,
-                    sensed,
-                    degraded,
-                },
-            ) => {
-                let stamp = match self.clock.seconds(source, receive_us, time) {
-                    Ok(s) => s,
-                    Err(_) => return self.count_untimed(source),
-                };
-                match sensed {
-                    Some(s) => self.tilt(source, stamp.t, s, degraded),
+            (Role::Time, InputKind::Observation(Observation::Time(mark))) => {
+                if self.clock.handle_mark(source, receive_us, mark).is_err() {
+                    self.count_untimed(source);
+                }
+                self.drain(false);
+            }
+            (Role::Time, InputKind::Observation(Observation::Position(p)))
+                if self
+                    .ctx
+                    .settings
+                    .site
+                    .as_ref()
+                    .is_none_or(|s| s.gga_reference) =>
+            {
+                match crate::gravity::gga_reference(p) {
+                    Some(r) => self.gga.add(r),
                     None => self.count_ignored(source),
                 }
+                self.drain(false);
             }
-            _ => self.count_ignored(source),
+            (Role::Meteo, InputKind::Observation(Observation::Air(a))) => {
+                let (bad, took) = self.air.add(source, spec, a);
+                if let Some(c) = self.counters.air_out_of_range.get_mut(source) {
+                    *c += bad;
+                }
+                if !took {
+                    self.count_ignored(source);
+                }
+                self.drain(false);
+            }
+            _ => self.ignored(source),
+        }
+    }
+
+    /// An input its source's role does not use.
+    fn ignored(&mut self, source: usize) {
+        self.count_ignored(source);
+        self.drain(false);
+    }
+
+    /// An inclinometer's input: timed (or counted untimed), then kept (or counted ignored:
+    /// angles that are no tilt).
+    #[inline]
+    fn tilt_input(
+        &mut self,
+        source: usize,
+        receive_us: Option<i64>,
+        time: Option<protocols::DeviceTime>,
+        sensed: Option<tilt::Sensed>,
+        degraded: bool,
+    ) {
+        let t = match self.clock.seconds_t(source, receive_us, time) {
+            Ok(t) => t,
+            Err(_) => return self.count_untimed(source),
+        };
+        match sensed {
+            Some(s) => self.tilt(source, t, s, degraded),
+            None => self.count_ignored(source),
         }
         self.drain(false);
     }
 
     /// An inclinometer sample at continuous seconds `t`, its angles taken to a force.
+    #[inline]
     fn tilt(&mut self, source: usize, t: f64, sensed: tilt::Sensed, degraded: bool) {
         let tilt::Sensed { tilt, force } = sensed;
         self.check_swing(t, &tilt);
-        self.tilts.push_back(Sample {
+        self.tilts.push(Sample {
             source,
             t,
             tilt,
@@ -350,7 +401,12 @@ impl Pipeline {
     /// The next output, if any: solved windows in order, the next ready window solved here
     /// if none is waiting (unless windows taken by [`Pipeline::take_job`] are still out,
     /// which come first).
+    #[inline]
     pub fn poll_output(&mut self) -> Option<Output> {
+        // Nothing solved and nothing to solve (the case of almost every event).
+        if self.out.is_empty() && self.jobs.is_empty() {
+            return None;
+        }
         if self.out.is_empty() && self.jobs_out() == 0 {
             if let Some(job) = self.jobs.pop_front() {
                 self.complete(job.solve());
@@ -362,6 +418,7 @@ impl Pipeline {
     /// Bounds the tilt buffer: samples before the earliest open window (less a margin)
     /// can match nothing; without any window (the tracker silent) only the last
     /// [`TILT_KEEP_S`] are kept, and never more than [`TILT_MAX`].
+    #[inline]
     fn prune_tilts(&mut self) {
         let first_open = self
             .pending
@@ -375,10 +432,15 @@ impl Pipeline {
         };
         while self
             .tilts
-            .front()
-            .is_some_and(|s| s.t < keep_from || self.tilts.len() > TILT_MAX)
+            .get(self.tilts_head)
+            .is_some_and(|s| s.t < keep_from || self.tilts.len() - self.tilts_head > TILT_MAX)
         {
-            self.tilts.pop_front();
+            self.tilts_head += 1;
+        }
+        // The pruned front is dropped once it is half the buffer (amortised O(1) a sample).
+        if self.tilts_head >= TILT_COMPACT && 2 * self.tilts_head >= self.tilts.len() {
+            self.tilts.drain(..self.tilts_head);
+            self.tilts_head = 0;
         }
     }
 
@@ -488,6 +550,13 @@ impl Pipeline {
         if self.current.frames.is_empty() && self.current.dropped.is_empty() {
             // The window opens: it is solved with the reducer in effect now.
             self.current_reducer = Arc::clone(&self.reducer);
+            // Its frames in one allocation: as many as a window takes, or as the last one
+            // had (grown one at a time, a window of 300 took eight reallocations).
+            let n = match self.ctx.settings.window.length {
+                WindowLength::Frames(n) => n as usize,
+                WindowLength::Seconds(_) => self.last_frames,
+            };
+            self.current.frames.reserve(n.min(FRAMES_RESERVED_MAX));
         }
         let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
         if !valid {
@@ -519,6 +588,7 @@ impl Pipeline {
 
     fn close(&mut self) {
         let mut w = std::mem::take(&mut self.current);
+        self.last_frames = w.frames.len();
         w.reference = self.gga.take();
         w.air = self.take_air();
         self.pending
@@ -527,7 +597,14 @@ impl Pipeline {
     }
 
     /// Turns pending windows whose tilt has (or cannot any more) come in into jobs.
+    #[inline]
     fn drain(&mut self, all: bool) {
+        if !self.pending.is_empty() {
+            self.drain_pending(all);
+        }
+    }
+
+    fn drain_pending(&mut self, all: bool) {
         while let Some((w, _)) = self.pending.front() {
             let ready = match w.span() {
                 None => true,
@@ -557,17 +634,26 @@ impl Pipeline {
             } else {
                 0.5
             };
-            while self.tilts.front().is_some_and(|s| s.t < start - half) {
-                self.tilts.pop_front();
-            }
-            // Sized for the whole buffer, the most it can take (grown, a thousand samples
-            // took a dozen reallocations).
-            samples = Vec::with_capacity(self.tilts.len());
-            samples.extend(self.tilts.iter().filter(|s| s.t <= end + half).copied());
-            // Samples up to the end are this window's; later windows start after it.
-            while self.tilts.front().is_some_and(|s| s.t <= end) {
-                self.tilts.pop_front();
-            }
+            let head = self.tilts_head;
+            let live = &self.tilts[head..];
+            let before = prefix_len(live, |s| s.t < start - half);
+            // Samples up to the end are this window's; later windows start after them.
+            let done = before + prefix_len(&live[before..], |s| s.t <= end);
+            // Those go on to the next window's buffer; this one becomes the window's
+            // samples: the front run before the window and any after `end + half` removed
+            // in place (a copy of the window's samples cost more than their bookkeeping).
+            let rest = &self.tilts[head + done..];
+            let mut next = Vec::with_capacity(self.tilts_reserve.max(rest.len()));
+            next.extend_from_slice(rest);
+            self.tilts_reserve = self.tilts.len() - head + self.tilts.len() / 4 + 16;
+            samples = std::mem::replace(&mut self.tilts, next);
+            self.tilts_head = 0;
+            let skip = head + before;
+            let mut i = 0;
+            samples.retain(|s| {
+                i += 1;
+                i > skip && s.t <= end + half
+            });
         }
         WindowJob::new(
             self.window_seq,
@@ -582,8 +668,15 @@ impl Pipeline {
     /// The next window ready to solve, taken out to be solved elsewhere (a worker thread):
     /// hand its [`WindowJob::solve`] result back with [`Pipeline::complete`]. Windows not
     /// taken are solved by [`Pipeline::poll_output`] itself.
+    #[inline]
     pub fn take_job(&mut self) -> Option<WindowJob> {
         self.jobs.pop_front()
+    }
+
+    /// Whether a window is ready to be taken ([`Pipeline::take_job`]).
+    #[inline]
+    pub fn has_job(&self) -> bool {
+        !self.jobs.is_empty()
     }
 
     /// Windows taken by [`Pipeline::take_job`] and not yet handed back.
@@ -613,4 +706,9 @@ impl Pipeline {
             self.out.push_back(o);
         }
     }
+}
+
+/// How many samples from the front of `q` satisfy `f` (the front's run).
+fn prefix_len(q: &[Sample], f: impl Fn(&Sample) -> bool) -> usize {
+    q.iter().position(|s| !f(s)).unwrap_or(q.len())
 }

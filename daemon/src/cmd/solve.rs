@@ -433,14 +433,22 @@ fn solve_on_worker<W: std::io::Write>(
         };
         for batch in &batches.full {
             let mut batch = batch.map_err(read_error)?;
-            for e in batch.drain(..) {
-                p.handle_input(e.source, e.receive_us, e.input);
-                send(p, &mut in_flight)?;
-                while let Some(o) = p.poll_output() {
-                    w.write(&o)?;
+            // Outputs come only from windows handed back (`complete`, in `send` and
+            // `collect`): polled after those, not after every event.
+            for e in &batch {
+                p.handle_input_ref(e.source, e.receive_us, &e.input);
+                if p.has_job() {
+                    send(p, &mut in_flight)?;
+                    while let Some(o) = p.poll_output() {
+                        w.write(&o)?;
+                    }
                 }
             }
+            batch.clear();
             collect(p, &mut in_flight);
+            while let Some(o) = p.poll_output() {
+                w.write(&o)?;
+            }
             // The reader may have ended: then the batch is dropped here.
             let _ = batches.empty.send(batch);
         }
