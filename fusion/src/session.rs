@@ -44,6 +44,8 @@
 //! with the body-fixed bias as a random effect of prior covariance σe² (it turns with the
 //! rig, so two faces 180° apart differ by twice it) and tests the difference as χ² (2 dof).
 
+use std::cell::Cell;
+
 use nalgebra::{Matrix2, Matrix3, Matrix4, SMatrix, Vector2, Vector4};
 
 use crate::covariance::{Consistency, Rig, EARTH_RADIUS_M};
@@ -285,6 +287,19 @@ pub struct Session {
     sum_q: Vector2<f64>,
     level: Matrix2<f64>,
     bias: Matrix2<f64>,
+    /// The station test's filter state after the windows so far, for the `bias_cov` it was
+    /// run with: a test runs the filter over the windows added since, not all of them (the
+    /// same steps on the same state, so the same bits). Cleared by [`Session::remove`].
+    station: Cell<Option<StationFilter>>,
+}
+
+/// The station test's Kalman filter after its first `n` windows, run with `bias_cov`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StationFilter {
+    bias_cov: Matrix2<f64>,
+    n: usize,
+    x: Vector4<f64>,
+    p: Matrix4<f64>,
 }
 
 /// The new-station test of one window against a session ([`Session::station_test`]).
@@ -329,6 +344,7 @@ impl Session {
             sum_q: Vector2::zeros(),
             level: Matrix2::zeros(),
             bias: Matrix2::zeros(),
+            station: Cell::new(None),
         }
     }
 
@@ -397,6 +413,7 @@ impl Session {
         if i >= self.windows.len() {
             return;
         }
+        self.station.set(None);
         self.windows.remove(i);
         self.winv.remove(i);
         self.q_prior.remove(i);
@@ -452,14 +469,17 @@ impl Session {
             h.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-d));
             h
         };
-        let mut x = Vector4::zeros();
-        let mut p = Matrix4::zeros();
+        let (mut x, mut p, from) = match self.station.get() {
+            Some(f) if f.bias_cov == *bias_cov && f.n <= self.windows.len() => (f.x, f.p, f.n),
+            _ => (Vector4::zeros(), Matrix4::zeros(), 0),
+        };
         for (i, ((q, d), win)) in self
             .q_prior
             .iter()
             .zip(&self.d_prior)
             .zip(&self.windows)
             .enumerate()
+            .skip(from)
         {
             let r = win.white + floor;
             if i == 0 {
@@ -482,6 +502,12 @@ impl Session {
             p = ikh * p * ikh.transpose() + k * r * k.transpose();
             p = (p + p.transpose()) * 0.5;
         }
+        self.station.set(Some(StationFilter {
+            bias_cov: *bias_cov,
+            n: self.windows.len(),
+            x,
+            p,
+        }));
         let h = h_of(&d_new);
         let cov = h * p * h.transpose() + d_new * change_cov * d_new.transpose() + w.white + floor;
         let cov = (cov + cov.transpose()) * 0.5;
@@ -923,6 +949,42 @@ mod tests {
             .unwrap()
             .unwrap();
         assert!(t.chi2 < 1.0, "{t:?}");
+    }
+
+    /// The kept filter state gives the bits of a filter run over every window: after each
+    /// push, with the prior changing between tests, and after a window is removed.
+    #[test]
+    fn station_test_from_the_kept_filter_is_the_full_run() {
+        let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
+        let tilt = Tilt::from_degrees(0.4, -0.3);
+        let bias = Vector2::new(20.0 * ARCSEC, -10.0 * ARCSEC);
+        let priors = [
+            Matrix2::identity() * (0.01f64.to_radians()).powi(2),
+            Matrix2::identity() * (0.02f64.to_radians()).powi(2),
+        ];
+        let mut kept = Session::new(Mount::zenith(), Vector2::zeros());
+        let mut all = Vec::new();
+        let full = |ws: &[Window], w: &Window, prior: &Matrix2<f64>| {
+            let mut s = Session::new(Mount::zenith(), Vector2::zeros());
+            for x in ws {
+                s.push(*x).unwrap();
+            }
+            s.station_test(w, prior, &(prior / 16.0)).unwrap()
+        };
+        for i in 0..12 {
+            let mut w = window(lat, lon, if i % 3 == 0 { 190.0 } else { 10.0 }, tilt, bias);
+            w.solution.lat += f64::from(i) * 3.0 / EARTH_RADIUS_M;
+            for prior in [&priors[0], &priors[i as usize % 2], &priors[0]] {
+                let t = kept.station_test(&w, prior, &(prior / 16.0)).unwrap();
+                assert_eq!(t, full(&all, &w, prior), "window {i}");
+            }
+            kept.push(w).unwrap();
+            all.push(w);
+            if i == 7 {
+                kept.remove(2);
+                all.remove(2);
+            }
+        }
     }
 
     #[test]
