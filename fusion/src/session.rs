@@ -16,8 +16,8 @@
 //! exactly (`solver::forward`, the inverse of `solver::solve`), so the position the window
 //! would have solved with its tilt corrected by `b` is
 //! `q(b) = solve(forward(φ, λ, tilt, ψb), tilt − b)` ([`corrected`]) — the real solve, not a
-//! level-rig approximation. Its Jacobian ([`tilt_design`]) is a central difference of that same
-//! solve. The adjustment is Gauss–Newton on `q_i(b) = p + e_i` over (p, b), relinearised at
+//! level-rig approximation. Its Jacobian ([`tilt_design`]) is the analytic derivative of that
+//! same solve. The adjustment is Gauss–Newton on `q_i(b) = p + e_i` over (p, b), relinearised at
 //! each step (46″ of bias converges in two steps to below 1e-9″).
 //!
 //! **Weights and what stays in σ.** Each window is weighted by its white-noise covariance only
@@ -52,9 +52,6 @@ use crate::covariance::{Consistency, Rig, EARTH_RADIUS_M};
 use crate::solver::{self, wrap_pi, Mount, Solution};
 use crate::tilt::Tilt;
 use crate::Error;
-
-/// Step of the central differences, radians (truncation ~h² relative, rounding ~1e-10).
-const H: f64 = 1e-6;
 
 /// One window as the adjustment needs it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,24 +140,55 @@ fn offset(s: &Solution, reference: &Solution) -> nalgebra::Vector3<f64> {
 }
 
 /// `∂(north m, east m, azimuth rad) / ∂(tilt roll, tilt pitch)` of the window's solve, at its
-/// own attitude: the central difference of `solver::solve` with the tilt offset (the sign of
-/// a tilt *added* to the one used: [`corrected`] moves by `−D b`).
+/// own attitude (the sign of a tilt *added* to the one used: [`corrected`] moves by `−D b`).
+///
+/// Analytic: `solver::solve` takes the angles of `C = A Rx(φb)ᵀ Ry(θb)ᵀ` with
+/// `A = C_s^e C_b^s` fixed by the window's attitude (eq. 12), so `∂C/∂φb = A (dRx/dφb)ᵀ Ry(θb)ᵀ`
+/// and `∂C/∂θb = A Rx(φb)ᵀ (dRy/dθb)ᵀ`, and the angles' derivatives follow from those of
+/// `atan2(y, x)`, `(x dy − y dx) / (x² + y²)`. Errors as the solve's: a tilt at or beyond 90°,
+/// a non-finite attitude, a pole.
 pub fn tilt_design(
     solution: &Solution,
     tilt: &Tilt,
     mount: &Mount,
 ) -> Result<SMatrix<f64, 3, 2>, Error> {
+    let tilt = tilt.validated()?;
+    let c_s_e = solver::forward(solution.lat, solution.lon, &tilt, solution.azimuth, mount);
+    if c_s_e.matrix().iter().any(|v| !v.is_finite()) {
+        return Err(Error::InvalidInput {
+            what: "attitude",
+            reason: "non-finite C_s^e".into(),
+        });
+    }
+    let a = c_s_e.matrix() * mount.c_s_b.matrix().transpose();
+    let (sr, cr) = tilt.roll.sin_cos();
+    let (sp, cp) = tilt.pitch.sin_cos();
+    // Rx(φ)ᵀ, Ry(θ)ᵀ (`rotation::rx`, `ry` transposed) and their derivatives.
+    let rxt = Matrix3::new(1.0, 0.0, 0.0, 0.0, cr, sr, 0.0, -sr, cr);
+    let ryt = Matrix3::new(cp, 0.0, -sp, 0.0, 1.0, 0.0, sp, 0.0, cp);
+    let drxt = Matrix3::new(0.0, 0.0, 0.0, 0.0, -sr, cr, 0.0, -cr, -sr);
+    let dryt = Matrix3::new(-sp, 0.0, -cp, 0.0, 0.0, 0.0, cp, 0.0, -sp);
+    let m = a * rxt * ryt;
+    let h2 = m[(2, 0)].powi(2) + m[(2, 1)].powi(2);
+    let h = h2.sqrt();
+    if h < 1e-12 {
+        return Err(Error::InvalidInput {
+            what: "attitude",
+            reason: "the plumb line is along the Earth's axis (a pole): longitude undefined".into(),
+        });
+    }
+    let q2 = m[(0, 2)].powi(2) + m[(1, 2)].powi(2);
+    let east = EARTH_RADIUS_M * solution.lat.cos();
     let mut d = SMatrix::<f64, 3, 2>::zeros();
-    for k in 0..2 {
-        let mut b = Vector2::zeros();
-        b[k] = -H;
-        let plus = corrected(solution, tilt, mount, &b)?;
-        b[k] = H;
-        let minus = corrected(solution, tilt, mount, &b)?;
-        d.set_column(
-            k,
-            &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)),
-        );
+    for (k, dm) in [a * drxt * ryt, a * rxt * dryt].iter().enumerate() {
+        // lat = atan2(−m₂₂, h), h = |(m₂₀, m₂₁)|; lon = atan2(−m₁₂, −m₀₂); az = atan2(−m₂₁, m₂₀).
+        let dh = (m[(2, 0)] * dm[(2, 0)] + m[(2, 1)] * dm[(2, 1)]) / h;
+        let dlat = (m[(2, 2)] * dh - h * dm[(2, 2)]) / (h2 + m[(2, 2)].powi(2));
+        let dlon = (m[(0, 2)] * dm[(1, 2)] - m[(1, 2)] * dm[(0, 2)]) / q2;
+        let daz = (m[(2, 1)] * dm[(2, 0)] - m[(2, 0)] * dm[(2, 1)]) / h2;
+        d[(0, k)] = EARTH_RADIUS_M * dlat;
+        d[(1, k)] = east * dlon;
+        d[(2, k)] = daz;
     }
     Ok(d)
 }
@@ -728,6 +756,74 @@ mod tests {
             bias: Matrix2::identity() * 1.2e6,
             face: usize::from(az_deg >= 90.0),
         }
+    }
+
+    /// Step of the central differences, radians (truncation ~h² relative, rounding ~1e-10).
+    const H: f64 = 1e-6;
+
+    /// [`tilt_design`] as a central difference of the solve, step [`H`].
+    fn design_by_central_difference(
+        solution: &Solution,
+        tilt: &Tilt,
+        mount: &Mount,
+    ) -> SMatrix<f64, 3, 2> {
+        let mut d = SMatrix::<f64, 3, 2>::zeros();
+        for k in 0..2 {
+            let mut b = Vector2::zeros();
+            b[k] = -H;
+            let plus = corrected(solution, tilt, mount, &b).unwrap();
+            b[k] = H;
+            let minus = corrected(solution, tilt, mount, &b).unwrap();
+            d.set_column(
+                k,
+                &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)),
+            );
+        }
+        d
+    }
+
+    /// The analytic design against the central difference of the real solve, over tilted and
+    /// level rigs, mounts, azimuths and latitudes. The difference's own error bounds the
+    /// tolerance: its truncation, `f‴ H² / 6` (`f‴` of order 1 for these angles, 2e-13), is
+    /// below its rounding, each solve's angle (at most 2π) good to 64 ulps through the
+    /// forward model and back, over the step `2H`: `64 ε 2π / 2H` ≈ 4.5e-8 rad a rad, `RE`
+    /// times that in metres a rad.
+    #[test]
+    fn analytic_design_is_the_central_difference() {
+        let tol = 64.0 * f64::EPSILON * std::f64::consts::TAU / (2.0 * H);
+        let mut worst: f64 = 0.0;
+        for (mount, tilt) in [
+            (Mount::zenith(), Tilt::from_degrees(0.4, -0.3)),
+            (Mount::zenith(), Tilt::from_degrees(0.0, 0.0)),
+            (
+                Mount::from_degrees(150.0, 0.0, 0.0),
+                Tilt::from_degrees(2.0, -1.5),
+            ),
+            (
+                Mount::from_degrees(180.0, 10.0, 30.0),
+                Tilt::from_degrees(-5.0, 8.0),
+            ),
+        ] {
+            for (lat, lon) in [(35.0, 50.0), (-62.0, -170.0), (1.0, 179.9)] {
+                for az in [0.5, 30.0, 190.0, 359.0] {
+                    let s = Solution {
+                        lat: f64::to_radians(lat),
+                        lon: f64::to_radians(lon),
+                        azimuth: f64::to_radians(az),
+                    };
+                    let a = tilt_design(&s, &tilt, &mount).unwrap();
+                    let c = design_by_central_difference(&s, &tilt, &mount);
+                    for k in 0..2 {
+                        for (i, scale) in [EARTH_RADIUS_M, EARTH_RADIUS_M, 1.0].iter().enumerate() {
+                            let e = (a[(i, k)] - c[(i, k)]).abs() / scale;
+                            worst = worst.max(e);
+                            assert!(e <= tol, "{lat} {lon} {az}: {a} vs {c}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(worst > 0.0 && worst <= tol, "{worst} {tol}");
     }
 
     #[test]
