@@ -14,7 +14,11 @@ use crate::config::{Role, WindowLength};
 use crate::fixout::Output;
 use crate::job::{JobContext, WindowDone, WindowJob};
 use crate::settings::{Input, InputKind, Settings};
-use crate::window::{Closed, Dropped, Frame, Sample, TURN_PERSIST_SAMPLES, TURN_REF_SAMPLES};
+use crate::window::{Closed, Dropped, Frame, Sample, TURN_PERSIST_SAMPLES};
+
+mod open;
+
+use open::{GgaMean, Swing};
 
 /// A pending window is solved once tilt has been seen past its end, or tracker frames this
 /// many seconds past it (the inclinometer may have stopped).
@@ -32,38 +36,6 @@ const TILT_COMPACT: usize = 1024;
 /// Most frames reserved for a window ahead (a window configured longer grows past them).
 const FRAMES_RESERVED_MAX: usize = 1 << 14;
 
-/// The swing test's state for the open window.
-#[derive(Debug, Clone, Default)]
-struct Swing {
-    /// The window's first samples, until there are [`TURN_REF_SAMPLES`].
-    first: Vec<fusion::tilt::Tilt>,
-    /// Their per-axis median, once there are enough.
-    reference: Option<fusion::tilt::Tilt>,
-    /// Consecutive samples beyond the limit so far, and the time of the first.
-    run: usize,
-    since: Option<f64>,
-}
-
-impl Swing {
-    /// The reference to test `tilt` against; `None` while it is still being formed (the
-    /// sample is taken into it).
-    fn reference(&mut self, tilt: &fusion::tilt::Tilt) -> Option<fusion::tilt::Tilt> {
-        if self.reference.is_none() {
-            self.first.push(*tilt);
-            if self.first.len() >= TURN_REF_SAMPLES {
-                let mut roll: Vec<f64> = self.first.iter().map(|t| t.roll).collect();
-                let mut pitch: Vec<f64> = self.first.iter().map(|t| t.pitch).collect();
-                self.reference = Some(fusion::tilt::Tilt {
-                    roll: crate::window::median(&mut roll),
-                    pitch: crate::window::median(&mut pitch),
-                });
-            }
-            return None;
-        }
-        self.reference
-    }
-}
-
 /// Counters of what the pipeline took in.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -79,47 +51,6 @@ pub struct Counters {
     pub discarded: u64,
     /// Meteo readings out of physical range (skipped), per source.
     pub air_out_of_range: Vec<u64>,
-}
-
-/// The GGA positions received while the open window was open (`[site] gga_reference`).
-#[derive(Debug, Default)]
-struct GgaMean {
-    /// The first position of the window, the sum of the offsets from it (degrees, so the
-    /// antimeridian does not split a mean) and of the σ, and the count.
-    first: Option<[f64; 2]>,
-    sum: [f64; 3],
-    n: u32,
-    /// The last window's reference, for a window without a GGA of its own.
-    last: Option<crate::gravity::Reference>,
-}
-
-impl GgaMean {
-    fn add(&mut self, r: crate::gravity::Reference) {
-        let f = *self.first.get_or_insert([r.lat_deg, r.lon_deg]);
-        self.sum[0] += r.lat_deg - f[0];
-        self.sum[1] += crate::gravity::wrap180(r.lon_deg - f[1]);
-        self.sum[2] += r.sigma_m;
-        self.n += 1;
-    }
-
-    /// The reference of a window that closes now: the mean of its GGAs, each of whose σ it
-    /// keeps (a receiver's errors are correlated over minutes: averaging a window's fixes is
-    /// no √n gain), else the previous window's.
-    fn take(&mut self) -> Option<crate::gravity::Reference> {
-        if let (Some(f), true) = (self.first, self.n > 0) {
-            let n = f64::from(self.n);
-            self.last = Some(crate::gravity::Reference {
-                kind: "gga",
-                lat_deg: f[0] + self.sum[0] / n,
-                lon_deg: crate::gravity::wrap180(f[1] + self.sum[1] / n),
-                sigma_m: self.sum[2] / n,
-            });
-        }
-        self.first = None;
-        self.sum = [0.0; 3];
-        self.n = 0;
-        self.last
-    }
 }
 
 /// The pipeline state. See the module doc for the order of calls.
