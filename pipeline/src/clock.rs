@@ -365,8 +365,13 @@ impl Clock {
         device: Option<DeviceTime>,
     ) -> Result<Stamp, ClockError> {
         let s = self.seconds(src, receive_us, device)?;
+        // `utc_at`, its day kept in place (no copy in and out of the cell).
+        let utc = match &self.origin {
+            Some(o) => Self::conv(self.leaps.add_to_on(o, s.t, self.utc_day.get_mut()))?,
+            None => self.utc_at(s.t)?,
+        };
         Ok(Stamp {
-            utc: self.utc_at(s.t)?,
+            utc,
             t: s.t,
             sigma_s: s.sigma_s,
             basis: s.basis,

@@ -333,13 +333,26 @@ pub enum Output {
 impl Output {
     /// The object as one JSON line (no newline).
     pub fn to_json(&self) -> String {
+        let mut buf = Vec::new();
+        self.write_json(&mut buf);
+        String::from_utf8(buf).unwrap_or_default()
+    }
+
+    /// [`Output::to_json`] appended to `buf` (a buffer reused from line to line).
+    fn write_json(&self, buf: &mut Vec<u8>) {
+        let start = buf.len();
         // Serialising plain structs of numbers and strings cannot fail; a non-finite float
         // becomes `null` in serde_json.
-        match self {
-            Output::Fix(f) => serde_json::to_string(f),
-            Output::Discarded(d) => serde_json::to_string(d),
+        let r = match self {
+            Output::Fix(f) => serde_json::to_writer(&mut *buf, f),
+            Output::Discarded(d) => serde_json::to_writer(&mut *buf, d),
+        };
+        if let Err(e) = r {
+            buf.truncate(start);
+            buf.extend_from_slice(
+                format!("{{\"class\":\"ERROR\",\"message\":\"{e}\"}}").as_bytes(),
+            );
         }
-        .unwrap_or_else(|e| format!("{{\"class\":\"ERROR\",\"message\":\"{e}\"}}"))
     }
 }
 
@@ -364,6 +377,8 @@ pub struct Writer<W: Write> {
     format: Format,
     started: bool,
     features: Vec<serde_json::Value>,
+    /// The NDJSON line being written (kept: a FIX line is some kilobytes).
+    line: Vec<u8>,
 }
 
 impl<W: Write> Writer<W> {
@@ -374,13 +389,19 @@ impl<W: Write> Writer<W> {
             format,
             started: false,
             features: Vec::new(),
+            line: Vec::new(),
         }
     }
 
     /// Writes one output (CSV and GeoJSON carry fixes only).
     pub fn write(&mut self, o: &Output) -> std::io::Result<()> {
         match self.format {
-            Format::Ndjson => writeln!(self.out, "{}", o.to_json()),
+            Format::Ndjson => {
+                self.line.clear();
+                o.write_json(&mut self.line);
+                self.line.push(b'\n');
+                self.out.write_all(&self.line)
+            }
             Format::Csv => {
                 if !self.started {
                     writeln!(self.out, "{CSV_HEADER}")?;

@@ -78,6 +78,8 @@ pub struct Pipeline {
     tilts_reserve: usize,
     latest_tilt: f64,
     latest_frame: f64,
+    /// `[session] turn_tilt_deg`, radians.
+    turn_tilt_rad: f64,
     /// Frames of the last window closed (the next one's capacity).
     last_frames: usize,
     /// Time of the last valid tracker frame (a long silence or invalid run is a turn).
@@ -106,6 +108,7 @@ impl Pipeline {
             settings.sources.iter().map(|s| s.clock).collect(),
         );
         let n = settings.sources.len();
+        let turn_tilt_rad = settings.session.turn_tilt_deg.to_radians();
         Pipeline {
             current_reducer: Arc::clone(&reducer),
             reducer,
@@ -122,6 +125,7 @@ impl Pipeline {
             latest_tilt: f64::NEG_INFINITY,
             latest_frame: f64::NEG_INFINITY,
             last_frames: 0,
+            turn_tilt_rad,
             last_valid: f64::NEG_INFINITY,
             swing: Swing::default(),
             out: VecDeque::new(),
@@ -415,7 +419,7 @@ impl Pipeline {
         let Some(r) = self.swing.reference(tilt) else {
             return;
         };
-        let lim = self.ctx.settings.session.turn_tilt_deg.to_radians();
+        let lim = self.turn_tilt_rad;
         if (tilt.roll - r.roll).abs() > lim || (tilt.pitch - r.pitch).abs() > lim {
             let since = *self.swing.since.get_or_insert(t);
             self.swing.run += 1;
