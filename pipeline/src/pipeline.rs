@@ -78,6 +78,9 @@ pub struct Pipeline {
     tilts_reserve: usize,
     latest_tilt: f64,
     latest_frame: f64,
+    /// The first frame of the earliest open window (pending or current; see
+    /// [`Pipeline::open_changed`]).
+    first_open: Option<f64>,
     /// `[session] turn_tilt_deg`, radians.
     turn_tilt_rad: f64,
     /// Frames of the last window closed (the next one's capacity).
@@ -126,6 +129,7 @@ impl Pipeline {
             latest_frame: f64::NEG_INFINITY,
             last_frames: 0,
             turn_tilt_rad,
+            first_open: None,
             last_valid: f64::NEG_INFINITY,
             swing: Swing::default(),
             out: VecDeque::new(),
@@ -355,13 +359,7 @@ impl Pipeline {
     /// [`TILT_KEEP_S`] are kept, and never more than [`TILT_MAX`].
     #[inline]
     fn prune_tilts(&mut self) {
-        let first_open = self
-            .pending
-            .front()
-            .and_then(|(w, _)| w.frames.first())
-            .or_else(|| self.current.frames.first())
-            .map(|f| f.t);
-        let keep_from = match first_open {
+        let keep_from = match self.first_open {
             Some(t) => t - TILT_KEEP_S,
             None => self.latest_tilt - TILT_KEEP_S,
         };
@@ -464,6 +462,19 @@ impl Pipeline {
             }
         }
         self.swing = Swing::default();
+        self.open_changed();
+    }
+
+    /// Takes the first frame of the earliest open window again, after the windows changed
+    /// (a frame, a close, a turn, a window made a job): the tilt buffer's pruning reads it
+    /// at every sample.
+    fn open_changed(&mut self) {
+        self.first_open = self
+            .pending
+            .front()
+            .and_then(|(w, _)| w.frames.first())
+            .or_else(|| self.current.frames.first())
+            .map(|f| f.t);
     }
 
     fn frame(&mut self, source: usize, stamp: Stamp, q: [f64; 4], valid: bool) {
@@ -519,6 +530,7 @@ impl Pipeline {
                 self.close();
             }
         }
+        self.open_changed();
     }
 
     fn close(&mut self) {
@@ -555,6 +567,7 @@ impl Pipeline {
                 self.jobs.push_back(job);
             }
         }
+        self.open_changed();
     }
 
     /// A ready window as a job: its tilt samples taken from the buffer, and what it reads
