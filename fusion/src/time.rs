@@ -578,6 +578,7 @@ impl LeapTable {
     /// one `add_to` finds (the day `m` with `rel(m) ≥ 0 > rel(m + 1)`), from the same arithmetic, so the
     /// same bits; anything else takes the full path. `day` must be reset when the table
     /// changes.
+    #[inline]
     pub fn add_to_on(
         &self,
         t: &TaiOrigin,
@@ -600,6 +601,16 @@ impl LeapTable {
                 }
             }
         }
+        self.add_to_on_slow(t, dt, day)
+    }
+
+    #[cold]
+    fn add_to_on_slow(
+        &self,
+        t: &TaiOrigin,
+        dt: f64,
+        day: &mut Option<UtcDay>,
+    ) -> Result<Utc, Error> {
         let u = self.add_to(t, dt)?;
         *day = Some(self.utc_day(u.mjd)?);
         Ok(u)
