@@ -381,7 +381,7 @@ impl Clock {
     /// [`Clock::stamp`] without the UTC instant: what an inclinometer sample needs (its
     /// continuous seconds place it in a window; the conversion back to UTC was a third of
     /// the clock's cost at 100 Hz). Errors as `stamp`, and a time that is not finite.
-    #[inline]
+    #[inline(always)]
     pub fn seconds(
         &mut self,
         src: usize,
@@ -396,7 +396,7 @@ impl Clock {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn seconds_unchecked(
         &mut self,
         src: usize,
