@@ -497,7 +497,7 @@ impl Pipeline {
             // The window opens: it is solved with the reducer in effect now.
             self.current_reducer = Arc::clone(&self.reducer);
             // Its frames in one allocation: as many as a window takes, or as the last one
-            // had (grown one at a time, a window of 300 took eight reallocations).
+            // had (grown one at a time, a window of 300 reallocates eight times).
             let n = match self.ctx.settings.window.length {
                 WindowLength::Frames(n) => n as usize,
                 WindowLength::Seconds(_) => self.last_frames,
@@ -587,9 +587,9 @@ impl Pipeline {
             let before = prefix_len(live, |s| s.t < start - half);
             // Samples up to the end are this window's; later windows start after them.
             let done = before + prefix_len(&live[before..], |s| s.t <= end);
-            // Those go on to the next window's buffer; this one becomes the window's
-            // samples: the front run before the window and any after `end + half` removed
-            // in place (a copy of the window's samples cost more than their bookkeeping).
+            // The samples after them go on to the next window's buffer; this buffer becomes
+            // the window's samples, the run before the window and any after `end + half`
+            // removed in place (the window's samples are not copied).
             let rest = &self.tilts[head + done..];
             let mut next = Vec::with_capacity(self.tilts_reserve.max(rest.len()));
             next.extend_from_slice(rest);
