@@ -16,8 +16,8 @@
 //! exactly (`solver::forward`, the inverse of `solver::solve`), so the position the window
 //! would have solved with its tilt corrected by `b` is
 //! `q(b) = solve(forward(φ, λ, tilt, ψb), tilt − b)` ([`corrected`]) — the real solve, not a
-//! level-rig approximation. Its Jacobian ([`tilt_design`]) is a central difference of that same
-//! solve. The adjustment is Gauss–Newton on `q_i(b) = p + e_i` over (p, b), relinearised at
+//! level-rig approximation. Its Jacobian ([`tilt_design`]) is the analytic derivative of that
+//! same solve. The adjustment is Gauss–Newton on `q_i(b) = p + e_i` over (p, b), relinearised at
 //! each step (46″ of bias converges in two steps to below 1e-9″).
 //!
 //! **Weights and what stays in σ.** Each window is weighted by its white-noise covariance only
@@ -44,15 +44,19 @@
 //! with the body-fixed bias as a random effect of prior covariance σe² (it turns with the
 //! rig, so two faces 180° apart differ by twice it) and tests the difference as χ² (2 dof).
 
-use nalgebra::{Matrix2, Matrix3, Matrix4, SMatrix, Vector2, Vector4};
+use std::cell::Cell;
 
-use crate::covariance::{Consistency, Rig, EARTH_RADIUS_M};
-use crate::solver::{self, wrap_pi, Mount, Solution};
+use nalgebra::{Matrix2, Matrix4, SMatrix, Vector2, Vector4};
+
+use crate::covariance::{Consistency, EARTH_RADIUS_M};
+use crate::solver::{wrap_pi, Mount, Solution};
 use crate::tilt::Tilt;
 use crate::Error;
 
-/// Step of the central differences, radians (truncation ~h² relative, rounding ~1e-10).
-const H: f64 = 1e-6;
+mod design;
+
+use design::offset;
+pub use design::{calibrated_covariance, corrected, tilt_design};
 
 /// One window as the adjustment needs it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,81 +116,6 @@ pub struct Adjustment {
     /// zero). `chi2` is then the residuals' sum of squares in m² and the covariance is
     /// scaled by it ([`Session::weights_equal`]).
     pub weights_equal: bool,
-}
-
-/// The position a window would have solved with its tilt corrected by `b` (roll, pitch, rad):
-/// `solve(forward(φ, λ, tilt, ψb), tilt − b)`, exact.
-pub fn corrected(
-    solution: &Solution,
-    tilt: &Tilt,
-    mount: &Mount,
-    b: &Vector2<f64>,
-) -> Result<Solution, Error> {
-    let c_s_e = solver::forward(solution.lat, solution.lon, tilt, solution.azimuth, mount);
-    let t = Tilt {
-        roll: tilt.roll - b.x,
-        pitch: tilt.pitch - b.y,
-    };
-    solver::solve(&c_s_e, &t, mount)
-}
-
-/// (north m, east m, azimuth rad) of `s` relative to `reference` (east at the reference's
-/// latitude, as [`Rig::error`]).
-fn offset(s: &Solution, reference: &Solution) -> nalgebra::Vector3<f64> {
-    nalgebra::Vector3::new(
-        EARTH_RADIUS_M * (s.lat - reference.lat),
-        EARTH_RADIUS_M * reference.lat.cos() * wrap_pi(s.lon - reference.lon),
-        wrap_pi(s.azimuth - reference.azimuth),
-    )
-}
-
-/// `∂(north m, east m, azimuth rad) / ∂(tilt roll, tilt pitch)` of the window's solve, at its
-/// own attitude: the central difference of `solver::solve` with the tilt offset (the sign of
-/// a tilt *added* to the one used: [`corrected`] moves by `−D b`).
-pub fn tilt_design(
-    solution: &Solution,
-    tilt: &Tilt,
-    mount: &Mount,
-) -> Result<SMatrix<f64, 3, 2>, Error> {
-    let mut d = SMatrix::<f64, 3, 2>::zeros();
-    for k in 0..2 {
-        let mut b = Vector2::zeros();
-        b[k] = -H;
-        let plus = corrected(solution, tilt, mount, &b)?;
-        b[k] = H;
-        let minus = corrected(solution, tilt, mount, &b)?;
-        d.set_column(
-            k,
-            &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)),
-        );
-    }
-    Ok(d)
-}
-
-/// A fix's covariance once a calibration of 1σ `sigma` (roll, pitch, radians) has been
-/// removed from its tilt: the misalignment about the body's horizontal axes (σe, the
-/// `alignment` source's x and y components) replaced by the calibration's own σ, propagated
-/// through [`tilt_design`]. The misalignment about body z stays.
-pub fn calibrated_covariance(
-    cov: &Matrix3<f64>,
-    rig: &Rig,
-    alignment_rad: f64,
-    sigma: &Vector2<f64>,
-) -> Result<Matrix3<f64>, Error> {
-    let j = rig.jacobian()?;
-    let s = Solution {
-        lat: rig.lat,
-        lon: rig.lon,
-        azimuth: rig.azimuth,
-    };
-    let d = tilt_design(&s, &rig.tilt, &rig.mount)?;
-    let mut out = *cov;
-    for c in [6, 7] {
-        let col = j.column(c);
-        out -= col * col.transpose() * alignment_rad.powi(2);
-    }
-    out += d * Matrix2::from_diagonal(&sigma.component_mul(sigma)) * d.transpose();
-    Ok((out + out.transpose()) * 0.5)
 }
 
 fn invert2(m: &Matrix2<f64>, what: &'static str) -> Result<Matrix2<f64>, Error> {
@@ -285,6 +214,19 @@ pub struct Session {
     sum_q: Vector2<f64>,
     level: Matrix2<f64>,
     bias: Matrix2<f64>,
+    /// The station test's filter state after the windows so far, for the `bias_cov` it was
+    /// run with: a test runs the filter over the windows added since, not all of them (the
+    /// same steps on the same state, so the same bits). Cleared by [`Session::remove`].
+    station: Cell<Option<StationFilter>>,
+}
+
+/// The station test's Kalman filter after its first `n` windows, run with `bias_cov`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StationFilter {
+    bias_cov: Matrix2<f64>,
+    n: usize,
+    x: Vector4<f64>,
+    p: Matrix4<f64>,
 }
 
 /// The new-station test of one window against a session ([`Session::station_test`]).
@@ -329,6 +271,7 @@ impl Session {
             sum_q: Vector2::zeros(),
             level: Matrix2::zeros(),
             bias: Matrix2::zeros(),
+            station: Cell::new(None),
         }
     }
 
@@ -397,6 +340,7 @@ impl Session {
         if i >= self.windows.len() {
             return;
         }
+        self.station.set(None);
         self.windows.remove(i);
         self.winv.remove(i);
         self.q_prior.remove(i);
@@ -452,14 +396,17 @@ impl Session {
             h.fixed_view_mut::<2, 2>(0, 2).copy_from(&(-d));
             h
         };
-        let mut x = Vector4::zeros();
-        let mut p = Matrix4::zeros();
+        let (mut x, mut p, from) = match self.station.get() {
+            Some(f) if f.bias_cov == *bias_cov && f.n <= self.windows.len() => (f.x, f.p, f.n),
+            _ => (Vector4::zeros(), Matrix4::zeros(), 0),
+        };
         for (i, ((q, d), win)) in self
             .q_prior
             .iter()
             .zip(&self.d_prior)
             .zip(&self.windows)
             .enumerate()
+            .skip(from)
         {
             let r = win.white + floor;
             if i == 0 {
@@ -482,6 +429,12 @@ impl Session {
             p = ikh * p * ikh.transpose() + k * r * k.transpose();
             p = (p + p.transpose()) * 0.5;
         }
+        self.station.set(Some(StationFilter {
+            bias_cov: *bias_cov,
+            n: self.windows.len(),
+            x,
+            p,
+        }));
         let h = h_of(&d_new);
         let cov = h * p * h.transpose() + d_new * change_cov * d_new.transpose() + w.white + floor;
         let cov = (cov + cov.transpose()) * 0.5;
@@ -677,6 +630,7 @@ impl Session {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::solver;
 
     use crate::units::ARCSEC;
 
@@ -702,6 +656,74 @@ mod tests {
             bias: Matrix2::identity() * 1.2e6,
             face: usize::from(az_deg >= 90.0),
         }
+    }
+
+    /// Step of the central differences, radians (truncation ~h² relative, rounding ~1e-10).
+    const H: f64 = 1e-6;
+
+    /// [`tilt_design`] as a central difference of the solve, step [`H`].
+    fn design_by_central_difference(
+        solution: &Solution,
+        tilt: &Tilt,
+        mount: &Mount,
+    ) -> SMatrix<f64, 3, 2> {
+        let mut d = SMatrix::<f64, 3, 2>::zeros();
+        for k in 0..2 {
+            let mut b = Vector2::zeros();
+            b[k] = -H;
+            let plus = corrected(solution, tilt, mount, &b).unwrap();
+            b[k] = H;
+            let minus = corrected(solution, tilt, mount, &b).unwrap();
+            d.set_column(
+                k,
+                &((offset(&plus, solution) - offset(&minus, solution)) / (2.0 * H)),
+            );
+        }
+        d
+    }
+
+    /// The analytic design against the central difference of the real solve, over tilted and
+    /// level rigs, mounts, azimuths and latitudes. The difference's own error bounds the
+    /// tolerance: its truncation, `f‴ H² / 6` (`f‴` of order 1 for these angles, 2e-13), is
+    /// below its rounding, each solve's angle (at most 2π) good to 64 ulps through the
+    /// forward model and back, over the step `2H`: `64 ε 2π / 2H` ≈ 4.5e-8 rad a rad, `RE`
+    /// times that in metres a rad.
+    #[test]
+    fn analytic_design_is_the_central_difference() {
+        let tol = 64.0 * f64::EPSILON * std::f64::consts::TAU / (2.0 * H);
+        let mut worst: f64 = 0.0;
+        for (mount, tilt) in [
+            (Mount::zenith(), Tilt::from_degrees(0.4, -0.3)),
+            (Mount::zenith(), Tilt::from_degrees(0.0, 0.0)),
+            (
+                Mount::from_degrees(150.0, 0.0, 0.0),
+                Tilt::from_degrees(2.0, -1.5),
+            ),
+            (
+                Mount::from_degrees(180.0, 10.0, 30.0),
+                Tilt::from_degrees(-5.0, 8.0),
+            ),
+        ] {
+            for (lat, lon) in [(35.0, 50.0), (-62.0, -170.0), (1.0, 179.9)] {
+                for az in [0.5, 30.0, 190.0, 359.0] {
+                    let s = Solution {
+                        lat: f64::to_radians(lat),
+                        lon: f64::to_radians(lon),
+                        azimuth: f64::to_radians(az),
+                    };
+                    let a = tilt_design(&s, &tilt, &mount).unwrap();
+                    let c = design_by_central_difference(&s, &tilt, &mount);
+                    for k in 0..2 {
+                        for (i, scale) in [EARTH_RADIUS_M, EARTH_RADIUS_M, 1.0].iter().enumerate() {
+                            let e = (a[(i, k)] - c[(i, k)]).abs() / scale;
+                            worst = worst.max(e);
+                            assert!(e <= tol, "{lat} {lon} {az}: {a} vs {c}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(worst > 0.0 && worst <= tol, "{worst} {tol}");
     }
 
     #[test]
@@ -923,6 +945,42 @@ mod tests {
             .unwrap()
             .unwrap();
         assert!(t.chi2 < 1.0, "{t:?}");
+    }
+
+    /// The kept filter state gives the bits of a filter run over every window: after each
+    /// push, with the prior changing between tests, and after a window is removed.
+    #[test]
+    fn station_test_from_the_kept_filter_is_the_full_run() {
+        let (lat, lon) = (35f64.to_radians(), 50f64.to_radians());
+        let tilt = Tilt::from_degrees(0.4, -0.3);
+        let bias = Vector2::new(20.0 * ARCSEC, -10.0 * ARCSEC);
+        let priors = [
+            Matrix2::identity() * (0.01f64.to_radians()).powi(2),
+            Matrix2::identity() * (0.02f64.to_radians()).powi(2),
+        ];
+        let mut kept = Session::new(Mount::zenith(), Vector2::zeros());
+        let mut all = Vec::new();
+        let full = |ws: &[Window], w: &Window, prior: &Matrix2<f64>| {
+            let mut s = Session::new(Mount::zenith(), Vector2::zeros());
+            for x in ws {
+                s.push(*x).unwrap();
+            }
+            s.station_test(w, prior, &(prior / 16.0)).unwrap()
+        };
+        for i in 0..12 {
+            let mut w = window(lat, lon, if i % 3 == 0 { 190.0 } else { 10.0 }, tilt, bias);
+            w.solution.lat += f64::from(i) * 3.0 / EARTH_RADIUS_M;
+            for prior in [&priors[0], &priors[i as usize % 2], &priors[0]] {
+                let t = kept.station_test(&w, prior, &(prior / 16.0)).unwrap();
+                assert_eq!(t, full(&all, &w, prior), "window {i}");
+            }
+            kept.push(w).unwrap();
+            all.push(w);
+            if i == 7 {
+                kept.remove(2);
+                all.remove(2);
+            }
+        }
     }
 
     #[test]

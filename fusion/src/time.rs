@@ -14,6 +14,10 @@
 
 use crate::Error;
 
+mod posix;
+
+pub use posix::PosixDay;
+
 /// Seconds in a day without a leap second.
 pub const DAY_S: f64 = 86_400.0;
 /// MJD of the Julian Date zero point offset used by ERFA (`DJM0`).
@@ -574,6 +578,7 @@ impl LeapTable {
     /// one `add_to` finds (the day `m` with `rel(m) ≥ 0 > rel(m + 1)`), from the same arithmetic, so the
     /// same bits; anything else takes the full path. `day` must be reset when the table
     /// changes.
+    #[inline]
     pub fn add_to_on(
         &self,
         t: &TaiOrigin,
@@ -583,8 +588,9 @@ impl LeapTable {
         if let Some(h) = *day {
             let (d, s) = (t.day, t.tai_s + dt);
             // `add_to`'s range test (dt finite, the shift within 1e7 days) holds for any
-            // instant inside a day of the table.
-            if dt.is_finite() && (-1e7..1e7).contains(&(s / DAY_S).floor()) {
+            // instant inside a day of the table; `⌊x⌋ ∈ [−1e7, 1e7)` exactly when
+            // `x ∈ [−1e7, 1e7)` (integer bounds), without the floor's libm call.
+            if dt.is_finite() && (-1e7..1e7).contains(&(s / DAY_S)) {
                 let rel = (d - h.mjd) as f64 * DAY_S + s - h.tai_minus_utc;
                 let next = (d - (h.mjd + 1)) as f64 * DAY_S + s - h.next_tai_minus_utc;
                 if rel >= 0.0 && next < 0.0 {
@@ -595,6 +601,16 @@ impl LeapTable {
                 }
             }
         }
+        self.add_to_on_slow(t, dt, day)
+    }
+
+    #[cold]
+    fn add_to_on_slow(
+        &self,
+        t: &TaiOrigin,
+        dt: f64,
+        day: &mut Option<UtcDay>,
+    ) -> Result<Utc, Error> {
         let u = self.add_to(t, dt)?;
         *day = Some(self.utc_day(u.mjd)?);
         Ok(u)
@@ -770,6 +786,35 @@ mod tests {
                         (Ok(x), Ok(y)) => prop_assert_eq!(x.to_bits(), y.to_bits()),
                         (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
                         (x, y) => prop_assert!(false, "{:?} vs {:?} at {:?}", x, y, b),
+                    }
+                }
+            }
+
+            /// The POSIX day memo gives the bits and errors of `seconds_since` of
+            /// `from_posix_micros` for any run of µs: days around the 2016-12-31 leap second
+            /// (MJD 57753, 86 401 s long), before the table and far out of range.
+            #[test]
+            fn posix_seconds_since_on_is_seconds_since(
+                origin in (57740i64..57760, 0.0f64..86400.0),
+                run in prop::collection::vec(
+                    prop_oneof![
+                        // 2016-12-29 to 2017-01-03, any µs.
+                        1_482_969_600_000_000i64..1_483_401_600_000_000,
+                        // Day boundaries ± 2 µs.
+                        (1_483_142_400i64..1_483_401_600).prop_map(|s| (s / 86_400) * 86_400_000_000 + s % 5 - 2),
+                        Just(0i64), Just(i64::MIN), Just(i64::MAX), Just(-1i64),
+                    ],
+                    1..40),
+            ) {
+                let l = LeapTable::builtin();
+                let a = l.origin(Utc { mjd: origin.0, sod: origin.1 }).unwrap();
+                let mut day = None;
+                for us in run {
+                    let full = Utc::from_posix_micros(us, false).and_then(|b| l.seconds_since(&a, b));
+                    match (full, l.posix_seconds_since_on(&a, us, &mut day)) {
+                        (Ok(x), Ok(y)) => prop_assert_eq!(x.to_bits(), y.to_bits()),
+                        (Err(x), Err(y)) => prop_assert_eq!(x.to_string(), y.to_string()),
+                        (x, y) => prop_assert!(false, "{:?} vs {:?} at {}", x, y, us),
                     }
                 }
             }

@@ -22,23 +22,16 @@
 //! that second only, caught by the fit's outlier gate).
 
 use std::cell::Cell;
-use std::collections::VecDeque;
 
-use fusion::time::{LeapTable, TaiOrigin, UtcDay};
+use fusion::time::{LeapTable, PosixDay, TaiOrigin, UtcDay};
 use fusion::Utc;
 use protocols::{DeviceTime, TimeMark, TimeScale};
 
 use crate::config::{ClockConfig, PpsPairing, Timestamps};
 
-/// Variance of the x values below which a fit estimates no rate (30 s of uniform spread).
-const MIN_RATE_SPREAD_S2: f64 = 75.0;
+mod fit;
 
-/// Consecutive refused points that, agreeing with each other, restart a fit (a step of the
-/// clock: an NTP step, a free-running host read as POSIX across a leap second). Five marks
-/// at 1 Hz, 5 s: one wrong mark (or two) among good ones never restarts the fit, since a
-/// good point in between clears the run, and five agreeing wrong marks in a row are a
-/// lasting change, not noise; at 5 Hz device frames it is 1 s.
-const STEP_POINTS: usize = 5;
+use fit::{LineFit, Predicted};
 
 /// Microseconds from TAI to GPS time (GPS = TAI − 19 s), for every count of GPS stamps.
 pub const GPS_MINUS_TAI_US: i64 = -19_000_000;
@@ -119,207 +112,6 @@ pub struct SourceClock {
     pub pps: Option<PpsPairing>,
 }
 
-/// A least-squares line `y = a + b (x − x̄)` over a sliding span of `x`, with running sums
-/// (relative to the first point, against cancellation) so a prediction costs O(1).
-#[derive(Debug, Clone)]
-struct LineFit {
-    span: f64,
-    outlier: f64,
-    /// Floor of the per-point σ (the configured accuracy of a point).
-    sigma0: f64,
-    pts: VecDeque<(f64, f64)>,
-    origin: Option<(f64, f64)>,
-    /// Σ1, Σx, Σy, Σx², Σxy, Σy² of the points relative to `origin`.
-    sums: [f64; 6],
-    /// The latest run of consecutive refused points (at most [`STEP_POINTS`]).
-    refused: VecDeque<(f64, f64)>,
-    /// Times the fit was restarted on a step.
-    steps: u64,
-    /// The line of the current points, computed at the first prediction after they changed
-    /// (a clock predicts every sample, 100 a second, and its points change once a second).
-    line: Cell<Option<Line>>,
-}
-
-/// The parts of [`LineFit::predict`] that do not depend on `x`, exactly as it computes them.
-#[derive(Debug, Clone, Copy)]
-struct Line {
-    x0: f64,
-    /// `y0 + ȳ`.
-    y0_ym: f64,
-    xm: f64,
-    slope: f64,
-    cxx: f64,
-    s2: f64,
-    /// `1 / Σ1`.
-    inv_s1: f64,
-}
-
-/// A prediction of the line and its 1σ.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Predicted {
-    y: f64,
-    sigma: f64,
-}
-
-impl LineFit {
-    fn new(span: f64, outlier: f64, sigma0: f64) -> Self {
-        LineFit {
-            span,
-            outlier,
-            sigma0,
-            pts: VecDeque::new(),
-            origin: None,
-            sums: [0.0; 6],
-            refused: VecDeque::new(),
-            steps: 0,
-            line: Cell::new(None),
-        }
-    }
-
-    fn accumulate(&mut self, x: f64, y: f64, sign: f64) {
-        self.line.set(None);
-        let (x0, y0) = self.origin.unwrap_or((x, y));
-        let (u, v) = (x - x0, y - y0);
-        let s = &mut self.sums;
-        s[0] += sign;
-        s[1] += sign * u;
-        s[2] += sign * v;
-        s[3] += sign * u * u;
-        s[4] += sign * u * v;
-        s[5] += sign * v * v;
-    }
-
-    /// Adds a point unless it is an outlier against the current fit; returns whether it
-    /// was taken. Points older than the span are dropped. A point refused as the last of
-    /// [`STEP_POINTS`] consecutive refused points that a line through them fits within the
-    /// gate restarts the fit from those points (a step; counted) and is taken.
-    fn add(&mut self, x: f64, y: f64) -> bool {
-        if self.pts.len() >= 3 {
-            if let Some(p) = self.predict(x) {
-                if (y - p.y).abs() > self.outlier {
-                    return self.refuse(x, y);
-                }
-            }
-        }
-        self.refused.clear();
-        self.push(x, y);
-        true
-    }
-
-    /// A refused point: kept in the run of refused points; restarts the fit when the run
-    /// is a step.
-    fn refuse(&mut self, x: f64, y: f64) -> bool {
-        self.refused.push_back((x, y));
-        if self.refused.len() > STEP_POINTS {
-            self.refused.pop_front();
-        }
-        if self.refused.len() < STEP_POINTS {
-            return false;
-        }
-        let mut fresh = LineFit::new(self.span, self.outlier, self.sigma0);
-        for &(xr, yr) in &self.refused {
-            fresh.push(xr, yr);
-        }
-        let agree = self.refused.iter().all(|&(xr, yr)| {
-            fresh
-                .predict(xr)
-                .is_some_and(|p| (yr - p.y).abs() <= self.outlier)
-        });
-        if !agree {
-            return false;
-        }
-        fresh.steps = self.steps + 1;
-        *self = fresh;
-        true
-    }
-
-    /// Adds a point without the gate.
-    fn push(&mut self, x: f64, y: f64) {
-        if self.origin.is_none() {
-            self.origin = Some((x, y));
-        }
-        self.pts.push_back((x, y));
-        self.accumulate(x, y, 1.0);
-        while let Some(&(xo, yo)) = self.pts.front() {
-            if x - xo > self.span {
-                self.pts.pop_front();
-                self.accumulate(xo, yo, -1.0);
-            } else {
-                break;
-            }
-        }
-        if self.pts.is_empty() {
-            self.origin = None;
-            self.sums = [0.0; 6];
-            self.line.set(None);
-        }
-    }
-
-    fn is_empty(&self) -> bool {
-        self.pts.is_empty()
-    }
-
-    /// Ordinary least squares; with fewer than three points (or all at one x) the offset
-    /// only.
-    fn predict(&self, x: f64) -> Option<Predicted> {
-        let l = match self.line.get() {
-            Some(l) => l,
-            None => {
-                let l = self.fit_line()?;
-                self.line.set(Some(l));
-                l
-            }
-        };
-        let u = x - l.x0;
-        let lever = if l.slope != 0.0 {
-            (u - l.xm).powi(2) / l.cxx
-        } else {
-            0.0
-        };
-        let var = l.s2 * (l.inv_s1 + lever);
-        Some(Predicted {
-            y: l.y0_ym + l.slope * (u - l.xm),
-            sigma: var.sqrt(),
-        })
-    }
-
-    fn fit_line(&self) -> Option<Line> {
-        let (x0, y0) = self.origin?;
-        let n = self.pts.len();
-        if n == 0 {
-            return None;
-        }
-        let [s1, sx, sy, sxx, sxy, syy] = self.sums;
-        let xm = sx / s1;
-        let ym = sy / s1;
-        let cxx = (sxx - s1 * xm * xm).max(0.0);
-        let cxy = sxy - s1 * xm * ym;
-        let cyy = (syy - s1 * ym * ym).max(0.0);
-        // A rate needs a spread of x: under 30 s of span (variance of a uniform spread
-        // 30²/12 = 75 s²) receive jitter dominates the slope, so fit the offset only.
-        let slope = if n >= 3 && cxx / s1 >= MIN_RATE_SPREAD_S2 {
-            cxy / cxx
-        } else {
-            0.0
-        };
-        let (dof, rss) = if slope != 0.0 {
-            (n - 2, (cyy - slope * cxy).max(0.0))
-        } else {
-            (n - 1, cyy)
-        };
-        let s2_emp = if dof > 0 { rss / dof as f64 } else { 0.0 };
-        Some(Line {
-            x0,
-            y0_ym: y0 + ym,
-            xm,
-            slope,
-            cxx,
-            s2: s2_emp.max(self.sigma0 * self.sigma0),
-            inv_s1: 1.0 / s1,
-        })
-    }
-}
-
 /// The clock model of a rig: one host clock and one device clock per source.
 #[derive(Debug, Clone)]
 pub struct Clock {
@@ -335,6 +127,9 @@ pub struct Clock {
     /// The UTC day of the latest conversion from `origin` (see
     /// [`LeapTable::seconds_since_on`]); reset with the table.
     day: Option<UtcDay>,
+    /// The UTC day of the latest POSIX µs time stamp converted from `origin` (see
+    /// [`LeapTable::posix_seconds_since_on`]); reset with the table.
+    posix_day: Option<PosixDay>,
     /// The UTC day of the latest conversion back to UTC ([`LeapTable::add_to_on`]; a
     /// `Cell`, as [`Clock::utc_at`] takes `&self`); reset with the table.
     utc_day: Cell<Option<UtcDay>>,
@@ -369,6 +164,7 @@ impl Clock {
             epoch: None,
             origin: None,
             day: None,
+            posix_day: None,
             utc_day: Cell::new(None),
             host: LineFit::new(cfg.fit_span_s, cfg.outlier_s, mark_sigma),
             devices: (0..n)
@@ -416,6 +212,7 @@ impl Clock {
         self.origin = self.epoch.and_then(|e| self.leaps.origin(e).ok());
         // A new step may end the day in use with a leap second: its length is read again.
         self.day = None;
+        self.posix_day = None;
         self.utc_day.set(None);
         true
     }
@@ -455,18 +252,29 @@ impl Clock {
     }
 
     /// Continuous seconds of a host POSIX µs time stamp.
+    #[inline(always)]
     fn host_cont(&mut self, posix_us: i64) -> Result<f64, ClockError> {
-        let u = Self::conv(Utc::from_posix_micros(posix_us, false))?;
+        self.posix_cont(posix_us, false)
+    }
+
+    /// Continuous seconds of POSIX µs `micros` (`leap`: inside 23:59:60, see
+    /// [`Utc::from_posix_micros`]): `cont` of it, with the day kept for the next.
+    #[inline(always)]
+    fn posix_cont(&mut self, micros: i64, leap: bool) -> Result<f64, ClockError> {
+        if let (false, Some(o)) = (leap, &self.origin) {
+            return Self::conv(
+                self.leaps
+                    .posix_seconds_since_on(o, micros, &mut self.posix_day),
+            );
+        }
+        let u = Self::conv(Utc::from_posix_micros(micros, leap))?;
         self.cont(u)
     }
 
     /// Continuous seconds of a device time stamp.
     fn device_cont(&mut self, d: &DeviceTime) -> Result<f64, ClockError> {
         match d.scale {
-            TimeScale::Utc => {
-                let u = Self::conv(Utc::from_posix_micros(d.micros, d.leap))?;
-                self.cont(u)
-            }
+            TimeScale::Utc => self.posix_cont(d.micros, d.leap),
             _ => {
                 // Counted from 1970-01-01T00:00:00 on that scale. Split the TAI count into
                 // day and µs (exact), then let the leap table place it: 0h UTC of that day
@@ -557,8 +365,13 @@ impl Clock {
         device: Option<DeviceTime>,
     ) -> Result<Stamp, ClockError> {
         let s = self.seconds(src, receive_us, device)?;
+        // `utc_at`, its day kept in place (no copy in and out of the cell).
+        let utc = match &self.origin {
+            Some(o) => Self::conv(self.leaps.add_to_on(o, s.t, self.utc_day.get_mut()))?,
+            None => self.utc_at(s.t)?,
+        };
         Ok(Stamp {
-            utc: self.utc_at(s.t)?,
+            utc,
             t: s.t,
             sigma_s: s.sigma_s,
             basis: s.basis,
@@ -568,6 +381,7 @@ impl Clock {
     /// [`Clock::stamp`] without the UTC instant: what an inclinometer sample needs (its
     /// continuous seconds place it in a window; the conversion back to UTC was a third of
     /// the clock's cost at 100 Hz). Errors as `stamp`, and a time that is not finite.
+    #[inline(always)]
     pub fn seconds(
         &mut self,
         src: usize,
@@ -582,6 +396,7 @@ impl Clock {
         }
     }
 
+    #[inline(always)]
     fn seconds_unchecked(
         &mut self,
         src: usize,
@@ -636,6 +451,36 @@ impl Clock {
                 },
             }),
             (None, None) => Err(ClockError::NoTime),
+        }
+    }
+
+    /// [`Clock::seconds`]'s continuous seconds alone: what an inclinometer sample needs (they
+    /// place it in a window), without its σ and basis. The same value and errors.
+    #[inline]
+    pub fn seconds_t(
+        &mut self,
+        src: usize,
+        receive_us: Option<i64>,
+        device: Option<DeviceTime>,
+    ) -> Result<f64, ClockError> {
+        let sc = self.sources.get(src);
+        let use_device = sc.is_none_or(|s| s.timestamps == Timestamps::Device);
+        match (receive_us, device.filter(|_| use_device)) {
+            // A receive time only: `seconds_unchecked`'s receive path without σ.
+            (Some(r), None) => {
+                let latency = sc.map_or(0.0, |s| s.latency_s);
+                let h = self.host_cont(r)? - latency;
+                let t = match self.host.predict_y(h) {
+                    Some(y) => h + y,
+                    None => h,
+                };
+                if t.is_finite() {
+                    Ok(t)
+                } else {
+                    Err(ClockError::NoTime)
+                }
+            }
+            _ => self.seconds(src, receive_us, device).map(|s| s.t),
         }
     }
 
