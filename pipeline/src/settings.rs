@@ -49,10 +49,10 @@ impl SourceSpec {
 /// inclinometer's tilt already taken to its specific force. That step is the costliest of
 /// a sample's (two sines, a square root, an arctangent) and a pure function of the sample
 /// and its source, so a reading thread can take it off the pipeline's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Input(pub(crate) InputKind);
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) enum InputKind {
     Observation(Observation),
     /// A tilt of an inclinometer source: what the pipeline keeps of it.

@@ -173,8 +173,9 @@ impl Air {
     }
 }
 
-/// One decoded reading, protocol-independent.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One decoded reading, protocol-independent. Air is boxed: its eight readings are twice the
+/// size of every other variant, and observations are moved through every queue of a reader.
+#[derive(Debug, Clone, PartialEq)]
 pub enum Observation {
     /// A tracker attitude.
     Attitude(Attitude),
@@ -185,7 +186,7 @@ pub enum Observation {
     /// A geodetic position from a GNSS receiver (a time source's NMEA GGA).
     Position(Position),
     /// Air temperature, pressure and humidity from a meteorological sensor (NMEA XDR, MDA).
-    Air(Air),
+    Air(Box<Air>),
 }
 
 /// A frame that maps to the common observation: what a frame wrapped with its receive time

@@ -45,7 +45,7 @@ pub use merge::{FileLane, Lane, LaneError, Merge, LOOKAHEAD_US};
 pub use stream::{read_bytes, ReadStats, SourceStream, CHUNK};
 
 /// One decoded observation of one source.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Event {
     /// Index of the source in the configuration.
     pub source: usize,

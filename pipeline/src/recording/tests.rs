@@ -104,7 +104,7 @@ fn raw_recording_decoded_in_pieces_gives_the_whole_recordings_frames() {
     );
     assert_eq!(st.format, Some("raw"));
     assert_eq!(want.len(), n as usize);
-    assert_eq!(ev.iter().map(|e| e.obs).collect::<Vec<_>>(), want);
+    assert_eq!(ev.iter().map(|e| e.obs.clone()).collect::<Vec<_>>(), want);
     assert_eq!(pieces.stats().frames, u64::from(n));
     assert_eq!(pieces.stats().errors(), 0);
 }
@@ -411,7 +411,7 @@ mod props {
         fn k_way_merge_is_the_stable_sort(per in lists(), batch in 1usize..8) {
             // The definition: a stable sort of the concatenation by (key, source). Keys
             // span 6 µs, within the 5 s look-ahead, so nothing is late.
-            let mut want: Vec<Event> = per.iter().flatten().copied().collect();
+            let mut want: Vec<Event> = per.iter().flatten().cloned().collect();
             want.sort_by_key(|e| (e.key_us, e.source));
             let lanes = per.into_iter().map(|v| lane(v, batch)).collect();
             prop_assert_eq!(merged(Merge::new(lanes)), want);

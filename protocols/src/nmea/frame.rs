@@ -92,7 +92,7 @@ impl Sentence {
         match self {
             Sentence::Time(t) => t.observation(),
             Sentence::Gga(g) => g.observation(),
-            Sentence::Air(a) => Some(Observation::Air(a.air)),
+            Sentence::Air(a) => Some(Observation::Air(Box::new(a.air))),
         }
     }
 
