@@ -283,7 +283,6 @@ fn read_on_worker<'scope>(
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
-            let mut n = 0u32;
             let item = |e: recording::Event| Item {
                 source: e.source,
                 receive_us: e.receive_us,
@@ -309,17 +308,18 @@ fn read_on_worker<'scope>(
                 if let Some(e) = lead.take() {
                     batch.push(item(e));
                 }
-                let end = end.take().or_else(|| loop {
-                    match events.next_event() {
-                        Ok(Some(e)) => {
-                            batch.push(item(e));
-                            n = progress(&bar, &events, n);
-                            if batch.len() == BATCH {
-                                break None;
-                            }
-                        }
-                        Ok(None) => break Some(Ok(())),
-                        Err(e) => break Some(Err(e)),
+                // The merge hands a batch's events on in one call (`Merge::next_events`):
+                // fewer than asked for only at the end.
+                let end = end.take().or_else(|| {
+                    let room = BATCH - batch.len();
+                    let read = events.next_events(room, |e| batch.push(item(e)));
+                    if !bar.is_hidden() {
+                        bar.set_position(events.lanes().map(|l| l.files.disk_read()).sum());
+                    }
+                    match read {
+                        Ok(()) if batch.len() == BATCH => None,
+                        Ok(()) => Some(Ok(())),
+                        Err(e) => Some(Err(e)),
                     }
                 });
                 let gone = (!batch.is_empty() && tx.send(Ok(batch)).is_err())

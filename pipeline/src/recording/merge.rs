@@ -131,7 +131,16 @@ impl<L: Lane> Merge<L> {
 
     /// The next event in time order; `None` at the end of every lane.
     pub fn next_event(&mut self) -> Result<Option<Event>, LaneError> {
-        loop {
+        let mut next = None;
+        self.next_events(1, |e| next = Some(e))?;
+        Ok(next)
+    }
+
+    /// Hands the next events in time order to `f`, as many as [`Merge::next_event`] called
+    /// `max` times would give: `max` of them, fewer only at the end of every lane.
+    pub fn next_events(&mut self, max: usize, mut f: impl FnMut(Event)) -> Result<(), LaneError> {
+        let mut n = 0;
+        while n < max {
             // The earliest held event (ties: the earlier lane).
             let mut best: Option<(usize, (i64, usize))> = None;
             for (i, h) in self.heads.iter().enumerate() {
@@ -155,17 +164,56 @@ impl<L: Lane> Merge<L> {
             match need {
                 None => {
                     let Some((i, _)) = best else {
-                        return Ok(None);
+                        return Ok(());
                     };
-                    let e = self.heads[i].held.pop_front();
-                    if let Some(e) = &e {
-                        self.released = e.key_us;
-                    }
-                    return Ok(e);
+                    n += self.release(i, max - n, &mut f);
                 }
                 Some(i) => self.pull(i)?,
             }
         }
+        Ok(())
+    }
+
+    /// Hands on the front events of lane `i`, the earliest held and releasable (no lane
+    /// blocks it), up to `max` (≥ 1) of them: after the first, as long as the next one of
+    /// the lane would again be the earliest and releasable, which is what `next_events`
+    /// would find. No lane is read meanwhile, so the other lanes' fronts and every lane's
+    /// `high` stay as they were. The number handed on.
+    fn release(&mut self, i: usize, max: usize, f: &mut impl FnMut(Event)) -> usize {
+        // The least front of the other lanes, each as (key, source, lane): lane i's event
+        // comes first if its (key, source, i) is less.
+        let mut bound = (i64::MAX, usize::MAX, usize::MAX);
+        // The least `high` of the lanes that may still yield (none blocks while a key plus
+        // the look-ahead is below it).
+        let mut low = i64::MAX;
+        for (j, h) in self.heads.iter().enumerate() {
+            if !h.ended {
+                low = low.min(h.high);
+            }
+            if j != i {
+                if let Some(e) = h.held.front() {
+                    bound = bound.min((e.key_us, e.source, j));
+                }
+            }
+        }
+        let lookahead = self.lookahead_us;
+        let Some(held) = self.heads.get_mut(i).map(|h| &mut h.held) else {
+            return 0;
+        };
+        let mut n = 0;
+        while let Some(e) = held.pop_front() {
+            self.released = e.key_us;
+            f(e);
+            n += 1;
+            let next = held.front().map(|e| (e.key_us, e.source));
+            let Some((k, s)) = next.filter(|_| n < max) else {
+                break;
+            };
+            if (k, s, i) >= bound || k.saturating_add(lookahead) >= low {
+                break;
+            }
+        }
+        n
     }
 
     /// Reads lane `i` once: its events held in order, a late one placed at the front.

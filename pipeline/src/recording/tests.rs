@@ -416,5 +416,37 @@ mod props {
             let lanes = per.into_iter().map(|v| lane(v, batch)).collect();
             prop_assert_eq!(merged(Merge::new(lanes)), want);
         }
+
+        /// Events taken `take` at a time are the ones taken one at a time, late ones and
+        /// their counts too (a look-ahead of 2 µs: keys span 6).
+        #[test]
+        fn next_events_is_next_event_repeated(
+            per in lists(),
+            batch in 1usize..8,
+            take in 1usize..12,
+        ) {
+            let make = |per: &Vec<Vec<Event>>| {
+                let lanes = per.iter().map(|v| lane(v.clone(), batch)).collect();
+                Merge::with_lookahead(lanes, 2)
+            };
+            let mut one = make(&per);
+            let mut want = Vec::new();
+            while let Some(e) = one.next_event().expect("no file") {
+                want.push(e);
+            }
+            let mut many = make(&per);
+            let mut got = Vec::new();
+            loop {
+                let before = got.len();
+                many.next_events(take, |e| got.push(e)).expect("no file");
+                if got.len() - before < take {
+                    break;
+                }
+            }
+            prop_assert_eq!(got, want);
+            let late = |m: &Merge<VecLane>| m.lanes().map(|l| l.late).collect::<Vec<_>>();
+            prop_assert_eq!(late(&many), late(&one));
+            prop_assert_eq!(many.max_held(), one.max_held());
+        }
     }
 }
