@@ -43,6 +43,9 @@ pub struct Keys {
     leaps: LeapTable,
     /// (UTC day, TAI − UTC µs) of the last key placed.
     day: Option<(i64, i64)>,
+    /// The POSIX µs `lo..hi` of the last receive time's day and its TAI − UTC µs: a receive
+    /// time inside keys without the division that finds its day.
+    span: (i64, i64, i64),
     /// The last key an observation's own time gave: a GGA (a time of day, no date) in a
     /// raw capture is placed there, beside the ZDA or RMC its receiver sent with it.
     last_own: Option<i64>,
@@ -54,6 +57,7 @@ impl Keys {
         Keys {
             leaps: leaps.clone(),
             day: None,
+            span: (0, 0, 0),
             last_own: None,
         }
     }
@@ -70,8 +74,25 @@ impl Keys {
     }
 
     /// The merge key of a receive time (host POSIX µs, which cannot name 23:59:60).
+    #[inline]
     pub fn receive(&mut self, posix_us: i64) -> i64 {
-        posix_us.saturating_add(self.dat_us(day_of(posix_us)))
+        let (lo, hi, dat) = self.span;
+        if (lo..hi).contains(&posix_us) {
+            return posix_us.saturating_add(dat);
+        }
+        self.receive_new_day(posix_us)
+    }
+
+    /// [`Keys::receive`] of a time outside the last receive time's day.
+    #[inline(never)]
+    fn receive_new_day(&mut self, posix_us: i64) -> i64 {
+        let dat = self.dat_us(day_of(posix_us));
+        // The day's first µs (none in range for the count's first day) and its end
+        // (saturated: the count's last µs then comes here again).
+        if let Some(lo) = posix_us.checked_sub(posix_us.rem_euclid(DAY_US)) {
+            self.span = (lo, lo.saturating_add(DAY_US), dat);
+        }
+        posix_us.saturating_add(dat)
     }
 
     /// The merge key of an observation's own time, if it carries one: a UTC stamp flagged as

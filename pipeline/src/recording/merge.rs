@@ -19,7 +19,7 @@ pub const LOOKAHEAD_US: i64 = 5_000_000;
 pub trait Lane {
     /// Appends the next events (in the order read) to `out`; `false` at the end (after the
     /// last events, if the end yielded any).
-    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError>;
+    fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError>;
     /// Counts an event that came in later than the look-ahead (see the module doc).
     fn count_late(&mut self) {}
 }
@@ -46,7 +46,7 @@ impl<D: Decode> FileLane<D> {
 }
 
 impl<D: Decode> Lane for FileLane<D> {
-    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+    fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError> {
         let n = self.files.read_chunk(&mut self.buf)?;
         if n == 0 {
             self.stream.finish(out);

@@ -115,7 +115,7 @@ impl<D: Decode> SourceStream<D> {
 
     /// The next bytes of the recording; each timed observation goes to `out` in the order
     /// it was decoded.
-    pub fn feed(&mut self, chunk: &[u8], out: &mut dyn FnMut(Event)) {
+    pub fn feed(&mut self, chunk: &[u8], out: &mut impl FnMut(Event)) {
         if let Container::Undecided = self.container {
             // The stamped header is the recording's first line.
             self.container = if looks_stamped(&chunk[..chunk.len().min(4096)]) {
@@ -158,7 +158,7 @@ impl<D: Decode> SourceStream<D> {
     }
 
     /// End of the recording: a last line without its newline is read.
-    pub fn finish(&mut self, out: &mut dyn FnMut(Event)) {
+    pub fn finish(&mut self, out: &mut impl FnMut(Event)) {
         if std::mem::replace(&mut self.finished, true) {
             return;
         }
@@ -186,13 +186,14 @@ impl<D: Decode> SourceStream<D> {
 }
 
 /// Keys an observation and hands it on, or counts it untimed.
+#[inline]
 fn push(
     source: usize,
     keys: &mut Keys,
     stats: &mut ReadStats,
     obs: Observation,
     receive_us: Option<i64>,
-    out: &mut dyn FnMut(Event),
+    out: &mut impl FnMut(Event),
 ) {
     match receive_us
         .map(|r| keys.receive(r))
@@ -215,8 +216,8 @@ fn can_record(
     source: usize,
     keys: &mut Keys,
     stats: &mut ReadStats,
-    decoder: &mut dyn Decode,
-    out: &mut dyn FnMut(Event),
+    decoder: &mut (impl Decode + ?Sized),
+    out: &mut impl FnMut(Event),
 ) {
     let Some((id, data)) = r.frame.data() else {
         stats.not_data += 1;

@@ -162,7 +162,7 @@ struct VecLane {
     fills: usize,
 }
 impl Lane for VecLane {
-    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+    fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError> {
         self.fills += 1;
         if self.events.is_empty() {
             return Ok(false);
