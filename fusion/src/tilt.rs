@@ -158,11 +158,21 @@ impl Slopes {
 
     /// [`Slopes::to_tilt`] with the specific force it passes through. Errors as `to_tilt`.
     pub fn to_sensed(&self) -> Result<Sensed, Error> {
+        self.sensed_of(self.first.sin(), self.second.sin())
+    }
+
+    /// [`Slopes::to_sensed`] with the sines taken from (and kept in) `memo`: the same value.
+    pub fn to_sensed_memo(&self, memo: &mut SlopeSines) -> Result<Sensed, Error> {
+        self.sensed_of(memo.first.sin(self.first), memo.second.sin(self.second))
+    }
+
+    /// `to_sensed` of the slopes' sines `ax = sin s₁`, `my = sin s₂`.
+    #[inline]
+    fn sensed_of(&self, ax: f64, my: f64) -> Result<Sensed, Error> {
         if !self.first.is_finite() || !self.second.is_finite() {
             return Err(beyond(format!("non-finite slopes {self:?}")));
         }
-        let ax = self.first.sin();
-        let my = self.second.sin(); // −Ay/|A|
+        // my = −Ay/|A|.
         let z2 = 1.0 - ax * ax - my * my;
         if z2 <= 0.0 || self.first.abs() >= std::f64::consts::FRAC_PI_2 {
             return Err(beyond(format!(
@@ -186,6 +196,69 @@ impl Slopes {
             },
             force: Vector3::new(ax, -my, -z),
         })
+    }
+}
+
+/// Sines of recent arguments, by their exact bits: a direct-mapped table, so a repeated
+/// argument's sine is the one `f64::sin` gave it, not a new evaluation. An inclinometer's
+/// angles are a few thousand steps of its resolution apart over hours, most repeated.
+#[derive(Debug, Clone)]
+pub struct SineMemo {
+    /// (argument bits, sine); every slot starts as (0.0, sin 0.0 = 0.0).
+    slots: Box<[(u64, f64)]>,
+}
+
+impl SineMemo {
+    /// Slots: 64 kB, a few times the distinct angles an hour of a tilt axis has.
+    const SLOTS: usize = 4096;
+
+    /// An empty memo.
+    pub fn new() -> Self {
+        SineMemo {
+            slots: vec![(0, 0.0); Self::SLOTS].into_boxed_slice(),
+        }
+    }
+
+    /// `x.sin()`.
+    #[inline]
+    pub fn sin(&mut self, x: f64) -> f64 {
+        let bits = x.to_bits();
+        // Fibonacci hashing: the top bits of the product mix every bit of the argument.
+        let i = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 52) as usize;
+        match self.slots.get_mut(i) {
+            Some(slot) if slot.0 == bits => slot.1,
+            Some(slot) => {
+                *slot = (bits, x.sin());
+                slot.1
+            }
+            None => x.sin(),
+        }
+    }
+}
+
+impl Default for SineMemo {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The sines of an inclinometer's two slopes ([`Slopes::to_sensed_memo`]), one memo each.
+#[derive(Debug, Clone, Default)]
+pub struct SlopeSines {
+    first: SineMemo,
+    second: SineMemo,
+}
+
+/// [`to_sensed`] with the slopes' sines from `memo`: the same value.
+pub fn to_sensed_memo(
+    convention: Convention,
+    first: f64,
+    second: f64,
+    memo: &mut SlopeSines,
+) -> Result<Sensed, Error> {
+    match convention {
+        Convention::Slopes => Slopes { first, second }.to_sensed_memo(memo),
+        Convention::Euler => to_sensed(convention, first, second),
     }
 }
 
@@ -311,6 +384,28 @@ mod tests {
         use proptest::prelude::*;
 
         proptest! {
+            /// The memo's sines are `f64::sin`'s, bit for bit, through collisions (a few
+            /// distinct arguments, repeated in any order, and ±0 apart) and on NaN.
+            #[test]
+            fn memo_sines_are_the_sines(
+                xs in prop::collection::vec(
+                    prop_oneof![-2.0f64..2.0, Just(0.0), Just(-0.0), Just(f64::NAN)],
+                    1..20,
+                ),
+                order in prop::collection::vec(0usize..20, 0..200),
+            ) {
+                let mut memo = SineMemo::new();
+                let mut pair = SlopeSines::default();
+                for i in order.into_iter().chain(0..xs.len()) {
+                    let x = xs[i % xs.len()];
+                    prop_assert_eq!(memo.sin(x).to_bits(), x.sin().to_bits());
+                    let y = xs[(i + 1) % xs.len()];
+                    let a = to_sensed(Convention::Slopes, x, y);
+                    let b = to_sensed_memo(Convention::Slopes, x, y, &mut pair);
+                    prop_assert_eq!(format!("{a:?}"), format!("{b:?}"));
+                }
+            }
+
             /// The force a slopes sample carries is the specific force of its tilt, and a
             /// window of them averages as their tilts do, to rounding (the direct force is
             /// rounded fewer times than the one through the angles).

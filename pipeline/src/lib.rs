@@ -77,4 +77,4 @@ pub mod window;
 pub use error::ConfigError;
 pub use job::{WindowDone, WindowJob};
 pub use pipeline::{Counters, Pipeline};
-pub use settings::{Input, Settings, SourceSpec};
+pub use settings::{Input, Inputs, Settings, SourceSpec};

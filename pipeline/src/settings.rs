@@ -97,16 +97,45 @@ impl Settings {
     /// inclinometer source taken to its specific force ([`tilt::to_sensed`] in the source's
     /// convention), anything else as it is.
     pub fn input(&self, source: usize, obs: Observation) -> Input {
+        self.input_with(source, obs, None)
+    }
+
+    /// [`Settings::input`], the slope sines from `memo` where given (the same value).
+    #[inline]
+    fn input_with(
+        &self,
+        source: usize,
+        obs: Observation,
+        memo: Option<&mut tilt::SlopeSines>,
+    ) -> Input {
         match (self.sources.get(source), obs) {
             (Some(spec), Observation::Tilt(t)) if spec.role == Role::Inclinometer => {
                 let [a, b] = t.angles_deg;
+                let (a, b) = (a.to_radians(), b.to_radians());
+                let sensed = match memo {
+                    Some(memo) => tilt::to_sensed_memo(spec.convention, a, b, memo),
+                    None => tilt::to_sensed(spec.convention, a, b),
+                };
                 Input(InputKind::Tilt {
                     time: t.time,
-                    sensed: tilt::to_sensed(spec.convention, a.to_radians(), b.to_radians()).ok(),
+                    sensed: sensed.ok(),
                     degraded: t.degraded,
                 })
             }
             (_, obs) => Input(InputKind::Observation(obs)),
+        }
+    }
+
+    /// [`Settings::input`] of a stream of observations: the same inputs, each inclinometer
+    /// source's slope sines remembered ([`tilt::SlopeSines`]: most angles repeat).
+    pub fn inputs(&self) -> Inputs<'_> {
+        Inputs {
+            settings: self,
+            sines: self
+                .sources
+                .iter()
+                .map(|s| (s.role == Role::Inclinometer).then(Default::default))
+                .collect(),
         }
     }
 
@@ -134,5 +163,22 @@ impl Settings {
             session: c.session.clone(),
             calibration: c.calibration,
         }
+    }
+}
+
+/// [`Settings::input`] with a memo of each inclinometer source's slope sines
+/// ([`Settings::inputs`]).
+#[derive(Debug, Clone)]
+pub struct Inputs<'a> {
+    settings: &'a Settings,
+    /// Per source; `None` for a source that is no inclinometer.
+    sines: Vec<Option<tilt::SlopeSines>>,
+}
+
+impl Inputs<'_> {
+    /// [`Settings::input`] of `obs` of `source`.
+    pub fn input(&mut self, source: usize, obs: Observation) -> Input {
+        let memo = self.sines.get_mut(source).and_then(Option::as_mut);
+        self.settings.input_with(source, obs, memo)
     }
 }

@@ -283,10 +283,11 @@ fn read_on_worker<'scope>(
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
-            let item = |e: recording::Event| Item {
+            let mut inputs = settings.inputs();
+            let mut item = |e: recording::Event| Item {
                 source: e.source,
                 receive_us: e.receive_us,
-                input: settings.input(e.source, e.obs),
+                input: inputs.input(e.source, e.obs),
             };
             // The first event is read here: its day tells the EOP loader which rows to read
             // (the key's day: 37 s do not matter to a margin of a year). Without one the
