@@ -480,7 +480,11 @@ impl SourceDecoder {
                 Vec::new()
             }
         };
-        obs.into_iter().map(|o| self.orient(o)).collect()
+        let mut obs = obs;
+        for o in &mut obs {
+            self.orient(o);
+        }
+        obs
     }
 
     /// Decodes one CAN frame.
@@ -502,7 +506,11 @@ impl SourceDecoder {
                 None
             }
         };
-        obs.map(|o| self.orient(o))
+        let mut obs = obs;
+        if let Some(o) = &mut obs {
+            self.orient(o);
+        }
+        obs
     }
 
     /// The inner decoder's counters (plus input of the wrong transport, as `ignored`), made
@@ -528,13 +536,9 @@ impl SourceDecoder {
         s
     }
 
-    fn orient(&self, o: Observation) -> Observation {
-        match o {
-            Observation::Tilt(mut t) => {
-                t.angles_deg = self.axes.apply(t.angles_deg);
-                Observation::Tilt(t)
-            }
-            other => other,
+    fn orient(&self, o: &mut Observation) {
+        if let Observation::Tilt(t) = o {
+            t.angles_deg = self.axes.apply(t.angles_deg);
         }
     }
 }

@@ -122,15 +122,13 @@ pub(super) fn canonical(s: &[u8], memo: &mut Memo) -> Option<(Record, usize)> {
     }
     let bytes = u64::from(pack(nibbles(lo))) | u64::from(pack(nibbles(hi))) << 32;
     // Only the first `digits / 2` bytes: the rest of the payload stays zero.
-    let bytes = bytes & ((1u128 << (4 * digits)) - 1) as u64;
-    let mut data = [0u8; Payload::MAX];
-    data[..8].copy_from_slice(&bytes.to_le_bytes());
+    let bytes = bytes & u64::MAX.checked_shr(4 * (16 - digits) as u32).unwrap_or(0);
     let time = Timestamp {
         secs,
         nanos,
         precision,
     };
-    let data = Payload::from_array(data, digits / 2);
+    let data = Payload::from_u64(bytes, digits / 2);
     Some((
         Record {
             time,

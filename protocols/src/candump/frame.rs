@@ -85,6 +85,18 @@ impl Payload {
         &self.bytes[..usize::from(self.len)]
     }
 
+    /// Up to 8 bytes, `bytes` in little-endian order (`len` ≤ 8, else clamped; the bytes
+    /// past `len` must be zero, as in [`Payload::from_array`]).
+    #[inline]
+    pub(crate) fn from_u64(bytes: u64, len: usize) -> Self {
+        let mut p = Payload {
+            len: len.min(8) as u8,
+            bytes: [0; 64],
+        };
+        p.bytes[..8].copy_from_slice(&bytes.to_le_bytes());
+        p
+    }
+
     /// The first `len` bytes of `bytes` (`len` ≤ 64, else clamped).
     pub(crate) fn from_array(bytes: [u8; 64], len: usize) -> Self {
         Payload {
