@@ -177,6 +177,7 @@ pub struct Inputs<'a> {
 
 impl Inputs<'_> {
     /// [`Settings::input`] of `obs` of `source`.
+    #[inline]
     pub fn input(&mut self, source: usize, obs: Observation) -> Input {
         let memo = self.sines.get_mut(source).and_then(Option::as_mut);
         self.settings.input_with(source, obs, memo)
