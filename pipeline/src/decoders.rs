@@ -487,6 +487,27 @@ impl SourceDecoder {
         obs
     }
 
+    /// [`SourceDecoder::feed`] without collecting: `out` gets each observation as it
+    /// completes, in order.
+    pub fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        let axes = self.axes;
+        let mut each = |o: Option<Observation>| {
+            if let Some(mut o) = o {
+                orient(axes, &mut o);
+                out(o);
+            }
+        };
+        match &mut self.kind {
+            Kind::Sagitta(d) => d.feed_each(bytes, |f| each(f.observation())),
+            Kind::Nmea(d) => d.feed_each(bytes, |f| each(f.observation())),
+            _ => {
+                for o in self.feed(bytes) {
+                    out(o);
+                }
+            }
+        }
+    }
+
     /// Decodes one CAN frame.
     pub fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         let obs = match &mut self.kind {
@@ -537,9 +558,14 @@ impl SourceDecoder {
     }
 
     fn orient(&self, o: &mut Observation) {
-        if let Observation::Tilt(t) = o {
-            t.angles_deg = self.axes.apply(t.angles_deg);
-        }
+        orient(self.axes, o);
+    }
+}
+
+/// A tilt's angles with `axes` applied.
+fn orient(axes: Axes, o: &mut Observation) {
+    if let Observation::Tilt(t) = o {
+        t.angles_deg = axes.apply(t.angles_deg);
     }
 }
 
@@ -550,6 +576,12 @@ impl SourceDecoder {
 pub trait Decode {
     /// Serial bytes in; every observation now complete, in order.
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
+    /// [`Decode::feed`], each observation handed to `out` instead of collected.
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        for o in self.feed(bytes) {
+            out(o);
+        }
+    }
     /// One CAN frame in; its observation, if it yields one.
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation>;
     /// The counters so far.
@@ -559,6 +591,9 @@ pub trait Decode {
 impl Decode for SourceDecoder {
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
         SourceDecoder::feed(self, bytes)
+    }
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        SourceDecoder::feed_each(self, bytes, out)
     }
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         SourceDecoder::handle_can(self, id, data)
@@ -572,6 +607,9 @@ impl<D: Decode + ?Sized> Decode for &mut D {
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
         (**self).feed(bytes)
     }
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        (**self).feed_each(bytes, out)
+    }
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         (**self).handle_can(id, data)
     }
@@ -583,6 +621,9 @@ impl<D: Decode + ?Sized> Decode for &mut D {
 impl<D: Decode + ?Sized> Decode for Box<D> {
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
         (**self).feed(bytes)
+    }
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        (**self).feed_each(bytes, out)
     }
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         (**self).handle_can(id, data)

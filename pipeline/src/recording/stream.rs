@@ -132,18 +132,18 @@ impl<D: Decode> SourceStream<D> {
             Container::Undecided | Container::Raw => {
                 stats.format = Some("raw");
                 for piece in chunk.chunks(DECODE_PIECE) {
-                    for obs in decoder.feed(piece) {
+                    decoder.feed_each(piece, &mut |obs| {
                         push(source, keys, stats, obs, None, out);
-                    }
+                    });
                 }
             }
             Container::Stamped(lines) => {
                 stats.format = Some("stamped");
-                for c in lines.feed(chunk) {
-                    for obs in decoder.feed(&c.bytes) {
-                        push(source, keys, stats, obs, Some(c.time_us), out);
-                    }
-                }
+                lines.feed_each(chunk, |time_us, read| {
+                    decoder.feed_each(read, &mut |obs| {
+                        push(source, keys, stats, obs, Some(time_us), out);
+                    });
+                });
                 stats.container = lines.stats().clone();
             }
             Container::Candump(log) => {
@@ -168,11 +168,11 @@ impl<D: Decode> SourceStream<D> {
         match &mut self.container {
             Container::Undecided | Container::Raw => {}
             Container::Stamped(lines) => {
-                for c in lines.feed(b"\n") {
-                    for obs in decoder.feed(&c.bytes) {
-                        push(source, keys, stats, obs, Some(c.time_us), out);
-                    }
-                }
+                lines.feed_each(b"\n", |time_us, read| {
+                    decoder.feed_each(read, &mut |obs| {
+                        push(source, keys, stats, obs, Some(time_us), out);
+                    });
+                });
                 stats.container = lines.stats().clone();
             }
             Container::Candump(log) => {

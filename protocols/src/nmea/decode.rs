@@ -192,11 +192,10 @@ fn push(out: &mut Vec<Sentence>, s: Sentence) {
     out.push(s);
 }
 
-impl Decoder for NmeaDecoder {
-    type Frame = Sentence;
-
-    fn feed(&mut self, bytes: &[u8]) -> Vec<Sentence> {
-        let mut out = Vec::new();
+impl NmeaDecoder {
+    /// [`Decoder::feed`] without collecting: `on_sentence` gets each sentence as it
+    /// completes.
+    pub fn feed_each(&mut self, bytes: &[u8], mut on_sentence: impl FnMut(Sentence)) {
         let mut rest = bytes;
         // Runs between the bytes that change the state (`$`, CR, LF) are handled whole: a
         // run either is skipped (outside a sentence) or extends the line (inside one), and
@@ -223,7 +222,7 @@ impl Decoder for NmeaDecoder {
             {
                 // The whole sentence is in `bytes`: parse it where it is, no copy.
                 if let Some(s) = parse(run, &mut self.stats) {
-                    push(&mut out, s);
+                    on_sentence(s);
                 }
                 self.in_sentence = false;
                 continue;
@@ -248,7 +247,7 @@ impl Decoder for NmeaDecoder {
                 Some(_) => {
                     if self.in_sentence && !self.overflowed {
                         if let Some(s) = self.sentence() {
-                            push(&mut out, s);
+                            on_sentence(s);
                         }
                     }
                     self.in_sentence = false;
@@ -258,6 +257,15 @@ impl Decoder for NmeaDecoder {
                 None => {}
             }
         }
+    }
+}
+
+impl Decoder for NmeaDecoder {
+    type Frame = Sentence;
+
+    fn feed(&mut self, bytes: &[u8]) -> Vec<Sentence> {
+        let mut out = Vec::new();
+        self.feed_each(bytes, |s| push(&mut out, s));
         out
     }
 

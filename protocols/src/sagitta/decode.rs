@@ -91,6 +91,23 @@ fn solution(frame: &[u8; SOLUTION_LEN], sum_ok: bool, stats: &mut DecodeStats) -
     sol
 }
 
+impl SagittaDecoder {
+    /// [`Decoder::feed`] without collecting: `on_solution` gets each solution as its frame
+    /// completes.
+    pub fn feed_each(&mut self, bytes: &[u8], mut on_solution: impl FnMut(Solution)) {
+        let Self { deframer, stats } = self;
+        deframer.push(bytes, |c| match c {
+            Candidate::Frame(b) => {
+                if let Some(sol) = classify(b, stats) {
+                    on_solution(sol);
+                }
+            }
+            Candidate::Overflow => stats.overflow += 1,
+            Candidate::BadEscape => stats.invalid += 1,
+        });
+    }
+}
+
 impl Decoder for SagittaDecoder {
     type Frame = Solution;
 
@@ -105,16 +122,7 @@ impl Decoder for SagittaDecoder {
             0
         };
         let mut out = Vec::with_capacity(cap);
-        let Self { deframer, stats } = self;
-        deframer.push(bytes, |c| match c {
-            Candidate::Frame(b) => {
-                if let Some(sol) = classify(b, stats) {
-                    out.push(sol);
-                }
-            }
-            Candidate::Overflow => stats.overflow += 1,
-            Candidate::BadEscape => stats.invalid += 1,
-        });
+        self.feed_each(bytes, |sol| out.push(sol));
         out
     }
 

@@ -26,6 +26,8 @@ pub struct Chunk {
 pub struct StampedDecoder {
     lines: LineBuffer<MAX_LINE>,
     stats: DecodeStats,
+    /// The bytes of the read last decoded by [`StampedDecoder::feed_each`].
+    read: Vec<u8>,
 }
 
 impl StampedDecoder {
@@ -75,6 +77,13 @@ fn leading_digits(s: &[u8]) -> (i64, usize) {
 }
 
 fn parse(line: &[u8]) -> Option<Chunk> {
+    let mut bytes = Vec::new();
+    let time_us = parse_into(line, &mut bytes)?;
+    Some(Chunk { time_us, bytes })
+}
+
+/// [`parse`] with the bytes written to `bytes` (its length set to theirs): the receive time.
+fn parse_into(line: &[u8], bytes: &mut Vec<u8>) -> Option<i64> {
     // `(` 1–12 digits `.` 6 or 9 digits `)`, read in one pass; any other byte before the
     // first `)` refuses the line.
     let rest = line.strip_prefix(b"(")?;
@@ -92,7 +101,8 @@ fn parse(line: &[u8]) -> Option<Chunk> {
     }
     // Eight digits at a time, the few left through the table. A line is all hex or refused
     // whole, so the bytes are decoded first and the line rejected once at the end.
-    let mut bytes = vec![0u8; data.len() / 2];
+    bytes.clear();
+    bytes.resize(data.len() / 2, 0);
     let (words, tail) = data.as_chunks::<8>();
     let (out_words, out_tail) = bytes.as_chunks_mut::<4>();
     let mut bad = 0;
@@ -110,7 +120,28 @@ fn parse(line: &[u8]) -> Option<Chunk> {
     if bad != 0 || seen & HIGH != 0 {
         return None;
     }
-    Some(Chunk { time_us, bytes })
+    Some(time_us)
+}
+
+impl StampedDecoder {
+    /// [`Decoder::feed`] without collecting: `on_read` gets each read's receive time and
+    /// bytes as its line completes (no allocation per line).
+    pub fn feed_each(&mut self, bytes: &[u8], mut on_read: impl FnMut(i64, &[u8])) {
+        let read = &mut self.read;
+        self.lines.feed(bytes, &mut self.stats, |line, stats| {
+            let l = line.trim_ascii();
+            if l.is_empty() || l.starts_with(b"#") {
+                return;
+            }
+            match parse_into(l, read) {
+                Some(t) => {
+                    stats.frames += 1;
+                    on_read(t, read);
+                }
+                None => stats.invalid += 1,
+            }
+        });
+    }
 }
 
 impl Decoder for StampedDecoder {
