@@ -190,8 +190,16 @@ pub struct SlopeConfig {
 /// Whether `id` is an extended id carrying `pgn` from the configured source; counts
 /// `ignored` otherwise.
 fn accept(config: &SlopeConfig, stats: &mut DecodeStats, id: Id, pgn: u32) -> bool {
-    let ok = J1939Id::from_can(id)
-        .is_some_and(|j| j.pgn == pgn && config.source_address.is_none_or(|sa| sa == j.source));
+    // A PDU2 PGN (PF ≥ 240, every one decoded here) is the identifier's bits 8–25 whole:
+    // [`J1939Id::from_raw`] gives exactly that PGN for exactly those identifiers.
+    let ok = if (pgn >> 8) & 0xFF >= 240 {
+        matches!(id, Id::Extended(e)
+            if (e.as_raw() >> 8) & 0x3_FFFF == pgn
+                && config.source_address.is_none_or(|sa| sa == e.as_raw() as u8))
+    } else {
+        J1939Id::from_can(id)
+            .is_some_and(|j| j.pgn == pgn && config.source_address.is_none_or(|sa| sa == j.source))
+    };
     if !ok {
         stats.ignored += 1;
     }
@@ -264,3 +272,29 @@ j1939_decoder!(
     "Decodes Time/Date (PGN 65254). A not-available (0xFE/0xFF) or null (month or day 0) \
      field drops the frame as `not_available`; an out-of-range one as `invalid`."
 );
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use embedded_can::{ExtendedId, StandardId};
+    use proptest::prelude::*;
+
+    proptest! {
+        /// `accept` is the comparison of the split identifier, for every PGN decoded here,
+        /// a PDU1 one, and any identifier and source filter.
+        #[test]
+        fn accept_is_the_split_identifier(raw in 0u32..0x2000_0000, sa in any::<Option<u8>>()) {
+            let config = SlopeConfig { source_address: sa };
+            let id = Id::Extended(ExtendedId::new(raw).expect("29 bits"));
+            for pgn in [PGN_SSI2, PGN_SSI, PGN_TIME_DATE, 0xEF00, (raw >> 8) & 0x3_FFFF] {
+                let want = J1939Id::from_can(id)
+                    .is_some_and(|j| j.pgn == pgn && sa.is_none_or(|s| s == j.source));
+                let mut stats = DecodeStats::default();
+                prop_assert_eq!(accept(&config, &mut stats, id, pgn), want);
+                prop_assert_eq!(stats.ignored, u64::from(!want));
+            }
+            let std = Id::Standard(StandardId::new((raw & 0x7FF) as u16).expect("11 bits"));
+            prop_assert!(!accept(&config, &mut DecodeStats::default(), std, PGN_SSI2));
+        }
+    }
+}
