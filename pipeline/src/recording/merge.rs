@@ -139,36 +139,41 @@ impl<L: Lane> Merge<L> {
     /// Hands the next events in time order to `f`, as many as [`Merge::next_event`] called
     /// `max` times would give: `max` of them, fewer only at the end of every lane.
     pub fn next_events(&mut self, max: usize, mut f: impl FnMut(Event)) -> Result<(), LaneError> {
+        // No lane: the lane index of a front beats it.
+        const NONE: (i64, usize, usize) = (i64::MAX, usize::MAX, usize::MAX);
         let mut n = 0;
         while n < max {
-            // The earliest held event (ties: the earlier lane).
-            let mut best: Option<(usize, (i64, usize))> = None;
-            for (i, h) in self.heads.iter().enumerate() {
+            // In one pass: the earliest held event and the earliest of the other lanes, as
+            // (key, source, lane) (ties: the earlier lane); and of the lanes that may still
+            // yield something, the least read (ties: the earlier lane).
+            let (mut best, mut second) = (NONE, NONE);
+            let mut low: Option<(i64, usize)> = None;
+            for (j, h) in self.heads.iter().enumerate() {
                 if let Some(e) = h.held.front() {
-                    let k = (e.key_us, e.source);
-                    if best.is_none_or(|(_, b)| k < b) {
-                        best = Some((i, k));
+                    let k = (e.key_us, e.source, j);
+                    if k < best {
+                        second = best;
+                        best = k;
+                    } else if k < second {
+                        second = k;
                     }
                 }
-            }
-            // A lane that may still yield something earlier: not ended and not read
-            // the look-ahead past it. The least read of them is read next.
-            let limit = best.map(|(_, (k, _))| k.saturating_add(self.lookahead_us));
-            let mut need: Option<usize> = None;
-            for (i, h) in self.heads.iter().enumerate() {
-                let blocks = !h.ended && limit.is_none_or(|l| h.high <= l);
-                if blocks && need.is_none_or(|j| h.high < self.heads[j].high) {
-                    need = Some(i);
+                if !h.ended && low.is_none_or(|(l, _)| h.high < l) {
+                    low = Some((h.high, j));
                 }
             }
-            match need {
-                None => {
-                    let Some((i, _)) = best else {
-                        return Ok(());
-                    };
-                    n += self.release(i, max - n, &mut f);
+            // That lane is read next if it blocks the earliest event: not read the
+            // look-ahead past it (then no lane read less far blocks, and it is the least
+            // read of those that do).
+            let held = best != NONE;
+            let limit = best.0.saturating_add(self.lookahead_us);
+            match low {
+                Some((high, j)) if !held || high <= limit => self.pull(j)?,
+                _ if held => {
+                    let low = low.map_or(i64::MAX, |(high, _)| high);
+                    n += self.release(best.2, max - n, second, low, &mut f);
                 }
-                Some(i) => self.pull(i)?,
+                _ => return Ok(()),
             }
         }
         Ok(())
@@ -177,25 +182,17 @@ impl<L: Lane> Merge<L> {
     /// Hands on the front events of lane `i`, the earliest held and releasable (no lane
     /// blocks it), up to `max` (≥ 1) of them: after the first, as long as the next one of
     /// the lane would again be the earliest and releasable, which is what `next_events`
-    /// would find. No lane is read meanwhile, so the other lanes' fronts and every lane's
-    /// `high` stay as they were. The number handed on.
-    fn release(&mut self, i: usize, max: usize, f: &mut impl FnMut(Event)) -> usize {
-        // The least front of the other lanes, each as (key, source, lane): lane i's event
-        // comes first if its (key, source, i) is less.
-        let mut bound = (i64::MAX, usize::MAX, usize::MAX);
-        // The least `high` of the lanes that may still yield (none blocks while a key plus
-        // the look-ahead is below it).
-        let mut low = i64::MAX;
-        for (j, h) in self.heads.iter().enumerate() {
-            if !h.ended {
-                low = low.min(h.high);
-            }
-            if j != i {
-                if let Some(e) = h.held.front() {
-                    bound = bound.min((e.key_us, e.source, j));
-                }
-            }
-        }
+    /// would find. No lane is read meanwhile, so `bound` (the least front of the other
+    /// lanes, as (key, source, lane)) and `low` (the least `high` of the lanes not ended:
+    /// none blocks a key the look-ahead below it) stay as they were. The number handed on.
+    fn release(
+        &mut self,
+        i: usize,
+        max: usize,
+        bound: (i64, usize, usize),
+        low: i64,
+        f: &mut impl FnMut(Event),
+    ) -> usize {
         let lookahead = self.lookahead_us;
         let Some(held) = self.heads.get_mut(i).map(|h| &mut h.held) else {
             return 0;
@@ -214,6 +211,45 @@ impl<L: Lane> Merge<L> {
             }
         }
         n
+    }
+
+    /// The next event as `next_events` finds it, by the definition: the earliest held
+    /// (ties: the earlier lane), once no lane blocks it (the least read of those that do is
+    /// read first). The reference of the tests.
+    #[cfg(test)]
+    pub(super) fn next_event_by_definition(&mut self) -> Result<Option<Event>, LaneError> {
+        loop {
+            let mut best: Option<(usize, (i64, usize))> = None;
+            for (i, h) in self.heads.iter().enumerate() {
+                if let Some(e) = h.held.front() {
+                    let k = (e.key_us, e.source);
+                    if best.is_none_or(|(_, b)| k < b) {
+                        best = Some((i, k));
+                    }
+                }
+            }
+            let limit = best.map(|(_, (k, _))| k.saturating_add(self.lookahead_us));
+            let mut need: Option<usize> = None;
+            for (i, h) in self.heads.iter().enumerate() {
+                let blocks = !h.ended && limit.is_none_or(|l| h.high <= l);
+                if blocks && need.is_none_or(|j| h.high < self.heads[j].high) {
+                    need = Some(i);
+                }
+            }
+            match need {
+                None => {
+                    let Some((i, _)) = best else {
+                        return Ok(None);
+                    };
+                    let e = self.heads[i].held.pop_front();
+                    if let Some(e) = &e {
+                        self.released = e.key_us;
+                    }
+                    return Ok(e);
+                }
+                Some(i) => self.pull(i)?,
+            }
+        }
     }
 
     /// Reads lane `i` once: its events held in order, a late one placed at the front.

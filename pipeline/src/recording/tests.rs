@@ -417,10 +417,10 @@ mod props {
             prop_assert_eq!(merged(Merge::new(lanes)), want);
         }
 
-        /// Events taken `take` at a time are the ones taken one at a time, late ones and
-        /// their counts too (a look-ahead of 2 µs: keys span 6).
+        /// Events taken `take` at a time are the ones the definition takes one at a time,
+        /// late ones and their counts too (a look-ahead of 2 µs: keys span 6).
         #[test]
-        fn next_events_is_next_event_repeated(
+        fn next_events_is_the_definition_repeated(
             per in lists(),
             batch in 1usize..8,
             take in 1usize..12,
@@ -431,7 +431,7 @@ mod props {
             };
             let mut one = make(&per);
             let mut want = Vec::new();
-            while let Some(e) = one.next_event().expect("no file") {
+            while let Some(e) = one.next_event_by_definition().expect("no file") {
                 want.push(e);
             }
             let mut many = make(&per);
