@@ -161,25 +161,38 @@ impl Slopes {
         self.sensed_of(self.first.sin(), self.second.sin())
     }
 
-    /// [`Slopes::to_sensed`] with the sines taken from (and kept in) `memo`: the same value.
-    pub fn to_sensed_memo(&self, memo: &mut SlopeSines) -> Result<Sensed, Error> {
-        self.sensed_of(memo.first.sin(self.first), memo.second.sin(self.second))
+    /// [`Slopes::to_sensed`] with the sines taken from (and kept in) `memo`: its value, or
+    /// `None` for its error (whose message is not built).
+    #[inline]
+    pub fn sensed_memo(&self, memo: &mut SlopeSines) -> Option<Sensed> {
+        self.sensed_if(memo.first.sin(self.first), memo.second.sin(self.second))
     }
 
     /// `to_sensed` of the slopes' sines `ax = sin s₁`, `my = sin s₂`.
-    #[inline]
     fn sensed_of(&self, ax: f64, my: f64) -> Result<Sensed, Error> {
+        self.sensed_if(ax, my).ok_or_else(|| {
+            if !self.first.is_finite() || !self.second.is_finite() {
+                beyond(format!("non-finite slopes {self:?}"))
+            } else {
+                beyond(format!(
+                    "slopes {:.4}°, {:.4}°: no tilt below 90° has them",
+                    self.first.to_degrees(),
+                    self.second.to_degrees()
+                ))
+            }
+        })
+    }
+
+    /// [`Slopes::sensed_of`] without the error: `None` for slopes it refuses.
+    #[inline]
+    fn sensed_if(&self, ax: f64, my: f64) -> Option<Sensed> {
         if !self.first.is_finite() || !self.second.is_finite() {
-            return Err(beyond(format!("non-finite slopes {self:?}")));
+            return None;
         }
         // my = −Ay/|A|.
         let z2 = 1.0 - ax * ax - my * my;
         if z2 <= 0.0 || self.first.abs() >= std::f64::consts::FRAC_PI_2 {
-            return Err(beyond(format!(
-                "slopes {:.4}°, {:.4}°: no tilt below 90° has them",
-                self.first.to_degrees(),
-                self.second.to_degrees()
-            )));
+            return None;
         }
         // The unit specific force is (ax, −my, −√z2) for a tilt below 90°; of
         // `from_specific_force`, θb = asin(ax) is the first slope itself (|s₁| < 90°), and
@@ -189,7 +202,7 @@ impl Slopes {
         // force is the one derived here, not `specific_force` of the angles (two sincos more
         // per sample, and rounded twice more).
         let z = z2.sqrt();
-        Ok(Sensed {
+        Some(Sensed {
             tilt: Tilt {
                 roll: (my / z).atan(),
                 pitch: self.first,
@@ -205,7 +218,8 @@ impl Slopes {
 #[derive(Debug, Clone)]
 pub struct SineMemo {
     /// (argument bits, sine); every slot starts as (0.0, sin 0.0 = 0.0).
-    slots: Box<[(u64, f64)]>,
+    /// An array, not a slice: the index (12 bits of the hash) needs no bounds check.
+    slots: Box<[(u64, f64); SineMemo::SLOTS]>,
 }
 
 impl SineMemo {
@@ -215,7 +229,7 @@ impl SineMemo {
     /// An empty memo.
     pub fn new() -> Self {
         SineMemo {
-            slots: vec![(0, 0.0); Self::SLOTS].into_boxed_slice(),
+            slots: Box::new([(0, 0.0); Self::SLOTS]),
         }
     }
 
@@ -225,14 +239,11 @@ impl SineMemo {
         let bits = x.to_bits();
         // Fibonacci hashing: the top bits of the product mix every bit of the argument.
         let i = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 52) as usize;
-        match self.slots.get_mut(i) {
-            Some(slot) if slot.0 == bits => slot.1,
-            Some(slot) => {
-                *slot = (bits, x.sin());
-                slot.1
-            }
-            None => x.sin(),
+        let slot = &mut self.slots[i];
+        if slot.0 != bits {
+            *slot = (bits, x.sin());
         }
+        slot.1
     }
 }
 
@@ -242,23 +253,24 @@ impl Default for SineMemo {
     }
 }
 
-/// The sines of an inclinometer's two slopes ([`Slopes::to_sensed_memo`]), one memo each.
+/// The sines of an inclinometer's two slopes ([`Slopes::sensed_memo`]), one memo each.
 #[derive(Debug, Clone, Default)]
 pub struct SlopeSines {
     first: SineMemo,
     second: SineMemo,
 }
 
-/// [`to_sensed`] with the slopes' sines from `memo`: the same value.
-pub fn to_sensed_memo(
+/// [`to_sensed`] with the slopes' sines from `memo`: its value, or `None` for its error.
+#[inline]
+pub fn sensed_memo(
     convention: Convention,
     first: f64,
     second: f64,
     memo: &mut SlopeSines,
-) -> Result<Sensed, Error> {
+) -> Option<Sensed> {
     match convention {
-        Convention::Slopes => Slopes { first, second }.to_sensed_memo(memo),
-        Convention::Euler => to_sensed(convention, first, second),
+        Convention::Slopes => Slopes { first, second }.sensed_memo(memo),
+        Convention::Euler => to_sensed(convention, first, second).ok(),
     }
 }
 
@@ -401,8 +413,8 @@ mod tests {
                     prop_assert_eq!(memo.sin(x).to_bits(), x.sin().to_bits());
                     let y = xs[(i + 1) % xs.len()];
                     let a = to_sensed(Convention::Slopes, x, y);
-                    let b = to_sensed_memo(Convention::Slopes, x, y, &mut pair);
-                    prop_assert_eq!(format!("{a:?}"), format!("{b:?}"));
+                    let b = sensed_memo(Convention::Slopes, x, y, &mut pair);
+                    prop_assert_eq!(format!("{:?}", a.ok()), format!("{b:?}"));
                 }
             }
 

@@ -113,12 +113,12 @@ impl Settings {
                 let [a, b] = t.angles_deg;
                 let (a, b) = (a.to_radians(), b.to_radians());
                 let sensed = match memo {
-                    Some(memo) => tilt::to_sensed_memo(spec.convention, a, b, memo),
-                    None => tilt::to_sensed(spec.convention, a, b),
+                    Some(memo) => tilt::sensed_memo(spec.convention, a, b, memo),
+                    None => tilt::to_sensed(spec.convention, a, b).ok(),
                 };
                 Input(InputKind::Tilt {
                     time: t.time,
-                    sensed: sensed.ok(),
+                    sensed,
                     degraded: t.degraded,
                 })
             }
