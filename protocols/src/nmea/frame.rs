@@ -155,8 +155,11 @@ pub(crate) enum Refusal {
 
 #[inline]
 fn digits(s: &[u8]) -> Option<u32> {
-    if s.is_empty() {
-        return None;
+    // Two digits (a ZDA's zone and the usual hundredths) need no loop.
+    match *s {
+        [] => return None,
+        [a, b] => return two(a, b),
+        _ => {}
     }
     // Up to nine digits (< 10⁹ < 2³²) cannot overflow: one pass, no checks. Longer (padded)
     // fields take the checked path.

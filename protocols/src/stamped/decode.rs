@@ -101,7 +101,7 @@ fn parse_into(line: &[u8], bytes: &mut Vec<u8>) -> Option<i64> {
     }
     // Eight digits at a time, the few left through the table. A line is all hex or refused
     // whole, so the bytes are decoded first and the line rejected once at the end.
-    bytes.clear();
+    // Every byte is written below: a length already right needs no zero fill.
     bytes.resize(data.len() / 2, 0);
     let (words, tail) = data.as_chunks::<8>();
     let (out_words, out_tail) = bytes.as_chunks_mut::<4>();
