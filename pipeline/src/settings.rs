@@ -95,13 +95,18 @@ pub struct Settings {
 impl Settings {
     /// `obs` of `source` made ready for [`crate::Pipeline::handle_input`]: a tilt of an
     /// inclinometer source taken to its specific force ([`tilt::to_sensed`] in the source's
-    /// convention), anything else as it is.
+    /// convention), anything else as it is. Never inlined: inlined into the pipeline's own
+    /// caller (`Pipeline::handle_observation`) it slows that thread's loop; the reader's
+    /// loop inlines its body through [`Inputs::input`] instead.
+    #[inline(never)]
     pub fn input(&self, source: usize, obs: Observation) -> Input {
         self.input_with(source, obs, None)
     }
 
     /// [`Settings::input`], the slope sines from `memo` where given (the same value).
-    #[inline]
+    /// Always inlined: out of line, the observation and the input are copied through memory
+    /// once more per event.
+    #[inline(always)]
     fn input_with(
         &self,
         source: usize,
