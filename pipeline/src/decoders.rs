@@ -480,7 +480,32 @@ impl SourceDecoder {
                 Vec::new()
             }
         };
-        obs.into_iter().map(|o| self.orient(o)).collect()
+        let mut obs = obs;
+        for o in &mut obs {
+            self.orient(o);
+        }
+        obs
+    }
+
+    /// [`SourceDecoder::feed`] without collecting: `out` gets each observation as it
+    /// completes, in order.
+    pub fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        let axes = self.axes;
+        let mut each = |o: Option<Observation>| {
+            if let Some(mut o) = o {
+                orient(axes, &mut o);
+                out(o);
+            }
+        };
+        match &mut self.kind {
+            Kind::Sagitta(d) => d.feed_each(bytes, |f| each(f.observation())),
+            Kind::Nmea(d) => d.feed_each(bytes, |f| each(f.observation())),
+            _ => {
+                for o in self.feed(bytes) {
+                    out(o);
+                }
+            }
+        }
     }
 
     /// Decodes one CAN frame.
@@ -502,7 +527,11 @@ impl SourceDecoder {
                 None
             }
         };
-        obs.map(|o| self.orient(o))
+        let mut obs = obs;
+        if let Some(o) = &mut obs {
+            self.orient(o);
+        }
+        obs
     }
 
     /// The inner decoder's counters (plus input of the wrong transport, as `ignored`), made
@@ -528,14 +557,15 @@ impl SourceDecoder {
         s
     }
 
-    fn orient(&self, o: Observation) -> Observation {
-        match o {
-            Observation::Tilt(mut t) => {
-                t.angles_deg = self.axes.apply(t.angles_deg);
-                Observation::Tilt(t)
-            }
-            other => other,
-        }
+    fn orient(&self, o: &mut Observation) {
+        orient(self.axes, o);
+    }
+}
+
+/// A tilt's angles with `axes` applied.
+fn orient(axes: Axes, o: &mut Observation) {
+    if let Observation::Tilt(t) = o {
+        t.angles_deg = axes.apply(t.angles_deg);
     }
 }
 
@@ -546,6 +576,12 @@ impl SourceDecoder {
 pub trait Decode {
     /// Serial bytes in; every observation now complete, in order.
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation>;
+    /// [`Decode::feed`], each observation handed to `out` instead of collected.
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        for o in self.feed(bytes) {
+            out(o);
+        }
+    }
     /// One CAN frame in; its observation, if it yields one.
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation>;
     /// The counters so far.
@@ -555,6 +591,9 @@ pub trait Decode {
 impl Decode for SourceDecoder {
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
         SourceDecoder::feed(self, bytes)
+    }
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        SourceDecoder::feed_each(self, bytes, out)
     }
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         SourceDecoder::handle_can(self, id, data)
@@ -568,6 +607,9 @@ impl<D: Decode + ?Sized> Decode for &mut D {
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
         (**self).feed(bytes)
     }
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        (**self).feed_each(bytes, out)
+    }
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         (**self).handle_can(id, data)
     }
@@ -579,6 +621,9 @@ impl<D: Decode + ?Sized> Decode for &mut D {
 impl<D: Decode + ?Sized> Decode for Box<D> {
     fn feed(&mut self, bytes: &[u8]) -> Vec<Observation> {
         (**self).feed(bytes)
+    }
+    fn feed_each(&mut self, bytes: &[u8], out: &mut dyn FnMut(Observation)) {
+        (**self).feed_each(bytes, out)
     }
     fn handle_can(&mut self, id: Id, data: &[u8]) -> Option<Observation> {
         (**self).handle_can(id, data)

@@ -49,10 +49,10 @@ impl SourceSpec {
 /// inclinometer's tilt already taken to its specific force. That step is the costliest of
 /// a sample's (two sines, a square root, an arctangent) and a pure function of the sample
 /// and its source, so a reading thread can take it off the pipeline's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Input(pub(crate) InputKind);
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) enum InputKind {
     Observation(Observation),
     /// A tilt of an inclinometer source: what the pipeline keeps of it.
@@ -95,18 +95,52 @@ pub struct Settings {
 impl Settings {
     /// `obs` of `source` made ready for [`crate::Pipeline::handle_input`]: a tilt of an
     /// inclinometer source taken to its specific force ([`tilt::to_sensed`] in the source's
-    /// convention), anything else as it is.
+    /// convention), anything else as it is. Never inlined: inlined into the pipeline's own
+    /// caller (`Pipeline::handle_observation`) it slows that thread's loop; the reader's
+    /// loop inlines its body through [`Inputs::input`] instead.
+    #[inline(never)]
     pub fn input(&self, source: usize, obs: Observation) -> Input {
+        self.input_with(source, obs, None)
+    }
+
+    /// [`Settings::input`], the slope sines from `memo` where given (the same value).
+    /// Always inlined: out of line, the observation and the input are copied through memory
+    /// once more per event.
+    #[inline(always)]
+    fn input_with(
+        &self,
+        source: usize,
+        obs: Observation,
+        memo: Option<&mut tilt::SlopeSines>,
+    ) -> Input {
         match (self.sources.get(source), obs) {
             (Some(spec), Observation::Tilt(t)) if spec.role == Role::Inclinometer => {
                 let [a, b] = t.angles_deg;
+                let (a, b) = (a.to_radians(), b.to_radians());
+                let sensed = match memo {
+                    Some(memo) => tilt::sensed_memo(spec.convention, a, b, memo),
+                    None => tilt::to_sensed(spec.convention, a, b).ok(),
+                };
                 Input(InputKind::Tilt {
                     time: t.time,
-                    sensed: tilt::to_sensed(spec.convention, a.to_radians(), b.to_radians()).ok(),
+                    sensed,
                     degraded: t.degraded,
                 })
             }
             (_, obs) => Input(InputKind::Observation(obs)),
+        }
+    }
+
+    /// [`Settings::input`] of a stream of observations: the same inputs, each inclinometer
+    /// source's slope sines remembered ([`tilt::SlopeSines`]: most angles repeat).
+    pub fn inputs(&self) -> Inputs<'_> {
+        Inputs {
+            settings: self,
+            sines: self
+                .sources
+                .iter()
+                .map(|s| (s.role == Role::Inclinometer).then(Default::default))
+                .collect(),
         }
     }
 
@@ -134,5 +168,23 @@ impl Settings {
             session: c.session.clone(),
             calibration: c.calibration,
         }
+    }
+}
+
+/// [`Settings::input`] with a memo of each inclinometer source's slope sines
+/// ([`Settings::inputs`]).
+#[derive(Debug, Clone)]
+pub struct Inputs<'a> {
+    settings: &'a Settings,
+    /// Per source; `None` for a source that is no inclinometer.
+    sines: Vec<Option<tilt::SlopeSines>>,
+}
+
+impl Inputs<'_> {
+    /// [`Settings::input`] of `obs` of `source`.
+    #[inline]
+    pub fn input(&mut self, source: usize, obs: Observation) -> Input {
+        let memo = self.sines.get_mut(source).and_then(Option::as_mut);
+        self.settings.input_with(source, obs, memo)
     }
 }

@@ -19,7 +19,7 @@ pub const LOOKAHEAD_US: i64 = 5_000_000;
 pub trait Lane {
     /// Appends the next events (in the order read) to `out`; `false` at the end (after the
     /// last events, if the end yielded any).
-    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError>;
+    fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError>;
     /// Counts an event that came in later than the look-ahead (see the module doc).
     fn count_late(&mut self) {}
 }
@@ -46,7 +46,7 @@ impl<D: Decode> FileLane<D> {
 }
 
 impl<D: Decode> Lane for FileLane<D> {
-    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+    fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError> {
         let n = self.files.read_chunk(&mut self.buf)?;
         if n == 0 {
             self.stream.finish(out);
@@ -131,8 +131,94 @@ impl<L: Lane> Merge<L> {
 
     /// The next event in time order; `None` at the end of every lane.
     pub fn next_event(&mut self) -> Result<Option<Event>, LaneError> {
+        let mut next = None;
+        self.next_events(1, |e| next = Some(e))?;
+        Ok(next)
+    }
+
+    /// Hands the next events in time order to `f`, as many as [`Merge::next_event`] called
+    /// `max` times would give: `max` of them, fewer only at the end of every lane.
+    pub fn next_events(&mut self, max: usize, mut f: impl FnMut(Event)) -> Result<(), LaneError> {
+        // No lane: the lane index of a front beats it.
+        const NONE: (i64, usize, usize) = (i64::MAX, usize::MAX, usize::MAX);
+        let mut n = 0;
+        while n < max {
+            // In one pass: the earliest held event and the earliest of the other lanes, as
+            // (key, source, lane) (ties: the earlier lane); and of the lanes that may still
+            // yield something, the least read (ties: the earlier lane).
+            let (mut best, mut second) = (NONE, NONE);
+            let mut low: Option<(i64, usize)> = None;
+            for (j, h) in self.heads.iter().enumerate() {
+                if let Some(e) = h.held.front() {
+                    let k = (e.key_us, e.source, j);
+                    if k < best {
+                        second = best;
+                        best = k;
+                    } else if k < second {
+                        second = k;
+                    }
+                }
+                if !h.ended && low.is_none_or(|(l, _)| h.high < l) {
+                    low = Some((h.high, j));
+                }
+            }
+            // That lane is read next if it blocks the earliest event: not read the
+            // look-ahead past it (then no lane read less far blocks, and it is the least
+            // read of those that do).
+            let held = best != NONE;
+            let limit = best.0.saturating_add(self.lookahead_us);
+            match low {
+                Some((high, j)) if !held || high <= limit => self.pull(j)?,
+                _ if held => {
+                    let low = low.map_or(i64::MAX, |(high, _)| high);
+                    n += self.release(best.2, max - n, second, low, &mut f);
+                }
+                _ => return Ok(()),
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands on the front events of lane `i`, the earliest held and releasable (no lane
+    /// blocks it), up to `max` (≥ 1) of them: after the first, as long as the next one of
+    /// the lane would again be the earliest and releasable, which is what `next_events`
+    /// would find. No lane is read meanwhile, so `bound` (the least front of the other
+    /// lanes, as (key, source, lane)) and `low` (the least `high` of the lanes not ended:
+    /// none blocks a key the look-ahead below it) stay as they were. The number handed on.
+    fn release(
+        &mut self,
+        i: usize,
+        max: usize,
+        bound: (i64, usize, usize),
+        low: i64,
+        f: &mut impl FnMut(Event),
+    ) -> usize {
+        let lookahead = self.lookahead_us;
+        let Some(held) = self.heads.get_mut(i).map(|h| &mut h.held) else {
+            return 0;
+        };
+        let mut n = 0;
+        while let Some(e) = held.pop_front() {
+            self.released = e.key_us;
+            f(e);
+            n += 1;
+            let next = held.front().map(|e| (e.key_us, e.source));
+            let Some((k, s)) = next.filter(|_| n < max) else {
+                break;
+            };
+            if (k, s, i) >= bound || k.saturating_add(lookahead) >= low {
+                break;
+            }
+        }
+        n
+    }
+
+    /// The next event as `next_events` finds it, by the definition: the earliest held
+    /// (ties: the earlier lane), once no lane blocks it (the least read of those that do is
+    /// read first). The reference of the tests.
+    #[cfg(test)]
+    pub(super) fn next_event_by_definition(&mut self) -> Result<Option<Event>, LaneError> {
         loop {
-            // The earliest held event (ties: the earlier lane).
             let mut best: Option<(usize, (i64, usize))> = None;
             for (i, h) in self.heads.iter().enumerate() {
                 if let Some(e) = h.held.front() {
@@ -142,8 +228,6 @@ impl<L: Lane> Merge<L> {
                     }
                 }
             }
-            // A lane that may still yield something earlier: not ended and not read
-            // the look-ahead past it. The least read of them is read next.
             let limit = best.map(|(_, (k, _))| k.saturating_add(self.lookahead_us));
             let mut need: Option<usize> = None;
             for (i, h) in self.heads.iter().enumerate() {

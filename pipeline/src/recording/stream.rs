@@ -115,7 +115,7 @@ impl<D: Decode> SourceStream<D> {
 
     /// The next bytes of the recording; each timed observation goes to `out` in the order
     /// it was decoded.
-    pub fn feed(&mut self, chunk: &[u8], out: &mut dyn FnMut(Event)) {
+    pub fn feed(&mut self, chunk: &[u8], out: &mut impl FnMut(Event)) {
         if let Container::Undecided = self.container {
             // The stamped header is the recording's first line.
             self.container = if looks_stamped(&chunk[..chunk.len().min(4096)]) {
@@ -132,18 +132,18 @@ impl<D: Decode> SourceStream<D> {
             Container::Undecided | Container::Raw => {
                 stats.format = Some("raw");
                 for piece in chunk.chunks(DECODE_PIECE) {
-                    for obs in decoder.feed(piece) {
+                    decoder.feed_each(piece, &mut |obs| {
                         push(source, keys, stats, obs, None, out);
-                    }
+                    });
                 }
             }
             Container::Stamped(lines) => {
                 stats.format = Some("stamped");
-                for c in lines.feed(chunk) {
-                    for obs in decoder.feed(&c.bytes) {
-                        push(source, keys, stats, obs, Some(c.time_us), out);
-                    }
-                }
+                lines.feed_each(chunk, |time_us, read| {
+                    decoder.feed_each(read, &mut |obs| {
+                        push(source, keys, stats, obs, Some(time_us), out);
+                    });
+                });
                 stats.container = lines.stats().clone();
             }
             Container::Candump(log) => {
@@ -158,7 +158,7 @@ impl<D: Decode> SourceStream<D> {
     }
 
     /// End of the recording: a last line without its newline is read.
-    pub fn finish(&mut self, out: &mut dyn FnMut(Event)) {
+    pub fn finish(&mut self, out: &mut impl FnMut(Event)) {
         if std::mem::replace(&mut self.finished, true) {
             return;
         }
@@ -168,11 +168,11 @@ impl<D: Decode> SourceStream<D> {
         match &mut self.container {
             Container::Undecided | Container::Raw => {}
             Container::Stamped(lines) => {
-                for c in lines.feed(b"\n") {
-                    for obs in decoder.feed(&c.bytes) {
-                        push(source, keys, stats, obs, Some(c.time_us), out);
-                    }
-                }
+                lines.feed_each(b"\n", |time_us, read| {
+                    decoder.feed_each(read, &mut |obs| {
+                        push(source, keys, stats, obs, Some(time_us), out);
+                    });
+                });
                 stats.container = lines.stats().clone();
             }
             Container::Candump(log) => {
@@ -186,13 +186,14 @@ impl<D: Decode> SourceStream<D> {
 }
 
 /// Keys an observation and hands it on, or counts it untimed.
+#[inline]
 fn push(
     source: usize,
     keys: &mut Keys,
     stats: &mut ReadStats,
     obs: Observation,
     receive_us: Option<i64>,
-    out: &mut dyn FnMut(Event),
+    out: &mut impl FnMut(Event),
 ) {
     match receive_us
         .map(|r| keys.receive(r))
@@ -215,8 +216,8 @@ fn can_record(
     source: usize,
     keys: &mut Keys,
     stats: &mut ReadStats,
-    decoder: &mut dyn Decode,
-    out: &mut dyn FnMut(Event),
+    decoder: &mut (impl Decode + ?Sized),
+    out: &mut impl FnMut(Event),
 ) {
     let Some((id, data)) = r.frame.data() else {
         stats.not_data += 1;

@@ -104,7 +104,7 @@ fn raw_recording_decoded_in_pieces_gives_the_whole_recordings_frames() {
     );
     assert_eq!(st.format, Some("raw"));
     assert_eq!(want.len(), n as usize);
-    assert_eq!(ev.iter().map(|e| e.obs).collect::<Vec<_>>(), want);
+    assert_eq!(ev.iter().map(|e| e.obs.clone()).collect::<Vec<_>>(), want);
     assert_eq!(pieces.stats().frames, u64::from(n));
     assert_eq!(pieces.stats().errors(), 0);
 }
@@ -162,7 +162,7 @@ struct VecLane {
     fills: usize,
 }
 impl Lane for VecLane {
-    fn fill(&mut self, out: &mut dyn FnMut(Event)) -> Result<bool, FileError> {
+    fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError> {
         self.fills += 1;
         if self.events.is_empty() {
             return Ok(false);
@@ -411,10 +411,42 @@ mod props {
         fn k_way_merge_is_the_stable_sort(per in lists(), batch in 1usize..8) {
             // The definition: a stable sort of the concatenation by (key, source). Keys
             // span 6 µs, within the 5 s look-ahead, so nothing is late.
-            let mut want: Vec<Event> = per.iter().flatten().copied().collect();
+            let mut want: Vec<Event> = per.iter().flatten().cloned().collect();
             want.sort_by_key(|e| (e.key_us, e.source));
             let lanes = per.into_iter().map(|v| lane(v, batch)).collect();
             prop_assert_eq!(merged(Merge::new(lanes)), want);
+        }
+
+        /// Events taken `take` at a time are the ones the definition takes one at a time,
+        /// late ones and their counts too (a look-ahead of 2 µs: keys span 6).
+        #[test]
+        fn next_events_is_the_definition_repeated(
+            per in lists(),
+            batch in 1usize..8,
+            take in 1usize..12,
+        ) {
+            let make = |per: &Vec<Vec<Event>>| {
+                let lanes = per.iter().map(|v| lane(v.clone(), batch)).collect();
+                Merge::with_lookahead(lanes, 2)
+            };
+            let mut one = make(&per);
+            let mut want = Vec::new();
+            while let Some(e) = one.next_event_by_definition().expect("no file") {
+                want.push(e);
+            }
+            let mut many = make(&per);
+            let mut got = Vec::new();
+            loop {
+                let before = got.len();
+                many.next_events(take, |e| got.push(e)).expect("no file");
+                if got.len() - before < take {
+                    break;
+                }
+            }
+            prop_assert_eq!(got, want);
+            let late = |m: &Merge<VecLane>| m.lanes().map(|l| l.late).collect::<Vec<_>>();
+            prop_assert_eq!(late(&many), late(&one));
+            prop_assert_eq!(many.max_held(), one.max_held());
         }
     }
 }
