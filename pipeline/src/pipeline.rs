@@ -223,8 +223,8 @@ impl Pipeline {
             // A tilt not taken to a force (an input made by other settings, in which this
             // source is not an inclinometer) is taken here; a force made for a source that
             // is not an inclinometer here is ignored below, as its tilt would be.
-            (Role::Inclinometer, &InputKind::Observation(obs @ Observation::Tilt(_))) => {
-                match self.ctx.settings.input(source, obs).0 {
+            (Role::Inclinometer, &InputKind::Observation(Observation::Tilt(t))) => {
+                match self.ctx.settings.input(source, Observation::Tilt(t)).0 {
                     InputKind::Tilt {
                         time,
                         sensed,
