@@ -116,15 +116,45 @@ pub fn median(v: &mut [f64]) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// `f64::total_cmp`'s order as an integer's (the same transform of the bits it compares), so
+/// a selection compares with one instruction instead of two conversions per comparison.
+fn order_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ (((b >> 63) as u64) >> 1) as i64
+}
+
+/// Inverse of [`order_key`] (the transform is its own inverse: it keeps the sign bit).
+fn from_order_key(k: i64) -> f64 {
+    f64::from_bits((k ^ (((k >> 63) as u64) >> 1) as i64) as u64)
+}
+
+/// [`median`] of values given as their [`order_key`]s: the same order, so the same result.
+fn median_of_keys(v: &mut [i64]) -> f64 {
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let (_, &mut hi, _) = v.select_nth_unstable(n / 2);
+    let hi = from_order_key(hi);
+    if n % 2 == 1 {
+        return hi;
+    }
+    let lo = v[..n / 2]
+        .iter()
+        .map(|&k| from_order_key(k))
+        .fold(f64::NEG_INFINITY, f64::max);
+    0.5 * (lo + hi)
+}
+
 /// The robust location and scale of `v`: the median and 1.4826 × the median absolute
 /// deviation (the σ of a normal sample).
 pub fn median_mad(v: &[f64]) -> (f64, f64) {
-    let mut w = v.to_vec();
-    let m = median(&mut w);
-    for x in w.iter_mut() {
-        *x = (*x - m).abs();
+    let mut w: Vec<i64> = v.iter().map(|&x| order_key(x)).collect();
+    let m = median_of_keys(&mut w);
+    for (k, x) in w.iter_mut().zip(v) {
+        *k = order_key((x - m).abs());
     }
-    (m, 1.4826 * median(&mut w))
+    (m, 1.4826 * median_of_keys(&mut w))
 }
 
 /// What [`screen_tilt`] found in a window's tilt samples.
@@ -203,8 +233,12 @@ pub fn trend(pts: &[(f64, f64)], fallback: f64) -> Option<Trend> {
         return None;
     }
     let nf = n as f64;
-    let tm = pts.iter().map(|p| p.0).sum::<f64>() / nf;
-    let ym = pts.iter().map(|p| p.1).sum::<f64>() / nf;
+    // Sums and span in one pass (the sums in the order `Iterator::sum` takes them).
+    let (st, sy, t0, t1) = pts.iter().fold(
+        (-0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY),
+        |(st, sy, a, b), p| (st + p.0, sy + p.1, a.min(p.0), b.max(p.0)),
+    );
+    let (tm, ym) = (st / nf, sy / nf);
     let (mut sxx, mut sxy) = (0.0, 0.0);
     for &(t, y) in pts {
         sxx += (t - tm) * (t - tm);
@@ -219,11 +253,6 @@ pub fn trend(pts: &[(f64, f64)], fallback: f64) -> Option<Trend> {
         .map(|&(t, y)| (y - ym - slope * (t - tm)).powi(2))
         .sum();
     let scatter = (rss / (nf - 2.0)).sqrt();
-    let (t0, t1) = pts
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.0), b.max(p.0))
-        });
     let span = t1 - t0;
     let noise = if scatter.is_finite() {
         scatter
