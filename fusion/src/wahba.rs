@@ -17,16 +17,27 @@ pub fn wahba(pairs: &[(Vector3<f64>, Vector3<f64>)]) -> Result<Rotation3<f64>, E
             reason: format!("{} pairs; Wahba needs at least two", pairs.len()),
         });
     }
-    let mut b = Matrix3::zeros();
+    // B's entries summed over the pairs, row-major (the order of `b += to fromᵀ`).
+    let mut s = [0.0f64; 9];
     for (from, to) in pairs {
-        if !(from.iter().all(|v| v.is_finite()) && to.iter().all(|v| v.is_finite())) {
+        for i in 0..3 {
+            for j in 0..3 {
+                s[3 * i + j] += to[i] * from[j];
+            }
+        }
+    }
+    // A non-finite component makes its row or column of B non-finite (∞ · 0 is NaN), so
+    // the pairs need looking at only then.
+    if !s.iter().all(|v| v.is_finite()) {
+        let finite = |v: &Vector3<f64>| v.iter().all(|c| c.is_finite());
+        if !pairs.iter().all(|(f, t)| finite(f) && finite(t)) {
             return Err(Error::InvalidInput {
                 what: "vector pairs",
                 reason: "non-finite component".into(),
             });
         }
-        b += to * from.transpose();
     }
+    let b = Matrix3::from_row_slice(&s);
     if let Some(r) = polar(&b) {
         return Ok(Rotation3::from_matrix_unchecked(r));
     }
