@@ -111,6 +111,12 @@ const FIT_MAX_ITERATIONS: usize = 8;
 const EPHEMERIS_STEP_DAYS: f64 = 1.0 / 48.0;
 const J2000_JD: f64 = 2_451_545.0;
 
+/// The knot clock of an instant: TAI seconds since MJD 0, from TT (continuous across leap
+/// seconds).
+fn tai_seconds(tt: crate::time::Tt) -> f64 {
+    (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
+}
+
 /// A site as the knot cache tells sites apart: by its exact bits.
 fn site_key(s: &Site) -> [u64; 3] {
     [
@@ -525,8 +531,9 @@ impl Reducer {
     }
 
     /// [`Reducer::prepare`] of a unit quaternion `C_s^i` (as `rotation::unit_quaternion`
-    /// makes from a tracker's frame): the same result, without testing the orthonormality
-    /// its matrix has by construction (200 instructions a frame).
+    /// makes from a tracker's frame): the same result to rounding, without testing the
+    /// orthonormality its matrix has by construction, the Earth's rotation composed as
+    /// quaternions ([`Earth::c2t_quaternion`]).
     ///
     /// Errors: a quaternion with a non-finite component or off the unit norm by more than
     /// 1e-9, `t` outside the EOP table.
@@ -539,19 +546,21 @@ impl Reducer {
                 reason: format!("quaternion norm {n} is not 1"),
             });
         }
-        self.prepare_valid(t, &q_s_i.to_rotation_matrix())
+        let (c2t, tt) = self.earth.c2t_quaternion(t)?;
+        Ok(Prepared {
+            t,
+            q_raw_e: UnitQuaternion::new_normalize(c2t.into_inner() * q_s_i.into_inner()),
+            tai_s: tai_seconds(tt),
+        })
     }
 
     /// [`Reducer::prepare`] after its check.
     fn prepare_valid(&self, t: Utc, c_s_i_reported: &Rotation3<f64>) -> Result<Prepared, Error> {
         let st = self.earth.state(t)?;
-        // Knot index on a TAI second count (from TT): continuous across leap seconds.
-        let tai_s = (st.tt.0.hi - 2_400_000.5) * 86_400.0 + st.tt.0.lo * 86_400.0
-            - crate::time::TT_MINUS_TAI_S;
         Ok(Prepared {
             t,
             q_raw_e: UnitQuaternion::from_rotation_matrix(&(st.c_e_i.inverse() * c_s_i_reported)),
-            tai_s,
+            tai_s: tai_seconds(st.tt),
         })
     }
 
@@ -676,8 +685,13 @@ mod tests {
             [0.1, 0.7, -0.7, 0.1],
         ] {
             let q = crate::rotation::unit_quaternion(q).unwrap();
+            // The same frame to rounding: the quaternion chain and the matrices' agree to
+            // 1e-15 (`earth`), the matrix of `q` is `q` to a few ulps.
             let unit = r.prepare_unit(t, &q).unwrap();
-            assert_eq!(unit, r.prepare(t, &q.to_rotation_matrix()).unwrap());
+            let full = r.prepare(t, &q.to_rotation_matrix()).unwrap();
+            assert_eq!((unit.t, unit.tai_s), (full.t, full.tai_s));
+            let d = unit.q_raw_e.angle_to(&full.q_raw_e);
+            assert!(d < 2e-15, "{d:e}");
         }
         let bad = |c: [f64; 4]| {
             UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]))

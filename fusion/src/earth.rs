@@ -18,7 +18,7 @@
 
 use std::sync::Mutex;
 
-use nalgebra::{Matrix3, Rotation3};
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion};
 use sofars::erst::era00;
 use sofars::pnp::{c2ixys, c2tcio, pom00, sp00, xys06a};
 
@@ -34,7 +34,8 @@ const NODES: usize = 11;
 const CACHE_DAYS: usize = 8;
 const DJM0: f64 = 2_400_000.5;
 
-type Segment = [[f64; 3]; NODES];
+/// A day's nodes, each computed when first needed.
+type Segment = [Option<[f64; 3]>; NODES];
 
 /// Spacing of the per-frame nodes of [`Earth::state`], TAI seconds.
 const NODE_S: f64 = 60.0;
@@ -49,6 +50,9 @@ struct Node {
     n: i64,
     q: Matrix3<f64>,
     w: Matrix3<f64>,
+    /// `q` and `w` as unit quaternions (w > 0: both are within arcseconds of the identity).
+    qq: Quaternion<f64>,
+    qw: Quaternion<f64>,
     eop: EopSample,
 }
 
@@ -190,31 +194,38 @@ impl Earth {
         Ok(out)
     }
 
-    /// The four grid nodes j-1..=j+2 of TT day `day`, computing the day if not cached.
+    /// The four grid nodes j-1..=j+2 of TT day `day`, computing those not cached (each node
+    /// on its own: an hour of frames needs four or five of a day's eleven).
     fn segment_nodes(&self, day: i64, j: usize) -> [[f64; 3]; 4] {
-        let pick = |s: &Segment| [s[j], s[j + 1], s[j + 2], s[j + 3]];
+        let node = |k: usize| {
+            let (x, y, s) = xys06a(DJM0 + day as f64, (k as f64 - 1.0) * GRID_H);
+            [x, y, s]
+        };
         // A poisoned lock only means another thread panicked mid-insert: the data are
         // plain numbers written whole, so keep using them.
-        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(pos) = cache.iter().position(|(d, _)| *d == day) {
-            let out = pick(&cache[pos].1);
-            if pos != 0 {
-                let e = cache.remove(pos);
-                cache.insert(0, e);
+        let lock = || self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        let cached = |cache: &[(i64, Segment)]| -> [Option<[f64; 3]>; 4] {
+            let seg = cache.iter().find(|(d, _)| *d == day).map(|(_, s)| s);
+            std::array::from_fn(|i| seg.and_then(|s| s[j + i]))
+        };
+        let have = cached(&lock());
+        // Computed outside the lock (a node is 0.4 ms of nutation series).
+        let out: [[f64; 3]; 4] = std::array::from_fn(|i| have[i].unwrap_or_else(|| node(j + i)));
+        let mut cache = lock();
+        let pos = match cache.iter().position(|(d, _)| *d == day) {
+            Some(pos) => pos,
+            None => {
+                cache.insert(0, (day, [None; NODES]));
+                cache.truncate(CACHE_DAYS);
+                0
             }
-            return out;
+        };
+        if pos != 0 {
+            let e = cache.remove(pos);
+            cache.insert(0, e);
         }
-        drop(cache);
-        let mut seg = [[0.0; 3]; NODES];
-        for (k, node) in seg.iter_mut().enumerate() {
-            let (x, y, s) = xys06a(DJM0 + day as f64, (k as f64 - 1.0) * GRID_H);
-            *node = [x, y, s];
-        }
-        let out = pick(&seg);
-        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        if !cache.iter().any(|(d, _)| *d == day) {
-            cache.insert(0, (day, seg));
-            cache.truncate(CACHE_DAYS);
+        for (i, o) in out.iter().enumerate() {
+            cache[0].1[j + i].get_or_insert(*o);
         }
         out
     }
@@ -285,6 +296,51 @@ impl Earth {
         })
     }
 
+    /// `C_e^i(t)ᵀ` (GCRS → ITRS, ERFA's `c2t`) as a unit quaternion, and the TT of `t`: the
+    /// chain of [`Earth::state`], `W R(ERA) Q`, with W and Q interpolated between the same
+    /// nodes as quaternions instead of matrices and composed as quaternion products. Both
+    /// interpolants are the chord between the nodes' values, so the curvature bound of
+    /// `state` holds for this one too (test `quaternion_chain_matches_the_exact_chain`); a
+    /// frame costs a third of the matrices'.
+    ///
+    /// Errors: as [`Earth::state`].
+    pub fn c2t_quaternion(&self, t: Utc) -> Result<(UnitQuaternion<f64>, Tt), Error> {
+        let tai = self.leaps().tai(t)?;
+        let tai_s = (tai.0.hi - DJM0) * DAY_S + tai.0.lo * DAY_S;
+        let x = tai_s / NODE_S;
+        let n = x.floor();
+        let f = x - n;
+        let between = |a: &Node, b: &Node| {
+            let dut = a.eop.ut1_minus_tai_s + (b.eop.ut1_minus_tai_s - a.eop.ut1_minus_tai_s) * f;
+            (dut, a.qw + (b.qw - a.qw) * f, a.qq + (b.qq - a.qq) * f)
+        };
+        let hit = {
+            let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
+            let find = |n| nodes.iter().find(|m: &&Node| m.n == n);
+            match (find(n as i64), find(n as i64 + 1)) {
+                (Some(a), Some(b)) => Some(between(a, b)),
+                _ => None,
+            }
+        };
+        let (dut, qw, qq) = match hit {
+            Some(x) => x,
+            None => match self.nodes(n as i64) {
+                Ok((a, b)) => between(&a, &b),
+                Err(Error::OutsideEop { .. }) => {
+                    let st = self.state_exact(t)?;
+                    let c2t = st.c_e_i.inverse();
+                    return Ok((UnitQuaternion::from_rotation_matrix(&c2t), st.tt));
+                }
+                Err(e) => return Err(e),
+            },
+        };
+        let ut1 = tai.ut1(dut);
+        // ERFA's `rz(era)` turns the axes by ERA: the rotation by −ERA about z.
+        let (s, c) = (0.5 * era(ut1.0.hi, ut1.0.lo)).sin_cos();
+        let e = Quaternion::new(c, 0.0, 0.0, -s);
+        Ok((UnitQuaternion::new_normalize(qw * e * qq), tai.tt()))
+    }
+
     /// Nodes `n` and `n + 1`, from the cache when there (one lock for both).
     fn nodes(&self, n: i64) -> Result<(Node, Node), Error> {
         let hit = {
@@ -312,10 +368,17 @@ impl Earth {
         let mut xys = self.xys(tt)?;
         xys[0] += eop.dx;
         xys[1] += eop.dy;
+        let q = mat(&c2ixys(xys[0], xys[1], xys[2]));
+        let w = mat(&pom00(eop.xp, eop.yp, sp00(tt.0.hi, tt.0.lo)));
+        let quat = |m: &Matrix3<f64>| {
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m)).into_inner()
+        };
         let node = Node {
             n,
-            q: mat(&c2ixys(xys[0], xys[1], xys[2])),
-            w: mat(&pom00(eop.xp, eop.yp, sp00(tt.0.hi, tt.0.lo))),
+            q,
+            w,
+            qq: quat(&q),
+            qw: quat(&w),
             eop,
         };
         let mut nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
@@ -451,6 +514,40 @@ mod tests {
             }
             assert!(worst < bound, "from {start:?}: {worst:e} rad");
             assert!(worst_ut1 < bound_ut1, "from {start:?}: {worst_ut1:e} s");
+        }
+    }
+
+    /// The quaternion chain against the exact chain (and the matrix chain of `state`), as
+    /// `node_interpolation_matches_the_exact_chain` tests `state`: within 1 µas (4.85e-12
+    /// rad) by far — `state`'s own bounds, 3e-14 within a day and 1.5e-13 across a UTC
+    /// midnight (the same chords), plus rounding against the matrices.
+    #[test]
+    fn quaternion_chain_matches_the_exact_chain() {
+        let earth = Earth::new(fixtures::eop());
+        let leaps = earth.leaps().clone();
+        for (start, bound) in [
+            (
+                Utc::from_calendar(2024, 6, 15, 20.0 * 3600.0).unwrap(),
+                3e-14,
+            ),
+            (
+                Utc::from_calendar(2016, 12, 31, 86_400.0 - 1800.0).unwrap(),
+                1.5e-13,
+            ),
+        ] {
+            let (mut exact, mut matrices) = (0.0f64, 0.0f64);
+            for i in 0..500 {
+                let t = leaps.add_seconds(start, i as f64 * 7.3).unwrap();
+                let (q, tt) = earth.c2t_quaternion(t).unwrap();
+                let m = q.to_rotation_matrix();
+                let a = earth.state(t).unwrap();
+                let b = earth.state_exact(t).unwrap();
+                assert_eq!(tt, b.tt);
+                exact = exact.max((m.matrix() - b.c_e_i.inverse().matrix()).amax());
+                matrices = matrices.max((m.matrix() - a.c_e_i.inverse().matrix()).amax());
+            }
+            assert!(exact < bound, "from {start:?}: {exact:e} rad");
+            assert!(matrices < 1e-15, "from {start:?}: {matrices:e} rad");
         }
     }
 
