@@ -351,7 +351,8 @@ impl Reducer {
         // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
         // length of every `stars` array here.
         debug_assert_eq!(self.field.len(), stars.len());
-        let mut pairs = [(Vector3::zeros(), Vector3::zeros()); RINGS * PER_RING];
+        // Filled each iteration (a zeroed array would cost more to clear than to allocate).
+        let mut pairs = Vec::with_capacity(RINGS * PER_RING);
         let ob = sky.observer(effects);
         for i in 0..max_iterations {
             // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
@@ -362,9 +363,10 @@ impl Reducer {
                 FitMode::Perturbed => true,
             };
             let c_est = q * c_rep;
-            for ((d, star), pair) in self.field.iter().zip(stars.iter_mut()).zip(&mut pairs) {
+            pairs.clear();
+            for (d, star) in self.field.iter().zip(stars.iter_mut()) {
                 let u = c_est * d;
-                *pair = (u, sky.apparent_from(&u, &ob, effects, star, linear)?);
+                pairs.push((u, sky.apparent_from(&u, &ob, effects, star, linear)?));
             }
             let next = wahba(&pairs)?;
             // The update's angle, from the skew part (exact to its cube at these sizes).
@@ -686,12 +688,12 @@ mod tests {
         ] {
             let q = crate::rotation::unit_quaternion(q).unwrap();
             // The same frame to rounding: the quaternion chain and the matrices' agree to
-            // 1e-15 (`earth`), the matrix of `q` is `q` to a few ulps.
+            // `era00`'s rounding, 1.1e-13 (`earth`), the matrix of `q` is `q` to a few ulps.
             let unit = r.prepare_unit(t, &q).unwrap();
             let full = r.prepare(t, &q.to_rotation_matrix()).unwrap();
             assert_eq!((unit.t, unit.tai_s), (full.t, full.tai_s));
             let d = unit.q_raw_e.angle_to(&full.q_raw_e);
-            assert!(d < 2e-15, "{d:e}");
+            assert!(d < 1.1e-13 + 2e-15, "{d:e}");
         }
         let bad = |c: [f64; 4]| {
             UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]))

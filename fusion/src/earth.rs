@@ -42,6 +42,8 @@ const NODE_S: f64 = 60.0;
 /// Nodes kept (a window spans two or three).
 const CACHE_NODES: usize = 8;
 const DAY_S: f64 = 86_400.0;
+/// d ERA / d UT1, radians per day (`era00`: 2π × 1.00273781191135448).
+const ERA_RATE_PER_DAY: f64 = std::f64::consts::TAU * 1.002_737_811_911_354_48;
 
 /// The slow parts of the chain at one node: ERFA's `c2ixys` (with dX, dY) and `pom00`
 /// matrices, and the EOP.
@@ -53,6 +55,9 @@ struct Node {
     /// `q` and `w` as unit quaternions (w > 0: both are within arcseconds of the identity).
     qq: Quaternion<f64>,
     qw: Quaternion<f64>,
+    /// The node's TAI (two-part JD) and (sin, cos) of half its Earth rotation angle.
+    tai: (f64, f64),
+    half_era: (f64, f64),
     eop: EopSample,
 }
 
@@ -310,9 +315,16 @@ impl Earth {
         let x = tai_s / NODE_S;
         let n = x.floor();
         let f = x - n;
+        // ERA is linear in UT1: from node a's angle, the rate times the UT1 elapsed since it
+        // (TAI's two parts differenced, exact to 1e-16 d, plus the change of UT1 − TAI), and
+        // half of it by the angle-sum formulas: `era00` to its own rounding (~1e-15 rad).
         let between = |a: &Node, b: &Node| {
-            let dut = a.eop.ut1_minus_tai_s + (b.eop.ut1_minus_tai_s - a.eop.ut1_minus_tai_s) * f;
-            (dut, a.qw + (b.qw - a.qw) * f, a.qq + (b.qq - a.qq) * f)
+            let ddut = (b.eop.ut1_minus_tai_s - a.eop.ut1_minus_tai_s) * f;
+            let days = (tai.0.hi - a.tai.0) + (tai.0.lo - a.tai.1) + ddut / DAY_S;
+            let (sd, cd) = crate::sky::small_sin_cos(0.5 * ERA_RATE_PER_DAY * days);
+            let (sa, ca) = a.half_era;
+            let half = (sa * cd + ca * sd, ca * cd - sa * sd);
+            (half, a.qw + (b.qw - a.qw) * f, a.qq + (b.qq - a.qq) * f)
         };
         let hit = {
             let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
@@ -322,7 +334,7 @@ impl Earth {
                 _ => None,
             }
         };
-        let (dut, qw, qq) = match hit {
+        let ((s, c), qw, qq) = match hit {
             Some(x) => x,
             None => match self.nodes(n as i64) {
                 Ok((a, b)) => between(&a, &b),
@@ -334,9 +346,7 @@ impl Earth {
                 Err(e) => return Err(e),
             },
         };
-        let ut1 = tai.ut1(dut);
         // ERFA's `rz(era)` turns the axes by ERA: the rotation by −ERA about z.
-        let (s, c) = (0.5 * era(ut1.0.hi, ut1.0.lo)).sin_cos();
         let e = Quaternion::new(c, 0.0, 0.0, -s);
         Ok((UnitQuaternion::new_normalize(qw * e * qq), tai.tt()))
     }
@@ -379,6 +389,11 @@ impl Earth {
             w,
             qq: quat(&q),
             qw: quat(&w),
+            tai: (tai.0.hi, tai.0.lo),
+            half_era: {
+                let ut1 = tai.ut1(eop.ut1_minus_tai_s);
+                (0.5 * era(ut1.0.hi, ut1.0.lo)).sin_cos()
+            },
             eop,
         };
         let mut nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
@@ -519,8 +534,11 @@ mod tests {
 
     /// The quaternion chain against the exact chain (and the matrix chain of `state`), as
     /// `node_interpolation_matches_the_exact_chain` tests `state`: within 1 µas (4.85e-12
-    /// rad) by far — `state`'s own bounds, 3e-14 within a day and 1.5e-13 across a UTC
-    /// midnight (the same chords), plus rounding against the matrices.
+    /// rad) by far. The bounds are `state`'s (3e-14 within a day, 1.5e-13 across a UTC
+    /// midnight: the same chords) plus `era00`'s rounding, which the chain takes once a node
+    /// and the matrices once a frame: 2π(f + 0.779… + 0.0027… t) is ~166 rad before the
+    /// modulo (half an ulp, 1.4e-14) and its sum, with t's own rounding, ~6e-15 turns
+    /// (3.8e-14 rad): 5.2e-14 an evaluation, 1.1e-13 between the two.
     #[test]
     fn quaternion_chain_matches_the_exact_chain() {
         let earth = Earth::new(fixtures::eop());
@@ -528,11 +546,11 @@ mod tests {
         for (start, bound) in [
             (
                 Utc::from_calendar(2024, 6, 15, 20.0 * 3600.0).unwrap(),
-                3e-14,
+                3e-14 + 1.1e-13,
             ),
             (
                 Utc::from_calendar(2016, 12, 31, 86_400.0 - 1800.0).unwrap(),
-                1.5e-13,
+                1.5e-13 + 1.1e-13,
             ),
         ] {
             let (mut exact, mut matrices) = (0.0f64, 0.0f64);
@@ -547,7 +565,7 @@ mod tests {
                 matrices = matrices.max((m.matrix() - a.c_e_i.inverse().matrix()).amax());
             }
             assert!(exact < bound, "from {start:?}: {exact:e} rad");
-            assert!(matrices < 1e-15, "from {start:?}: {matrices:e} rad");
+            assert!(matrices < 1.1e-13, "from {start:?}: {matrices:e} rad");
         }
     }
 

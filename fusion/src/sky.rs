@@ -272,7 +272,7 @@ pub(crate) fn ephemeris(hi: f64, lo: f64) -> Result<(Vector3<f64>, f64), Error> 
 /// (≤ 0.6° = 0.01 rad above 1° elevation): at |x| < 0.02 the first omitted terms,
 /// x⁹/9! and x¹⁰/10!, are < 2e-21, below the rounding of either value; `sin_cos` otherwise.
 /// Written out because libm's general `sin_cos` was a tenth of a knot's cost.
-fn small_sin_cos(x: f64) -> (f64, f64) {
+pub(crate) fn small_sin_cos(x: f64) -> (f64, f64) {
     if x.abs() >= 0.02 {
         return x.sin_cos();
     }
