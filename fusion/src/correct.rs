@@ -35,9 +35,8 @@ enum FitMode {
     /// Until converged; each star's refraction solved (and stored in its `StarRefraction`).
     Converge,
     /// One iteration from a converged neighbouring fit, the stars' refraction taken to first
-    /// order about it: a Jacobian column. One iteration, because the difference of the two
-    /// fits must not be swamped by what either left unconverged (the difference is divided
-    /// by 1e-4).
+    /// order about it: what a knot's `jac` differentiates, by differences in its test.
+    #[cfg(test)]
     Perturbed,
 }
 
@@ -115,6 +114,24 @@ const J2000_JD: f64 = 2_451_545.0;
 /// seconds).
 fn tai_seconds(tt: crate::time::Tt) -> f64 {
     (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
+}
+
+/// A fit's virtual stars: each one's refraction as the last iteration solved it
+/// ([`StarRefraction`]) and that iteration's (direction, apparent direction) pairs.
+#[derive(Debug, Clone)]
+struct Stars {
+    refraction: [StarRefraction; RINGS * PER_RING],
+    pairs: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl Stars {
+    /// No refraction known yet.
+    fn new() -> Stars {
+        Stars {
+            refraction: [StarRefraction::default(); RINGS * PER_RING],
+            pairs: Vec::with_capacity(RINGS * PER_RING),
+        }
+    }
 }
 
 /// A site as the knot cache tells sites apart: by its exact bits.
@@ -334,25 +351,25 @@ impl Reducer {
     /// displacement field's gradient (~1e-4 for aberration, up to ~1e-3 for refraction 60°
     /// from the zenith), so a fit from the identity takes three to four. `stars` holds each
     /// virtual star's refraction from the previous fit ([`StarRefraction`]; default: none
-    /// known).
+    /// known) and is left holding the last iteration's (direction, apparent) pairs.
     fn fit(
         &self,
         sky: &Sky,
         c_rep: &Rotation3<f64>,
         effects: Effects,
         mut q: Rotation3<f64>,
-        stars: &mut [StarRefraction],
+        stars: &mut Stars,
         mode: FitMode,
     ) -> Result<Rotation3<f64>, Error> {
         let max_iterations = match mode {
             FitMode::Converge => FIT_MAX_ITERATIONS,
+            #[cfg(test)]
             FitMode::Perturbed => 1,
         };
         // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
         // length of every `stars` array here.
-        debug_assert_eq!(self.field.len(), stars.len());
-        // Filled each iteration (a zeroed array would cost more to clear than to allocate).
-        let mut pairs = Vec::with_capacity(RINGS * PER_RING);
+        debug_assert_eq!(self.field.len(), stars.refraction.len());
+        let Stars { refraction, pairs } = stars;
         let ob = sky.observer(effects);
         for i in 0..max_iterations {
             // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
@@ -360,15 +377,16 @@ impl Reducer {
             // ≲ 1e-3 of that, and first order about the second leaves R″Δ²/2 < 1e-15 rad.
             let linear = match mode {
                 FitMode::Converge => i >= 2,
+                #[cfg(test)]
                 FitMode::Perturbed => true,
             };
             let c_est = q * c_rep;
             pairs.clear();
-            for (d, star) in self.field.iter().zip(stars.iter_mut()) {
+            for (d, star) in self.field.iter().zip(refraction.iter_mut()) {
                 let u = c_est * d;
                 pairs.push((u, sky.apparent_from(&u, &ob, effects, star, linear)?));
             }
-            let next = wahba(&pairs)?;
+            let next = wahba(pairs)?;
             // The update's angle, from the skew part (exact to its cube at these sizes).
             let m = (next * q.inverse()).into_inner();
             let moved = Vector3::new(
@@ -412,41 +430,18 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        // The inertial fit for an Earth-fixed attitude, from `start` (the stars' refraction
-        // and the mode: see `fit`), and its rotation vector in the Earth frame.
-        let q_at = |c_raw: &Rotation3<f64>,
-                    start: Rotation3<f64>,
-                    stars: &mut [StarRefraction],
-                    mode: FitMode|
-         -> Result<(Rotation3<f64>, Vector3<f64>), Error> {
-            let c_rep = sky.c_e_i * c_raw;
-            let q = self.fit(&sky, &c_rep, main, start, stars, mode)?;
-            Ok((q, rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i))))
-        };
-        let mut stars = [StarRefraction::default(); RINGS * PER_RING];
-        let (q_main, q_e) = q_at(
-            c_raw_e,
+        let c_rep = sky.c_e_i * c_raw_e;
+        let mut stars = Stars::new();
+        let q = self.fit(
+            &sky,
+            &c_rep,
+            main,
             Rotation3::identity(),
             &mut stars,
             FitMode::Converge,
         )?;
-        // Forward differences over 1e-4 rad (20″): the second derivative (≲ 90″/rad² for
-        // refraction at 30° from the zenith) makes the slope good to 1e-8. Each perturbed fit
-        // takes one iteration from the converged main one: it leaves the fit's contraction
-        // (≲ 1e-3, `fit`) of the difference taken, i.e. the slope good to ≲ 0.1 %. Its stars'
-        // refraction is the main fit's to first order (`StarRefraction`).
-        const EPS: f64 = 1e-4;
-        let mut jac = Matrix3::zeros();
-        for i in 0..3 {
-            let d = Rotation3::new(Vector3::ith(i, EPS));
-            let (_, q_d) = q_at(
-                &(d * c_raw_e),
-                q_main,
-                &mut stars.clone(),
-                FitMode::Perturbed,
-            )?;
-            jac.set_column(i, &((q_d - q_e) / EPS));
-        }
+        let q_e = rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i));
+        let jac = Self::jacobian(&sky, main, &q, &stars)?;
         Ok(Knot {
             site: site.map(site_key),
             k,
@@ -454,6 +449,40 @@ impl Reducer {
             q_e,
             jac,
         })
+    }
+
+    /// A knot's `jac` from its converged fit `q` and the fit's last `stars`: one
+    /// fit iteration differentiated in the attitude (what a perturbed fit from `q` gives by
+    /// differences). An attitude exp(δ) c_raw turns the fit's field by δᵢ = Q C_e^i δ; with
+    /// B = Σ a uᵀ = R H, the rotation of the polar factor is ω = (tr H · I − H)⁻¹ vee(RᵀdB −
+    /// dBᵀR) (the skew part of R ᵀdB = [ω×]H + dH), and per star vee(RᵀdB − dBᵀR) =
+    /// u × Rᵀda + du × Rᵀa with du = δᵢ × u, da its image ([`Sky::derivative`]);
+    /// q_e moves by C_e^iᵀ ω (to 1e-4 of itself, the size of Q).
+    fn jacobian(
+        sky: &Sky,
+        effects: Effects,
+        q: &Rotation3<f64>,
+        stars: &Stars,
+    ) -> Result<Matrix3<f64>, Error> {
+        let ob = sky.observer(effects);
+        let rt = q.inverse();
+        let (mut b, mut s) = (Matrix3::zeros(), Matrix3::zeros());
+        for ((u, a), star) in stars.pairs.iter().zip(&stars.refraction) {
+            b += a * u.transpose();
+            let d = sky.derivative(u, &ob, effects, star);
+            let ra = rt * a;
+            for i in 0..3 {
+                let du = Vector3::ith(i, 1.0).cross(u);
+                let col = u.cross(&(rt * d.apply(&du))) + du.cross(&ra);
+                s.set_column(i, &(s.column(i) + col));
+            }
+        }
+        let h = rt.matrix() * b;
+        let a = (Matrix3::from_diagonal_element(h.trace()) - h)
+            .try_inverse()
+            .ok_or(Error::NoConvergence("knot Jacobian"))?;
+        let c = sky.c_e_i.matrix();
+        Ok(c.transpose() * a * s * q.matrix() * c)
     }
 
     /// Corrected sensor → ITRS attitude `C_s^e` from the reported `C_s^i` at `t`. With
@@ -497,7 +526,7 @@ impl Reducer {
         let sky = self.interpolated_sky(p.t)?.at(site)?;
         let c_rep = sky.c_e_i * p.q_raw_e.to_rotation_matrix();
         let fit = |effects, start| {
-            let mut stars = [StarRefraction::default(); RINGS * PER_RING];
+            let mut stars = Stars::new();
             self.fit(&sky, &c_rep, effects, start, &mut stars, FitMode::Converge)
         };
         let angle = |r: &Rotation3<f64>| rotation::log(r).norm() / ARCSEC;
@@ -651,7 +680,7 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        let mut stars = [StarRefraction::default(); RINGS * PER_RING];
+        let mut stars = Stars::new();
         let q = self.fit(
             &sky,
             c_s_i_reported,
@@ -765,6 +794,95 @@ mod tests {
             worst < 0.001,
             "at the knot {e0}″, roll 550″: {roll}″, cross 150″: {cross:?}″"
         );
+    }
+
+    /// A knot's `jac` against forward differences of what it differentiates (one fit
+    /// iteration from the converged fit at the turned attitude, the stars' refraction to
+    /// first order): geocentric, a site with Bennett's refraction 60° from the zenith, and
+    /// ERFA's at 20°. The two differ by the differences' truncation, ε/2 times the second
+    /// derivative: refraction's `A tan z` has 2A tan z sec² z, taken at the field's edge
+    /// (z + 10°, A = 60″), aberration's is ≲ |v| = 1e-4; by the logarithm's curvature, which
+    /// the differences include and `jac` leaves out, |q_e|/2 ≈ 5e-5 of |jac|; and by
+    /// rounding over ε, 1e-16/1e-4.
+    #[test]
+    fn knot_jacobian_matches_forward_differences() {
+        let t = Utc {
+            mjd: 60_477,
+            sod: 72_010.0,
+        };
+        let site = Site {
+            lat_rad: 35f64.to_radians(),
+            lon_rad: 50f64.to_radians(),
+            height_m: 0.0,
+        };
+        let bennett = Refraction::Bennett {
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        };
+        let erfa = Refraction::erfa(crate::sky::Air {
+            pressure_hpa: 1013.0,
+            temperature_c: 10.0,
+            humidity_pct: 50.0,
+            wavelength_um: 0.6,
+        })
+        .unwrap();
+        for (refraction, site, zenith_deg) in [
+            (Refraction::None, None, 30.0f64),
+            (bennett, Some(&site), 60.0),
+            (erfa, Some(&site), 20.0),
+        ] {
+            let red = fixtures::reducer(refraction);
+            let sky = red.interpolated_sky(t).unwrap().at(site).unwrap();
+            // The local vertical in ITRS (geocentric: any direction).
+            let up = match sky.up {
+                Some(up) => sky.c_e_i.inverse() * up,
+                None => Vector3::new(0.6, 0.7, 0.4).normalize(),
+            };
+            let east = Vector3::z().cross(&up).normalize();
+            let look = Rotation3::new(east * zenith_deg.to_radians()) * up;
+            let c_raw_e = Rotation3::rotation_between(&Vector3::z(), &look).unwrap();
+            let knot = red.knot(0, t, 0.0, &c_raw_e, site, true).unwrap();
+            let main = if site.is_some() {
+                Effects::All
+            } else {
+                Effects::Annual
+            };
+            let fit = |c_raw: &Rotation3<f64>, start, stars: &mut Stars, mode| {
+                let c_rep = sky.c_e_i * c_raw;
+                let q = red.fit(&sky, &c_rep, main, start, stars, mode).unwrap();
+                (q, rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i)))
+            };
+            let mut stars = Stars::new();
+            let (q, q_e) = fit(
+                &c_raw_e,
+                Rotation3::identity(),
+                &mut stars,
+                FitMode::Converge,
+            );
+            assert_eq!(q_e, knot.q_e);
+            const EPS: f64 = 1e-4;
+            let mut fd = Matrix3::zeros();
+            for i in 0..3 {
+                let d = Rotation3::new(Vector3::ith(i, EPS));
+                let (_, q_d) = fit(&(d * c_raw_e), q, &mut stars.clone(), FitMode::Perturbed);
+                fd.set_column(i, &((q_d - q_e) / EPS));
+            }
+            let z = (zenith_deg + 10.0).to_radians();
+            let a = if site.is_some() { 60.0 * ARCSEC } else { 0.0 };
+            let second = 2.0 * a * z.tan() / z.cos().powi(2) + 1e-4;
+            let bound = 0.5 * EPS * second + 5e-5 * knot.jac.amax() + 1e-12;
+            let err = (knot.jac - fd).amax();
+            assert!(
+                err < bound,
+                "{refraction:?}: {err:e} > {bound:e}, jac {}",
+                knot.jac
+            );
+            assert!(
+                knot.jac.amax() < 2e-3 && knot.jac.amax() > 1e-5,
+                "{}",
+                knot.jac
+            );
+        }
     }
 
     #[test]

@@ -43,7 +43,7 @@ const NODE_S: f64 = 60.0;
 const CACHE_NODES: usize = 8;
 const DAY_S: f64 = 86_400.0;
 /// d ERA / d UT1, radians per day (`era00`: 2π × 1.00273781191135448).
-const ERA_RATE_PER_DAY: f64 = std::f64::consts::TAU * 1.002_737_811_911_354_48;
+const ERA_RATE_PER_DAY: f64 = std::f64::consts::TAU * 1.002_737_811_911_354_5;
 
 /// The slow parts of the chain at one node: ERFA's `c2ixys` (with dX, dY) and `pom00`
 /// matrices, and the EOP.

@@ -10,6 +10,7 @@
 
 use nalgebra::{Rotation3, Vector3};
 use sofars::astro::{ab, refco};
+use sofars::consts::SRS;
 use sofars::coords::gd2gc;
 use sofars::eph::epv00;
 
@@ -432,6 +433,111 @@ impl Sky {
         }
         let (s, c) = small_sin_cos(dr);
         Ok(a * c + toward_zenith * (s / n))
+    }
+}
+
+impl Sky {
+    /// The derivative of [`Sky::apparent_from`]'s map at the unit vector `u`, as its linear
+    /// branch takes the refraction (what a Jacobian fit evaluates): `ab` differentiated
+    /// exactly (p = w/|w|, dp = (I − ppᵀ) dw/|w|), then `a′ = a cos r + t sin r` (t the
+    /// unit vector toward the zenith) with `dr = R′/(1 − R′) · d(sin el)/cos el`.
+    pub(crate) fn derivative(
+        &self,
+        u: &Vector3<f64>,
+        ob: &Observer,
+        effects: Effects,
+        star: &StarRefraction,
+    ) -> Derivative {
+        let v = Vector3::from(ob.v);
+        let pdv = u.dot(&v);
+        let w2 = SRS / self.sun_au;
+        let w = u * ob.bm1 + v * (1.0 + pdv / (1.0 + ob.bm1)) + (v - u * pdv) * w2;
+        let n = w.norm();
+        let a = w / n;
+        let mut d = Derivative {
+            a,
+            v,
+            n,
+            diag: ob.bm1 - w2 * pdv,
+            along_v: v / (1.0 + ob.bm1) - u * w2,
+            refraction: None,
+        };
+        let up = match self.up {
+            Some(up) if effects == Effects::All && self.refraction != Refraction::None => up,
+            _ => return d,
+        };
+        let sin_el = a.dot(&up).clamp(-1.0, 1.0);
+        let toward_zenith = up - a * sin_el;
+        let nz = toward_zenith.norm();
+        if nz < 1e-12 {
+            return d;
+        }
+        // r and the cos el that scales d(sin el), as `apparent_from` takes them.
+        let cos_ref = (1.0 - star.sin_el * star.sin_el).sqrt();
+        let (r, cos_el) = if star.known && cos_ref > 1e-3 {
+            let el = star.el + (sin_el - star.sin_el) / cos_ref;
+            (
+                star.r + (el - star.el) * star.slope / (1.0 - star.slope),
+                cos_ref,
+            )
+        } else {
+            (star.r, nz)
+        };
+        let (s, c) = small_sin_cos(r);
+        let t = toward_zenith / nz;
+        d.refraction = Some(RefractionDerivative {
+            up,
+            sin_el,
+            dr: star.slope / (1.0 - star.slope) / cos_el,
+            sin_r: s,
+            cos_r: c,
+            t,
+            nz,
+            along_dr: t * c - a * s,
+        });
+        d
+    }
+}
+
+/// [`Sky::apparent_from`]'s derivative at one star ([`Sky::derivative`]).
+pub(crate) struct Derivative {
+    /// The aberrated direction, `ab`'s w and |w|, and dw = diag du + along_v (v · du).
+    a: Vector3<f64>,
+    v: Vector3<f64>,
+    n: f64,
+    diag: f64,
+    along_v: Vector3<f64>,
+    refraction: Option<RefractionDerivative>,
+}
+
+/// The refraction's part of a [`Derivative`].
+struct RefractionDerivative {
+    up: Vector3<f64>,
+    sin_el: f64,
+    /// dr / d(sin el).
+    dr: f64,
+    sin_r: f64,
+    cos_r: f64,
+    t: Vector3<f64>,
+    nz: f64,
+    /// t cos r − a sin r.
+    along_dr: Vector3<f64>,
+}
+
+impl Derivative {
+    /// The apparent direction's change for a tangent change `du` of the star's.
+    pub(crate) fn apply(&self, du: &Vector3<f64>) -> Vector3<f64> {
+        let dw = du * self.diag + self.along_v * self.v.dot(du);
+        let da = (dw - self.a * self.a.dot(&dw)) / self.n;
+        let Some(r) = &self.refraction else {
+            return da;
+        };
+        // d a′ = c da + (t c − a s) dr + s dt, dt = (I − t tᵀ) d tz / |tz|,
+        // d tz = −(sin el da + a d sin el), d sin el = upᵀ da.
+        let dsin = r.up.dot(&da);
+        let dtz = -(da * r.sin_el + self.a * dsin);
+        let dt = (dtz - r.t * r.t.dot(&dtz)) / r.nz;
+        da * r.cos_r + r.along_dr * (r.dr * dsin) + dt * r.sin_r
     }
 }
 
