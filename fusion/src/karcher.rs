@@ -202,18 +202,33 @@ fn karcher(
     for it in 1..=cfg.max_iterations {
         let inv = mean.inverse();
         let mut sum = Vector3::zeros();
+        let mut r2_max = 0.0f64;
         for ((q, k), r) in frames.iter().zip(keep).zip(res.iter_mut()) {
             *r = residual(&inv, q);
             if *k {
                 sum += *r;
+                r2_max = r2_max.max(r.norm_squared());
             }
         }
         let step = sum / n as f64;
         mean = UnitQuaternion::new_normalize((mean * exp_quat(&step)).into_inner());
-        if step.norm() <= cfg.tolerance_rad {
+        let s = step.norm();
+        if s <= cfg.tolerance_rad {
             // The residuals against the stepped mean, to first order in a step ≤ 1e-13 rad.
             for r in res.iter_mut() {
                 *r -= step;
+            }
+            return Ok((mean, it));
+        }
+        // The step the next iteration would take: by the Baker–Campbell–Hausdorff series,
+        // log(exp(−s) exp(r)) = r − s + ½ r × s + (s × (s × r) − r × (r × s))/12 + …, so over
+        // the kept frames (Σ r = n s) the residuals sum to −Σ r × (r × s)/12: at most
+        // max|r|² |s|/12 (twice that, for the series' tail, below 0.1 rad). When that is
+        // within the tolerance the next iteration would end it, changing the mean by less:
+        // end here, the residuals moved to the stepped mean to second order.
+        if r2_max < 0.01 && r2_max * s / 6.0 <= cfg.tolerance_rad {
+            for r in res.iter_mut() {
+                *r += r.cross(&step) * 0.5 - step;
             }
             return Ok((mean, it));
         }
@@ -240,11 +255,13 @@ pub fn mean(frames: &[UnitQuaternion<f64>], cfg: &Config) -> Result<Mean, Error>
     if let Some(gate) = cfg.gate {
         let mut dist = Vec::with_capacity(frames.len());
         for _ in 0..gate.max_passes {
+            // Distances are ≥ 0, whose bits order as their values (`total_cmp`'s order):
+            // selected as integers, one instruction a comparison.
             dist.clear();
-            dist.extend(res.iter().map(|r| r.norm()));
+            dist.extend(res.iter().map(|r| r.norm().to_bits()));
             let mid = dist.len() / 2;
-            let (_, median, _) = dist.select_nth_unstable_by(mid, f64::total_cmp);
-            threshold = (gate.k * *median).max(gate.floor_rad);
+            let (_, median, _) = dist.select_nth_unstable(mid);
+            threshold = (gate.k * f64::from_bits(*median)).max(gate.floor_rad);
             let mut changed = false;
             for (k, r) in keep.iter_mut().zip(&res) {
                 let in_gate = r.norm() <= threshold;
