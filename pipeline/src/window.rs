@@ -233,11 +233,19 @@ pub fn trend(pts: &[(f64, f64)], fallback: f64) -> Option<Trend> {
         return None;
     }
     let nf = n as f64;
-    // Sums and span in one pass (the sums in the order `Iterator::sum` takes them).
-    let (st, sy, t0, t1) = pts.iter().fold(
-        (-0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY),
-        |(st, sy, a, b), p| (st + p.0, sy + p.1, a.min(p.0), b.max(p.0)),
-    );
+    // Sums and span in one pass (the sums in the order `Iterator::sum` takes them; the span
+    // by comparisons, which pass over a NaN as `f64::min` and `max` do, in fewer steps).
+    let (mut st, mut sy, mut t0, mut t1) = (-0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY);
+    for &(t, y) in pts {
+        st += t;
+        sy += y;
+        if t < t0 {
+            t0 = t;
+        }
+        if t > t1 {
+            t1 = t;
+        }
+    }
     let (tm, ym) = (st / nf, sy / nf);
     let (mut sxx, mut sxy) = (0.0, 0.0);
     for &(t, y) in pts {
