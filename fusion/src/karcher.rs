@@ -207,7 +207,10 @@ fn karcher(
             *r = residual(&inv, q);
             if *k {
                 sum += *r;
-                r2_max = r2_max.max(r.norm_squared());
+                let r2 = r.norm_squared();
+                if r2 > r2_max {
+                    r2_max = r2;
+                }
             }
         }
         let step = sum / n as f64;

@@ -139,10 +139,17 @@ fn median_of_keys(v: &mut [i64]) -> f64 {
     if n % 2 == 1 {
         return hi;
     }
-    let lo = v[..n / 2]
-        .iter()
-        .map(|&k| from_order_key(k))
-        .fold(f64::NEG_INFINITY, f64::max);
+    // The lower half's largest, by its key: `f64::max`'s answer unless that is a NaN (a
+    // half of negative NaNs, which `f64::max` passes over).
+    let lo = from_order_key(v[..n / 2].iter().copied().max().unwrap_or(i64::MIN));
+    let lo = if lo.is_nan() {
+        v[..n / 2]
+            .iter()
+            .map(|&k| from_order_key(k))
+            .fold(f64::NEG_INFINITY, f64::max)
+    } else {
+        lo
+    };
     0.5 * (lo + hi)
 }
 
