@@ -569,6 +569,17 @@ impl Reducer {
     /// Errors: a quaternion with a non-finite component or off the unit norm by more than
     /// 1e-9, `t` outside the EOP table.
     pub fn prepare_unit(&self, t: Utc, q_s_i: &UnitQuaternion<f64>) -> Result<Prepared, Error> {
+        self.prepare_unit_near(t, q_s_i, &mut crate::earth::Cursor::default())
+    }
+
+    /// [`Reducer::prepare_unit`] of consecutive frames, sharing their Earth lookups
+    /// ([`Earth::c2t_quaternion_near`]): the same results.
+    pub fn prepare_unit_near(
+        &self,
+        t: Utc,
+        q_s_i: &UnitQuaternion<f64>,
+        cursor: &mut crate::earth::Cursor,
+    ) -> Result<Prepared, Error> {
         let n = q_s_i.coords.norm();
         // Written so that NaN also fails.
         if (n - 1.0).abs().partial_cmp(&1e-9) != Some(std::cmp::Ordering::Less) {
@@ -577,7 +588,7 @@ impl Reducer {
                 reason: format!("quaternion norm {n} is not 1"),
             });
         }
-        let (c2t, tt) = self.earth.c2t_quaternion(t)?;
+        let (c2t, tt) = self.earth.c2t_quaternion_near(t, cursor)?;
         Ok(Prepared {
             t,
             q_raw_e: UnitQuaternion::new_normalize(c2t.into_inner() * q_s_i.into_inner()),

@@ -23,7 +23,7 @@ use sofars::erst::era00;
 use sofars::pnp::{c2ixys, c2tcio, pom00, sp00, xys06a};
 
 use crate::eop::{EopSample, EopTable};
-use crate::time::{LeapTable, Tt, Ut1, Utc};
+use crate::time::{LeapTable, Tai, Tt, TwoPartJd, Ut1, Utc};
 use crate::Error;
 
 /// Grid spacing of the X, Y, s cache, days (3 h).
@@ -310,34 +310,41 @@ impl Earth {
     ///
     /// Errors: as [`Earth::state`].
     pub fn c2t_quaternion(&self, t: Utc) -> Result<(UnitQuaternion<f64>, Tt), Error> {
-        let tai = self.leaps().tai(t)?;
+        self.c2t_quaternion_near(t, &mut Cursor::default())
+    }
+
+    /// [`Earth::c2t_quaternion`] with what the previous call (a frame before this one)
+    /// looked up kept in `cursor`: the two nodes, and the UTC day's TAI − UTC and length.
+    /// The same results.
+    pub fn c2t_quaternion_near(
+        &self,
+        t: Utc,
+        cursor: &mut Cursor,
+    ) -> Result<(UnitQuaternion<f64>, Tt), Error> {
+        let tai = match cursor.day {
+            // `LeapTable::tai` of a valid second of the day it has seen.
+            Some((mjd, dat, len)) if mjd == t.mjd && t.sod >= 0.0 && t.sod < len => {
+                Tai(TwoPartJd {
+                    hi: DJM0 + t.mjd as f64,
+                    lo: (t.sod + dat) / DAY_S,
+                })
+            }
+            _ => {
+                let leaps = self.leaps();
+                let tai = leaps.tai(t)?;
+                let day = (leaps.tai_minus_utc(t.mjd)?, leaps.day_length(t.mjd)?);
+                cursor.day = Some((t.mjd, day.0, day.1));
+                tai
+            }
+        };
         let tai_s = (tai.0.hi - DJM0) * DAY_S + tai.0.lo * DAY_S;
         let x = tai_s / NODE_S;
         let n = x.floor();
         let f = x - n;
-        // ERA is linear in UT1: from node a's angle, the rate times the UT1 elapsed since it
-        // (TAI's two parts differenced, exact to 1e-16 d, plus the change of UT1 − TAI), and
-        // half of it by the angle-sum formulas: `era00` to its own rounding (~1e-15 rad).
-        let between = |a: &Node, b: &Node| {
-            let ddut = (b.eop.ut1_minus_tai_s - a.eop.ut1_minus_tai_s) * f;
-            let days = (tai.0.hi - a.tai.0) + (tai.0.lo - a.tai.1) + ddut / DAY_S;
-            let (sd, cd) = crate::sky::small_sin_cos(0.5 * ERA_RATE_PER_DAY * days);
-            let (sa, ca) = a.half_era;
-            let half = (sa * cd + ca * sd, ca * cd - sa * sd);
-            (half, a.qw + (b.qw - a.qw) * f, a.qq + (b.qq - a.qq) * f)
-        };
-        let hit = {
-            let nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
-            let find = |n| nodes.iter().find(|m: &&Node| m.n == n);
-            match (find(n as i64), find(n as i64 + 1)) {
-                (Some(a), Some(b)) => Some(between(a, b)),
-                _ => None,
-            }
-        };
-        let ((s, c), qw, qq) = match hit {
-            Some(x) => x,
-            None => match self.nodes(n as i64) {
-                Ok((a, b)) => between(&a, &b),
+        let (a, b) = match &mut cursor.nodes {
+            Some(pair) if pair.0.n == n as i64 => &*pair,
+            slot => match self.nodes(n as i64) {
+                Ok(pair) => &*slot.insert(pair),
                 Err(Error::OutsideEop { .. }) => {
                     let st = self.state_exact(t)?;
                     let c2t = st.c_e_i.inverse();
@@ -346,6 +353,16 @@ impl Earth {
                 Err(e) => return Err(e),
             },
         };
+        // ERA is linear in UT1: from node a's angle, the rate times the UT1 elapsed since it
+        // (TAI's two parts differenced, exact to 1e-16 d, plus the change of UT1 − TAI), and
+        // half of it by the angle-sum formulas: `era00` to its own rounding (test
+        // `quaternion_chain_matches_the_exact_chain`).
+        let ddut = (b.eop.ut1_minus_tai_s - a.eop.ut1_minus_tai_s) * f;
+        let days = (tai.0.hi - a.tai.0) + (tai.0.lo - a.tai.1) + ddut / DAY_S;
+        let (sd, cd) = crate::sky::small_sin_cos(0.5 * ERA_RATE_PER_DAY * days);
+        let (sa, ca) = a.half_era;
+        let (s, c) = (sa * cd + ca * sd, ca * cd - sa * sd);
+        let (qw, qq) = (a.qw + (b.qw - a.qw) * f, a.qq + (b.qq - a.qq) * f);
         // ERFA's `rz(era)` turns the axes by ERA: the rotation by −ERA about z.
         let e = Quaternion::new(c, 0.0, 0.0, -s);
         Ok((UnitQuaternion::new_normalize(qw * e * qq), tai.tt()))
@@ -422,6 +439,14 @@ impl Earth {
             eop,
         })
     }
+}
+
+/// What a run of [`Earth::c2t_quaternion_near`] calls shares: the nodes last used and the
+/// UTC day last converted (day, TAI − UTC, length in s).
+#[derive(Debug, Clone, Default)]
+pub struct Cursor {
+    nodes: Option<(Node, Node)>,
+    day: Option<(i64, f64, f64)>,
 }
 
 /// Earth orientation at one instant.
@@ -554,9 +579,12 @@ mod tests {
             ),
         ] {
             let (mut exact, mut matrices) = (0.0f64, 0.0f64);
+            let mut cursor = Cursor::default();
             for i in 0..500 {
                 let t = leaps.add_seconds(start, i as f64 * 7.3).unwrap();
                 let (q, tt) = earth.c2t_quaternion(t).unwrap();
+                // Carried from frame to frame (across the leap second too), the same bits.
+                assert_eq!(earth.c2t_quaternion_near(t, &mut cursor).unwrap(), (q, tt));
                 let m = q.to_rotation_matrix();
                 let a = earth.state(t).unwrap();
                 let b = earth.state_exact(t).unwrap();

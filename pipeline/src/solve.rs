@@ -3,8 +3,6 @@
 //! section 4, eqs. 23–32), plus what only the pipeline needs: the residual trends its motion
 //! check reads.
 
-use std::collections::HashSet;
-
 use fusion::correct::Reducer;
 use fusion::fix::{self, FixConfig};
 use fusion::karcher;
@@ -35,9 +33,10 @@ pub fn solve(
     samples: &[Sample],
 ) -> Result<Solved, fusion::Error> {
     let mut input = Vec::with_capacity(frames.len());
+    let mut cursor = fusion::earth::Cursor::default();
     for f in frames {
         let q = fusion::rotation::unit_quaternion(f.q)?;
-        input.push(reducer.prepare_unit(f.utc, &q)?);
+        input.push(reducer.prepare_unit_near(f.utc, &q, &mut cursor)?);
     }
     let tilts: Vec<Sensed> = samples
         .iter()
@@ -52,11 +51,16 @@ pub fn solve(
     // reduction (annual aberration only: the solve's first pass, kept in the fix) suffices:
     // for a static rig diurnal aberration and refraction are constant in the Earth frame, so
     // they shift the residuals by a constant and leave the slopes alone.
-    let rejected: HashSet<usize> = fix.rejected.iter().map(|r| r.index).collect();
+    let mut rejected = vec![false; frames.len()];
+    for r in &fix.rejected {
+        if let Some(x) = rejected.get_mut(r.index) {
+            *x = true;
+        }
+    }
     let mut used = Vec::with_capacity(frames.len());
     let mut qs = Vec::with_capacity(frames.len());
-    for (i, (f, q)) in frames.iter().zip(&fix.site_less).enumerate() {
-        if rejected.contains(&i) {
+    for ((f, q), out) in frames.iter().zip(&fix.site_less).zip(&rejected) {
+        if *out {
             continue;
         }
         qs.push(*q);
