@@ -289,15 +289,29 @@ impl Rig {
     /// Jacobian of [`Rig::error`]∘[`Rig::solve_perturbed`] with respect to the 12 error
     /// components at zero error, by central differences.
     pub fn jacobian(&self) -> Result<SMatrix<f64, 3, 12>, Error> {
+        // `solve_perturbed` with what one perturbation leaves alone computed once: the true
+        // attitude without misalignment and `C_n^b` (the same values, so the same bits).
+        let aligned = self.true_c_s_e(&Vector3::zeros());
+        let c_n_b = solver::c_b_n(&self.tilt, self.azimuth).inverse();
+        let solve = |p: &Perturbation| -> Result<Solution, Error> {
+            let true_c_s_e = if p.alignment == Vector3::zeros() {
+                aligned
+            } else {
+                self.true_c_s_e(&p.alignment)
+            };
+            let c = rz(-OMEGA_E * p.clock_s) * true_c_s_e * exp(&p.tracker);
+            let a = -(c_n_b * Vector3::new(p.gravity.x, p.gravity.y, 1.0)) + p.accel;
+            solver::solve(&c, &Tilt::from_specific_force(&a)?, &self.mount)
+        };
         let mut j = SMatrix::<f64, 3, 12>::zeros();
         for c in 0..12 {
             // Steps of ~1e-6 rad: truncation O(h²) ~ 1e-12 relative, rounding ~1e-10.
             let h = if c == 11 { 1e-6 / OMEGA_E } else { 1e-6 };
             let mut v = SMatrix::<f64, 12, 1>::zeros();
             v[c] = h;
-            let plus = self.error(&self.solve_perturbed(&Perturbation::from_vector(&v))?);
+            let plus = self.error(&solve(&Perturbation::from_vector(&v))?);
             v[c] = -h;
-            let minus = self.error(&self.solve_perturbed(&Perturbation::from_vector(&v))?);
+            let minus = self.error(&solve(&Perturbation::from_vector(&v))?);
             j.set_column(c, &((plus - minus) / (2.0 * h)));
         }
         Ok(j)
@@ -388,7 +402,11 @@ impl Propagated {
 }
 
 fn project(j: &SMatrix<f64, 3, 12>, var: &SMatrix<f64, 12, 1>) -> Matrix3<f64> {
-    let jd = j * SMatrix::<f64, 12, 12>::from_diagonal(var);
+    // J D column by column: the product with a diagonal D adds only exact zeros.
+    let mut jd = *j;
+    for (mut col, v) in jd.column_iter_mut().zip(var.iter()) {
+        col *= *v;
+    }
     let c = jd * j.transpose();
     // Exactly symmetric (PSD by construction: J D Jᵀ with D ≥ 0).
     (c + c.transpose()) * 0.5
