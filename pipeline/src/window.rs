@@ -185,9 +185,14 @@ pub fn screen_tilt(samples: &[Sample], sources: usize, floor_rad: f64) -> TiltSc
         per_source: vec![0; sources],
         ..TiltScreen::default()
     };
-    let mut ids: Vec<usize> = samples.iter().map(|s| s.source).collect();
+    // The distinct sources (a handful), ascending.
+    let mut ids: Vec<usize> = Vec::new();
+    for s in samples {
+        if ids.last() != Some(&s.source) && !ids.contains(&s.source) {
+            ids.push(s.source);
+        }
+    }
     ids.sort_unstable();
-    ids.dedup();
     for src in ids {
         let mine: Vec<usize> = (0..samples.len())
             .filter(|&i| samples[i].source == src)
