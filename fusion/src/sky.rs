@@ -551,9 +551,9 @@ pub(crate) struct Observer {
 
 /// One virtual star's refraction as a fit last solved it: the true elevation (and its sine),
 /// R, and dR/del′. The next fit of a nearby attitude starts its Newton step from R; a
-/// Jacobian fit, whose stars move by ≤ 1e-4 rad, takes R to first order instead, which
-/// leaves R″Δ²/2 ≲ 5e-9 rad × R″ — the forward difference's own truncation term, so the
-/// Jacobian's accuracy class is unchanged.
+/// converged fit's later iterations, whose stars move by ≲ 1e-3 of the correction, take R
+/// to first order instead (`Reducer::fit`), and a knot's Jacobian differentiates that
+/// first-order form ([`Sky::derivative`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct StarRefraction {
     sin_el: f64,
