@@ -14,8 +14,8 @@
 //!
 //! [`Rig::measure`] builds the measured inputs from a true rig and a [`Perturbation`];
 //! [`Rig::solve_perturbed`] runs them through [`solver::solve`]. The covariance is the
-//! linearisation of exactly that: a central-difference Jacobian `J` of (north m, east m,
-//! azimuth rad) with respect to the 12 error components, `Σ = Σ_s J_s D_s J_sᵀ`. Position
+//! linearisation of exactly that: the solve's Jacobian `J` ([`Rig::jacobian`]) of (north m,
+//! east m, azimuth rad) with respect to the 12 error components, `Σ = Σ_s J_s D_s J_sᵀ`. Position
 //! errors are on a sphere of radius [`EARTH_RADIUS_M`], as in eq. 22: `N = RE δφ`,
 //! `E = RE cos φ δλ`. At a level rig, zenith tracker and azimuth 0 this is eqs. 21–22.
 
@@ -287,32 +287,58 @@ impl Rig {
     }
 
     /// Jacobian of [`Rig::error`]∘[`Rig::solve_perturbed`] with respect to the 12 error
-    /// components at zero error, by central differences.
+    /// components at zero error, from the solve's equations.
+    ///
+    /// Every error turns `C* = C_n^e Rz(ψb)` (eq. 12) on the left by a small NED rotation ε:
+    /// differentiating `Rz(λ) Ry(−φ − π/2) Rz(ψb)` gives `ε = δλ ẑ_e − δφ E + δψb D`, i.e.
+    /// `δφ = −ε_E`, `δλ = ε_N / cos φ`, `δψb = ε_D + tan φ ε_N`. The tracker's δθ is
+    /// `ε = C_s^n δθ` (eq. 1), the misalignment's `C_b^n δe` (eq. 9), the clock's
+    /// `−ωe δT ẑ_e` (eq. 8); a tilt change `Ry(θ+δθ) Rx(φ+δφ) = exp([τ×]) Ry(θ) Rx(φ)`,
+    /// `τ = (δφ cos θ, δθ, −δφ sin θ)`, gives `ε = −Rz(ψb) τ`, with δφ, δθ the derivatives of
+    /// [`Tilt::from_specific_force`]'s `atan2(−Ay, −Az)` and `asin(Ax/|A|)`.
     pub fn jacobian(&self) -> Result<SMatrix<f64, 3, 12>, Error> {
-        // `solve_perturbed` with what one perturbation leaves alone computed once: the true
-        // attitude without misalignment and `C_n^b` (the same values, so the same bits).
-        let aligned = self.true_c_s_e(&Vector3::zeros());
-        let c_n_b = solver::c_b_n(&self.tilt, self.azimuth).inverse();
-        let solve = |p: &Perturbation| -> Result<Solution, Error> {
-            let true_c_s_e = if p.alignment == Vector3::zeros() {
-                aligned
-            } else {
-                self.true_c_s_e(&p.alignment)
-            };
-            let c = rz(-OMEGA_E * p.clock_s) * true_c_s_e * exp(&p.tracker);
-            let a = -(c_n_b * Vector3::new(p.gravity.x, p.gravity.y, 1.0)) + p.accel;
-            solver::solve(&c, &Tilt::from_specific_force(&a)?, &self.mount)
-        };
+        let c_b_n = solver::c_b_n(&self.tilt, self.azimuth);
+        let c_n_b = c_b_n.inverse();
+        let a = -(c_n_b * Vector3::z());
+        let tilt = Tilt::from_specific_force(&a)?;
+        // The unperturbed solve: the same errors (tilt, pole) as the perturbed ones.
+        solver::solve(&self.true_c_s_e(&Vector3::zeros()), &tilt, &self.mount)?;
+        let (sl, cl) = self.lat.sin_cos();
+        #[rustfmt::skip]
+        let to_error = Matrix3::new(
+            0.0, -EARTH_RADIUS_M, 0.0,
+            EARTH_RADIUS_M, 0.0, 0.0,
+            sl / cl, 0.0, 1.0,
+        );
+        let h2 = a.y * a.y + a.z * a.z;
+        let d_roll = Vector3::new(0.0, a.z, -a.y) / h2;
+        let d_pitch = (Vector3::x() - a * (a.x / a.norm_squared())) / h2.sqrt();
+        let (sp, cp) = tilt.pitch.sin_cos();
+        let tau =
+            Vector3::new(cp, 0.0, -sp) * d_roll.transpose() + Vector3::y() * d_pitch.transpose();
+        let accel = -(rz(self.azimuth) * tau);
         let mut j = SMatrix::<f64, 3, 12>::zeros();
+        let c_s_n = c_b_n * self.mount.c_s_b;
+        j.fixed_columns_mut::<3>(0)
+            .copy_from(&(to_error * c_s_n.matrix()));
+        j.fixed_columns_mut::<3>(3).copy_from(&(to_error * accel));
+        j.fixed_columns_mut::<3>(6)
+            .copy_from(&(to_error * c_b_n.matrix()));
+        let gravity = -(accel * c_n_b.matrix().fixed_columns::<2>(0));
+        j.fixed_columns_mut::<2>(9).copy_from(&(to_error * gravity));
+        j.set_column(11, &(to_error * Vector3::new(cl, 0.0, -sl) * -OMEGA_E));
+        // What is below the rotation matrices' rounding (a few ε of the entry's scale) is a
+        // zero of the solve, e.g. the roll about a boresight at the zenith: kept exact.
         for c in 0..12 {
-            // Steps of ~1e-6 rad: truncation O(h²) ~ 1e-12 relative, rounding ~1e-10.
-            let h = if c == 11 { 1e-6 / OMEGA_E } else { 1e-6 };
-            let mut v = SMatrix::<f64, 12, 1>::zeros();
-            v[c] = h;
-            let plus = self.error(&solve(&Perturbation::from_vector(&v))?);
-            v[c] = -h;
-            let minus = self.error(&solve(&Perturbation::from_vector(&v))?);
-            j.set_column(c, &((plus - minus) / (2.0 * h)));
+            let col = if c == 11 { OMEGA_E } else { 1.0 };
+            for (r, row) in [EARTH_RADIUS_M, EARTH_RADIUS_M, 1.0]
+                .into_iter()
+                .enumerate()
+            {
+                if j[(r, c)].abs() < 1e-14 * row * col {
+                    j[(r, c)] = 0.0;
+                }
+            }
         }
         Ok(j)
     }
@@ -540,6 +566,72 @@ fn erfc(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`Rig::jacobian`] by central differences of [`Rig::solve_perturbed`].
+    fn jacobian_by_differences(rig: &Rig) -> Result<SMatrix<f64, 3, 12>, Error> {
+        let mut j = SMatrix::<f64, 3, 12>::zeros();
+        for c in 0..12 {
+            // Steps of ~1e-6 rad: truncation O(h²) ~ 1e-12 relative, rounding ~1e-10.
+            let h = if c == 11 { 1e-6 / OMEGA_E } else { 1e-6 };
+            let mut v = SMatrix::<f64, 12, 1>::zeros();
+            v[c] = h;
+            let plus = rig.error(&rig.solve_perturbed(&Perturbation::from_vector(&v))?);
+            v[c] = -h;
+            let minus = rig.error(&rig.solve_perturbed(&Perturbation::from_vector(&v))?);
+            j.set_column(c, &((plus - minus) / (2.0 * h)));
+        }
+        Ok(j)
+    }
+
+    #[test]
+    fn jacobian_matches_central_differences() {
+        // The differences' own error: truncation h²/6 |f'''| ~ 2e-13 of a column (f''' of an
+        // angle in a rotation is O(1), tan φ ≤ 2 here) and rounding ε_solve / h, the solve's
+        // angles good to ~1e-15 rad (a dozen unit-size roundings of 1.1e-16): ~1e-9 of a
+        // column. Bound: 1e-8 of the row's scale (RE for north/east, 1 for azimuth) times the
+        // column's (ωe for the clock, 1 otherwise).
+        let mounts = [
+            Mount::zenith(),
+            Mount::from_degrees(150.0, 20.0, -35.0),
+            Mount::from_degrees(0.0, 0.0, 0.0),
+        ];
+        let mut worst = 0f64;
+        for (lat, lon, az, roll, pitch) in [
+            (35.0, 50.0, 0.0, 0.0, 0.0),
+            (-60.0, -120.0, 200.0, 1.5, -2.0),
+            (10.0, 179.0, 90.0, -5.0, 8.0),
+            (62.0, 3.0, 330.0, 0.3, 0.1),
+        ] {
+            for mount in mounts {
+                let rig = Rig {
+                    lat: f64::to_radians(lat),
+                    lon: f64::to_radians(lon),
+                    azimuth: f64::to_radians(az),
+                    tilt: Tilt::from_degrees(roll, pitch),
+                    mount,
+                };
+                let (ja, jd) = (
+                    rig.jacobian().unwrap(),
+                    jacobian_by_differences(&rig).unwrap(),
+                );
+                for r in 0..3 {
+                    for c in 0..12 {
+                        let row = if r < 2 { EARTH_RADIUS_M } else { 1.0 };
+                        let col = if c == 11 { OMEGA_E } else { 1.0 };
+                        let e = (ja[(r, c)] - jd[(r, c)]).abs() / (row * col);
+                        worst = worst.max(e);
+                        assert!(
+                            e < 1e-8,
+                            "{rig:?} ({r}, {c}): {} vs {}",
+                            ja[(r, c)],
+                            jd[(r, c)]
+                        );
+                    }
+                }
+            }
+        }
+        eprintln!("worst {worst:e}");
+    }
 
     #[test]
     fn erfc_known_values() {
