@@ -22,8 +22,9 @@ use std::sync::{Arc, Mutex};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use crate::earth::Earth;
+use crate::knot::{self, Stars, PER_RING, RINGS};
 use crate::rotation;
-use crate::sky::{ephemeris, Effects, Refraction, Site, Sky, StarRefraction};
+use crate::sky::{ephemeris, Effects, Refraction, Site, Sky};
 use crate::time::Utc;
 use crate::units::ARCSEC;
 use crate::wahba::{ring_field, wahba};
@@ -94,10 +95,6 @@ impl Prepared {
     }
 }
 
-/// Rings × stars per ring of the virtual field (48 stars: ample for a rigid fit whose
-/// displacement field is smooth).
-const RINGS: usize = 6;
-const PER_RING: usize = 8;
 /// Knots kept: a 60 s window has 16; a fix makes three passes over it (no site, two sites).
 const CACHE_KNOTS: usize = 64;
 /// Geocentric skies (and ephemeris nodes) kept: the knots of a window and its neighbours.
@@ -114,24 +111,6 @@ const J2000_JD: f64 = 2_451_545.0;
 /// seconds).
 fn tai_seconds(tt: crate::time::Tt) -> f64 {
     (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
-}
-
-/// A fit's virtual stars: each one's refraction as the last iteration solved it
-/// ([`StarRefraction`]) and that iteration's (direction, apparent direction) pairs.
-#[derive(Debug, Clone)]
-struct Stars {
-    refraction: [StarRefraction; RINGS * PER_RING],
-    pairs: Vec<(Vector3<f64>, Vector3<f64>)>,
-}
-
-impl Stars {
-    /// No refraction known yet.
-    fn new() -> Stars {
-        Stars {
-            refraction: [StarRefraction::default(); RINGS * PER_RING],
-            pairs: Vec::with_capacity(RINGS * PER_RING),
-        }
-    }
 }
 
 /// A site as the knot cache tells sites apart: by its exact bits.
@@ -431,58 +410,50 @@ impl Reducer {
             Effects::Annual
         };
         let c_rep = sky.c_e_i * c_raw_e;
+        let q_ref = UnitQuaternion::from_rotation_matrix(c_raw_e);
+        let start = self.seed(k, site.map(site_key), &q_ref, &sky.c_e_i);
         let mut stars = Stars::new();
-        let q = self.fit(
-            &sky,
-            &c_rep,
-            main,
-            Rotation3::identity(),
-            &mut stars,
-            FitMode::Converge,
-        )?;
+        let q = self.fit(&sky, &c_rep, main, start, &mut stars, FitMode::Converge)?;
         let q_e = rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i));
-        let jac = Self::jacobian(&sky, main, &q, &stars)?;
+        let jac = knot::jacobian(&sky, main, &q, &stars)?;
         Ok(Knot {
             site: site.map(site_key),
             k,
-            q_ref: UnitQuaternion::from_rotation_matrix(c_raw_e),
+            q_ref,
             q_e,
             jac,
         })
     }
 
-    /// A knot's `jac` from its converged fit `q` and the fit's last `stars`: one
-    /// fit iteration differentiated in the attitude (what a perturbed fit from `q` gives by
-    /// differences). An attitude exp(δ) c_raw turns the fit's field by δᵢ = Q C_e^i δ; with
-    /// B = Σ a uᵀ = R H, the rotation of the polar factor is ω = (tr H · I − H)⁻¹ vee(RᵀdB −
-    /// dBᵀR) (the skew part of R ᵀdB = [ω×]H + dH), and per star vee(RᵀdB − dBᵀR) =
-    /// u × Rᵀda + du × Rᵀa with du = δᵢ × u, da its image ([`Sky::derivative`]);
-    /// q_e moves by C_e^iᵀ ω (to 1e-4 of itself, the size of Q).
-    fn jacobian(
-        sky: &Sky,
-        effects: Effects,
-        q: &Rotation3<f64>,
-        stars: &Stars,
-    ) -> Result<Matrix3<f64>, Error> {
-        let ob = sky.observer(effects);
-        let rt = q.inverse();
-        let (mut b, mut s) = (Matrix3::zeros(), Matrix3::zeros());
-        for ((u, a), star) in stars.pairs.iter().zip(&stars.refraction) {
-            b += a * u.transpose();
-            let d = sky.derivative(u, &ob, effects, star);
-            let ra = rt * a;
-            for i in 0..3 {
-                let du = Vector3::ith(i, 1.0).cross(u);
-                let col = u.cross(&(rt * d.apply(&du))) + du.cross(&ra);
-                s.set_column(i, &(s.column(i) + col));
-            }
-        }
-        let h = rt.matrix() * b;
-        let a = (Matrix3::from_diagonal_element(h.trace()) - h)
-            .try_inverse()
-            .ok_or(Error::NoConvergence("knot Jacobian"))?;
-        let c = sky.c_e_i.matrix();
-        Ok(c.transpose() * a * s * q.matrix() * c)
+    /// Where knot `k`'s fit starts: the correction a cached knot of the same effects at `k`
+    /// (the previous pass) or a neighbour (the previous knot) predicts for `q_ref`, else the
+    /// identity. The fit stops when an iteration moves it by less than
+    /// [`FIT_CONVERGED_RAD`], and each iteration shrinks the error by ≲ 1e-3: what it
+    /// converges to depends on the start by < 1e-3 of that (1e-10″), and through the point
+    /// the stars' refraction is linearised about by its R″Δ²/2 < 1e-15 rad.
+    fn seed(
+        &self,
+        k: i64,
+        key: Option<[u64; 3]>,
+        q_ref: &UnitQuaternion<f64>,
+        c_e_i: &Rotation3<f64>,
+    ) -> Rotation3<f64> {
+        let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        let best = cache
+            .iter()
+            .filter(|n| n.site.is_some() == key.is_some() && (n.k - k).abs() <= 1)
+            .min_by_key(|n| ((n.k - k).abs(), n.site != key));
+        let Some(n) = best else {
+            return Rotation3::identity();
+        };
+        let d = q_ref * n.q_ref.inverse();
+        let d = if d.w < 0.0 { -d.imag() } else { d.imag() } * 2.0;
+        let q_e = if d.norm() <= self.reuse_tol_rad {
+            n.q_e + n.jac * d
+        } else {
+            n.q_e
+        };
+        c_e_i * rotation::exp(&q_e) * c_e_i.inverse()
     }
 
     /// Corrected sensor → ITRS attitude `C_s^e` from the reported `C_s^i` at `t`. With

@@ -38,6 +38,7 @@ pub mod error;
 pub mod fix;
 pub mod gravity;
 pub mod karcher;
+mod knot;
 pub mod rotation;
 pub mod session;
 pub mod sky;
