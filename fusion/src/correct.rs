@@ -113,6 +113,12 @@ fn tai_seconds(tt: crate::time::Tt) -> f64 {
     (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
 }
 
+/// An Earth-frame correction's rotation vector (`Knot::q_e`) as the inertial rotation a fit
+/// in `sky` iterates.
+fn to_inertial(sky: &Sky, q_e: &Vector3<f64>) -> Rotation3<f64> {
+    sky.c_e_i * rotation::exp(q_e) * sky.c_e_i.inverse()
+}
+
 /// A site as the knot cache tells sites apart: by its exact bits.
 fn site_key(s: &Site) -> [u64; 3] {
     [
@@ -411,7 +417,9 @@ impl Reducer {
         };
         let c_rep = sky.c_e_i * c_raw_e;
         let q_ref = UnitQuaternion::from_rotation_matrix(c_raw_e);
-        let start = self.seed(k, site.map(site_key), &q_ref, &sky.c_e_i);
+        let start = self
+            .seed(k, site.map(site_key), &q_ref)
+            .map_or_else(Rotation3::identity, |q_e| to_inertial(&sky, &q_e));
         let mut stars = Stars::new();
         let q = self.fit(&sky, &c_rep, main, start, &mut stars, FitMode::Converge)?;
         let q_e = rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i));
@@ -426,8 +434,8 @@ impl Reducer {
     }
 
     /// Where knot `k`'s fit starts: the correction a cached knot of the same effects at `k`
-    /// (the previous pass) or a neighbour (the previous knot) predicts for `q_ref`, else the
-    /// identity. The fit stops when an iteration moves it by less than
+    /// (the previous pass) or a neighbour (the previous knot) predicts for `q_ref` (as `Knot::q_e`), if
+    /// any. The fit stops when an iteration moves it by less than
     /// [`FIT_CONVERGED_RAD`], and each iteration shrinks the error by ≲ 1e-3: what it
     /// converges to depends on the start by < 1e-3 of that (1e-10″), and through the point
     /// the stars' refraction is linearised about by its R″Δ²/2 < 1e-15 rad.
@@ -436,24 +444,20 @@ impl Reducer {
         k: i64,
         key: Option<[u64; 3]>,
         q_ref: &UnitQuaternion<f64>,
-        c_e_i: &Rotation3<f64>,
-    ) -> Rotation3<f64> {
+    ) -> Option<Vector3<f64>> {
         let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         let best = cache
             .iter()
             .filter(|n| n.site.is_some() == key.is_some() && (n.k - k).abs() <= 1)
             .min_by_key(|n| ((n.k - k).abs(), n.site != key));
-        let Some(n) = best else {
-            return Rotation3::identity();
-        };
+        let n = best?;
         let d = q_ref * n.q_ref.inverse();
         let d = if d.w < 0.0 { -d.imag() } else { d.imag() } * 2.0;
-        let q_e = if d.norm() <= self.reuse_tol_rad {
+        Some(if d.norm() <= self.reuse_tol_rad {
             n.q_e + n.jac * d
         } else {
             n.q_e
-        };
-        c_e_i * rotation::exp(&q_e) * c_e_i.inverse()
+        })
     }
 
     /// Corrected sensor → ITRS attitude `C_s^e` from the reported `C_s^i` at `t`. With
@@ -501,7 +505,17 @@ impl Reducer {
             self.fit(&sky, &c_rep, effects, start, &mut stars, FitMode::Converge)
         };
         let angle = |r: &Rotation3<f64>| rotation::log(r).norm() / ARCSEC;
-        let ann = fit(Effects::Annual, Rotation3::identity())?;
+        // From the first pass's knots around the frame (see `seed`), when still cached.
+        let kf = (p.tai_s / self.knot_s).floor();
+        let (k0, alpha) = (kf as i64, p.tai_s / self.knot_s - kf);
+        let ann_start = match (
+            self.seed(k0, None, &p.q_raw_e),
+            self.seed(k0 + 1, None, &p.q_raw_e),
+        ) {
+            (Some(a), Some(b)) => to_inertial(&sky, &(a * (1.0 - alpha) + b * alpha)),
+            _ => Rotation3::identity(),
+        };
+        let ann = fit(Effects::Annual, ann_start)?;
         if site.is_none() {
             let a = angle(&ann);
             return Ok(Applied {
