@@ -22,8 +22,9 @@ use std::sync::{Arc, Mutex};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use crate::earth::Earth;
+use crate::knot::{self, Stars, PER_RING, RINGS};
 use crate::rotation;
-use crate::sky::{ephemeris, Effects, Refraction, Site, Sky, StarRefraction};
+use crate::sky::{ephemeris, Effects, Refraction, Site, Sky};
 use crate::time::Utc;
 use crate::units::ARCSEC;
 use crate::wahba::{ring_field, wahba};
@@ -35,9 +36,8 @@ enum FitMode {
     /// Until converged; each star's refraction solved (and stored in its `StarRefraction`).
     Converge,
     /// One iteration from a converged neighbouring fit, the stars' refraction taken to first
-    /// order about it: a Jacobian column. One iteration, because the difference of the two
-    /// fits must not be swamped by what either left unconverged (the difference is divided
-    /// by 1e-4).
+    /// order about it: what a knot's `jac` differentiates, by differences in its test.
+    #[cfg(test)]
     Perturbed,
 }
 
@@ -95,10 +95,6 @@ impl Prepared {
     }
 }
 
-/// Rings × stars per ring of the virtual field (48 stars: ample for a rigid fit whose
-/// displacement field is smooth).
-const RINGS: usize = 6;
-const PER_RING: usize = 8;
 /// Knots kept: a 60 s window has 16; a fix makes three passes over it (no site, two sites).
 const CACHE_KNOTS: usize = 64;
 /// Geocentric skies (and ephemeris nodes) kept: the knots of a window and its neighbours.
@@ -110,6 +106,18 @@ const FIT_MAX_ITERATIONS: usize = 8;
 /// Spacing of the `epv00` grid the knots interpolate, days (30 min).
 const EPHEMERIS_STEP_DAYS: f64 = 1.0 / 48.0;
 const J2000_JD: f64 = 2_451_545.0;
+
+/// The knot clock of an instant: TAI seconds since MJD 0, from TT (continuous across leap
+/// seconds).
+fn tai_seconds(tt: crate::time::Tt) -> f64 {
+    (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
+}
+
+/// An Earth-frame correction's rotation vector (`Knot::q_e`) as the inertial rotation a fit
+/// in `sky` iterates.
+fn to_inertial(sky: &Sky, q_e: &Vector3<f64>) -> Rotation3<f64> {
+    sky.c_e_i * rotation::exp(q_e) * sky.c_e_i.inverse()
+}
 
 /// A site as the knot cache tells sites apart: by its exact bits.
 fn site_key(s: &Site) -> [u64; 3] {
@@ -328,24 +336,25 @@ impl Reducer {
     /// displacement field's gradient (~1e-4 for aberration, up to ~1e-3 for refraction 60°
     /// from the zenith), so a fit from the identity takes three to four. `stars` holds each
     /// virtual star's refraction from the previous fit ([`StarRefraction`]; default: none
-    /// known).
+    /// known) and is left holding the last iteration's (direction, apparent) pairs.
     fn fit(
         &self,
         sky: &Sky,
         c_rep: &Rotation3<f64>,
         effects: Effects,
         mut q: Rotation3<f64>,
-        stars: &mut [StarRefraction],
+        stars: &mut Stars,
         mode: FitMode,
     ) -> Result<Rotation3<f64>, Error> {
         let max_iterations = match mode {
             FitMode::Converge => FIT_MAX_ITERATIONS,
+            #[cfg(test)]
             FitMode::Perturbed => 1,
         };
         // The field is `ring_field(_, RINGS, PER_RING, _)`: RINGS · PER_RING stars, the
         // length of every `stars` array here.
-        debug_assert_eq!(self.field.len(), stars.len());
-        let mut pairs = [(Vector3::zeros(), Vector3::zeros()); RINGS * PER_RING];
+        debug_assert_eq!(self.field.len(), stars.refraction.len());
+        let Stars { refraction, pairs } = stars;
         let ob = sky.observer(effects);
         for i in 0..max_iterations {
             // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
@@ -353,14 +362,16 @@ impl Reducer {
             // ≲ 1e-3 of that, and first order about the second leaves R″Δ²/2 < 1e-15 rad.
             let linear = match mode {
                 FitMode::Converge => i >= 2,
+                #[cfg(test)]
                 FitMode::Perturbed => true,
             };
             let c_est = q * c_rep;
-            for ((d, star), pair) in self.field.iter().zip(stars.iter_mut()).zip(&mut pairs) {
+            pairs.clear();
+            for (d, star) in self.field.iter().zip(refraction.iter_mut()) {
                 let u = c_est * d;
-                *pair = (u, sky.apparent_from(&u, &ob, effects, star, linear)?);
+                pairs.push((u, sky.apparent_from(&u, &ob, effects, star, linear)?));
             }
-            let next = wahba(&pairs)?;
+            let next = wahba(pairs)?;
             // The update's angle, from the skew part (exact to its cube at these sizes).
             let m = (next * q.inverse()).into_inner();
             let moved = Vector3::new(
@@ -404,47 +415,48 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        // The inertial fit for an Earth-fixed attitude, from `start` (the stars' refraction
-        // and the mode: see `fit`), and its rotation vector in the Earth frame.
-        let q_at = |c_raw: &Rotation3<f64>,
-                    start: Rotation3<f64>,
-                    stars: &mut [StarRefraction],
-                    mode: FitMode|
-         -> Result<(Rotation3<f64>, Vector3<f64>), Error> {
-            let c_rep = sky.c_e_i * c_raw;
-            let q = self.fit(&sky, &c_rep, main, start, stars, mode)?;
-            Ok((q, rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i))))
-        };
-        let mut stars = [StarRefraction::default(); RINGS * PER_RING];
-        let (q_main, q_e) = q_at(
-            c_raw_e,
-            Rotation3::identity(),
-            &mut stars,
-            FitMode::Converge,
-        )?;
-        // Forward differences over 1e-4 rad (20″): the second derivative (≲ 90″/rad² for
-        // refraction at 30° from the zenith) makes the slope good to 1e-8. Each perturbed fit
-        // takes one iteration from the converged main one: it leaves the fit's contraction
-        // (≲ 1e-3, `fit`) of the difference taken, i.e. the slope good to ≲ 0.1 %. Its stars'
-        // refraction is the main fit's to first order (`StarRefraction`).
-        const EPS: f64 = 1e-4;
-        let mut jac = Matrix3::zeros();
-        for i in 0..3 {
-            let d = Rotation3::new(Vector3::ith(i, EPS));
-            let (_, q_d) = q_at(
-                &(d * c_raw_e),
-                q_main,
-                &mut stars.clone(),
-                FitMode::Perturbed,
-            )?;
-            jac.set_column(i, &((q_d - q_e) / EPS));
-        }
+        let c_rep = sky.c_e_i * c_raw_e;
+        let q_ref = UnitQuaternion::from_rotation_matrix(c_raw_e);
+        let start = self
+            .seed(k, site.map(site_key), &q_ref)
+            .map_or_else(Rotation3::identity, |q_e| to_inertial(&sky, &q_e));
+        let mut stars = Stars::new();
+        let q = self.fit(&sky, &c_rep, main, start, &mut stars, FitMode::Converge)?;
+        let q_e = rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i));
+        let jac = knot::jacobian(&sky, main, &q, &stars)?;
         Ok(Knot {
             site: site.map(site_key),
             k,
-            q_ref: UnitQuaternion::from_rotation_matrix(c_raw_e),
+            q_ref,
             q_e,
             jac,
+        })
+    }
+
+    /// Where knot `k`'s fit starts: the correction a cached knot of the same effects at `k`
+    /// (the previous pass) or a neighbour (the previous knot) predicts for `q_ref` (as `Knot::q_e`), if
+    /// any. The fit stops when an iteration moves it by less than
+    /// [`FIT_CONVERGED_RAD`], and each iteration shrinks the error by ≲ 1e-3: what it
+    /// converges to depends on the start by < 1e-3 of that (1e-10″), and through the point
+    /// the stars' refraction is linearised about by its R″Δ²/2 < 1e-15 rad.
+    fn seed(
+        &self,
+        k: i64,
+        key: Option<[u64; 3]>,
+        q_ref: &UnitQuaternion<f64>,
+    ) -> Option<Vector3<f64>> {
+        let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        let best = cache
+            .iter()
+            .filter(|n| n.site.is_some() == key.is_some() && (n.k - k).abs() <= 1)
+            .min_by_key(|n| ((n.k - k).abs(), n.site != key));
+        let n = best?;
+        let d = q_ref * n.q_ref.inverse();
+        let d = if d.w < 0.0 { -d.imag() } else { d.imag() } * 2.0;
+        Some(if d.norm() <= self.reuse_tol_rad {
+            n.q_e + n.jac * d
+        } else {
+            n.q_e
         })
     }
 
@@ -489,11 +501,21 @@ impl Reducer {
         let sky = self.interpolated_sky(p.t)?.at(site)?;
         let c_rep = sky.c_e_i * p.q_raw_e.to_rotation_matrix();
         let fit = |effects, start| {
-            let mut stars = [StarRefraction::default(); RINGS * PER_RING];
+            let mut stars = Stars::new();
             self.fit(&sky, &c_rep, effects, start, &mut stars, FitMode::Converge)
         };
         let angle = |r: &Rotation3<f64>| rotation::log(r).norm() / ARCSEC;
-        let ann = fit(Effects::Annual, Rotation3::identity())?;
+        // From the first pass's knots around the frame (see `seed`), when still cached.
+        let kf = (p.tai_s / self.knot_s).floor();
+        let (k0, alpha) = (kf as i64, p.tai_s / self.knot_s - kf);
+        let ann_start = match (
+            self.seed(k0, None, &p.q_raw_e),
+            self.seed(k0 + 1, None, &p.q_raw_e),
+        ) {
+            (Some(a), Some(b)) => to_inertial(&sky, &(a * (1.0 - alpha) + b * alpha)),
+            _ => Rotation3::identity(),
+        };
+        let ann = fit(Effects::Annual, ann_start)?;
         if site.is_none() {
             let a = angle(&ann);
             return Ok(Applied {
@@ -525,12 +547,24 @@ impl Reducer {
     }
 
     /// [`Reducer::prepare`] of a unit quaternion `C_s^i` (as `rotation::unit_quaternion`
-    /// makes from a tracker's frame): the same result, without testing the orthonormality
-    /// its matrix has by construction (200 instructions a frame).
+    /// makes from a tracker's frame): the same result to rounding, without testing the
+    /// orthonormality its matrix has by construction, the Earth's rotation composed as
+    /// quaternions ([`Earth::c2t_quaternion`]).
     ///
     /// Errors: a quaternion with a non-finite component or off the unit norm by more than
     /// 1e-9, `t` outside the EOP table.
     pub fn prepare_unit(&self, t: Utc, q_s_i: &UnitQuaternion<f64>) -> Result<Prepared, Error> {
+        self.prepare_unit_near(t, q_s_i, &mut crate::earth::Cursor::default())
+    }
+
+    /// [`Reducer::prepare_unit`] of consecutive frames, sharing their Earth lookups
+    /// ([`Earth::c2t_quaternion_near`]): the same results.
+    pub fn prepare_unit_near(
+        &self,
+        t: Utc,
+        q_s_i: &UnitQuaternion<f64>,
+        cursor: &mut crate::earth::Cursor,
+    ) -> Result<Prepared, Error> {
         let n = q_s_i.coords.norm();
         // Written so that NaN also fails.
         if (n - 1.0).abs().partial_cmp(&1e-9) != Some(std::cmp::Ordering::Less) {
@@ -539,19 +573,21 @@ impl Reducer {
                 reason: format!("quaternion norm {n} is not 1"),
             });
         }
-        self.prepare_valid(t, &q_s_i.to_rotation_matrix())
+        let (c2t, tt) = self.earth.c2t_quaternion_near(t, cursor)?;
+        Ok(Prepared {
+            t,
+            q_raw_e: UnitQuaternion::new_normalize(c2t.into_inner() * q_s_i.into_inner()),
+            tai_s: tai_seconds(tt),
+        })
     }
 
     /// [`Reducer::prepare`] after its check.
     fn prepare_valid(&self, t: Utc, c_s_i_reported: &Rotation3<f64>) -> Result<Prepared, Error> {
         let st = self.earth.state(t)?;
-        // Knot index on a TAI second count (from TT): continuous across leap seconds.
-        let tai_s = (st.tt.0.hi - 2_400_000.5) * 86_400.0 + st.tt.0.lo * 86_400.0
-            - crate::time::TT_MINUS_TAI_S;
         Ok(Prepared {
             t,
             q_raw_e: UnitQuaternion::from_rotation_matrix(&(st.c_e_i.inverse() * c_s_i_reported)),
-            tai_s,
+            tai_s: tai_seconds(st.tt),
         })
     }
 
@@ -640,7 +676,7 @@ impl Reducer {
         } else {
             Effects::Annual
         };
-        let mut stars = [StarRefraction::default(); RINGS * PER_RING];
+        let mut stars = Stars::new();
         let q = self.fit(
             &sky,
             c_s_i_reported,
@@ -676,8 +712,13 @@ mod tests {
             [0.1, 0.7, -0.7, 0.1],
         ] {
             let q = crate::rotation::unit_quaternion(q).unwrap();
+            // The same frame to rounding: the quaternion chain and the matrices' agree to
+            // `era00`'s rounding, 1.1e-13 (`earth`), the matrix of `q` is `q` to a few ulps.
             let unit = r.prepare_unit(t, &q).unwrap();
-            assert_eq!(unit, r.prepare(t, &q.to_rotation_matrix()).unwrap());
+            let full = r.prepare(t, &q.to_rotation_matrix()).unwrap();
+            assert_eq!((unit.t, unit.tai_s), (full.t, full.tai_s));
+            let d = unit.q_raw_e.angle_to(&full.q_raw_e);
+            assert!(d < 1.1e-13 + 2e-15, "{d:e}");
         }
         let bad = |c: [f64; 4]| {
             UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]))
@@ -749,6 +790,95 @@ mod tests {
             worst < 0.001,
             "at the knot {e0}″, roll 550″: {roll}″, cross 150″: {cross:?}″"
         );
+    }
+
+    /// A knot's `jac` against forward differences of what it differentiates (one fit
+    /// iteration from the converged fit at the turned attitude, the stars' refraction to
+    /// first order): geocentric, a site with Bennett's refraction 60° from the zenith, and
+    /// ERFA's at 20°. The two differ by the differences' truncation, ε/2 times the second
+    /// derivative: refraction's `A tan z` has 2A tan z sec² z, taken at the field's edge
+    /// (z + 10°, A = 60″), aberration's is ≲ |v| = 1e-4; by the logarithm's curvature, which
+    /// the differences include and `jac` leaves out, |q_e|/2 ≈ 5e-5 of |jac|; and by
+    /// rounding over ε, 1e-16/1e-4.
+    #[test]
+    fn knot_jacobian_matches_forward_differences() {
+        let t = Utc {
+            mjd: 60_477,
+            sod: 72_010.0,
+        };
+        let site = Site {
+            lat_rad: 35f64.to_radians(),
+            lon_rad: 50f64.to_radians(),
+            height_m: 0.0,
+        };
+        let bennett = Refraction::Bennett {
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        };
+        let erfa = Refraction::erfa(crate::sky::Air {
+            pressure_hpa: 1013.0,
+            temperature_c: 10.0,
+            humidity_pct: 50.0,
+            wavelength_um: 0.6,
+        })
+        .unwrap();
+        for (refraction, site, zenith_deg) in [
+            (Refraction::None, None, 30.0f64),
+            (bennett, Some(&site), 60.0),
+            (erfa, Some(&site), 20.0),
+        ] {
+            let red = fixtures::reducer(refraction);
+            let sky = red.interpolated_sky(t).unwrap().at(site).unwrap();
+            // The local vertical in ITRS (geocentric: any direction).
+            let up = match sky.up {
+                Some(up) => sky.c_e_i.inverse() * up,
+                None => Vector3::new(0.6, 0.7, 0.4).normalize(),
+            };
+            let east = Vector3::z().cross(&up).normalize();
+            let look = Rotation3::new(east * zenith_deg.to_radians()) * up;
+            let c_raw_e = Rotation3::rotation_between(&Vector3::z(), &look).unwrap();
+            let knot = red.knot(0, t, 0.0, &c_raw_e, site, true).unwrap();
+            let main = if site.is_some() {
+                Effects::All
+            } else {
+                Effects::Annual
+            };
+            let fit = |c_raw: &Rotation3<f64>, start, stars: &mut Stars, mode| {
+                let c_rep = sky.c_e_i * c_raw;
+                let q = red.fit(&sky, &c_rep, main, start, stars, mode).unwrap();
+                (q, rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i)))
+            };
+            let mut stars = Stars::new();
+            let (q, q_e) = fit(
+                &c_raw_e,
+                Rotation3::identity(),
+                &mut stars,
+                FitMode::Converge,
+            );
+            assert_eq!(q_e, knot.q_e);
+            const EPS: f64 = 1e-4;
+            let mut fd = Matrix3::zeros();
+            for i in 0..3 {
+                let d = Rotation3::new(Vector3::ith(i, EPS));
+                let (_, q_d) = fit(&(d * c_raw_e), q, &mut stars.clone(), FitMode::Perturbed);
+                fd.set_column(i, &((q_d - q_e) / EPS));
+            }
+            let z = (zenith_deg + 10.0).to_radians();
+            let a = if site.is_some() { 60.0 * ARCSEC } else { 0.0 };
+            let second = 2.0 * a * z.tan() / z.cos().powi(2) + 1e-4;
+            let bound = 0.5 * EPS * second + 5e-5 * knot.jac.amax() + 1e-12;
+            let err = (knot.jac - fd).amax();
+            assert!(
+                err < bound,
+                "{refraction:?}: {err:e} > {bound:e}, jac {}",
+                knot.jac
+            );
+            assert!(
+                knot.jac.amax() < 2e-3 && knot.jac.amax() > 1e-5,
+                "{}",
+                knot.jac
+            );
+        }
     }
 
     #[test]

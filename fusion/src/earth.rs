@@ -18,12 +18,12 @@
 
 use std::sync::Mutex;
 
-use nalgebra::{Matrix3, Rotation3};
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion};
 use sofars::erst::era00;
 use sofars::pnp::{c2ixys, c2tcio, pom00, sp00, xys06a};
 
 use crate::eop::{EopSample, EopTable};
-use crate::time::{LeapTable, Tt, Ut1, Utc};
+use crate::time::{LeapTable, Tai, Tt, TwoPartJd, Ut1, Utc};
 use crate::Error;
 
 /// Grid spacing of the X, Y, s cache, days (3 h).
@@ -34,13 +34,16 @@ const NODES: usize = 11;
 const CACHE_DAYS: usize = 8;
 const DJM0: f64 = 2_400_000.5;
 
-type Segment = [[f64; 3]; NODES];
+/// A day's nodes, each computed when first needed.
+type Segment = [Option<[f64; 3]>; NODES];
 
 /// Spacing of the per-frame nodes of [`Earth::state`], TAI seconds.
 const NODE_S: f64 = 60.0;
 /// Nodes kept (a window spans two or three).
 const CACHE_NODES: usize = 8;
 const DAY_S: f64 = 86_400.0;
+/// d ERA / d UT1, radians per day (`era00`: 2π × 1.00273781191135448).
+const ERA_RATE_PER_DAY: f64 = std::f64::consts::TAU * 1.002_737_811_911_354_5;
 
 /// The slow parts of the chain at one node: ERFA's `c2ixys` (with dX, dY) and `pom00`
 /// matrices, and the EOP.
@@ -49,6 +52,12 @@ struct Node {
     n: i64,
     q: Matrix3<f64>,
     w: Matrix3<f64>,
+    /// `q` and `w` as unit quaternions (w > 0: both are within arcseconds of the identity).
+    qq: Quaternion<f64>,
+    qw: Quaternion<f64>,
+    /// The node's TAI (two-part JD) and (sin, cos) of half its Earth rotation angle.
+    tai: (f64, f64),
+    half_era: (f64, f64),
     eop: EopSample,
 }
 
@@ -190,31 +199,38 @@ impl Earth {
         Ok(out)
     }
 
-    /// The four grid nodes j-1..=j+2 of TT day `day`, computing the day if not cached.
+    /// The four grid nodes j-1..=j+2 of TT day `day`, computing those not cached (each node
+    /// on its own: an hour of frames needs four or five of a day's eleven).
     fn segment_nodes(&self, day: i64, j: usize) -> [[f64; 3]; 4] {
-        let pick = |s: &Segment| [s[j], s[j + 1], s[j + 2], s[j + 3]];
+        let node = |k: usize| {
+            let (x, y, s) = xys06a(DJM0 + day as f64, (k as f64 - 1.0) * GRID_H);
+            [x, y, s]
+        };
         // A poisoned lock only means another thread panicked mid-insert: the data are
         // plain numbers written whole, so keep using them.
-        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(pos) = cache.iter().position(|(d, _)| *d == day) {
-            let out = pick(&cache[pos].1);
-            if pos != 0 {
-                let e = cache.remove(pos);
-                cache.insert(0, e);
+        let lock = || self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        let cached = |cache: &[(i64, Segment)]| -> [Option<[f64; 3]>; 4] {
+            let seg = cache.iter().find(|(d, _)| *d == day).map(|(_, s)| s);
+            std::array::from_fn(|i| seg.and_then(|s| s[j + i]))
+        };
+        let have = cached(&lock());
+        // Computed outside the lock (a node is 0.4 ms of nutation series).
+        let out: [[f64; 3]; 4] = std::array::from_fn(|i| have[i].unwrap_or_else(|| node(j + i)));
+        let mut cache = lock();
+        let pos = match cache.iter().position(|(d, _)| *d == day) {
+            Some(pos) => pos,
+            None => {
+                cache.insert(0, (day, [None; NODES]));
+                cache.truncate(CACHE_DAYS);
+                0
             }
-            return out;
+        };
+        if pos != 0 {
+            let e = cache.remove(pos);
+            cache.insert(0, e);
         }
-        drop(cache);
-        let mut seg = [[0.0; 3]; NODES];
-        for (k, node) in seg.iter_mut().enumerate() {
-            let (x, y, s) = xys06a(DJM0 + day as f64, (k as f64 - 1.0) * GRID_H);
-            *node = [x, y, s];
-        }
-        let out = pick(&seg);
-        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        if !cache.iter().any(|(d, _)| *d == day) {
-            cache.insert(0, (day, seg));
-            cache.truncate(CACHE_DAYS);
+        for (i, o) in out.iter().enumerate() {
+            cache[0].1[j + i].get_or_insert(*o);
         }
         out
     }
@@ -285,6 +301,73 @@ impl Earth {
         })
     }
 
+    /// `C_e^i(t)ᵀ` (GCRS → ITRS, ERFA's `c2t`) as a unit quaternion, and the TT of `t`: the
+    /// chain of [`Earth::state`], `W R(ERA) Q`, with W and Q interpolated between the same
+    /// nodes as quaternions instead of matrices and composed as quaternion products. Both
+    /// interpolants are the chord between the nodes' values, so the curvature bound of
+    /// `state` holds for this one too (test `quaternion_chain_matches_the_exact_chain`); a
+    /// frame costs a third of the matrices'.
+    ///
+    /// Errors: as [`Earth::state`].
+    pub fn c2t_quaternion(&self, t: Utc) -> Result<(UnitQuaternion<f64>, Tt), Error> {
+        self.c2t_quaternion_near(t, &mut Cursor::default())
+    }
+
+    /// [`Earth::c2t_quaternion`] with what the previous call (a frame before this one)
+    /// looked up kept in `cursor`: the two nodes, and the UTC day's TAI − UTC and length.
+    /// The same results.
+    pub fn c2t_quaternion_near(
+        &self,
+        t: Utc,
+        cursor: &mut Cursor,
+    ) -> Result<(UnitQuaternion<f64>, Tt), Error> {
+        let tai = match cursor.day {
+            // `LeapTable::tai` of a valid second of the day it has seen.
+            Some((mjd, dat, len)) if mjd == t.mjd && t.sod >= 0.0 && t.sod < len => {
+                Tai(TwoPartJd {
+                    hi: DJM0 + t.mjd as f64,
+                    lo: (t.sod + dat) / DAY_S,
+                })
+            }
+            _ => {
+                let leaps = self.leaps();
+                let tai = leaps.tai(t)?;
+                let day = (leaps.tai_minus_utc(t.mjd)?, leaps.day_length(t.mjd)?);
+                cursor.day = Some((t.mjd, day.0, day.1));
+                tai
+            }
+        };
+        let tai_s = (tai.0.hi - DJM0) * DAY_S + tai.0.lo * DAY_S;
+        let x = tai_s / NODE_S;
+        let n = x.floor();
+        let f = x - n;
+        let (a, b) = match &mut cursor.nodes {
+            Some(pair) if pair.0.n == n as i64 => &*pair,
+            slot => match self.nodes(n as i64) {
+                Ok(pair) => &*slot.insert(pair),
+                Err(Error::OutsideEop { .. }) => {
+                    let st = self.state_exact(t)?;
+                    let c2t = st.c_e_i.inverse();
+                    return Ok((UnitQuaternion::from_rotation_matrix(&c2t), st.tt));
+                }
+                Err(e) => return Err(e),
+            },
+        };
+        // ERA is linear in UT1: from node a's angle, the rate times the UT1 elapsed since it
+        // (TAI's two parts differenced, exact to 1e-16 d, plus the change of UT1 − TAI), and
+        // half of it by the angle-sum formulas: `era00` to its own rounding (test
+        // `quaternion_chain_matches_the_exact_chain`).
+        let ddut = (b.eop.ut1_minus_tai_s - a.eop.ut1_minus_tai_s) * f;
+        let days = (tai.0.hi - a.tai.0) + (tai.0.lo - a.tai.1) + ddut / DAY_S;
+        let (sd, cd) = crate::sky::small_sin_cos(0.5 * ERA_RATE_PER_DAY * days);
+        let (sa, ca) = a.half_era;
+        let (s, c) = (sa * cd + ca * sd, ca * cd - sa * sd);
+        let (qw, qq) = (a.qw + (b.qw - a.qw) * f, a.qq + (b.qq - a.qq) * f);
+        // ERFA's `rz(era)` turns the axes by ERA: the rotation by −ERA about z.
+        let e = Quaternion::new(c, 0.0, 0.0, -s);
+        Ok((UnitQuaternion::new_normalize(qw * e * qq), tai.tt()))
+    }
+
     /// Nodes `n` and `n + 1`, from the cache when there (one lock for both).
     fn nodes(&self, n: i64) -> Result<(Node, Node), Error> {
         let hit = {
@@ -312,10 +395,22 @@ impl Earth {
         let mut xys = self.xys(tt)?;
         xys[0] += eop.dx;
         xys[1] += eop.dy;
+        let q = mat(&c2ixys(xys[0], xys[1], xys[2]));
+        let w = mat(&pom00(eop.xp, eop.yp, sp00(tt.0.hi, tt.0.lo)));
+        let quat = |m: &Matrix3<f64>| {
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m)).into_inner()
+        };
         let node = Node {
             n,
-            q: mat(&c2ixys(xys[0], xys[1], xys[2])),
-            w: mat(&pom00(eop.xp, eop.yp, sp00(tt.0.hi, tt.0.lo))),
+            q,
+            w,
+            qq: quat(&q),
+            qw: quat(&w),
+            tai: (tai.0.hi, tai.0.lo),
+            half_era: {
+                let ut1 = tai.ut1(eop.ut1_minus_tai_s);
+                (0.5 * era(ut1.0.hi, ut1.0.lo)).sin_cos()
+            },
             eop,
         };
         let mut nodes = self.nodes.lock().unwrap_or_else(|e| e.into_inner());
@@ -344,6 +439,14 @@ impl Earth {
             eop,
         })
     }
+}
+
+/// What a run of [`Earth::c2t_quaternion_near`] calls shares: the nodes last used and the
+/// UTC day last converted (day, TAI − UTC, length in s).
+#[derive(Debug, Clone, Default)]
+pub struct Cursor {
+    nodes: Option<(Node, Node)>,
+    day: Option<(i64, f64, f64)>,
 }
 
 /// Earth orientation at one instant.
@@ -451,6 +554,46 @@ mod tests {
             }
             assert!(worst < bound, "from {start:?}: {worst:e} rad");
             assert!(worst_ut1 < bound_ut1, "from {start:?}: {worst_ut1:e} s");
+        }
+    }
+
+    /// The quaternion chain against the exact chain (and the matrix chain of `state`), as
+    /// `node_interpolation_matches_the_exact_chain` tests `state`: within 1 µas (4.85e-12
+    /// rad) by far. The bounds are `state`'s (3e-14 within a day, 1.5e-13 across a UTC
+    /// midnight: the same chords) plus `era00`'s rounding, which the chain takes once a node
+    /// and the matrices once a frame: 2π(f + 0.779… + 0.0027… t) is ~166 rad before the
+    /// modulo (half an ulp, 1.4e-14) and its sum, with t's own rounding, ~6e-15 turns
+    /// (3.8e-14 rad): 5.2e-14 an evaluation, 1.1e-13 between the two.
+    #[test]
+    fn quaternion_chain_matches_the_exact_chain() {
+        let earth = Earth::new(fixtures::eop());
+        let leaps = earth.leaps().clone();
+        for (start, bound) in [
+            (
+                Utc::from_calendar(2024, 6, 15, 20.0 * 3600.0).unwrap(),
+                3e-14 + 1.1e-13,
+            ),
+            (
+                Utc::from_calendar(2016, 12, 31, 86_400.0 - 1800.0).unwrap(),
+                1.5e-13 + 1.1e-13,
+            ),
+        ] {
+            let (mut exact, mut matrices) = (0.0f64, 0.0f64);
+            let mut cursor = Cursor::default();
+            for i in 0..500 {
+                let t = leaps.add_seconds(start, i as f64 * 7.3).unwrap();
+                let (q, tt) = earth.c2t_quaternion(t).unwrap();
+                // Carried from frame to frame (across the leap second too), the same bits.
+                assert_eq!(earth.c2t_quaternion_near(t, &mut cursor).unwrap(), (q, tt));
+                let m = q.to_rotation_matrix();
+                let a = earth.state(t).unwrap();
+                let b = earth.state_exact(t).unwrap();
+                assert_eq!(tt, b.tt);
+                exact = exact.max((m.matrix() - b.c_e_i.inverse().matrix()).amax());
+                matrices = matrices.max((m.matrix() - a.c_e_i.inverse().matrix()).amax());
+            }
+            assert!(exact < bound, "from {start:?}: {exact:e} rad");
+            assert!(matrices < 1.1e-13, "from {start:?}: {matrices:e} rad");
         }
     }
 

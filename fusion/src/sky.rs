@@ -10,6 +10,7 @@
 
 use nalgebra::{Rotation3, Vector3};
 use sofars::astro::{ab, refco};
+use sofars::consts::SRS;
 use sofars::coords::gd2gc;
 use sofars::eph::epv00;
 
@@ -272,7 +273,7 @@ pub(crate) fn ephemeris(hi: f64, lo: f64) -> Result<(Vector3<f64>, f64), Error> 
 /// (≤ 0.6° = 0.01 rad above 1° elevation): at |x| < 0.02 the first omitted terms,
 /// x⁹/9! and x¹⁰/10!, are < 2e-21, below the rounding of either value; `sin_cos` otherwise.
 /// Written out because libm's general `sin_cos` was a tenth of a knot's cost.
-fn small_sin_cos(x: f64) -> (f64, f64) {
+pub(crate) fn small_sin_cos(x: f64) -> (f64, f64) {
     if x.abs() >= 0.02 {
         return x.sin_cos();
     }
@@ -435,6 +436,111 @@ impl Sky {
     }
 }
 
+impl Sky {
+    /// The derivative of [`Sky::apparent_from`]'s map at the unit vector `u`, as its linear
+    /// branch takes the refraction (what a Jacobian fit evaluates): `ab` differentiated
+    /// exactly (p = w/|w|, dp = (I − ppᵀ) dw/|w|), then `a′ = a cos r + t sin r` (t the
+    /// unit vector toward the zenith) with `dr = R′/(1 − R′) · d(sin el)/cos el`.
+    pub(crate) fn derivative(
+        &self,
+        u: &Vector3<f64>,
+        ob: &Observer,
+        effects: Effects,
+        star: &StarRefraction,
+    ) -> Derivative {
+        let v = Vector3::from(ob.v);
+        let pdv = u.dot(&v);
+        let w2 = SRS / self.sun_au;
+        let w = u * ob.bm1 + v * (1.0 + pdv / (1.0 + ob.bm1)) + (v - u * pdv) * w2;
+        let n = w.norm();
+        let a = w / n;
+        let mut d = Derivative {
+            a,
+            v,
+            n,
+            diag: ob.bm1 - w2 * pdv,
+            along_v: v / (1.0 + ob.bm1) - u * w2,
+            refraction: None,
+        };
+        let up = match self.up {
+            Some(up) if effects == Effects::All && self.refraction != Refraction::None => up,
+            _ => return d,
+        };
+        let sin_el = a.dot(&up).clamp(-1.0, 1.0);
+        let toward_zenith = up - a * sin_el;
+        let nz = toward_zenith.norm();
+        if nz < 1e-12 {
+            return d;
+        }
+        // r and the cos el that scales d(sin el), as `apparent_from` takes them.
+        let cos_ref = (1.0 - star.sin_el * star.sin_el).sqrt();
+        let (r, cos_el) = if star.known && cos_ref > 1e-3 {
+            let el = star.el + (sin_el - star.sin_el) / cos_ref;
+            (
+                star.r + (el - star.el) * star.slope / (1.0 - star.slope),
+                cos_ref,
+            )
+        } else {
+            (star.r, nz)
+        };
+        let (s, c) = small_sin_cos(r);
+        let t = toward_zenith / nz;
+        d.refraction = Some(RefractionDerivative {
+            up,
+            sin_el,
+            dr: star.slope / (1.0 - star.slope) / cos_el,
+            sin_r: s,
+            cos_r: c,
+            t,
+            nz,
+            along_dr: t * c - a * s,
+        });
+        d
+    }
+}
+
+/// [`Sky::apparent_from`]'s derivative at one star ([`Sky::derivative`]).
+pub(crate) struct Derivative {
+    /// The aberrated direction, `ab`'s w and |w|, and dw = diag du + along_v (v · du).
+    a: Vector3<f64>,
+    v: Vector3<f64>,
+    n: f64,
+    diag: f64,
+    along_v: Vector3<f64>,
+    refraction: Option<RefractionDerivative>,
+}
+
+/// The refraction's part of a [`Derivative`].
+struct RefractionDerivative {
+    up: Vector3<f64>,
+    sin_el: f64,
+    /// dr / d(sin el).
+    dr: f64,
+    sin_r: f64,
+    cos_r: f64,
+    t: Vector3<f64>,
+    nz: f64,
+    /// t cos r − a sin r.
+    along_dr: Vector3<f64>,
+}
+
+impl Derivative {
+    /// The apparent direction's change for a tangent change `du` of the star's.
+    pub(crate) fn apply(&self, du: &Vector3<f64>) -> Vector3<f64> {
+        let dw = du * self.diag + self.along_v * self.v.dot(du);
+        let da = (dw - self.a * self.a.dot(&dw)) / self.n;
+        let Some(r) = &self.refraction else {
+            return da;
+        };
+        // d a′ = c da + (t c − a s) dr + s dt, dt = (I − t tᵀ) d tz / |tz|,
+        // d tz = −(sin el da + a d sin el), d sin el = upᵀ da.
+        let dsin = r.up.dot(&da);
+        let dtz = -(da * r.sin_el + self.a * dsin);
+        let dt = (dtz - r.t * r.t.dot(&dtz)) / r.nz;
+        da * r.cos_r + r.along_dr * (r.dr * dsin) + dt * r.sin_r
+    }
+}
+
 /// The observer of a fit's aberration ([`Sky::observer`]).
 pub(crate) struct Observer {
     /// Velocity / c.
@@ -445,9 +551,9 @@ pub(crate) struct Observer {
 
 /// One virtual star's refraction as a fit last solved it: the true elevation (and its sine),
 /// R, and dR/del′. The next fit of a nearby attitude starts its Newton step from R; a
-/// Jacobian fit, whose stars move by ≤ 1e-4 rad, takes R to first order instead, which
-/// leaves R″Δ²/2 ≲ 5e-9 rad × R″ — the forward difference's own truncation term, so the
-/// Jacobian's accuracy class is unchanged.
+/// converged fit's later iterations, whose stars move by ≲ 1e-3 of the correction, take R
+/// to first order instead (`Reducer::fit`), and a knot's Jacobian differentiates that
+/// first-order form ([`Sky::derivative`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct StarRefraction {
     sin_el: f64,

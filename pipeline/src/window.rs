@@ -116,15 +116,52 @@ pub fn median(v: &mut [f64]) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// `f64::total_cmp`'s order as an integer's (the same transform of the bits it compares), so
+/// a selection compares with one instruction instead of two conversions per comparison.
+fn order_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ (((b >> 63) as u64) >> 1) as i64
+}
+
+/// Inverse of [`order_key`] (the transform is its own inverse: it keeps the sign bit).
+fn from_order_key(k: i64) -> f64 {
+    f64::from_bits((k ^ (((k >> 63) as u64) >> 1) as i64) as u64)
+}
+
+/// [`median`] of values given as their [`order_key`]s: the same order, so the same result.
+fn median_of_keys(v: &mut [i64]) -> f64 {
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let (_, &mut hi, _) = v.select_nth_unstable(n / 2);
+    let hi = from_order_key(hi);
+    if n % 2 == 1 {
+        return hi;
+    }
+    // The lower half's largest, by its key: `f64::max`'s answer unless that is a NaN (a
+    // half of negative NaNs, which `f64::max` passes over).
+    let lo = from_order_key(v[..n / 2].iter().copied().max().unwrap_or(i64::MIN));
+    let lo = if lo.is_nan() {
+        v[..n / 2]
+            .iter()
+            .map(|&k| from_order_key(k))
+            .fold(f64::NEG_INFINITY, f64::max)
+    } else {
+        lo
+    };
+    0.5 * (lo + hi)
+}
+
 /// The robust location and scale of `v`: the median and 1.4826 × the median absolute
 /// deviation (the σ of a normal sample).
 pub fn median_mad(v: &[f64]) -> (f64, f64) {
-    let mut w = v.to_vec();
-    let m = median(&mut w);
-    for x in w.iter_mut() {
-        *x = (*x - m).abs();
+    let mut w: Vec<i64> = v.iter().map(|&x| order_key(x)).collect();
+    let m = median_of_keys(&mut w);
+    for (k, x) in w.iter_mut().zip(v) {
+        *k = order_key((x - m).abs());
     }
-    (m, 1.4826 * median(&mut w))
+    (m, 1.4826 * median_of_keys(&mut w))
 }
 
 /// What [`screen_tilt`] found in a window's tilt samples.
@@ -148,9 +185,14 @@ pub fn screen_tilt(samples: &[Sample], sources: usize, floor_rad: f64) -> TiltSc
         per_source: vec![0; sources],
         ..TiltScreen::default()
     };
-    let mut ids: Vec<usize> = samples.iter().map(|s| s.source).collect();
+    // The distinct sources (a handful), ascending.
+    let mut ids: Vec<usize> = Vec::new();
+    for s in samples {
+        if ids.last() != Some(&s.source) && !ids.contains(&s.source) {
+            ids.push(s.source);
+        }
+    }
     ids.sort_unstable();
-    ids.dedup();
     for src in ids {
         let mine: Vec<usize> = (0..samples.len())
             .filter(|&i| samples[i].source == src)
@@ -203,8 +245,20 @@ pub fn trend(pts: &[(f64, f64)], fallback: f64) -> Option<Trend> {
         return None;
     }
     let nf = n as f64;
-    let tm = pts.iter().map(|p| p.0).sum::<f64>() / nf;
-    let ym = pts.iter().map(|p| p.1).sum::<f64>() / nf;
+    // Sums and span in one pass (the sums in the order `Iterator::sum` takes them; the span
+    // by comparisons, which pass over a NaN as `f64::min` and `max` do, in fewer steps).
+    let (mut st, mut sy, mut t0, mut t1) = (-0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY);
+    for &(t, y) in pts {
+        st += t;
+        sy += y;
+        if t < t0 {
+            t0 = t;
+        }
+        if t > t1 {
+            t1 = t;
+        }
+    }
+    let (tm, ym) = (st / nf, sy / nf);
     let (mut sxx, mut sxy) = (0.0, 0.0);
     for &(t, y) in pts {
         sxx += (t - tm) * (t - tm);
@@ -219,11 +273,6 @@ pub fn trend(pts: &[(f64, f64)], fallback: f64) -> Option<Trend> {
         .map(|&(t, y)| (y - ym - slope * (t - tm)).powi(2))
         .sum();
     let scatter = (rss / (nf - 2.0)).sqrt();
-    let (t0, t1) = pts
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.0), b.max(p.0))
-        });
     let span = t1 - t0;
     let noise = if scatter.is_finite() {
         scatter
