@@ -195,49 +195,44 @@ impl Refraction {
                 pressure_kpa,
                 temperature_c,
             } => Self::solve_bennett(Self::bennett_k(pressure_kpa, temperature_c), el, guess),
-            Refraction::Erfa { a, b, .. } => {
-                // The same Newton iteration on el′ − R(el′) = el; |dR/del′| ≈ A(1 + tan² z)
-                // is < 0.03 above 5°, and the stopping rule's bound is the same.
-                let mut e = if guess.is_finite() { guess } else { el };
-                let mut dr = 0.0;
-                for _ in 0..8 {
-                    let (r, slope) = erfa_r(a, b, e);
-                    dr = slope;
-                    let step = (e - r - el) / (1.0 - dr);
-                    e -= step;
-                    if step.abs() < 1e-6 {
-                        break;
-                    }
-                }
-                (e, dr)
-            }
+            // |dR/del′| ≈ A(1 + tan² z) is < 0.03 above 5°: the same iteration and bound.
+            Refraction::Erfa { a, b, .. } => newton(el, guess, |e| erfa_r(a, b, e)),
         }
     }
 
     /// [`Refraction::solve_elevation`] for Bennett's factor `k`.
     fn solve_bennett(k: f64, el: f64, guess: f64) -> (f64, f64) {
         let c90 = bennett_cot(90.0);
-        let mut e = if guess.is_finite() { guess } else { el };
-        let mut dr = 0.0;
-        // |dR/del′| < 0.03 above 1°, so Newton converges from el′ = el; the cap only
-        // bounds the work below the horizon's neighbourhood, where callers refuse anyway.
-        for _ in 0..8 {
+        // |dR/del′| < 0.03 above 1°, so Newton converges from el′ = el.
+        newton(el, guess, |e| {
             let h = e.to_degrees();
             let a = h + 4.4;
             let cot = bennett_cot(h);
-            let r = (k * (cot - c90)).to_radians();
             // dR/del′ (radians per radian): the degree factors cancel.
-            dr = -k * (1.0 + cot * cot) * (1.0 - 7.31 / (a * a)).to_radians();
-            let step = (e - r - el) / (1.0 - dr);
-            e -= step;
-            // The remaining error is ~R″·step²/2: |R″| < 1 above 5° (≲ 15 at 1°), so below
-            // 5e-13 rad (1e-7″; 7e-12 at 1°) once |step| < 1e-6.
-            if step.abs() < 1e-6 {
-                break;
-            }
-        }
-        (e, dr)
+            let dr = -k * (1.0 + cot * cot) * (1.0 - 7.31 / (a * a)).to_radians();
+            ((k * (cot - c90)).to_radians(), dr)
+        })
     }
+}
+
+/// Newton's iteration on el′ − R(el′) = el from `guess` (from `el` when not finite), `r`
+/// giving R and dR/del′ at el′: the apparent elevation and the slope at it. The remaining
+/// error is ~R″·step²/2: |R″| < 1 above 5° (≲ 15 at 1°), so below 5e-13 rad (1e-7″; 7e-12 at
+/// 1°) once |step| < 1e-6. The cap of 8 steps only bounds the work near the horizon, where
+/// callers refuse anyway.
+fn newton(el: f64, guess: f64, r: impl Fn(f64) -> (f64, f64)) -> (f64, f64) {
+    let mut e = if guess.is_finite() { guess } else { el };
+    let mut dr = 0.0;
+    for _ in 0..8 {
+        let (rv, slope) = r(e);
+        dr = slope;
+        let step = (e - rv - el) / (1.0 - dr);
+        e -= step;
+        if step.abs() < 1e-6 {
+            break;
+        }
+    }
+    (e, dr)
 }
 
 /// ERFA's refraction `R = A tan z + B tan³ z` (`refco`'s model, z = 90° − el′ the observed

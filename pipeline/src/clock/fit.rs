@@ -157,14 +157,7 @@ impl LineFit {
     /// only.
     #[inline]
     pub(super) fn predict(&self, x: f64) -> Option<Predicted> {
-        let l = match self.line.get() {
-            Some(l) => l,
-            None => {
-                let l = self.fit_line()?;
-                self.line.set(Some(l));
-                l
-            }
-        };
+        let l = self.line()?;
         let u = x - l.x0;
         let lever = if l.slope != 0.0 {
             (u - l.xm).powi(2) / l.cxx
@@ -181,16 +174,20 @@ impl LineFit {
     /// [`LineFit::predict`]'s `y` alone (the same arithmetic).
     #[inline]
     pub(super) fn predict_y(&self, x: f64) -> Option<f64> {
-        let l = match self.line.get() {
-            Some(l) => l,
-            None => {
-                let l = self.fit_line()?;
-                self.line.set(Some(l));
-                l
-            }
-        };
+        let l = self.line()?;
         let u = x - l.x0;
         Some(l.y0_ym + l.slope * (u - l.xm))
+    }
+
+    /// The fitted line, fitted once after the points change.
+    #[inline]
+    fn line(&self) -> Option<Line> {
+        if let Some(l) = self.line.get() {
+            return Some(l);
+        }
+        let l = self.fit_line()?;
+        self.line.set(Some(l));
+        Some(l)
     }
 
     #[cold]
