@@ -469,6 +469,11 @@ pub(crate) fn xdr(fields: &[&[u8]]) -> Result<Air, Refusal> {
             id,
         });
     }
+    with_readings(air)
+}
+
+/// `air` when it holds a reading; a sentence that gave none is `NotAvailable`.
+fn with_readings(air: Air) -> Result<Air, Refusal> {
     if air.iter().next().is_none() {
         return Err(Refusal::NotAvailable);
     }
@@ -507,8 +512,5 @@ pub(crate) fn mda(fields: &[&[u8]]) -> Result<Air, Refusal> {
             });
         }
     }
-    if air.iter().next().is_none() {
-        return Err(Refusal::NotAvailable);
-    }
-    Ok(air)
+    with_readings(air)
 }
