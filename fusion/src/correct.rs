@@ -113,6 +113,19 @@ fn tai_seconds(tt: crate::time::Tt) -> f64 {
     (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
 }
 
+/// An attitude's offset from a knot's reference as a rotation vector, 2·vec(q q_ref⁻¹):
+/// exact to |δ|³/24, 1e-9 of 600″, far below what `jac` needs.
+#[inline]
+fn knot_offset(q_raw_e: &UnitQuaternion<f64>, n: &Knot) -> Vector3<f64> {
+    let d = q_raw_e * n.q_ref.inverse();
+    let v = d.imag() * 2.0;
+    if d.w < 0.0 {
+        -v
+    } else {
+        v
+    }
+}
+
 /// An Earth-frame correction's rotation vector (`Knot::q_e`) as the inertial rotation a fit
 /// in `sky` iterates.
 fn to_inertial(sky: &Sky, q_e: &Vector3<f64>) -> Rotation3<f64> {
@@ -605,17 +618,6 @@ impl Reducer {
         let k0 = kf as i64;
         let alpha = tai_s / self.knot_s - kf;
         let key = site.map(site_key);
-        // Attitude offset from a knot's reference as a rotation vector, 2·vec(q q_ref⁻¹):
-        // exact to |δ|³/24, 1e-9 of 600″, far below what `jac` needs.
-        let delta = |n: &Knot| {
-            let d = p.q_raw_e * n.q_ref.inverse();
-            let v = d.imag() * 2.0;
-            if d.w < 0.0 {
-                -v
-            } else {
-                v
-            }
-        };
         // Each knot's contribution (its correction at this attitude), computed under the
         // lock: a knot is ~200 bytes, not worth copying out.
         let near = |cache: &[Knot], k: i64| {
@@ -623,7 +625,7 @@ impl Reducer {
                 .iter()
                 .filter(|n| n.k == k && n.site == key)
                 .find_map(|n| {
-                    let d = delta(n);
+                    let d = knot_offset(&p.q_raw_e, n);
                     (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
                 })
         };
@@ -659,6 +661,68 @@ impl Reducer {
         };
         let q = Vector3::zeros() + q0 * (1.0 - alpha) + q1 * alpha;
         Ok(crate::rotation::exp_quat(&q) * p.q_raw_e)
+    }
+
+    /// [`Reducer::reduce_prepared`] of every frame of `frames` into `out`, in order: the
+    /// same values. The knots that may serve a frame (those of its two knot indices and
+    /// `site`, in cache order) are looked up once per knot interval instead of per frame,
+    /// and again after a knot is computed; each frame still takes the first within the
+    /// reuse tolerance, as `reduce_prepared` does.
+    ///
+    /// Errors: as [`Reducer::reduce_prepared`]; `out` then holds the frames before it.
+    pub fn reduce_many(
+        &self,
+        frames: &[Prepared],
+        site: Option<&Site>,
+        out: &mut Vec<UnitQuaternion<f64>>,
+    ) -> Result<(), Error> {
+        out.clear();
+        let key = site.map(site_key);
+        // The candidates of knots k0 and k0 + 1, in cache order; `None`: to be looked up.
+        let mut memo: Option<(i64, [Vec<Knot>; 2])> = None;
+        for p in frames {
+            let kf = (p.tai_s / self.knot_s).floor();
+            let k0 = kf as i64;
+            if memo.as_ref().is_none_or(|(k, _)| *k != k0) {
+                let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+                let of = |k: i64| -> Vec<Knot> {
+                    cache
+                        .iter()
+                        .filter(|n| n.k == k && n.site == key)
+                        .copied()
+                        .collect()
+                };
+                memo = Some((k0, [of(k0), of(k0 + 1)]));
+            }
+            let Some((_, candidates)) = &memo else {
+                unreachable!("the memo was filled above");
+            };
+            let found = [
+                self.first_serving(&candidates[0], &p.q_raw_e),
+                self.first_serving(&candidates[1], &p.q_raw_e),
+            ];
+            if found.iter().all(Option::is_some) {
+                let alpha = p.tai_s / self.knot_s - kf;
+                let (q0, q1) = (found[0].unwrap_or_default(), found[1].unwrap_or_default());
+                let q = Vector3::zeros() + q0 * (1.0 - alpha) + q1 * alpha;
+                out.push(crate::rotation::exp_quat(&q) * p.q_raw_e);
+            } else {
+                // A knot to compute: the frame's own path, which caches it; then look again.
+                out.push(self.reduce_prepared(p, site)?);
+                memo = None;
+            }
+        }
+        Ok(())
+    }
+
+    /// The correction the first of `knots` within the reuse tolerance of `q_raw_e` gives it
+    /// (`reduce_prepared`'s `near`).
+    #[inline]
+    fn first_serving(&self, knots: &[Knot], q_raw_e: &UnitQuaternion<f64>) -> Option<Vector3<f64>> {
+        knots.iter().find_map(|n| {
+            let d = knot_offset(q_raw_e, n);
+            (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
+        })
     }
 
     /// The same correction without knots or cache (slow: a star-field fit per call). For

@@ -123,11 +123,7 @@ fn reduce_all(
     site: Option<&Site>,
     out: &mut Vec<UnitQuaternion<f64>>,
 ) -> Result<(), Error> {
-    out.clear();
-    for f in frames {
-        out.push(reducer.reduce_prepared(f, site)?);
-    }
-    Ok(())
+    reducer.reduce_many(frames, site, out)
 }
 
 /// Solves one window (see the module doc).
