@@ -93,6 +93,16 @@ impl Prepared {
     pub fn time(&self) -> Utc {
         self.t
     }
+
+    /// The frame in the Earth frame, uncorrected: `C_e^i(t)ᵀ C_s^i(reported)`.
+    pub fn raw_earth(&self) -> UnitQuaternion<f64> {
+        self.q_raw_e
+    }
+
+    /// A frame at the same instant with the uncorrected Earth-frame attitude `q_raw_e`.
+    pub fn at_attitude(&self, q_raw_e: UnitQuaternion<f64>) -> Prepared {
+        Prepared { q_raw_e, ..*self }
+    }
 }
 
 /// Knots kept: a 60 s window has 16; a fix makes three passes over it (no site, two sites).
@@ -549,6 +559,29 @@ impl Reducer {
         })
     }
 
+    /// The Earth-frame correction `Q_e` (`C_s^e = Q_e C_raw^e`) that removes annual
+    /// aberration alone from `p`, fitted at its own time (no knots): what a window's mean
+    /// of uncorrected frames is corrected by for its first, site-less solution.
+    ///
+    /// Errors: `p`'s time outside the EOP table.
+    pub fn annual_correction(&self, p: &Prepared) -> Result<UnitQuaternion<f64>, Error> {
+        let sky = self.interpolated_sky(p.t)?;
+        let raw = p.q_raw_e.to_rotation_matrix();
+        let c_rep = sky.c_e_i * raw;
+        let mut stars = Stars::new();
+        let q = self.fit(
+            &sky,
+            &c_rep,
+            Effects::Annual,
+            Rotation3::identity(),
+            &mut stars,
+            FitMode::Converge,
+        )?;
+        Ok(UnitQuaternion::from_rotation_matrix(
+            &(sky.c_e_i.inverse() * q * sky.c_e_i),
+        ))
+    }
+
     /// The site-independent half of a reduction: the frame rotated into the Earth frame
     /// (`C_e^i` at `t`, the costly part). A window reduced at several sites (the passes of
     /// `fix::solve_window`) prepares each frame once.
@@ -790,6 +823,96 @@ mod tests {
         for c in [[f64::NAN, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.001], [0.0; 4]] {
             assert!(r.prepare_unit(t, &bad(c)).is_err(), "{c:?}");
         }
+    }
+
+    /// A window of `n` frames 0.2 s apart from `t0`: a fixed Earth-frame attitude turned by
+    /// a deterministic scatter of ~20″ per axis, the frames from `jump` on (if any) 900″
+    /// further (beyond the 600″ reuse tolerance: knots of their own), as `prepare` makes them.
+    fn window(
+        red: &Reducer,
+        t0: Utc,
+        n: usize,
+        jump: Option<std::ops::Range<usize>>,
+    ) -> Vec<Prepared> {
+        let a_e = Rotation3::from_euler_angles(0.3, -1.1, 2.0);
+        (0..n)
+            .map(|i| {
+                let x = i as f64;
+                let mut off =
+                    Vector3::new((x * 1.3).sin(), (x * 2.9).cos(), (x * 0.7).sin()) * 20.0;
+                if jump.as_ref().is_some_and(|j| j.contains(&i)) {
+                    off.x += 900.0;
+                }
+                let t = Utc {
+                    sod: t0.sod + 0.2 * x,
+                    ..t0
+                };
+                let c_e_i = red.sky(t, None).unwrap().c_e_i;
+                red.prepare(t, &(c_e_i * a_e * Rotation3::new(off * ARCSEC)))
+                    .unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn reduce_many_is_reduce_prepared_frame_by_frame() {
+        let air = Refraction::Bennett {
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        };
+        let new = || fixtures::reducer(air).with_knots(60.0, 600.0).unwrap();
+        let site = Site {
+            lat_rad: 35f64.to_radians(),
+            lon_rad: 50f64.to_radians(),
+            height_m: 0.0,
+        };
+        let t0 = Utc {
+            mjd: 60_477,
+            sod: 72_030.0,
+        };
+        // 60 s across a knot, with frames that need knots of their own and then do not.
+        let frames = window(&new(), t0, 300, Some(100..120));
+        for site in [None, Some(&site)] {
+            let (many, one) = (new(), new());
+            let mut got = Vec::new();
+            many.reduce_many(&frames, site, &mut got).unwrap();
+            let want: Vec<_> = frames
+                .iter()
+                .map(|p| one.reduce_prepared(p, site).unwrap())
+                .collect();
+            assert_eq!(got, want, "site {site:?}");
+            assert_eq!(many.knots_computed(), one.knots_computed());
+        }
+    }
+
+    #[test]
+    fn the_annual_correction_of_the_raw_mean_is_the_mean_of_the_corrected_frames() {
+        // What the first, site-less solution of `fix` relies on.
+        let red = fixtures::reducer(Refraction::None)
+            .with_knots(60.0, 600.0)
+            .unwrap();
+        let t0 = Utc {
+            mjd: 60_477,
+            sod: 72_030.0,
+        };
+        let frames = window(&red, t0, 300, None);
+        let cfg = crate::karcher::Config::default();
+        let raw: Vec<_> = frames.iter().map(Prepared::raw_earth).collect();
+        let mut corrected = Vec::new();
+        red.reduce_many(&frames, None, &mut corrected).unwrap();
+        let raw_mean = crate::karcher::mean(&raw, &cfg).unwrap().mean;
+        let of_raw = red
+            .annual_correction(&frames[150].at_attitude(raw_mean))
+            .unwrap()
+            * raw_mean;
+        let of_corrected = crate::karcher::mean(&corrected, &cfg).unwrap().mean;
+        // The Earth turns the correction by 4.2e-7 rad a minute, and frame 150 is 0.1 s
+        // after the frames' mean time: 7e-10 rad, the rest second order.
+        let d = of_raw.angle_to(&of_corrected);
+        assert!(d < 1e-9, "{d:e} rad");
+        // Not a vacuous agreement: the correction itself is annual aberration's ~20″.
+        let applied = of_raw.angle_to(&crate::karcher::mean(&raw, &cfg).unwrap().mean) / ARCSEC;
+        assert!((5.0..21.0).contains(&applied), "{applied}″");
     }
 
     #[test]

@@ -2,11 +2,12 @@
 //! average, the solve and the covariance.
 //!
 //! ```text
-//! prepare ─► reduce(site: None) ─► Karcher mean ─► solve ─► reduce(site) ─► mean ─► solve ─► … ─► covariance
+//! prepare ─► Karcher mean ─► annual aberration ─► solve ─► reduce(site) ─► mean ─► solve ─► … ─► covariance
 //! ```
 //!
-//! The first pass removes only annual aberration (the position is not known yet); every
-//! later pass removes diurnal aberration and refraction at the previous solution
+//! The first pass removes only annual aberration (the position is not known yet), from the
+//! mean of the frames (see `solve_with`); every later pass removes, frame by frame, annual
+//! and diurnal aberration and refraction at the previous solution
 //! ([`FixConfig::position_passes`], default 2: one pass leaves up to 0.025″ with a 30°
 //! off-zenith mount, two converge below 0.0001″ — `fusion/tests/real_sky.rs`).
 //!
@@ -112,9 +113,9 @@ pub struct Fix {
     pub consistency: Option<Consistency>,
     /// Corrections applied to the middle frame in the last pass.
     pub applied: Applied,
-    /// Every frame, in input order, as the first pass reduced it (annual aberration only,
-    /// no site): what a residual trend needs, so a caller need not reduce the frames again.
-    pub site_less: Vec<UnitQuaternion<f64>>,
+    /// Every frame, in input order, as the last pass reduced it: what a residual trend
+    /// needs, so a caller need not reduce the frames again.
+    pub reduced: Vec<UnitQuaternion<f64>>,
 }
 
 fn reduce_all(
@@ -173,11 +174,23 @@ fn solve_with(
         gate: cfg.gate,
         ..karcher::Config::default()
     };
-    let mut site_less = Vec::with_capacity(frames.len());
-    reduce_all(reducer, frames, None, &mut site_less)?;
-    let mut mean = karcher::mean(&site_less, &kcfg)?;
-    let mut qs = Vec::with_capacity(frames.len());
-    let mut solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
+    // The first, site-less solution: the mean of the uncorrected frames, corrected for
+    // annual aberration at that attitude and the middle frame's time. A Karcher mean is
+    // equivariant, and the correction moves by 4.2e-7 rad a minute (the Earth turns the 20″
+    // aberration 0.25°) and by ~1e-4 of the frames' scatter, so this is the mean of the
+    // corrected frames to ~1e-9 rad (the middle frame's time off the mean's a second or
+    // two; `the_annual_correction_of_the_raw_mean_is_the_mean_of_the_corrected_frames`).
+    // It only places the site of the passes that follow, whose corrections change by
+    // refraction's gradient (< 1e-3) of that: < 1e-11 rad.
+    let mut qs: Vec<UnitQuaternion<f64>> = frames.iter().map(Prepared::raw_earth).collect();
+    let mut mean = karcher::mean(&qs, &kcfg)?;
+    let middle = frames[frames.len() / 2].at_attitude(mean.mean);
+    let annual = reducer.annual_correction(&middle)?;
+    let mut solution = solver::solve(
+        &(annual * mean.mean).to_rotation_matrix(),
+        &tm.tilt,
+        &cfg.mount,
+    )?;
     let site_of = |s: &Solution| Site {
         lat_rad: s.lat,
         lon_rad: s.lon,
@@ -242,6 +255,6 @@ fn solve_with(
         consistency,
         applied,
         tilt: tm,
-        site_less,
+        reduced: qs,
     })
 }

@@ -47,10 +47,8 @@ pub fn solve(
         .collect();
     let fix = fix::solve_prepared(reducer, cfg, &input, &tilts)?;
 
-    // Motion: trends of the used frames' residuals in the sensor frame. The site-less
-    // reduction (annual aberration only: the solve's first pass, kept in the fix) suffices:
-    // for a static rig diurnal aberration and refraction are constant in the Earth frame, so
-    // they shift the residuals by a constant and leave the slopes alone.
+    // Motion: trends of the used frames' residuals in the sensor frame, as the solve's last
+    // pass reduced them (kept in the fix).
     let mut rejected = vec![false; frames.len()];
     for r in &fix.rejected {
         if let Some(x) = rejected.get_mut(r.index) {
@@ -59,7 +57,7 @@ pub fn solve(
     }
     let mut used = Vec::with_capacity(frames.len());
     let mut qs = Vec::with_capacity(frames.len());
-    for ((f, q), out) in frames.iter().zip(&fix.site_less).zip(&rejected) {
+    for ((f, q), out) in frames.iter().zip(&fix.reduced).zip(&rejected) {
         if *out {
             continue;
         }
