@@ -111,6 +111,11 @@ const CACHE_KNOTS: usize = 64;
 const CACHE_SKIES: usize = 8;
 /// A fit has converged when an iteration moves it by less than this (1e-7″).
 const FIT_CONVERGED_RAD: f64 = 5e-13;
+/// The least a fit's error is taken to shrink by per iteration when judging what is left
+/// (the displacement field's gradient: ~1e-4 for aberration, up to ~1e-3 for refraction
+/// 60° from the zenith; see `fit`). Only ever a bound from above on the shrinking: the
+/// observed ratio of two updates is used where it is larger.
+const FIT_CONTRACTION: f64 = 1e-3;
 /// Iterations a fit from the identity may take (it needs three or four; see `fit`).
 const FIT_MAX_ITERATIONS: usize = 8;
 /// Spacing of the `epv00` grid the knots interpolate, days (30 min).
@@ -355,9 +360,10 @@ impl Reducer {
 
     /// The inertial correction `Q` with `C_s^i(true) = Q C_s^i(reported)`: the virtual field
     /// placed at the estimate `q · c_rep` and refitted from `q`, until an update moves `Q` by
-    /// less than [`FIT_CONVERGED_RAD`] ([`FitMode`]). Each iteration shrinks the error by the
+    /// less than [`FIT_CONVERGED_RAD`], or leaves less than that to move by the geometric
+    /// bound ([`FIT_CONTRACTION`]; [`FitMode`]). Each iteration shrinks the error by the
     /// displacement field's gradient (~1e-4 for aberration, up to ~1e-3 for refraction 60°
-    /// from the zenith), so a fit from the identity takes three to four. `stars` holds each
+    /// from the zenith), so a fit from the identity takes three, one seeded by a knot two. `stars` holds each
     /// virtual star's refraction from the previous fit ([`StarRefraction`]; default: none
     /// known) and is left holding the last iteration's (direction, apparent) pairs.
     fn fit(
@@ -379,6 +385,7 @@ impl Reducer {
         debug_assert_eq!(self.field.len(), stars.refraction.len());
         let Stars { refraction, pairs } = stars;
         let ob = sky.observer(effects);
+        let mut previous = None;
         for i in 0..max_iterations {
             // Converging, the stars move by the whole correction (≲ 5e-4 rad) from the first
             // iteration to the second, so both solve eq. (2); from the third on they move by
@@ -405,9 +412,21 @@ impl Reducer {
             .norm()
                 * 0.5;
             q = next;
-            if moved < FIT_CONVERGED_RAD {
+            // Converged: this update was below the tolerance, or what is left after it is.
+            // The error shrinks geometrically, by r per iteration (the field's gradient,
+            // taken as at least 1e-3: module doc), so what is left is ≤ moved·r/(1 − r).
+            let left = previous.map(|p: f64| {
+                let r = (moved / p).max(FIT_CONTRACTION);
+                if r < 0.5 {
+                    moved * r / (1.0 - r)
+                } else {
+                    f64::INFINITY
+                }
+            });
+            if moved < FIT_CONVERGED_RAD || left.is_some_and(|l| l < FIT_CONVERGED_RAD) {
                 break;
             }
+            previous = Some(moved);
         }
         Ok(q)
     }
