@@ -29,12 +29,12 @@ const BATCH: usize = 1024;
 /// side waits on a full queue while the other waits on it.
 const JOBS_IN_FLIGHT: usize = 4;
 
-/// What the solver thread is told: the lanes once the recordings are open (to decode ahead
-/// when it has no window to solve), then the first event's day (the EOP rows from a year
-/// before it are read; `None`: the whole file).
-enum Start {
-    Lanes(Vec<Shared>),
-    FirstDay(Option<i64>),
+/// What the solver thread is told once the recordings are open: the first event's day (the
+/// EOP rows from a year before it are read; `None`: the whole file) and the lanes to decode
+/// ahead when it has no window to solve.
+struct Start {
+    first_mjd: Option<i64>,
+    lanes: Vec<Shared>,
 }
 
 /// The reducer of the rows read, and the first day read (`None`: the whole file).
@@ -75,7 +75,7 @@ pub(super) fn run<W: Write>(
     bar: &dyn Fn(u64) -> indicatif::ProgressBar,
 ) -> Result<(Done, indicatif::ProgressBar), Failure> {
     std::thread::scope(|s| {
-        let (start_tx, start_rx) = mpsc::sync_channel::<Start>(2);
+        let (start_tx, start_rx) = mpsc::sync_channel::<Start>(1);
         let (loaded_tx, loaded_rx) = mpsc::sync_channel::<Result<Loaded, LoadError>>(1);
         let (job_tx, job_rx) = mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
         let (done_tx, done_rx) = mpsc::sync_channel::<WindowDone>(JOBS_IN_FLIGHT);
@@ -117,17 +117,18 @@ pub(super) fn run<W: Write>(
             .map(SharedLane::new)
             .collect();
         let mut merge = Merge::new(lanes.clone());
-        // The first event is read here, every lane's first chunk decoded (the solver thread
-        // decodes some of them meanwhile); its day tells the solver thread which EOP rows to
+        // The first event is read here: its day tells the solver thread which EOP rows to
         // read (the key's day: 37 s do not matter to a margin of a year).
-        let _ = start_tx.send(Start::Lanes(lanes.clone()));
         let lead = merge.next_event();
         let first_mjd = lead
             .as_ref()
             .ok()
             .and_then(|e| e.as_ref())
             .map(|e| e.key_day());
-        let _ = start_tx.send(Start::FirstDay(first_mjd));
+        let _ = start_tx.send(Start {
+            first_mjd,
+            lanes: lanes.clone(),
+        });
         // While the rows are parsed, the recordings are decoded ahead here.
         let loaded = loop {
             match loaded_rx.try_recv() {
@@ -295,21 +296,9 @@ fn solver(
     jobs: Receiver<WindowJob>,
     done: SyncSender<WindowDone>,
 ) -> Result<(), LoadError> {
-    // No lanes (the recordings could not be opened): the whole file is read, to report a
-    // bad one first.
-    let mut lanes = Vec::new();
-    let first_mjd = loop {
-        let next = match start.try_recv() {
-            Err(TryRecvError::Empty) if lanes.iter().any(Shared::decode_ahead) => continue,
-            Err(TryRecvError::Empty) => start.recv().ok(),
-            r => r.ok(),
-        };
-        match next {
-            Some(Start::Lanes(l)) => lanes = l,
-            Some(Start::FirstDay(d)) => break d,
-            None => break None,
-        }
-    };
+    let start = start.recv().ok();
+    let first_mjd = start.as_ref().and_then(|s| s.first_mjd);
+    let lanes = start.map(|s| s.lanes).unwrap_or_default();
     let rows = pipeline::eop::load_from(leaps.clone(), eop, &refraction, first_mjd);
     let from = match &rows {
         Ok((_, from)) => *from,
