@@ -16,19 +16,22 @@
 //! serves frames within [`Reducer::reuse_tolerance_arcsec`] of that attitude, where the
 //! neglected second order is below 0.001″.
 
+mod knots;
+
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 use crate::earth::Earth;
-use crate::knot::{self, Stars, PER_RING, RINGS};
+use crate::knot::{Stars, PER_RING, RINGS};
 use crate::rotation;
 use crate::sky::{ephemeris, Effects, Refraction, Site, Sky};
 use crate::time::Utc;
 use crate::units::ARCSEC;
 use crate::wahba::{ring_field, wahba};
 use crate::Error;
+use knots::Knot;
 
 /// How a star-field fit iterates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,19 +66,6 @@ pub struct Reduction {
     pub q_s_e: UnitQuaternion<f64>,
     /// The corrections removed.
     pub applied: Applied,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Knot {
-    site: Option<[u64; 3]>,
-    k: i64,
-    /// The uncorrected Earth-fixed attitude the knot was computed for.
-    q_ref: UnitQuaternion<f64>,
-    /// Rotation vector of the Earth-frame correction `Q_e` (C_s^e = Q_e C_raw^e) at `r_ref`.
-    q_e: Vector3<f64>,
-    /// ∂q_e/∂δ for an attitude exp(δ) r_ref: the first-order change of the correction with
-    /// the attitude (refraction's gradient, aberration's field dependence).
-    jac: Matrix3<f64>,
 }
 
 /// A frame rotated into the Earth frame, not yet corrected ([`Reducer::prepare`]).
@@ -128,32 +118,10 @@ fn tai_seconds(tt: crate::time::Tt) -> f64 {
     (tt.0.hi - 2_400_000.5) * 86_400.0 + tt.0.lo * 86_400.0 - crate::time::TT_MINUS_TAI_S
 }
 
-/// An attitude's offset from a knot's reference as a rotation vector, 2·vec(q q_ref⁻¹):
-/// exact to |δ|³/24, 1e-9 of 600″, far below what `jac` needs.
-#[inline]
-fn knot_offset(q_raw_e: &UnitQuaternion<f64>, n: &Knot) -> Vector3<f64> {
-    let d = q_raw_e * n.q_ref.inverse();
-    let v = d.imag() * 2.0;
-    if d.w < 0.0 {
-        -v
-    } else {
-        v
-    }
-}
-
 /// An Earth-frame correction's rotation vector (`Knot::q_e`) as the inertial rotation a fit
 /// in `sky` iterates.
 fn to_inertial(sky: &Sky, q_e: &Vector3<f64>) -> Rotation3<f64> {
     sky.c_e_i * rotation::exp(q_e) * sky.c_e_i.inverse()
-}
-
-/// A site as the knot cache tells sites apart: by its exact bits.
-fn site_key(s: &Site) -> [u64; 3] {
-    [
-        s.lat_rad.to_bits(),
-        s.lon_rad.to_bits(),
-        s.height_m.to_bits(),
-    ]
 }
 
 /// Turns reported tracker attitudes into corrected Earth-fixed attitudes `C_s^e`.
@@ -431,77 +399,6 @@ impl Reducer {
         Ok(q)
     }
 
-    /// Computes the correction at knot `k` (at `t0 + t_k_offset`) for the uncorrected
-    /// Earth-fixed attitude `c_raw_e`, with its first-order dependence on the attitude.
-    fn knot(
-        &self,
-        k: i64,
-        t0: Utc,
-        t_k_offset: f64,
-        c_raw_e: &Rotation3<f64>,
-        site: Option<&Site>,
-        moved: bool,
-    ) -> Result<Knot, Error> {
-        self.knots_computed.fetch_add(1, Ordering::Relaxed);
-        let t_k = self.earth.leaps().add_seconds(t0, t_k_offset)?;
-        // A knot moved to the frame's own time (past the end of the EOP table) is not the
-        // knot's instant, so it does not enter the shared cache.
-        let sky = if moved {
-            self.interpolated_sky(t_k)?
-        } else {
-            self.knot_sky(k, t_k)?
-        }
-        .at(site)?;
-        let main = if site.is_some() {
-            Effects::All
-        } else {
-            Effects::Annual
-        };
-        let c_rep = sky.c_e_i * c_raw_e;
-        let q_ref = UnitQuaternion::from_rotation_matrix(c_raw_e);
-        let start = self
-            .seed(k, site.map(site_key), &q_ref)
-            .map_or_else(Rotation3::identity, |q_e| to_inertial(&sky, &q_e));
-        let mut stars = Stars::new();
-        let q = self.fit(&sky, &c_rep, main, start, &mut stars, FitMode::Converge)?;
-        let q_e = rotation::log(&(sky.c_e_i.inverse() * q * sky.c_e_i));
-        let jac = knot::jacobian(&sky, main, &q, &stars)?;
-        Ok(Knot {
-            site: site.map(site_key),
-            k,
-            q_ref,
-            q_e,
-            jac,
-        })
-    }
-
-    /// Where knot `k`'s fit starts: the correction a cached knot of the same effects at `k`
-    /// (the previous pass) or a neighbour (the previous knot) predicts for `q_ref` (as `Knot::q_e`), if
-    /// any. The fit stops when an iteration moves it by less than
-    /// [`FIT_CONVERGED_RAD`], and each iteration shrinks the error by ≲ 1e-3: what it
-    /// converges to depends on the start by < 1e-3 of that (1e-10″), and through the point
-    /// the stars' refraction is linearised about by its R″Δ²/2 < 1e-15 rad.
-    fn seed(
-        &self,
-        k: i64,
-        key: Option<[u64; 3]>,
-        q_ref: &UnitQuaternion<f64>,
-    ) -> Option<Vector3<f64>> {
-        let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        let best = cache
-            .iter()
-            .filter(|n| n.site.is_some() == key.is_some() && (n.k - k).abs() <= 1)
-            .min_by_key(|n| ((n.k - k).abs(), n.site != key));
-        let n = best?;
-        let d = q_ref * n.q_ref.inverse();
-        let d = if d.w < 0.0 { -d.imag() } else { d.imag() } * 2.0;
-        Some(if d.norm() <= self.reuse_tol_rad {
-            n.q_e + n.jac * d
-        } else {
-            n.q_e
-        })
-    }
-
     /// Corrected sensor → ITRS attitude `C_s^e` from the reported `C_s^i` at `t`. With
     /// `site: None` only annual aberration is removed (the first pass, before the position is
     /// known); with a site, diurnal aberration and refraction too.
@@ -656,127 +553,6 @@ impl Reducer {
         })
     }
 
-    /// Completes the reduction of a [`Prepared`] frame at `site` (see [`Reducer::reduce`]).
-    ///
-    /// Errors: a site off the Earth, a field of view reaching below the horizon (with
-    /// refraction), a knot outside the EOP table.
-    pub fn reduce_prepared(
-        &self,
-        p: &Prepared,
-        site: Option<&Site>,
-    ) -> Result<UnitQuaternion<f64>, Error> {
-        let (t, tai_s) = (p.t, p.tai_s);
-        let kf = (tai_s / self.knot_s).floor();
-        let k0 = kf as i64;
-        let alpha = tai_s / self.knot_s - kf;
-        let key = site.map(site_key);
-        // Each knot's contribution (its correction at this attitude), computed under the
-        // lock: a knot is ~200 bytes, not worth copying out.
-        let near = |cache: &[Knot], k: i64| {
-            cache
-                .iter()
-                .filter(|n| n.k == k && n.site == key)
-                .find_map(|n| {
-                    let d = knot_offset(&p.q_raw_e, n);
-                    (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
-                })
-        };
-        let found = {
-            let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-            [near(&cache, k0), near(&cache, k0 + 1)]
-        };
-        // Knot k0 + i, computed at its instant and cached, when none serves the frame.
-        let computed = |i: usize| -> Result<Vector3<f64>, Error> {
-            let offset = (i as f64 - alpha) * self.knot_s;
-            let c_raw_e = p.q_raw_e.to_rotation_matrix();
-            let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site, false) {
-                // A knot just past the end of the EOP table: use the frame's own time (t
-                // itself is inside, or `state` above would have failed).
-                Err(Error::OutsideEop { .. }) => {
-                    self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site, true)?
-                }
-                r => r?,
-            };
-            let x = n.q_e;
-            let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-            cache.insert(0, n);
-            cache.truncate(CACHE_KNOTS);
-            Ok(x)
-        };
-        let q0 = match found[0] {
-            Some(x) => x,
-            None => computed(0)?,
-        };
-        let q1 = match found[1] {
-            Some(x) => x,
-            None => computed(1)?,
-        };
-        let q = Vector3::zeros() + q0 * (1.0 - alpha) + q1 * alpha;
-        Ok(crate::rotation::exp_quat(&q) * p.q_raw_e)
-    }
-
-    /// [`Reducer::reduce_prepared`] of every frame of `frames` into `out`, in order: the
-    /// same values. The knots that may serve a frame (those of its two knot indices and
-    /// `site`, in cache order) are looked up once per knot interval instead of per frame,
-    /// and again after a knot is computed; each frame still takes the first within the
-    /// reuse tolerance, as `reduce_prepared` does.
-    ///
-    /// Errors: as [`Reducer::reduce_prepared`]; `out` then holds the frames before it.
-    pub fn reduce_many(
-        &self,
-        frames: &[Prepared],
-        site: Option<&Site>,
-        out: &mut Vec<UnitQuaternion<f64>>,
-    ) -> Result<(), Error> {
-        out.clear();
-        let key = site.map(site_key);
-        // The candidates of knots k0 and k0 + 1, in cache order; `None`: to be looked up.
-        let mut memo: Option<(i64, [Vec<Knot>; 2])> = None;
-        for p in frames {
-            let kf = (p.tai_s / self.knot_s).floor();
-            let k0 = kf as i64;
-            if memo.as_ref().is_none_or(|(k, _)| *k != k0) {
-                let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-                let of = |k: i64| -> Vec<Knot> {
-                    cache
-                        .iter()
-                        .filter(|n| n.k == k && n.site == key)
-                        .copied()
-                        .collect()
-                };
-                memo = Some((k0, [of(k0), of(k0 + 1)]));
-            }
-            let Some((_, candidates)) = &memo else {
-                unreachable!("the memo was filled above");
-            };
-            let found = [
-                self.first_serving(&candidates[0], &p.q_raw_e),
-                self.first_serving(&candidates[1], &p.q_raw_e),
-            ];
-            if found.iter().all(Option::is_some) {
-                let alpha = p.tai_s / self.knot_s - kf;
-                let (q0, q1) = (found[0].unwrap_or_default(), found[1].unwrap_or_default());
-                let q = Vector3::zeros() + q0 * (1.0 - alpha) + q1 * alpha;
-                out.push(crate::rotation::exp_quat(&q) * p.q_raw_e);
-            } else {
-                // A knot to compute: the frame's own path, which caches it; then look again.
-                out.push(self.reduce_prepared(p, site)?);
-                memo = None;
-            }
-        }
-        Ok(())
-    }
-
-    /// The correction the first of `knots` within the reuse tolerance of `q_raw_e` gives it
-    /// (`reduce_prepared`'s `near`).
-    #[inline]
-    fn first_serving(&self, knots: &[Knot], q_raw_e: &UnitQuaternion<f64>) -> Option<Vector3<f64>> {
-        knots.iter().find_map(|n| {
-            let d = knot_offset(q_raw_e, n);
-            (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
-        })
-    }
-
     /// The same correction without knots or cache (slow: a star-field fit per call). For
     /// tests of the cached path.
     pub fn reduce_direct(
@@ -809,6 +585,7 @@ impl Reducer {
 mod tests {
     use super::*;
     use crate::fixtures;
+    use nalgebra::Matrix3;
     use proptest::prelude::*;
 
     fn reducer() -> Reducer {
