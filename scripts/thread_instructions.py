@@ -1,14 +1,18 @@
 #!/usr/bin/env python3
-"""Instructions per thread of one `starfix solve` run, by callgrind: the load-independent
-measure docs/performance.md compares commits by.
+"""Instructions of one `starfix solve` run, by callgrind: the load-independent measure
+docs/performance.md compares commits by.
 
     scripts/thread_instructions.py STARFIX CONFIG [TOP]
 
 Runs `STARFIX solve --quiet --config CONFIG` under `valgrind --tool=callgrind
 --separate-threads=yes` in a scratch directory and prints, per thread, its instructions and its
-TOP (default 8) costliest functions by self cost. Valgrind numbers threads by slot, and a slot is
-reused once its thread has ended: the `eop` thread ends before `solve` starts, so they share one
-file, told apart here by what ran in it.
+TOP (default 8) costliest functions by self cost; then the whole run by stage, from the
+inclusive costs of the stages' entry points over every thread: the windows' solves
+(`WindowJob::solve`), the pipeline's handling of the events (`Pipeline::handle_input_ref`),
+the EOP rows (`eop::read_rows`), and the rest (process start, reading, decoding, merging,
+output). Either thread of the threaded solve may decode a recording ahead of the merge, and
+how much each does depends on timing (valgrind runs one thread at a time), so the stages, not
+the threads, are what to compare.
 """
 
 import glob
@@ -20,9 +24,16 @@ import tempfile
 
 # What marks each thread's file: a function that takes most of that thread and no other.
 ROLES = [
-    ("read", "recording::merge::"),
     ("solve", "WindowJob::solve"),
     ("main", "starfix::main"),
+    ("read", "recording::merge::"),
+]
+
+# The stages: (name, the entry point's inclusive row).
+STAGES = [
+    ("solve (WindowJob::solve)", "WindowJob::solve ["),
+    ("pipeline (handle_input_ref)", "Pipeline::handle_input_ref ["),
+    ("EOP rows (eop::read_rows)", "eop::read_rows ["),
 ]
 
 
@@ -67,6 +78,7 @@ def main():
         )
         total = 0
         table = []
+        stages = {}
         for path in sorted(glob.glob(f"{d}/cg.out-*")):
             text, rows = annotate(path, inclusive=True)
             if not rows:
@@ -77,6 +89,9 @@ def main():
             role = next((r for r, mark in ROLES if any(mark in f for f in most)), "other")
             if role == "solve" and any("eop::load_from" in f for c, f in rows if c > 0):
                 role = "eop, then solve"
+            for name, mark in STAGES:
+                # The function's own row (with its object), once per thread.
+                stages[name] = stages.get(name, 0) + next((c for c, f in rows if mark in f), 0)
             _, selfrows = annotate(path, inclusive=False)
             table.append((role, n, [(c, short(f)) for c, f in selfrows[1 : top + 1]]))
     print(f"instructions, {os.path.basename(config)}: {total / 1e6:.1f} M in all")
@@ -84,6 +99,10 @@ def main():
         print(f"  {role:>16}: {n / 1e6:7.1f} M ({100 * n / total:4.1f} %)")
         for c, f in rows:
             print(f"  {'':>16}  {c / 1e6:6.2f} M  {f}")
+    print("by stage:")
+    rest = total - sum(stages.values())
+    for name, n in list(stages.items()) + [("the rest (start, reading, decoding, output)", rest)]:
+        print(f"  {name:>44}: {n / 1e6:7.1f} M ({100 * n / total:4.1f} %)")
 
 
 if __name__ == "__main__":
