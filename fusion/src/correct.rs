@@ -138,7 +138,7 @@ pub struct Reducer {
     field: Vec<Vector3<f64>>,
     cache: Mutex<Vec<Knot>>,
     /// Geocentric skies of recent knot indices.
-    skies: Mutex<Vec<(i64, Sky)>>,
+    skies: Mutex<Vec<(u64, Sky)>>,
     /// `epv00` at recent grid nodes: (node, Earth velocity / c, Sun distance au).
     ephemeris: Mutex<Vec<(i64, Vector3<f64>, f64)>>,
     knots_computed: AtomicU64,
@@ -256,19 +256,20 @@ impl Reducer {
         self.geocentric_sky(t)?.at(site)
     }
 
-    /// The geocentric sky of knot `k` at `t_k`: knots of every site share it (`epv00` is
-    /// the costliest part of a knot after the fits).
-    fn knot_sky(&self, k: i64, t_k: Utc) -> Result<Sky, Error> {
+    /// The geocentric sky of the knot at `tai_k` (TAI seconds, the knot clock), `t_k`: knots
+    /// of every site share it (`epv00` is the costliest part of a knot after the fits).
+    fn knot_sky(&self, tai_k: f64, t_k: Utc) -> Result<Sky, Error> {
+        let key = tai_k.to_bits();
         let hit = {
             let skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
-            skies.iter().find(|(kk, _)| *kk == k).map(|(_, s)| *s)
+            skies.iter().find(|(kk, _)| *kk == key).map(|(_, s)| *s)
         };
         if let Some(sky) = hit {
             return Ok(sky);
         }
         let sky = self.interpolated_sky(t_k)?;
         let mut skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
-        skies.insert(0, (k, sky));
+        skies.insert(0, (key, sky));
         skies.truncate(CACHE_SKIES);
         Ok(sky)
     }
@@ -437,6 +438,28 @@ impl Reducer {
     ///
     /// Errors: as [`Reducer::reduce_prepared`].
     pub fn applied(&self, p: &Prepared, site: Option<&Site>) -> Result<Applied, Error> {
+        self.applied_on(p, site, 0.0)
+    }
+
+    /// [`Reducer::applied`] of frame `i` of a window reduced by [`Reducer::reduce_many`]:
+    /// the reduction's correction taken from that window's knots.
+    ///
+    /// Errors: as [`Reducer::reduce_prepared`], and `i` outside `frames`.
+    pub fn applied_in(
+        &self,
+        frames: &[Prepared],
+        i: usize,
+        site: Option<&Site>,
+    ) -> Result<Applied, Error> {
+        let p = frames.get(i).ok_or(Error::InvalidInput {
+            what: "frame index",
+            reason: format!("{i} is not below {}", frames.len()),
+        })?;
+        self.applied_on(p, site, Self::grid_of(frames, site))
+    }
+
+    /// [`Reducer::applied`] with the reduction's knots on the grid from `origin`.
+    fn applied_on(&self, p: &Prepared, site: Option<&Site>, origin: f64) -> Result<Applied, Error> {
         let sky = self.interpolated_sky(p.t)?.at(site)?;
         let c_rep = sky.c_e_i * p.q_raw_e.to_rotation_matrix();
         let fit = |effects, start| {
@@ -448,8 +471,8 @@ impl Reducer {
         let kf = (p.tai_s / self.knot_s).floor();
         let (k0, alpha) = (kf as i64, p.tai_s / self.knot_s - kf);
         let ann_start = match (
-            self.seed(k0, None, &p.q_raw_e),
-            self.seed(k0 + 1, None, &p.q_raw_e),
+            self.seed(k0 as f64 * self.knot_s, None, &p.q_raw_e),
+            self.seed((k0 + 1) as f64 * self.knot_s, None, &p.q_raw_e),
         ) {
             (Some(a), Some(b)) => to_inertial(&sky, &(a * (1.0 - alpha) + b * alpha)),
             _ => Rotation3::identity(),
@@ -465,7 +488,7 @@ impl Reducer {
         }
         let ab = fit(Effects::Aberration, ann)?;
         // The reduction's correction, C_s^e C_raw^e⁻¹, taken to the inertial frame.
-        let all_e = (self.reduce_prepared(p, site)? * p.q_raw_e.inverse()).to_rotation_matrix();
+        let all_e = (self.reduce_on(p, site, origin)? * p.q_raw_e.inverse()).to_rotation_matrix();
         let all = sky.c_e_i * all_e * sky.c_e_i.inverse();
         Ok(Applied {
             annual_arcsec: angle(&ann),
@@ -630,7 +653,23 @@ mod tests {
         n: usize,
         jump: Option<std::ops::Range<usize>>,
     ) -> Vec<Prepared> {
-        let a_e = Rotation3::from_euler_angles(0.3, -1.1, 2.0);
+        window_at(
+            red,
+            t0,
+            n,
+            jump,
+            Rotation3::from_euler_angles(0.3, -1.1, 2.0),
+        )
+    }
+
+    /// [`window`] about the Earth-frame attitude `a_e`.
+    fn window_at(
+        red: &Reducer,
+        t0: Utc,
+        n: usize,
+        jump: Option<std::ops::Range<usize>>,
+        a_e: Rotation3<f64>,
+    ) -> Vec<Prepared> {
         (0..n)
             .map(|i| {
                 let x = i as f64;
@@ -672,13 +711,61 @@ mod tests {
             let (many, one) = (new(), new());
             let mut got = Vec::new();
             many.reduce_many(&frames, site, &mut got).unwrap();
+            let grid = Reducer::grid_of(&frames, site);
             let want: Vec<_> = frames
                 .iter()
-                .map(|p| one.reduce_prepared(p, site).unwrap())
+                .map(|p| one.reduce_on(p, site, grid).unwrap())
                 .collect();
             assert_eq!(got, want, "site {site:?}");
             assert_eq!(many.knots_computed(), one.knots_computed());
         }
+    }
+
+    #[test]
+    fn a_window_at_a_site_takes_two_knots_on_its_own_grid_within_the_interpolation_bound() {
+        let air = Refraction::Bennett {
+            pressure_kpa: 101.0,
+            temperature_c: 10.0,
+        };
+        let red = fixtures::reducer(air).with_knots(60.0, 600.0).unwrap();
+        let site = Site {
+            lat_rad: 35f64.to_radians(),
+            lon_rad: 50f64.to_radians(),
+            height_m: 0.0,
+        };
+        // 300 frames, 59.8 s from 30 s after a shared knot: three knots on the shared grid.
+        let t0 = Utc {
+            mjd: 60_477,
+            sod: 72_030.0,
+        };
+        // The boresight (sensor +z) at the site's zenith.
+        let (lat, lon) = (site.lat_rad, site.lon_rad);
+        let up = Vector3::new(lat.cos() * lon.cos(), lat.cos() * lon.sin(), lat.sin());
+        let a_e = Rotation3::rotation_between(&Vector3::z(), &up).unwrap();
+        let frames = window_at(&red, t0, 300, None, a_e);
+        let mut got = Vec::new();
+        red.reduce_many(&frames, Some(&site), &mut got).unwrap();
+        assert_eq!(red.knots_computed(), 2);
+        // Against a knot-free fit per frame, as the shared grid's knots: linear interpolation
+        // between knots 60 s apart errs by about A (ωe h)²/8 = 20.5″ (7.29e-5 · 60)²/8 =
+        // 4.9e-5″ (`pipeline::eop`), whichever instants the knots are at; the Jacobian's
+        // second order at 20″ of scatter comes on top (10 % allowed).
+        let (mut worst, mut shared): (f64, f64) = (0.0, 0.0);
+        for (p, q) in frames.iter().zip(&got) {
+            let c_s_i = red.sky(p.t, None).unwrap().c_e_i * p.q_raw_e.to_rotation_matrix();
+            let direct = red.reduce_direct(p.t, &c_s_i, Some(&site)).unwrap();
+            let off = |q: &UnitQuaternion<f64>| {
+                rotation::log(&(q.to_rotation_matrix() * direct.inverse())).norm() / ARCSEC
+            };
+            worst = worst.max(off(q));
+            shared = shared.max(off(&red.reduce_prepared(p, Some(&site)).unwrap()));
+        }
+        assert!(worst < 1.1 * 4.9e-5, "{worst}″");
+        assert!(
+            worst < 1.05 * shared,
+            "{worst}″ against {shared}″ on the shared grid"
+        );
+        assert!(worst > 1e-6, "{worst}″: no interpolation error at all");
     }
 
     #[test]
@@ -820,7 +907,7 @@ mod tests {
             let east = Vector3::z().cross(&up).normalize();
             let look = Rotation3::new(east * zenith_deg.to_radians()) * up;
             let c_raw_e = Rotation3::rotation_between(&Vector3::z(), &look).unwrap();
-            let knot = red.knot(0, t, 0.0, &c_raw_e, site, true).unwrap();
+            let knot = red.knot(0.0, 0, t, 0.0, &c_raw_e, site, true).unwrap();
             let main = if site.is_some() {
                 Effects::All
             } else {

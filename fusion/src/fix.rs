@@ -205,7 +205,7 @@ fn solve_with(
     }
     // Reported, not applied again: fitted directly for the middle frame at the last pass's
     // site (a knot-free fit per window costs less than carrying magnitudes in every knot).
-    let applied = reducer.applied(&frames[frames.len() / 2], Some(&site))?;
+    let applied = reducer.applied_in(frames, frames.len() / 2, Some(&site))?;
 
     let avg = Averaging {
         frames: mean.used,

@@ -38,7 +38,11 @@ pub(super) fn site_key(s: &Site) -> [u64; 3] {
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Knot {
     pub(super) site: Option<[u64; 3]>,
+    /// The grid the knot is on: its origin's bits, TAI seconds ([`Reducer::reduce_many`]).
+    pub(super) grid: u64,
     pub(super) k: i64,
+    /// The knot's instant, TAI seconds (the knot clock), for seeding across grids.
+    pub(super) tai_s: f64,
     /// The uncorrected Earth-fixed attitude the knot was computed for.
     pub(super) q_ref: UnitQuaternion<f64>,
     /// Rotation vector of the Earth-frame correction `Q_e` (C_s^e = Q_e C_raw^e) at `r_ref`.
@@ -49,10 +53,13 @@ pub(super) struct Knot {
 }
 
 impl Reducer {
-    /// Computes the correction at knot `k` (at `t0 + t_k_offset`) for the uncorrected
-    /// Earth-fixed attitude `c_raw_e`, with its first-order dependence on the attitude.
+    /// Computes the correction at knot `k` of the grid from `origin` (at `t0 + t_k_offset`)
+    /// for the uncorrected Earth-fixed attitude `c_raw_e`, with its first-order dependence on
+    /// the attitude.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn knot(
         &self,
+        origin: f64,
         k: i64,
         t0: Utc,
         t_k_offset: f64,
@@ -67,7 +74,7 @@ impl Reducer {
         let sky = if moved {
             self.interpolated_sky(t_k)?
         } else {
-            self.knot_sky(k, t_k)?
+            self.knot_sky(origin + k as f64 * self.knot_s, t_k)?
         }
         .at(site)?;
         let main = if site.is_some() {
@@ -77,8 +84,9 @@ impl Reducer {
         };
         let c_rep = sky.c_e_i * c_raw_e;
         let q_ref = UnitQuaternion::from_rotation_matrix(c_raw_e);
+        let tai_s = origin + k as f64 * self.knot_s;
         let start = self
-            .seed(k, site.map(site_key), &q_ref)
+            .seed(tai_s, site.map(site_key), &q_ref)
             .map_or_else(Rotation3::identity, |q_e| to_inertial(&sky, &q_e));
         let mut stars = Stars::new();
         let q = self.fit(&sky, &c_rep, main, start, &mut stars, FitMode::Converge)?;
@@ -86,30 +94,40 @@ impl Reducer {
         let jac = knot::jacobian(&sky, main, &q, &stars)?;
         Ok(Knot {
             site: site.map(site_key),
+            grid: origin.to_bits(),
             k,
+            tai_s,
             q_ref,
             q_e,
             jac,
         })
     }
 
-    /// Where knot `k`'s fit starts: the correction a cached knot of the same effects at `k`
-    /// (the previous pass) or a neighbour (the previous knot) predicts for `q_ref` (as `Knot::q_e`), if
-    /// any. The fit stops when an iteration moves it by less than
+    /// Where the fit of a knot at `tai_s` starts: the correction a cached knot of the same
+    /// effects at that instant (the previous pass, the previous window) or one knot spacing
+    /// from it (the previous knot) predicts for `q_ref` (as `Knot::q_e`), if any; the nearest
+    /// in time, then one of the same site. The fit stops when an iteration moves it by less than
     /// [`FIT_CONVERGED_RAD`], and each iteration shrinks the error by ≲ 1e-3: what it
     /// converges to depends on the start by < 1e-3 of that (1e-10″), and through the point
     /// the stars' refraction is linearised about by its R″Δ²/2 < 1e-15 rad.
     pub(super) fn seed(
         &self,
-        k: i64,
+        tai_s: f64,
         key: Option<[u64; 3]>,
         q_ref: &UnitQuaternion<f64>,
     ) -> Option<Vector3<f64>> {
         let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        // Instants a knot spacing apart, to rounding (a grid's origin is a frame's time).
+        let near = self.knot_s * (1.0 + 1e-9);
         let best = cache
             .iter()
-            .filter(|n| n.site.is_some() == key.is_some() && (n.k - k).abs() <= 1)
-            .min_by_key(|n| ((n.k - k).abs(), n.site != key));
+            .filter(|n| n.site.is_some() == key.is_some() && (n.tai_s - tai_s).abs() <= near)
+            .min_by(|a, b| {
+                let by = |n: &Knot| ((n.tai_s - tai_s).abs(), n.site != key);
+                by(a)
+                    .partial_cmp(&by(b))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
         let n = best?;
         let d = q_ref * n.q_ref.inverse();
         let d = if d.w < 0.0 { -d.imag() } else { d.imag() } * 2.0;
@@ -129,17 +147,29 @@ impl Reducer {
         p: &Prepared,
         site: Option<&Site>,
     ) -> Result<UnitQuaternion<f64>, Error> {
-        let (t, tai_s) = (p.t, p.tai_s);
-        let kf = (tai_s / self.knot_s).floor();
+        self.reduce_on(p, site, 0.0)
+    }
+
+    /// [`Reducer::reduce_prepared`] with the knots on the grid from `origin` (TAI seconds).
+    pub(super) fn reduce_on(
+        &self,
+        p: &Prepared,
+        site: Option<&Site>,
+        origin: f64,
+    ) -> Result<UnitQuaternion<f64>, Error> {
+        let t = p.t;
+        let x = (p.tai_s - origin) / self.knot_s;
+        let kf = x.floor();
         let k0 = kf as i64;
-        let alpha = tai_s / self.knot_s - kf;
+        let alpha = x - kf;
         let key = site.map(site_key);
+        let grid = origin.to_bits();
         // Each knot's contribution (its correction at this attitude), computed under the
         // lock: a knot is ~200 bytes, not worth copying out.
         let near = |cache: &[Knot], k: i64| {
             cache
                 .iter()
-                .filter(|n| n.k == k && n.site == key)
+                .filter(|n| n.k == k && n.site == key && n.grid == grid)
                 .find_map(|n| {
                     let d = knot_offset(&p.q_raw_e, n);
                     (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
@@ -153,11 +183,12 @@ impl Reducer {
         let computed = |i: usize| -> Result<Vector3<f64>, Error> {
             let offset = (i as f64 - alpha) * self.knot_s;
             let c_raw_e = p.q_raw_e.to_rotation_matrix();
-            let n = match self.knot(k0 + i as i64, t, offset, &c_raw_e, site, false) {
+            let k = k0 + i as i64;
+            let n = match self.knot(origin, k, t, offset, &c_raw_e, site, false) {
                 // A knot just past the end of the EOP table: use the frame's own time (t
                 // itself is inside, or `state` above would have failed).
                 Err(Error::OutsideEop { .. }) => {
-                    self.knot(k0 + i as i64, t, 0.0, &c_raw_e, site, true)?
+                    self.knot(origin, k, t, 0.0, &c_raw_e, site, true)?
                 }
                 r => r?,
             };
@@ -179,11 +210,23 @@ impl Reducer {
         Ok(crate::rotation::exp_quat(&q) * p.q_raw_e)
     }
 
-    /// [`Reducer::reduce_prepared`] of every frame of `frames` into `out`, in order: the
-    /// same values. The knots that may serve a frame (those of its two knot indices and
+    /// The origin of the knot grid a window's reduction at `site` uses: at a site, the first
+    /// frame's instant, so that a window of one knot spacing needs two knots, not three
+    /// (its knots serve it alone: the site is the window's own); without one, the shared
+    /// grid from TAI 0 (site-less knots serve every window).
+    pub(super) fn grid_of(frames: &[Prepared], site: Option<&Site>) -> f64 {
+        match (site, frames.first()) {
+            (Some(_), Some(p)) => p.tai_s,
+            _ => 0.0,
+        }
+    }
+
+    /// The reduction of every frame of `frames` at `site` into `out`, in order, with the knots
+    /// on the window's grid ([`Reducer::grid_of`]): frame by frame what `reduce_prepared` on
+    /// that grid gives. The knots that may serve a frame (those of its two knot indices and
     /// `site`, in cache order) are looked up once per knot interval instead of per frame,
     /// and again after a knot is computed; each frame still takes the first within the
-    /// reuse tolerance, as `reduce_prepared` does.
+    /// reuse tolerance.
     ///
     /// Errors: as [`Reducer::reduce_prepared`]; `out` then holds the frames before it.
     pub fn reduce_many(
@@ -194,17 +237,20 @@ impl Reducer {
     ) -> Result<(), Error> {
         out.clear();
         let key = site.map(site_key);
+        let origin = Self::grid_of(frames, site);
+        let grid = origin.to_bits();
         // The candidates of knots k0 and k0 + 1, in cache order; `None`: to be looked up.
         let mut memo: Option<(i64, [Vec<Knot>; 2])> = None;
         for p in frames {
-            let kf = (p.tai_s / self.knot_s).floor();
+            let x = (p.tai_s - origin) / self.knot_s;
+            let kf = x.floor();
             let k0 = kf as i64;
             if memo.as_ref().is_none_or(|(k, _)| *k != k0) {
                 let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
                 let of = |k: i64| -> Vec<Knot> {
                     cache
                         .iter()
-                        .filter(|n| n.k == k && n.site == key)
+                        .filter(|n| n.k == k && n.site == key && n.grid == grid)
                         .copied()
                         .collect()
                 };
@@ -218,13 +264,13 @@ impl Reducer {
                 self.first_serving(&candidates[1], &p.q_raw_e),
             ];
             if found.iter().all(Option::is_some) {
-                let alpha = p.tai_s / self.knot_s - kf;
+                let alpha = x - kf;
                 let (q0, q1) = (found[0].unwrap_or_default(), found[1].unwrap_or_default());
                 let q = Vector3::zeros() + q0 * (1.0 - alpha) + q1 * alpha;
                 out.push(crate::rotation::exp_quat(&q) * p.q_raw_e);
             } else {
                 // A knot to compute: the frame's own path, which caches it; then look again.
-                out.push(self.reduce_prepared(p, site)?);
+                out.push(self.reduce_on(p, site, origin)?);
                 memo = None;
             }
         }
