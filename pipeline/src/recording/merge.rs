@@ -124,11 +124,6 @@ impl<L: Lane> Merge<L> {
         self.heads.iter().map(|h| &h.lane)
     }
 
-    /// The lanes, given back (their counters once the merge is done).
-    pub fn into_lanes(self) -> Vec<L> {
-        self.heads.into_iter().map(|h| h.lane).collect()
-    }
-
     /// The most events held at once so far (bounded by the chunk size and look-ahead).
     pub fn max_held(&self) -> usize {
         self.max_held
