@@ -10,9 +10,9 @@ TOP (default 8) costliest functions by self cost; then the whole run by stage, f
 inclusive costs of the stages' entry points over every thread: the windows' solves
 (`WindowJob::solve`), the pipeline's handling of the events (`Pipeline::handle_input_ref`),
 the EOP rows (`eop::read_rows`), and the rest (process start, reading, decoding, merging,
-output). Either thread of the threaded solve may decode a recording ahead of the merge, and
-how much each does depends on timing (valgrind runs one thread at a time), so the stages, not
-the threads, are what to compare.
+output): what a change of one stage moves, whichever thread runs it. Valgrind numbers threads
+by slot, and a slot is reused once its thread has ended: the `eop` thread ends before `solve`
+starts, so they share one file, told apart here by what ran in it.
 """
 
 import glob
