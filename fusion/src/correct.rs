@@ -689,13 +689,13 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn reduce_many_is_reduce_prepared_frame_by_frame() {
+    /// The knot tests' reducer (Bennett refraction, knots 60 s apart, reuse within 600″), a
+    /// site at 35° N 50° E and an instant 30 s after a knot of the shared grid.
+    fn knots_setup() -> (Reducer, Site, Utc) {
         let air = Refraction::Bennett {
             pressure_kpa: 101.0,
             temperature_c: 10.0,
         };
-        let new = || fixtures::reducer(air).with_knots(60.0, 600.0).unwrap();
         let site = Site {
             lat_rad: 35f64.to_radians(),
             lon_rad: 50f64.to_radians(),
@@ -705,6 +705,14 @@ mod tests {
             mjd: 60_477,
             sod: 72_030.0,
         };
+        let red = fixtures::reducer(air).with_knots(60.0, 600.0).unwrap();
+        (red, site, t0)
+    }
+
+    #[test]
+    fn reduce_many_is_reduce_prepared_frame_by_frame() {
+        let new = || knots_setup().0;
+        let (_, site, t0) = knots_setup();
         // 60 s across a knot, with frames that need knots of their own and then do not.
         let frames = window(&new(), t0, 300, Some(100..120));
         for site in [None, Some(&site)] {
@@ -723,21 +731,8 @@ mod tests {
 
     #[test]
     fn a_window_at_a_site_takes_two_knots_on_its_own_grid_within_the_interpolation_bound() {
-        let air = Refraction::Bennett {
-            pressure_kpa: 101.0,
-            temperature_c: 10.0,
-        };
-        let red = fixtures::reducer(air).with_knots(60.0, 600.0).unwrap();
-        let site = Site {
-            lat_rad: 35f64.to_radians(),
-            lon_rad: 50f64.to_radians(),
-            height_m: 0.0,
-        };
         // 300 frames, 59.8 s from 30 s after a shared knot: three knots on the shared grid.
-        let t0 = Utc {
-            mjd: 60_477,
-            sod: 72_030.0,
-        };
+        let (red, site, t0) = knots_setup();
         // The boresight (sensor +z) at the site's zenith.
         let (lat, lon) = (site.lat_rad, site.lon_rad);
         let up = Vector3::new(lat.cos() * lon.cos(), lat.cos() * lon.sin(), lat.sin());
@@ -810,20 +805,10 @@ mod tests {
         // ~5″/°), frames up to 550″ from the attitude a knot was fitted for: the knot's
         // correction carried by its Jacobian must agree with a knot-free fit within 0.001″
         // (the reuse tolerance's promise, module doc).
-        let red = fixtures::reducer(Refraction::Bennett {
-            pressure_kpa: 101.0,
-            temperature_c: 10.0,
-        })
-        .with_knots(60.0, 600.0)
-        .unwrap();
-        let site = Site {
-            lat_rad: 35f64.to_radians(),
-            lon_rad: 50f64.to_radians(),
-            height_m: 0.0,
-        };
+        let (red, site, t0) = knots_setup();
         let t0 = Utc {
-            mjd: 60_477,
-            sod: 72_010.0,
+            sod: t0.sod - 20.0,
+            ..t0
         };
         let sky = red.sky(t0, Some(&site)).unwrap();
         // Sensor +z toward azimuth ~0 at 30° elevation: turn the local vertical by 60°.
