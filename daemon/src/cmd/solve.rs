@@ -346,45 +346,14 @@ fn read_on_worker<'scope>(
     ))
 }
 
-/// What a solve needs to read the whole EOP file when a window precedes the rows read
+/// What the solver needs to read the whole EOP file when a window precedes the rows read
 /// (`pipeline::eop::covers`).
-#[derive(Clone)]
 struct Whole {
     /// The first day read; `None`: the whole file was.
     from: Option<i64>,
     leaps: fusion::time::LeapTable,
     eop: pipeline::config::Eop,
     refraction: pipeline::config::Refraction,
-}
-
-impl Whole {
-    /// Solves `job`, with the whole file (read once into `full`) if it precedes the rows
-    /// read.
-    fn solve(
-        &self,
-        job: WindowJob,
-        full: &mut Option<std::sync::Arc<fusion::correct::Reducer>>,
-    ) -> Result<WindowDone, pipeline::eop::LoadError> {
-        let job = match job.first_day() {
-            Some(d) if !pipeline::eop::covers(self.from, d) => {
-                let r = match full {
-                    Some(r) => std::sync::Arc::clone(r),
-                    None => {
-                        let r = std::sync::Arc::new(pipeline::eop::load_with(
-                            self.leaps.clone(),
-                            &self.eop,
-                            &self.refraction,
-                        )?);
-                        *full = Some(std::sync::Arc::clone(&r));
-                        r
-                    }
-                };
-                job.with_reducer(r)
-            }
-            _ => job,
-        };
-        Ok(job.solve())
-    }
 }
 
 /// The pipeline's end of the reader's channels.
@@ -399,10 +368,8 @@ struct Batches {
 const JOBS_IN_FLIGHT: usize = 4;
 
 /// Runs the pipeline on this thread over the reader's batches while a further one solves
-/// the closed windows ([`pipeline::WindowJob::solve`], a pure function of the job: a window's
-/// knots are its own, `fusion::correct`), handed back and put in order by the pipeline; this
-/// thread solves waiting windows itself where it would otherwise wait for one (a busy core
-/// under the solver). The output is byte for byte the serial one (`--serial`; tested in
+/// the closed windows ([`pipeline::WindowJob::solve`], a pure function of the job), handed
+/// back in order: the output is byte for byte the serial one (`--serial`; tested in
 /// `daemon/tests/solve/scale.rs`).
 fn solve_on_worker<W: std::io::Write>(
     p: &mut Pipeline,
@@ -411,45 +378,51 @@ fn solve_on_worker<W: std::io::Write>(
     read_error: &dyn Fn(recording::LaneError) -> ConfigError,
     whole: Whole,
 ) -> anyhow::Result<()> {
-    let jobs = std::sync::Arc::new(Jobs::default());
-    // The done queue holds JOBS_IN_FLIGHT, the most ever sent and not yet back: the solver
-    // never waits on it while this thread waits for a window.
+    // Both queues hold JOBS_IN_FLIGHT, the most ever sent and not yet back: neither side
+    // waits on a full queue while the other waits on it.
+    let (job_tx, job_rx) = mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
     let (done_tx, done_rx) = mpsc::sync_channel::<WindowDone>(JOBS_IN_FLIGHT);
-    let solver = {
-        let (jobs, whole) = (std::sync::Arc::clone(&jobs), whole.clone());
-        std::thread::Builder::new().name("solve".into()).spawn(
-            move || -> Result<(), pipeline::eop::LoadError> {
-                let mut full = None;
-                while let Some(job) = jobs.wait() {
-                    if done_tx.send(whole.solve(job, &mut full)?).is_err() {
-                        break;
+    let solver = std::thread::Builder::new().name("solve".into()).spawn(
+        move || -> Result<(), pipeline::eop::LoadError> {
+            let mut full: Option<std::sync::Arc<fusion::correct::Reducer>> = None;
+            for mut job in job_rx {
+                if job
+                    .first_day()
+                    .is_some_and(|d| !pipeline::eop::covers(whole.from, d))
+                {
+                    if full.is_none() {
+                        full = Some(std::sync::Arc::new(pipeline::eop::load_with(
+                            whole.leaps.clone(),
+                            &whole.eop,
+                            &whole.refraction,
+                        )?));
+                    }
+                    if let Some(r) = &full {
+                        job = job.with_reducer(std::sync::Arc::clone(r));
                     }
                 }
-                Ok(())
-            },
-        )?
-    };
-    let mut full = None;
+                if done_tx.send(job.solve()).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        },
+    )?;
     let result = (|| -> anyhow::Result<()> {
         let mut in_flight = 0usize;
         let stopped = || anyhow::anyhow!("the solver thread stopped");
         // Every closed window goes to the solver at once (else `poll_output` would solve it
         // here); solved ones are collected once a batch (a channel poll per event cost more
         // than the pipeline's bookkeeping of it).
-        let mut send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
+        let send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
             while let Some(job) = p.take_job() {
-                jobs.push(job);
-                *in_flight += 1;
-                // At the limit a waiting window is solved here, else the solver's next
-                // awaited (the reader waits meanwhile: it is the faster one).
+                // At the limit the reader waits for the solver (it is the slower one).
                 while *in_flight >= JOBS_IN_FLIGHT {
-                    let done = match jobs.take() {
-                        Some(job) => whole.solve(job, &mut full)?,
-                        None => done_rx.recv().map_err(|_| stopped())?,
-                    };
-                    p.complete(done);
+                    p.complete(done_rx.recv().map_err(|_| stopped())?);
                     *in_flight -= 1;
                 }
+                job_tx.send(job).map_err(|_| stopped())?;
+                *in_flight += 1;
             }
             Ok(())
         };
@@ -482,17 +455,10 @@ fn solve_on_worker<W: std::io::Write>(
         }
         p.finish();
         send(p, &mut in_flight)?;
-        // The windows the solver has not started are solved here meanwhile.
-        while let Some(job) = jobs.take() {
-            p.complete(whole.solve(job, &mut full)?);
-            while let Some(o) = p.poll_output() {
-                w.write(&o)?;
-            }
-        }
         Ok(())
     })();
-    // The solver ends when no window is left; its results follow, put in order.
-    jobs.close();
+    // The solver ends when the last job is taken; its results follow in order.
+    drop(job_tx);
     for d in done_rx {
         p.complete(d);
         while let Some(o) = p.poll_output() {
@@ -506,48 +472,4 @@ fn solve_on_worker<W: std::io::Write>(
         Ok(Ok(())) => {}
     }
     result
-}
-
-/// Windows waiting to be solved, oldest first: the solver thread takes them as they come,
-/// the pipeline thread those still waiting when it would wait itself.
-#[derive(Default)]
-struct Jobs {
-    queue: std::sync::Mutex<(std::collections::VecDeque<WindowJob>, bool)>,
-    ready: std::sync::Condvar,
-}
-
-impl Jobs {
-    fn lock(&self) -> std::sync::MutexGuard<'_, (std::collections::VecDeque<WindowJob>, bool)> {
-        self.queue.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    fn push(&self, job: WindowJob) {
-        self.lock().0.push_back(job);
-        self.ready.notify_one();
-    }
-
-    /// The oldest waiting window, if any.
-    fn take(&self) -> Option<WindowJob> {
-        self.lock().0.pop_front()
-    }
-
-    /// The oldest waiting window, waiting for one; `None` once closed and empty.
-    fn wait(&self) -> Option<WindowJob> {
-        let mut q = self.lock();
-        loop {
-            if let Some(job) = q.0.pop_front() {
-                return Some(job);
-            }
-            if q.1 {
-                return None;
-            }
-            q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
-        }
-    }
-
-    /// No more windows will come.
-    fn close(&self) {
-        self.lock().1 = true;
-        self.ready.notify_all();
-    }
 }
