@@ -118,15 +118,6 @@ pub struct Fix {
     pub reduced: Vec<UnitQuaternion<f64>>,
 }
 
-fn reduce_all(
-    reducer: &Reducer,
-    frames: &[Prepared],
-    site: Option<&Site>,
-    out: &mut Vec<UnitQuaternion<f64>>,
-) -> Result<(), Error> {
-    reducer.reduce_many(frames, site, out)
-}
-
 /// Solves one window (see the module doc).
 ///
 /// Errors, never a number: an empty window (no frames or no tilt samples), a non-finite or
@@ -199,7 +190,7 @@ fn solve_with(
     let mut site = site_of(&solution);
     for _ in 0..cfg.position_passes.max(1) {
         site = site_of(&solution);
-        reduce_all(reducer, frames, Some(&site), &mut qs)?;
+        reducer.reduce_many(frames, Some(&site), &mut qs)?;
         mean = karcher::mean(&qs, &kcfg)?;
         solution = solver::solve(&mean.mean.to_rotation_matrix(), &tm.tilt, &cfg.mount)?;
     }

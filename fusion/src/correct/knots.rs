@@ -52,6 +52,13 @@ pub(super) struct Knot {
     pub(super) jac: Matrix3<f64>,
 }
 
+impl Knot {
+    /// Whether this is knot `k` of the grid `grid` (an origin's bits) at the site `key`.
+    fn is(&self, k: i64, key: Option<[u64; 3]>, grid: u64) -> bool {
+        self.k == k && self.site == key && self.grid == grid
+    }
+}
+
 impl Reducer {
     /// Computes the correction at knot `k` of the grid from `origin` (at `t0 + t_k_offset`)
     /// for the uncorrected Earth-fixed attitude `c_raw_e`, with its first-order dependence on
@@ -129,8 +136,7 @@ impl Reducer {
                     .unwrap_or(std::cmp::Ordering::Equal)
             });
         let n = best?;
-        let d = q_ref * n.q_ref.inverse();
-        let d = if d.w < 0.0 { -d.imag() } else { d.imag() } * 2.0;
+        let d = knot_offset(q_ref, n);
         Some(if d.norm() <= self.reuse_tol_rad {
             n.q_e + n.jac * d
         } else {
@@ -167,13 +173,7 @@ impl Reducer {
         // Each knot's contribution (its correction at this attitude), computed under the
         // lock: a knot is ~200 bytes, not worth copying out.
         let near = |cache: &[Knot], k: i64| {
-            cache
-                .iter()
-                .filter(|n| n.k == k && n.site == key && n.grid == grid)
-                .find_map(|n| {
-                    let d = knot_offset(&p.q_raw_e, n);
-                    (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
-                })
+            self.first_serving(cache.iter().filter(|n| n.is(k, key, grid)), &p.q_raw_e)
         };
         let found = {
             let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
@@ -250,7 +250,7 @@ impl Reducer {
                 let of = |k: i64| -> Vec<Knot> {
                     cache
                         .iter()
-                        .filter(|n| n.k == k && n.site == key && n.grid == grid)
+                        .filter(|n| n.is(k, key, grid))
                         .copied()
                         .collect()
                 };
@@ -278,10 +278,14 @@ impl Reducer {
     }
 
     /// The correction the first of `knots` within the reuse tolerance of `q_raw_e` gives it
-    /// (`reduce_prepared`'s `near`).
+    /// (what every reduction takes from the cached knots).
     #[inline]
-    fn first_serving(&self, knots: &[Knot], q_raw_e: &UnitQuaternion<f64>) -> Option<Vector3<f64>> {
-        knots.iter().find_map(|n| {
+    fn first_serving<'a>(
+        &self,
+        knots: impl IntoIterator<Item = &'a Knot>,
+        q_raw_e: &UnitQuaternion<f64>,
+    ) -> Option<Vector3<f64>> {
+        knots.into_iter().find_map(|n| {
             let d = knot_offset(q_raw_e, n);
             (d.norm() <= self.reuse_tol_rad).then(|| n.q_e + n.jac * d)
         })
