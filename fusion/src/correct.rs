@@ -471,8 +471,8 @@ impl Reducer {
         let kf = (p.tai_s / self.knot_s).floor();
         let (k0, alpha) = (kf as i64, p.tai_s / self.knot_s - kf);
         let ann_start = match (
-            self.seed(k0 as f64 * self.knot_s, None, &p.q_raw_e),
-            self.seed((k0 + 1) as f64 * self.knot_s, None, &p.q_raw_e),
+            self.seed(k0 as f64 * self.knot_s, None, 0, &p.q_raw_e),
+            self.seed((k0 + 1) as f64 * self.knot_s, None, 0, &p.q_raw_e),
         ) {
             (Some(a), Some(b)) => to_inertial(&sky, &(a * (1.0 - alpha) + b * alpha)),
             _ => Rotation3::identity(),
@@ -727,6 +727,38 @@ mod tests {
             assert_eq!(got, want, "site {site:?}");
             assert_eq!(many.knots_computed(), one.knots_computed());
         }
+    }
+
+    #[test]
+    fn windows_at_their_sites_reduce_to_the_same_bits_in_either_order() {
+        // Two consecutive windows, the second's first knot at the first's last instant, their
+        // sites 1e-6 rad apart (a window's own solution each): whichever is reduced first, on
+        // one reducer, each gives the same bits (what lets windows be solved on any thread).
+        let (_, site_a, t0) = knots_setup();
+        let site_b = Site {
+            lat_rad: site_a.lat_rad + 1e-6,
+            ..site_a
+        };
+        let a = window(&knots_setup().0, t0, 300, None);
+        let b = window(
+            &knots_setup().0,
+            Utc {
+                sod: t0.sod + 60.0,
+                ..t0
+            },
+            300,
+            None,
+        );
+        let reduce = |red: &Reducer, frames: &[Prepared], site: &Site| {
+            let mut out = Vec::new();
+            red.reduce_many(frames, Some(site), &mut out).unwrap();
+            out
+        };
+        let (first, second) = (knots_setup().0, knots_setup().0);
+        let (a1, b1) = (reduce(&first, &a, &site_a), reduce(&first, &b, &site_b));
+        let (b2, a2) = (reduce(&second, &b, &site_b), reduce(&second, &a, &site_a));
+        assert_eq!(a1, a2);
+        assert_eq!(b1, b2);
     }
 
     #[test]

@@ -93,7 +93,7 @@ impl Reducer {
         let q_ref = UnitQuaternion::from_rotation_matrix(c_raw_e);
         let tai_s = origin + k as f64 * self.knot_s;
         let start = self
-            .seed(tai_s, site.map(site_key), &q_ref)
+            .seed(tai_s, site.map(site_key), origin.to_bits(), &q_ref)
             .map_or_else(Rotation3::identity, |q_e| to_inertial(&sky, &q_e));
         let mut stars = Stars::new();
         let q = self.fit(&sky, &c_rep, main, start, &mut stars, FitMode::Converge)?;
@@ -121,14 +121,19 @@ impl Reducer {
         &self,
         tai_s: f64,
         key: Option<[u64; 3]>,
+        grid: u64,
         q_ref: &UnitQuaternion<f64>,
     ) -> Option<Vector3<f64>> {
         let cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         // Instants a knot spacing apart, to rounding (a grid's origin is a frame's time).
         let near = self.knot_s * (1.0 + 1e-9);
+        // A knot at a site is seeded by its own grid's only (its window's): so a window's
+        // solve does not depend on which windows were solved before it, and windows may be
+        // solved in any order, on any thread, to the same bits.
         let best = cache
             .iter()
             .filter(|n| n.site.is_some() == key.is_some() && (n.tai_s - tai_s).abs() <= near)
+            .filter(|n| key.is_none() || (n.grid == grid && n.site == key))
             .min_by(|a, b| {
                 let by = |n: &Knot| ((n.tai_s - tai_s).abs(), n.site != key);
                 by(a)
