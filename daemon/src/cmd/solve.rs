@@ -1,10 +1,14 @@
 //! `starfix solve`: every source read from its `replay` recording, merged in time order,
 //! through the same decoders and pipeline as the service; fixes on stdout.
 
+use std::collections::VecDeque;
 use std::io::IsTerminal;
+use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::mpsc;
+use std::sync::{mpsc, Arc, Condvar, Mutex, MutexGuard, OnceLock};
+
+use fusion::correct::Reducer;
 
 use pipeline::config::Config;
 use pipeline::decoders::SourceDecoder;
@@ -110,6 +114,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         (p, events, bar)
     } else {
+        // The windows waiting to be solved: outlives the threads that take them.
+        let jobs = Jobs::default();
         std::thread::scope(|s| -> anyhow::Result<_> {
             // The EOP rows from a year before the first event on (`pipeline::eop::load_from`):
             // the reader sends that event's day; without one (no event, a read error, a
@@ -142,8 +148,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             };
             let bar = bar(events.lanes().map(|l| l.files.disk_size()).sum());
             let settings = Settings::from_config(&cfg);
-            let (batches, reader) =
-                read_on_worker(s, events, settings.clone(), bar.clone(), first_tx)?;
+            // The windows' results (the reader solves waiting ones too where it would wait
+            // for the pipeline).
+            let (done_tx, done_rx) = mpsc::sync_channel::<Solved>(JOBS_IN_FLIGHT);
+            let (batches, reader) = read_on_worker(
+                s,
+                events,
+                settings.clone(),
+                bar.clone(),
+                first_tx,
+                (&jobs, done_tx.clone()),
+            )?;
             let (mut p, from) = match reducer(loading) {
                 Ok((r, from)) => (Pipeline::new(r, settings), from),
                 Err(e) => {
@@ -152,20 +167,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     return Err(e);
                 }
             };
-            // A window before the rows read is solved with the whole file, read then.
-            let whole = Whole {
+            // A window before the rows read is solved with the whole file, read then. Set
+            // before the first window is queued: whoever takes one finds it.
+            let _ = jobs.whole.set(Whole {
                 from,
                 leaps: leaps.clone(),
                 eop: eop.clone(),
                 refraction: cfg.refraction,
-            };
-            let solved =
-                solve_on_worker(&mut p, &batches, &mut w, &read_error, whole).map_err(|e| {
-                    match e.downcast::<pipeline::eop::LoadError>() {
-                        Ok(e) => cfg_error(e).into(),
-                        Err(e) => e,
-                    }
-                });
+            });
+            let solved = solve_on_worker(
+                &mut p,
+                &batches,
+                &mut w,
+                &read_error,
+                &jobs,
+                done_tx,
+                done_rx,
+            )
+            .map_err(|e| match e.downcast::<pipeline::eop::LoadError>() {
+                Ok(e) => cfg_error(e).into(),
+                Err(e) => e,
+            });
             // The reader stops at its next batch once `batches` is gone.
             drop(batches);
             let events = reader
@@ -277,12 +299,14 @@ fn read_on_worker<'scope>(
     settings: Settings,
     bar: indicatif::ProgressBar,
     first: mpsc::SyncSender<i64>,
+    (jobs, done): (&'scope Jobs, mpsc::SyncSender<Solved>),
 ) -> std::io::Result<(Batches, std::thread::ScopedJoinHandle<'scope, Events>)> {
     let (tx, rx) = mpsc::sync_channel::<Batch>(BATCHES_IN_FLIGHT);
     let (empty_tx, empty_rx) = mpsc::channel::<Vec<Item>>();
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
+            let mut full = None;
             let mut inputs = settings.inputs();
             let mut item = |e: recording::Event| Item {
                 source: e.source,
@@ -323,7 +347,7 @@ fn read_on_worker<'scope>(
                         Err(e) => Some(Err(e)),
                     }
                 });
-                let gone = (!batch.is_empty() && tx.send(Ok(batch)).is_err())
+                let gone = (!batch.is_empty() && !hand_on(&tx, batch, jobs, &done, &mut full))
                     || match end {
                         None => false,
                         Some(Ok(())) => true,
@@ -346,7 +370,40 @@ fn read_on_worker<'scope>(
     ))
 }
 
-/// What the solver needs to read the whole EOP file when a window precedes the rows read
+/// Hands `batch` to the pipeline. While the pipeline is [`BATCHES_IN_FLIGHT`] batches behind,
+/// this thread solves waiting windows meanwhile instead of waiting: the pipeline and the
+/// solver then share the other core (the scheduler keeps a thread that woke another on its
+/// core), and this one would sit idle. `false`: the pipeline is gone.
+fn hand_on(
+    tx: &mpsc::SyncSender<Batch>,
+    batch: Vec<Item>,
+    jobs: &Jobs,
+    done: &mpsc::SyncSender<Solved>,
+    full: &mut Option<Arc<Reducer>>,
+) -> bool {
+    let mut batch = Ok(batch);
+    loop {
+        let seen = jobs.taken();
+        match tx.try_send(batch) {
+            Ok(()) => return true,
+            Err(mpsc::TrySendError::Disconnected(_)) => return false,
+            Err(mpsc::TrySendError::Full(b)) => {
+                batch = b;
+                match jobs.take_or_room(seen) {
+                    Ok(job) => {
+                        if done.send(jobs.solve(job, full)).is_err() {
+                            return false;
+                        }
+                    }
+                    Err(NoJob::Room) => {}
+                    Err(NoJob::Closed) => return tx.send(batch).is_ok(),
+                }
+            }
+        }
+    }
+}
+
+/// What a solve needs to read the whole EOP file when a window precedes the rows read
 /// (`pipeline::eop::covers`).
 struct Whole {
     /// The first day read; `None`: the whole file was.
@@ -354,6 +411,163 @@ struct Whole {
     leaps: fusion::time::LeapTable,
     eop: pipeline::config::Eop,
     refraction: pipeline::config::Refraction,
+}
+
+/// A window's solve as the pipeline gets it back: its result, or why there is none.
+type Solved = Result<WindowDone, SolveFailed>;
+
+/// Why a window has no result.
+#[derive(Debug)]
+enum SolveFailed {
+    /// The whole EOP file, read for a window before the rows read, is malformed.
+    Eop(pipeline::eop::LoadError),
+    /// The solve panicked (a bug): reported, never waited for.
+    Panicked,
+}
+
+/// Windows waiting to be solved, oldest first. The solver thread takes them as they come;
+/// the reader takes one where it would wait for the pipeline, and the pipeline thread those
+/// still waiting at the end. A window's solve is a pure function of it (its knots are its own,
+/// `fusion::correct`), so which thread solves it does not change a bit of the output.
+#[derive(Default)]
+struct Jobs {
+    state: Mutex<JobState>,
+    /// The solver waits here for a window.
+    ready: Condvar,
+    /// The reader waits here for a window or room for its batch.
+    room: Condvar,
+    /// Set before the first window is queued.
+    whole: OnceLock<Whole>,
+}
+
+#[derive(Default)]
+struct JobState {
+    queue: VecDeque<WindowJob>,
+    /// Batches the pipeline has taken from the reader.
+    taken: u64,
+    closed: bool,
+    /// Who waits (a notification is a system call: made only for a waiter).
+    solver_waits: bool,
+    reader_waits: bool,
+}
+
+/// Why the reader's wait for a window ended without one ([`Jobs::take_or_room`]).
+enum NoJob {
+    /// The pipeline has taken a batch since.
+    Room,
+    Closed,
+}
+
+impl Jobs {
+    fn lock(&self) -> MutexGuard<'_, JobState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn push(&self, job: WindowJob) {
+        let mut q = self.lock();
+        q.queue.push_back(job);
+        let (solver, reader) = (q.solver_waits, q.reader_waits);
+        drop(q);
+        if reader {
+            self.room.notify_one();
+        } else if solver {
+            self.ready.notify_one();
+        }
+    }
+
+    /// The pipeline has taken a batch from the reader.
+    fn batch_taken(&self) {
+        let mut q = self.lock();
+        q.taken += 1;
+        let reader = q.reader_waits;
+        drop(q);
+        if reader {
+            self.room.notify_one();
+        }
+    }
+
+    /// How many batches the pipeline has taken.
+    fn taken(&self) -> u64 {
+        self.lock().taken
+    }
+
+    /// The oldest waiting window, if any.
+    fn take(&self) -> Option<WindowJob> {
+        self.lock().queue.pop_front()
+    }
+
+    /// The oldest waiting window, waiting for one; `None` once closed.
+    fn wait(&self) -> Option<WindowJob> {
+        let mut q = self.lock();
+        loop {
+            if let Some(job) = q.queue.pop_front() {
+                return Some(job);
+            }
+            if q.closed {
+                return None;
+            }
+            q.solver_waits = true;
+            q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
+            q.solver_waits = false;
+        }
+    }
+
+    /// For the reader, whose batch found no room: the oldest waiting window, else a wait
+    /// for one or for the pipeline to take a batch after the `seen`th.
+    fn take_or_room(&self, seen: u64) -> Result<WindowJob, NoJob> {
+        let mut q = self.lock();
+        loop {
+            if let Some(job) = q.queue.pop_front() {
+                return Ok(job);
+            }
+            if q.closed {
+                return Err(NoJob::Closed);
+            }
+            if q.taken != seen {
+                return Err(NoJob::Room);
+            }
+            q.reader_waits = true;
+            q = self.room.wait(q).unwrap_or_else(|e| e.into_inner());
+            q.reader_waits = false;
+        }
+    }
+
+    /// No more windows will come; those waiting are dropped (after an error: at the end
+    /// none is left).
+    fn close(&self) {
+        let mut q = self.lock();
+        q.queue.clear();
+        q.closed = true;
+        drop(q);
+        self.ready.notify_all();
+        self.room.notify_all();
+    }
+
+    /// Solves `job`, with the whole EOP file (read once into `full`) if it precedes the rows
+    /// read. A panic is caught so that every window taken is answered.
+    fn solve(&self, job: WindowJob, full: &mut Option<Arc<Reducer>>) -> Solved {
+        std::panic::catch_unwind(AssertUnwindSafe(|| {
+            let job = match (self.whole.get(), job.first_day()) {
+                (Some(w), Some(d)) if !pipeline::eop::covers(w.from, d) => {
+                    let r = match full {
+                        Some(r) => Arc::clone(r),
+                        None => {
+                            let r = Arc::new(
+                                pipeline::eop::load_with(w.leaps.clone(), &w.eop, &w.refraction)
+                                    .map_err(SolveFailed::Eop)?,
+                            );
+                            *full = Some(Arc::clone(&r));
+                            r
+                        }
+                    };
+                    job.with_reducer(r)
+                }
+                _ => job,
+            };
+            Ok(job.solve())
+        }))
+        .unwrap_or(Err(SolveFailed::Panicked))
+    }
 }
 
 /// The pipeline's end of the reader's channels.
@@ -367,109 +581,116 @@ struct Batches {
 /// ahead (each is a window's frames and samples, a few tens of kB).
 const JOBS_IN_FLIGHT: usize = 4;
 
-/// Runs the pipeline on this thread over the reader's batches while a further one solves
-/// the closed windows ([`pipeline::WindowJob::solve`], a pure function of the job), handed
-/// back in order: the output is byte for byte the serial one (`--serial`; tested in
+/// Runs the pipeline on this thread over the reader's batches while the solver thread solves
+/// the closed windows ([`Jobs`]; the reader solves some too), handed back and put in order by
+/// the pipeline: the output is byte for byte the serial one (`--serial`; tested in
 /// `daemon/tests/solve/scale.rs`).
 fn solve_on_worker<W: std::io::Write>(
     p: &mut Pipeline,
     batches: &Batches,
     w: &mut Out<W>,
     read_error: &dyn Fn(recording::LaneError) -> ConfigError,
-    whole: Whole,
+    jobs: &Jobs,
+    done_tx: mpsc::SyncSender<Solved>,
+    done_rx: mpsc::Receiver<Solved>,
 ) -> anyhow::Result<()> {
-    // Both queues hold JOBS_IN_FLIGHT, the most ever sent and not yet back: neither side
-    // waits on a full queue while the other waits on it.
-    let (job_tx, job_rx) = mpsc::sync_channel::<WindowJob>(JOBS_IN_FLIGHT);
-    let (done_tx, done_rx) = mpsc::sync_channel::<WindowDone>(JOBS_IN_FLIGHT);
-    let solver = std::thread::Builder::new().name("solve".into()).spawn(
-        move || -> Result<(), pipeline::eop::LoadError> {
-            let mut full: Option<std::sync::Arc<fusion::correct::Reducer>> = None;
-            for mut job in job_rx {
-                if job
-                    .first_day()
-                    .is_some_and(|d| !pipeline::eop::covers(whole.from, d))
-                {
-                    if full.is_none() {
-                        full = Some(std::sync::Arc::new(pipeline::eop::load_with(
-                            whole.leaps.clone(),
-                            &whole.eop,
-                            &whole.refraction,
-                        )?));
-                    }
-                    if let Some(r) = &full {
-                        job = job.with_reducer(std::sync::Arc::clone(r));
+    std::thread::scope(|s| {
+        let solver = std::thread::Builder::new()
+            .name("solve".into())
+            .spawn_scoped(s, move || {
+                let mut full = None;
+                while let Some(job) = jobs.wait() {
+                    if done_tx.send(jobs.solve(job, &mut full)).is_err() {
+                        break;
                     }
                 }
-                if done_tx.send(job.solve()).is_err() {
-                    break;
-                }
-            }
-            Ok(())
-        },
-    )?;
-    let result = (|| -> anyhow::Result<()> {
-        let mut in_flight = 0usize;
-        let stopped = || anyhow::anyhow!("the solver thread stopped");
-        // Every closed window goes to the solver at once (else `poll_output` would solve it
-        // here); solved ones are collected once a batch (a channel poll per event cost more
-        // than the pipeline's bookkeeping of it).
-        let send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
-            while let Some(job) = p.take_job() {
-                // At the limit the reader waits for the solver (it is the slower one).
-                while *in_flight >= JOBS_IN_FLIGHT {
-                    p.complete(done_rx.recv().map_err(|_| stopped())?);
-                    *in_flight -= 1;
-                }
-                job_tx.send(job).map_err(|_| stopped())?;
-                *in_flight += 1;
-            }
-            Ok(())
-        };
-        let collect = |p: &mut Pipeline, in_flight: &mut usize| {
-            while let Ok(d) = done_rx.try_recv() {
-                p.complete(d);
+            })?;
+        let result = pipeline_loop(p, batches, w, read_error, jobs, &done_rx);
+        // The solver ends once no window is left (and at once on an error).
+        jobs.close();
+        let _ = solver.join();
+        result
+    })
+}
+
+/// The pipeline over the reader's batches, each closed window queued for the solver
+/// ([`solve_on_worker`]); every window taken is answered before this returns.
+fn pipeline_loop<W: std::io::Write>(
+    p: &mut Pipeline,
+    batches: &Batches,
+    w: &mut Out<W>,
+    read_error: &dyn Fn(recording::LaneError) -> ConfigError,
+    jobs: &Jobs,
+    done_rx: &mpsc::Receiver<Solved>,
+) -> anyhow::Result<()> {
+    let mut in_flight = 0usize;
+    let mut full = None;
+    let stopped = || anyhow::anyhow!("the solver thread stopped");
+    let complete = |p: &mut Pipeline, d: Solved| -> anyhow::Result<()> {
+        match d {
+            Ok(d) => p.complete(d),
+            Err(SolveFailed::Eop(e)) => return Err(e.into()),
+            Err(SolveFailed::Panicked) => anyhow::bail!("the solve of a window panicked"),
+        }
+        Ok(())
+    };
+    // Every closed window is queued at once (else `poll_output` would solve it here); solved
+    // ones are collected once a batch (a channel poll per event cost more than the
+    // pipeline's bookkeeping of it).
+    let send = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
+        while let Some(job) = p.take_job() {
+            // At the limit the reader waits for the solver (it is the slower one).
+            while *in_flight >= JOBS_IN_FLIGHT {
+                complete(p, done_rx.recv().map_err(|_| stopped())?)?;
                 *in_flight -= 1;
             }
-        };
-        for batch in &batches.full {
-            let mut batch = batch.map_err(read_error)?;
-            // Outputs come only from windows handed back (`complete`, in `send` and
-            // `collect`): polled after those, not after every event.
-            for e in &batch {
-                p.handle_input_ref(e.source, e.receive_us, &e.input);
-                if p.has_job() {
-                    send(p, &mut in_flight)?;
-                    while let Some(o) = p.poll_output() {
-                        w.write(&o)?;
-                    }
+            jobs.push(job);
+            *in_flight += 1;
+        }
+        Ok(())
+    };
+    let collect = |p: &mut Pipeline, in_flight: &mut usize| -> anyhow::Result<()> {
+        while let Ok(d) = done_rx.try_recv() {
+            complete(p, d)?;
+            *in_flight -= 1;
+        }
+        Ok(())
+    };
+    for batch in &batches.full {
+        jobs.batch_taken();
+        let mut batch = batch.map_err(read_error)?;
+        // Outputs come only from windows handed back (`complete`, in `send` and
+        // `collect`): polled after those, not after every event.
+        for e in &batch {
+            p.handle_input_ref(e.source, e.receive_us, &e.input);
+            if p.has_job() {
+                send(p, &mut in_flight)?;
+                while let Some(o) = p.poll_output() {
+                    w.write(&o)?;
                 }
             }
-            batch.clear();
-            collect(p, &mut in_flight);
-            while let Some(o) = p.poll_output() {
-                w.write(&o)?;
-            }
-            // The reader may have ended: then the batch is dropped here.
-            let _ = batches.empty.send(batch);
         }
-        p.finish();
-        send(p, &mut in_flight)?;
-        Ok(())
-    })();
-    // The solver ends when the last job is taken; its results follow in order.
-    drop(job_tx);
-    for d in done_rx {
-        p.complete(d);
+        batch.clear();
+        collect(p, &mut in_flight)?;
+        while let Some(o) = p.poll_output() {
+            w.write(&o)?;
+        }
+        // The reader may have ended: then the batch is dropped here.
+        let _ = batches.empty.send(batch);
+    }
+    p.finish();
+    send(p, &mut in_flight)?;
+    // The last windows: those still waiting are solved here meanwhile, the rest awaited.
+    while in_flight > 0 {
+        let d = match jobs.take() {
+            Some(job) => jobs.solve(job, &mut full),
+            None => done_rx.recv().map_err(|_| stopped())?,
+        };
+        complete(p, d)?;
+        in_flight -= 1;
         while let Some(o) = p.poll_output() {
             w.write(&o)?;
         }
     }
-    match solver.join() {
-        Err(_) => anyhow::bail!("the solver thread panicked"),
-        // The whole EOP file, read for a window before the rows read, is malformed.
-        Ok(Err(e)) => return Err(e.into()),
-        Ok(Ok(())) => {}
-    }
-    result
+    Ok(())
 }
