@@ -357,9 +357,18 @@ fn read_on_worker<'scope>(
                         }
                     };
                 if gone {
-                    return events;
+                    break;
                 }
             }
+            // Read to the end: the pipeline's last batches and the windows still waiting
+            // remain, on the other core; this one solves waiting windows until none will come.
+            drop(tx);
+            while let Ok(job) = jobs.take_or_room(None) {
+                if done.send(jobs.solve(job, &mut full)).is_err() {
+                    break;
+                }
+            }
+            events
         })?;
     Ok((
         Batches {
@@ -389,7 +398,7 @@ fn hand_on(
             Err(mpsc::TrySendError::Disconnected(_)) => return false,
             Err(mpsc::TrySendError::Full(b)) => {
                 batch = b;
-                match jobs.take_or_room(seen) {
+                match jobs.take_or_room(Some(seen)) {
                     Ok(job) => {
                         if done.send(jobs.solve(job, full)).is_err() {
                             return false;
@@ -513,8 +522,8 @@ impl Jobs {
     }
 
     /// For the reader, whose batch found no room: the oldest waiting window, else a wait
-    /// for one or for the pipeline to take a batch after the `seen`th.
-    fn take_or_room(&self, seen: u64) -> Result<WindowJob, NoJob> {
+    /// for one or (`seen` given) for the pipeline to take a batch after the `seen`th.
+    fn take_or_room(&self, seen: Option<u64>) -> Result<WindowJob, NoJob> {
         let mut q = self.lock();
         loop {
             if let Some(job) = q.queue.pop_front() {
@@ -523,7 +532,7 @@ impl Jobs {
             if q.closed {
                 return Err(NoJob::Closed);
             }
-            if q.taken != seen {
+            if seen.is_some_and(|n| n != q.taken) {
                 return Err(NoJob::Room);
             }
             q.reader_waits = true;
