@@ -84,8 +84,12 @@ pub fn load_with(
     refraction: &Refraction,
 ) -> Result<Reducer, LoadError> {
     let finals = std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
-    let table = read_rows(finals, fusion::eop::columns::EopParser::new(leaps))
-        .map_err(|e| e.into_load_error(&eop.file))?;
+    let mut parser = fusion::eop::columns::EopParser::new(leaps);
+    // IERS's rows are 188 bytes with their newline: the row count, if the file is IERS's.
+    if let Ok(m) = finals.metadata() {
+        parser.reserve(usize::try_from(m.len() / 188).unwrap_or(0));
+    }
+    let table = read_rows(finals, parser).map_err(|e| e.into_load_error(&eop.file))?;
     reducer_of(table, eop, refraction)
 }
 
@@ -153,7 +157,9 @@ fn read_tail(
         return None;
     }
     f.seek(SeekFrom::Start(at)).ok()?;
-    let table = read_rows(f, fusion::eop::columns::EopParser::new(leaps.clone())).ok()?;
+    let mut parser = fusion::eop::columns::EopParser::new(leaps.clone());
+    parser.reserve(usize::try_from((size - at) / line as u64).ok()?);
+    let table = read_rows(f, parser).ok()?;
     (table.range().0 == from && table.last_observed_mjd().is_some()).then_some(table)
 }
 

@@ -331,6 +331,12 @@ impl EopParser {
         }
     }
 
+    /// Room for `rows` more rows (the lines a file's size implies): a table grown by doubling
+    /// is copied as it grows, into fresh memory (1 700 rows: ~80 page faults).
+    pub fn reserve(&mut self, rows: usize) {
+        self.rows.reserve(rows);
+    }
+
     /// A reader taking every line through the general [`EopParser::reference_line`]: what
     /// the fast path is tested and benchmarked against.
     #[doc(hidden)]

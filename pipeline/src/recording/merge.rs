@@ -4,7 +4,7 @@
 use std::collections::VecDeque;
 
 use super::files::{FileError, Files};
-use super::stream::{SourceStream, CHUNK};
+use super::stream::{SourceStream, CHUNK, SNIFF};
 use super::Event;
 use crate::decoders::Decode;
 
@@ -32,7 +32,15 @@ pub struct FileLane<D> {
     /// The decoding state.
     pub stream: SourceStream<D>,
     buf: Vec<u8>,
+    /// Nothing read yet: the first read is [`FIRST_CHUNK`].
+    first: bool,
 }
+
+/// A lane's first read: the merge's first event needs every lane's first events, and a run
+/// waits for that event's day to read the EOP rows it needs (a whole [`CHUNK`] of each lane,
+/// decoded, took 0.5 ms). The bytes `auto` tells a recording's format by, so that it sees
+/// the same bytes as with any larger chunk.
+pub const FIRST_CHUNK: usize = SNIFF;
 
 impl<D: Decode> FileLane<D> {
     /// `stream` fed from `files`.
@@ -41,13 +49,21 @@ impl<D: Decode> FileLane<D> {
             files,
             stream,
             buf: vec![0; CHUNK],
+            first: true,
         }
     }
 }
 
 impl<D: Decode> Lane for FileLane<D> {
     fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError> {
-        let n = self.files.read_chunk(&mut self.buf)?;
+        let len = if std::mem::take(&mut self.first) {
+            FIRST_CHUNK
+        } else {
+            CHUNK
+        };
+        let n = self
+            .files
+            .read_chunk(self.buf.get_mut(..len).unwrap_or_default())?;
         if n == 0 {
             self.stream.finish(out);
             return Ok(false);

@@ -36,6 +36,10 @@ pub struct ReadStats {
 /// raw recording's chunk reaches its decoder 8 kB at a time).
 pub const CHUNK: usize = 64 * 1024;
 
+/// The first bytes of a recording that `auto` tells its format by (a stamped header is its
+/// first line).
+pub(super) const SNIFF: usize = 4096;
+
 /// Bytes of a raw recording handed to its decoder at a time: the decoded frames of a piece
 /// (and their observations, each a fresh `Vec`) stay well under glibc's trim threshold
 /// (128 kB), so freeing them does not hand the arena's top back to the kernel, to be
@@ -118,7 +122,7 @@ impl<D: Decode> SourceStream<D> {
     pub fn feed(&mut self, chunk: &[u8], out: &mut impl FnMut(Event)) {
         if let Container::Undecided = self.container {
             // The stamped header is the recording's first line.
-            self.container = if looks_stamped(&chunk[..chunk.len().min(4096)]) {
+            self.container = if looks_stamped(&chunk[..chunk.len().min(SNIFF)]) {
                 Container::Stamped(StampedDecoder::new())
             } else {
                 Container::Raw
