@@ -434,9 +434,16 @@ enum SolveFailed {
     Panicked,
 }
 
-/// Windows waiting to be solved, oldest first. The solver thread takes them as they come;
-/// the reader takes one where it would wait for the pipeline, and the pipeline thread those
-/// still waiting at the end. A window's solve is a pure function of it (its knots are its own,
+/// Windows waiting before the solver thread is woken for one: the reader solves a window
+/// where it would wait for the pipeline, so on an idle machine the solver waits and the
+/// pipeline keeps its core (a wakeup of the solver there is a context switch each way, and
+/// they came by the hundred). The solver serves a backlog: a reader that falls behind, a core
+/// another process keeps busy.
+const BACKLOG: usize = 2;
+
+/// Windows waiting to be solved, oldest first. The reader takes one where it would wait for
+/// the pipeline; the solver thread takes them once [`BACKLOG`] are waiting; the pipeline
+/// thread solves those still waiting at the end. A window's solve is a pure function of it (its knots are its own,
 /// `fusion::correct`), so which thread solves it does not change a bit of the output.
 #[derive(Default)]
 struct Jobs {
@@ -475,11 +482,12 @@ impl Jobs {
     fn push(&self, job: WindowJob) {
         let mut q = self.lock();
         q.queue.push_back(job);
+        let backlog = q.queue.len() >= BACKLOG;
         let (solver, reader) = (q.solver_waits, q.reader_waits);
         drop(q);
         if reader {
             self.room.notify_one();
-        } else if solver {
+        } else if solver && backlog {
             self.ready.notify_one();
         }
     }
@@ -505,12 +513,13 @@ impl Jobs {
         self.lock().queue.pop_front()
     }
 
-    /// The oldest waiting window, waiting for one; `None` once closed.
+    /// For the solver: the oldest waiting window once [`BACKLOG`] are waiting, waiting for
+    /// them; `None` once closed.
     fn wait(&self) -> Option<WindowJob> {
         let mut q = self.lock();
         loop {
-            if let Some(job) = q.queue.pop_front() {
-                return Some(job);
+            if q.queue.len() >= BACKLOG {
+                return q.queue.pop_front();
             }
             if q.closed {
                 return None;
