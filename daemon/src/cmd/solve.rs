@@ -162,7 +162,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let (mut p, from) = match reducer(loading) {
                 Ok((r, from)) => (Pipeline::new(r, settings), from),
                 Err(e) => {
+                    // The reader may wait for room or a window: it stops once both are gone.
                     drop(batches);
+                    jobs.close();
                     let _ = reader.join();
                     return Err(e);
                 }
@@ -612,7 +614,7 @@ fn solve_on_worker<W: std::io::Write>(
     done_tx: mpsc::SyncSender<Solved>,
     done_rx: mpsc::Receiver<Solved>,
 ) -> anyhow::Result<()> {
-    std::thread::scope(|s| {
+    let result = std::thread::scope(|s| {
         let solver = std::thread::Builder::new()
             .name("solve".into())
             .spawn_scoped(s, move || {
@@ -628,7 +630,10 @@ fn solve_on_worker<W: std::io::Write>(
         jobs.close();
         let _ = solver.join();
         result
-    })
+    });
+    // Also when the solver could not be started: the reader may wait for a window.
+    jobs.close();
+    result
 }
 
 /// The pipeline over the reader's batches, each closed window queued for the solver
