@@ -159,6 +159,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 first_tx,
                 (&jobs, done_tx.clone()),
             )?;
+            // However this scope is left (a panic too), the reader stops waiting for windows.
+            let _closed = CloseOnDrop(&jobs);
             let (mut p, from) = match reducer(loading) {
                 Ok((r, from)) => (Pipeline::new(r, settings), from),
                 Err(e) => {
@@ -467,6 +469,15 @@ struct JobState {
     /// Who waits (a notification is a system call: made only for a waiter).
     solver_waits: bool,
     reader_waits: bool,
+}
+
+/// Closes the jobs when dropped.
+struct CloseOnDrop<'a>(&'a Jobs);
+
+impl Drop for CloseOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.close();
+    }
 }
 
 /// Why the reader's wait for a window ended without one ([`Jobs::take_or_room`]).
