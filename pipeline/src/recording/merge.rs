@@ -24,7 +24,8 @@ pub trait Lane {
     fn count_late(&mut self) {}
 }
 
-/// A source read from its files: [`Files`] through a [`SourceStream`], a [`CHUNK`] a time.
+/// A source read from its files: [`Files`] through a [`SourceStream`], read a [`CHUNK`] at a
+/// time and fed [`FEED`] bytes a time.
 #[derive(Debug)]
 pub struct FileLane<D> {
     /// The files.
@@ -32,9 +33,18 @@ pub struct FileLane<D> {
     /// The decoding state.
     pub stream: SourceStream<D>,
     buf: Vec<u8>,
+    /// `buf[pos..filled]`: read and not yet fed.
+    pos: usize,
+    filled: usize,
     /// Nothing read yet: the first read is [`FIRST_CHUNK`].
     first: bool,
 }
+
+/// Bytes of a read chunk fed to the stream per [`Lane::fill`]: the merge holds a fill's
+/// events until it can hand them on, so a quarter chunk holds a quarter of the events (a
+/// whole chunk of candump lines is ~1 300 events of 128 bytes, and their queue's pages are
+/// fresh memory).
+pub const FEED: usize = 16 * 1024;
 
 /// A lane's first read: the merge's first event needs every lane's first events, and a run
 /// waits for that event's day to read the EOP rows it needs (a whole [`CHUNK`] of each lane,
@@ -49,6 +59,8 @@ impl<D: Decode> FileLane<D> {
             files,
             stream,
             buf: vec![0; CHUNK],
+            pos: 0,
+            filled: 0,
             first: true,
         }
     }
@@ -56,19 +68,25 @@ impl<D: Decode> FileLane<D> {
 
 impl<D: Decode> Lane for FileLane<D> {
     fn fill(&mut self, out: &mut impl FnMut(Event)) -> Result<bool, FileError> {
-        let len = if std::mem::take(&mut self.first) {
-            FIRST_CHUNK
-        } else {
-            CHUNK
-        };
-        let n = self
-            .files
-            .read_chunk(self.buf.get_mut(..len).unwrap_or_default())?;
-        if n == 0 {
-            self.stream.finish(out);
-            return Ok(false);
+        if self.pos >= self.filled {
+            let len = if std::mem::take(&mut self.first) {
+                FIRST_CHUNK
+            } else {
+                CHUNK
+            };
+            let n = self
+                .files
+                .read_chunk(self.buf.get_mut(..len).unwrap_or_default())?;
+            if n == 0 {
+                self.stream.finish(out);
+                return Ok(false);
+            }
+            (self.pos, self.filled) = (0, n);
         }
-        self.stream.feed(self.buf.get(..n).unwrap_or_default(), out);
+        let end = self.filled.min(self.pos + FEED);
+        self.stream
+            .feed(self.buf.get(self.pos..end).unwrap_or_default(), out);
+        self.pos = end;
         Ok(true)
     }
 
