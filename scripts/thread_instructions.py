@@ -6,7 +6,9 @@ docs/performance.md compares commits by.
 
 Runs `STARFIX solve --quiet --config CONFIG` under `valgrind --tool=callgrind
 --separate-threads=yes` in a scratch directory and prints, per thread, its instructions and its
-TOP (default 8) costliest functions by self cost; then the whole run by stage, from the
+TOP (default 8) costliest functions by self cost (and what a thread other than the solver
+spent solving windows: valgrind runs one thread at a time, so which thread solves a window
+under it is not what a real run does; compare runs by stage); then the whole run by stage, from the
 inclusive costs of the stages' entry points over every thread: the windows' solves
 (`WindowJob::solve`), the pipeline's handling of the events (`Pipeline::handle_input_ref`),
 the EOP rows (`eop::read_rows`), and the rest (process start, reading, decoding, merging,
@@ -22,11 +24,13 @@ import subprocess
 import sys
 import tempfile
 
-# What marks each thread's file: a function that takes most of that thread and no other.
+# What marks each thread's file, first match wins: the process's main function, the merge of
+# the recordings (the reader, which also solves windows where it would wait), a window's solve
+# (the solver thread, which serves a backlog).
 ROLES = [
-    ("solve", "WindowJob::solve"),
     ("main", "starfix::main"),
     ("read", "recording::merge::"),
+    ("solve", "WindowJob::solve"),
 ]
 
 # The stages: (name, the entry point's inclusive row).
@@ -85,10 +89,15 @@ def main():
                 continue
             n = rows[0][0]
             total += n
-            most = [f for c, f in rows if c >= n / 2]
-            role = next((r for r, mark in ROLES if any(mark in f for f in most)), "other")
-            if role == "solve" and any("eop::load_from" in f for c, f in rows if c > 0):
+            ran = [f for c, f in rows if c > 0]
+            role = next((r for r, mark in ROLES if any(mark in f for f in ran)), "other")
+            if role == "solve" and any("eop::load_from" in f for f in ran):
                 role = "eop, then solve"
+            elif role == "other" and any("eop::load_from" in f for f in ran):
+                role = "eop"
+            solved = next((c for c, f in rows if "WindowJob::solve [" in f), 0)
+            if solved and "solve" not in role:
+                role += f" (solving {solved / 1e6:.1f} M)"
             for name, mark in STAGES:
                 # The function's own row (with its object), once per thread.
                 stages[name] = stages.get(name, 0) + next((c for c, f in rows if mark in f), 0)
@@ -96,9 +105,9 @@ def main():
             table.append((role, n, [(c, short(f)) for c, f in selfrows[1 : top + 1]]))
     print(f"instructions, {os.path.basename(config)}: {total / 1e6:.1f} M in all")
     for role, n, rows in table:
-        print(f"  {role:>16}: {n / 1e6:7.1f} M ({100 * n / total:4.1f} %)")
+        print(f"  {role:>26}: {n / 1e6:7.1f} M ({100 * n / total:4.1f} %)")
         for c, f in rows:
-            print(f"  {'':>16}  {c / 1e6:6.2f} M  {f}")
+            print(f"  {'':>26}  {c / 1e6:6.2f} M  {f}")
     print("by stage:")
     rest = total - sum(stages.values())
     for name, n in list(stages.items()) + [("the rest (start, reading, decoding, output)", rest)]:
