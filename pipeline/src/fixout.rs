@@ -215,6 +215,77 @@ pub struct Fix {
     pub refraction: Option<AirReport>,
 }
 
+impl Fix {
+    /// The first number of this FIX that is not finite, by name (`None`: all are).
+    pub(crate) fn non_finite(&self) -> Option<&'static str> {
+        let f = self;
+        let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
+        let sc = &f.scatter;
+        let c = &f.corrections;
+        let fields: [(&'static str, bool); 14] = [
+            ("position", bad(&[f.lat, f.lon, f.azimuth])),
+            (
+                "sigma",
+                bad(&[f.sigma_n_m, f.sigma_e_m, f.sigma_azimuth_arcsec]),
+            ),
+            ("cov", bad(&f.cov)),
+            ("cov_white", bad(&f.cov_white)),
+            ("cov_level", bad(&f.cov_level)),
+            (
+                "geodetic position",
+                bad(&[
+                    f.lat_geodetic.unwrap_or(0.0),
+                    f.lon_geodetic.unwrap_or(0.0),
+                    f.geodetic_sigma_n_m.unwrap_or(0.0),
+                    f.geodetic_sigma_e_m.unwrap_or(0.0),
+                ]),
+            ),
+            (
+                "deflection",
+                bad(&f
+                    .deflection_model
+                    .as_ref()
+                    .map_or([0.0; 2], |d| [d.xi_arcsec, d.eta_arcsec]))
+                    || bad(&f.deflection.as_ref().map_or([0.0; 4], |d| {
+                        [
+                            d.xi_arcsec,
+                            d.eta_arcsec,
+                            d.sigma_xi_arcsec,
+                            d.sigma_eta_arcsec,
+                        ]
+                    })),
+            ),
+            ("tilt_deg", bad(&f.tilt_deg)),
+            ("scatter", bad(&sc.tracker_arcsec) || bad(&sc.tilt_arcsec)),
+            (
+                "scatter sigma",
+                bad(&[
+                    sc.model_sigma_n_m,
+                    sc.model_sigma_e_m,
+                    sc.empirical_sigma_n_m,
+                    sc.empirical_sigma_e_m,
+                ]),
+            ),
+            (
+                "scatter chi2",
+                bad(&[sc.chi2.unwrap_or(0.0), sc.p_upper.unwrap_or(0.0)]),
+            ),
+            (
+                "corrections",
+                bad(&[
+                    c.annual_aberration_arcsec,
+                    c.diurnal_aberration_arcsec,
+                    c.refraction_arcsec,
+                    c.total_arcsec,
+                ]),
+            ),
+            ("eop age_days", bad(&[f.eop.age_days])),
+            ("clock sigma_s", bad(&[f.clock.sigma_s])),
+        ];
+        fields.iter().find(|(_, b)| *b).map(|(n, _)| *n)
+    }
+}
+
 /// A window that was not published as a fix, and why.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Discarded {
