@@ -116,22 +116,12 @@ pub struct WindowJob {
 pub struct WindowDone {
     window: u64,
     output: Output,
-    spare: Spare,
-}
-
-/// A solved window's frame and sample buffers, emptied, for the pipeline to fill again: a
-/// fresh buffer per window is fresh memory, and a first touch of a page costs ~2 µs on a
-/// virtual machine (about 400 page faults an hour of `starfix solve`).
-#[derive(Debug, Default)]
-pub(crate) struct Spare {
-    pub(crate) samples: Vec<Sample>,
-    pub(crate) frames: Vec<crate::window::Frame>,
 }
 
 impl WindowDone {
-    /// The window's number, its output and its emptied buffers.
-    pub(crate) fn into_parts(self) -> (u64, Output, Spare) {
-        (self.window, self.output, self.spare)
+    /// The window's number and its output.
+    pub(crate) fn into_parts(self) -> (u64, Output) {
+        (self.window, self.output)
     }
 }
 
@@ -195,18 +185,11 @@ impl WindowJob {
     }
 
     /// Solves the window: a FIX (numbered when handed back) or a discarded WINDOW.
-    pub fn solve(mut self) -> WindowDone {
+    pub fn solve(self) -> WindowDone {
         let output = self.evaluate();
-        let mut spare = Spare {
-            samples: std::mem::take(&mut self.samples),
-            frames: std::mem::take(&mut self.w.frames),
-        };
-        spare.samples.clear();
-        spare.frames.clear();
         WindowDone {
             window: self.window,
             output,
-            spare,
         }
     }
 

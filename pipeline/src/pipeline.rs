@@ -36,9 +36,6 @@ const TILT_COMPACT: usize = 1024;
 /// Most frames reserved for a window ahead (a window configured longer grows past them).
 const FRAMES_RESERVED_MAX: usize = 1 << 14;
 
-/// Emptied buffers kept of each kind: as many windows as a reader keeps out to be solved.
-const SPARE_BUFFERS: usize = 8;
-
 /// Counters of what the pipeline took in.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -93,10 +90,6 @@ pub struct Pipeline {
     /// The swing test's state for the open window (a swing away from it is a turn).
     swing: Swing,
     out: VecDeque<Output>,
-    /// Solved windows' emptied buffers, for the next windows' samples and frames (at most
-    /// [`SPARE_BUFFERS`] each: see [`crate::job::Spare`]).
-    spare_samples: Vec<Vec<Sample>>,
-    spare_frames: Vec<Vec<Frame>>,
     fix_seq: u64,
     window_seq: u64,
     counters: Counters,
@@ -140,8 +133,6 @@ impl Pipeline {
             last_valid: f64::NEG_INFINITY,
             swing: Swing::default(),
             out: VecDeque::new(),
-            spare_samples: Vec::new(),
-            spare_frames: Vec::new(),
             fix_seq: 0,
             window_seq: 0,
             counters: Counters {
@@ -511,9 +502,6 @@ impl Pipeline {
                 WindowLength::Frames(n) => n as usize,
                 WindowLength::Seconds(_) => self.last_frames,
             };
-            if self.current.frames.capacity() == 0 {
-                self.current.frames = self.spare_frames.pop().unwrap_or_default();
-            }
             self.current.frames.reserve(n.min(FRAMES_RESERVED_MAX));
         }
         let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
@@ -603,8 +591,7 @@ impl Pipeline {
             // the window's samples, the run before the window and any after `end + half`
             // removed in place (the window's samples are not copied).
             let rest = &self.tilts[head + done..];
-            let mut next = self.spare_samples.pop().unwrap_or_default();
-            next.reserve(self.tilts_reserve.max(rest.len()));
+            let mut next = Vec::with_capacity(self.tilts_reserve.max(rest.len()));
             next.extend_from_slice(rest);
             self.tilts_reserve = self.tilts.len() - head + self.tilts.len() / 4 + 16;
             samples = std::mem::replace(&mut self.tilts, next);
@@ -648,14 +635,7 @@ impl Pipeline {
     /// A solved window back: numbered and queued for [`Pipeline::poll_output`] in window
     /// order (one handed back early waits for those before it).
     pub fn complete(&mut self, done: WindowDone) {
-        let (window, output, spare) = done.into_parts();
-        // Kept for the next windows' buffers, as many as can be out at once.
-        if spare.samples.capacity() > 0 && self.spare_samples.len() < SPARE_BUFFERS {
-            self.spare_samples.push(spare.samples);
-        }
-        if spare.frames.capacity() > 0 && self.spare_frames.len() < SPARE_BUFFERS {
-            self.spare_frames.push(spare.frames);
-        }
+        let (window, output) = done.into_parts();
         self.early.insert(window, output);
         while let Some(o) = self.early.remove(&(self.completed + 1)) {
             self.completed += 1;
