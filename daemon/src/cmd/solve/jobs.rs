@@ -39,8 +39,9 @@ const BACKLOG: usize = 2;
 
 /// Windows waiting to be solved, oldest first. The reader takes one where it would wait for
 /// the pipeline; the solver thread takes them once [`BACKLOG`] are waiting; the pipeline
-/// thread solves those still waiting at the end. A window's solve is a pure function of it (its knots are its own,
-/// `fusion::correct`), so which thread solves it does not change a bit of the output.
+/// thread solves those still waiting at the end. A window's solve is a pure function of it
+/// (its knots are its own, `fusion::correct`), so which thread solves it does not change a
+/// bit of the output.
 #[derive(Default)]
 pub(super) struct Jobs {
     state: Mutex<JobState>,
