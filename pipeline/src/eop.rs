@@ -85,13 +85,16 @@ pub fn load_with(
 ) -> Result<Reducer, LoadError> {
     let finals = std::fs::File::open(&eop.file).map_err(|e| cannot(&eop.file, "eop.file", e))?;
     let mut parser = fusion::eop::columns::EopParser::new(leaps);
-    // IERS's rows are 188 bytes with their newline: the row count, if the file is IERS's.
+    // The row count, if the file is IERS's.
     if let Ok(m) = finals.metadata() {
-        parser.reserve(usize::try_from(m.len() / 188).unwrap_or(0));
+        parser.reserve(usize::try_from(m.len() / IERS_ROW_BYTES).unwrap_or(0));
     }
     let table = read_rows(finals, parser).map_err(|e| e.into_load_error(&eop.file))?;
     reducer_of(table, eop, refraction)
 }
+
+/// The length of a `finals2000A.all` row as IERS writes it, with its newline.
+const IERS_ROW_BYTES: u64 = 188;
 
 /// Rows of `finals2000A.all` before the first event that [`load_from`] reads as well: a
 /// year, so that the out-of-order files of a long campaign stay inside them (each day costs

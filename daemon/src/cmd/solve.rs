@@ -4,9 +4,7 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::{mpsc, Arc};
-
-use fusion::correct::Reducer;
+use std::sync::mpsc;
 
 use pipeline::config::Config;
 use pipeline::decoders::SourceDecoder;
@@ -104,15 +102,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let mut n = 0u32;
         while let Some(e) = events.next_event().map_err(read_error)? {
             p.handle_observation(e.source, e.receive_us, e.obs);
-            while let Some(o) = p.poll_output() {
-                w.write(&o)?;
-            }
+            w.drain(&mut p)?;
             n = progress(&bar, &events, n);
         }
         p.finish();
-        while let Some(o) = p.poll_output() {
-            w.write(&o)?;
-        }
+        w.drain(&mut p)?;
         (p, events, bar)
     } else {
         // The windows waiting to be solved: outlives the threads that take them.
@@ -161,13 +155,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 (&jobs, done_tx.clone()),
             )?;
             // However this scope is left (a panic too), the reader stops waiting for windows.
-            let _closed = CloseOnDrop(&jobs);
+            let closed = CloseOnDrop(&jobs);
             let (mut p, from) = match reducer(loading) {
                 Ok((r, from)) => (Pipeline::new(r, settings), from),
                 Err(e) => {
                     // The reader may wait for room or a window: it stops once both are gone.
                     drop(batches);
-                    jobs.close();
+                    drop(closed);
                     let _ = reader.join();
                     return Err(e);
                 }
@@ -264,6 +258,14 @@ impl<W: std::io::Write> Out<W> {
         }
         self.writer.write(o)
     }
+
+    /// Writes every output `p` has ready.
+    fn drain(&mut self, p: &mut Pipeline) -> std::io::Result<()> {
+        while let Some(o) = p.poll_output() {
+            self.write(&o)?;
+        }
+        Ok(())
+    }
 }
 
 /// The merged recordings of `starfix solve`.
@@ -296,8 +298,9 @@ const BATCHES_IN_FLIGHT: usize = 4;
 type Batch = Result<Vec<Item>, recording::LaneError>;
 
 /// Reads, decodes and merges the recordings on a thread of their own, handing on batches
-/// of [`BATCH`] events made ready for the pipeline ([`Item`]); the thread gives the merge
-/// back (its counters) when the recordings end or the receiver is dropped.
+/// of [`BATCH`] events made ready for the pipeline ([`Item`]) and solving waiting windows
+/// where it would wait ([`hand_on`]) and after the recordings end; the thread gives the merge
+/// back (its counters) once no window will come or the pipeline is gone.
 fn read_on_worker<'scope>(
     s: &'scope std::thread::Scope<'scope, '_>,
     mut events: Events,
@@ -311,7 +314,6 @@ fn read_on_worker<'scope>(
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
-            let mut full = None;
             let mut inputs = settings.inputs();
             let mut item = |e: recording::Event| Item {
                 source: e.source,
@@ -352,7 +354,7 @@ fn read_on_worker<'scope>(
                         Err(e) => Some(Err(e)),
                     }
                 });
-                let gone = (!batch.is_empty() && !hand_on(&tx, batch, jobs, &done, &mut full))
+                let gone = (!batch.is_empty() && !hand_on(&tx, batch, jobs, &done))
                     || match end {
                         None => false,
                         Some(Ok(())) => true,
@@ -369,7 +371,7 @@ fn read_on_worker<'scope>(
             // remain, on the other core; this one solves waiting windows until none will come.
             drop(tx);
             while let Ok(job) = jobs.take_or_room(None) {
-                if done.send(jobs.solve(job, &mut full)).is_err() {
+                if done.send(jobs.solve(job)).is_err() {
                     break;
                 }
             }
@@ -393,7 +395,6 @@ fn hand_on(
     batch: Vec<Item>,
     jobs: &Jobs,
     done: &mpsc::SyncSender<Solved>,
-    full: &mut Option<Arc<Reducer>>,
 ) -> bool {
     let mut batch = Ok(batch);
     loop {
@@ -405,7 +406,7 @@ fn hand_on(
                 batch = b;
                 match jobs.take_or_room(Some(seen)) {
                     Ok(job) => {
-                        if done.send(jobs.solve(job, full)).is_err() {
+                        if done.send(jobs.solve(job)).is_err() {
                             return false;
                         }
                     }
@@ -424,8 +425,8 @@ struct Batches {
     empty: mpsc::Sender<Vec<Item>>,
 }
 
-/// Windows in flight to the solver thread at most: it keeps the reader from running far
-/// ahead (each is a window's frames and samples, a few tens of kB).
+/// Windows taken from the pipeline and not yet answered, at most: it keeps the reader from
+/// running far ahead (each is a window's frames and samples, a few tens of kB).
 const JOBS_IN_FLIGHT: usize = 4;
 
 /// Runs the pipeline on this thread over the reader's batches while the solver thread solves
@@ -441,26 +442,25 @@ fn solve_on_worker<W: std::io::Write>(
     done_tx: mpsc::SyncSender<Solved>,
     done_rx: mpsc::Receiver<Solved>,
 ) -> anyhow::Result<()> {
-    let result = std::thread::scope(|s| {
+    std::thread::scope(|s| {
+        // However this ends (the solver not started, an error), the solver and the reader
+        // stop waiting for windows.
+        let closed = CloseOnDrop(jobs);
         let solver = std::thread::Builder::new()
             .name("solve".into())
             .spawn_scoped(s, move || {
-                let mut full = None;
                 while let Some(job) = jobs.wait() {
-                    if done_tx.send(jobs.solve(job, &mut full)).is_err() {
+                    if done_tx.send(jobs.solve(job)).is_err() {
                         break;
                     }
                 }
             })?;
         let result = pipeline_loop(p, batches, w, read_error, jobs, &done_rx);
         // The solver ends once no window is left (and at once on an error).
-        jobs.close();
+        drop(closed);
         let _ = solver.join();
         result
-    });
-    // Also when the solver could not be started: the reader may wait for a window.
-    jobs.close();
-    result
+    })
 }
 
 /// The pipeline over the reader's batches, each closed window queued for the solver
@@ -474,7 +474,6 @@ fn pipeline_loop<W: std::io::Write>(
     done_rx: &mpsc::Receiver<Solved>,
 ) -> anyhow::Result<()> {
     let mut in_flight = 0usize;
-    let mut full = None;
     let stopped = || anyhow::anyhow!("the solver thread stopped");
     let complete = |p: &mut Pipeline, d: Solved| -> anyhow::Result<()> {
         match d {
@@ -515,16 +514,12 @@ fn pipeline_loop<W: std::io::Write>(
             p.handle_input_ref(e.source, e.receive_us, &e.input);
             if p.has_job() {
                 send(p, &mut in_flight)?;
-                while let Some(o) = p.poll_output() {
-                    w.write(&o)?;
-                }
+                w.drain(p)?;
             }
         }
         batch.clear();
         collect(p, &mut in_flight)?;
-        while let Some(o) = p.poll_output() {
-            w.write(&o)?;
-        }
+        w.drain(p)?;
         // The reader may have ended: then the batch is dropped here.
         let _ = batches.empty.send(batch);
     }
@@ -533,14 +528,12 @@ fn pipeline_loop<W: std::io::Write>(
     // The last windows: those still waiting are solved here meanwhile, the rest awaited.
     while in_flight > 0 {
         let d = match jobs.take() {
-            Some(job) => jobs.solve(job, &mut full),
+            Some(job) => jobs.solve(job),
             None => done_rx.recv().map_err(|_| stopped())?,
         };
         complete(p, d)?;
         in_flight -= 1;
-        while let Some(o) = p.poll_output() {
-            w.write(&o)?;
-        }
+        w.drain(p)?;
     }
     Ok(())
 }

@@ -51,6 +51,8 @@ pub(super) struct Jobs {
     room: Condvar,
     /// Set before the first window is queued.
     pub(super) whole: OnceLock<Whole>,
+    /// The whole EOP file's reducer, read once for whichever thread first needs it.
+    full: Mutex<Option<Arc<Reducer>>>,
 }
 
 #[derive(Default)]
@@ -167,29 +169,32 @@ impl Jobs {
         self.room.notify_all();
     }
 
-    /// Solves `job`, with the whole EOP file (read once into `full`) if it precedes the rows
-    /// read. A panic is caught so that every window taken is answered.
-    pub(super) fn solve(&self, job: WindowJob, full: &mut Option<Arc<Reducer>>) -> Solved {
+    /// Solves `job`, with the whole EOP file (read once, by the first thread that needs it)
+    /// if it precedes the rows read. A panic is caught so that every window taken is answered.
+    pub(super) fn solve(&self, job: WindowJob) -> Solved {
         std::panic::catch_unwind(AssertUnwindSafe(|| {
             let job = match (self.whole.get(), job.first_day()) {
                 (Some(w), Some(d)) if !pipeline::eop::covers(w.from, d) => {
-                    let r = match full {
-                        Some(r) => Arc::clone(r),
-                        None => {
-                            let r = Arc::new(
-                                pipeline::eop::load_with(w.leaps.clone(), &w.eop, &w.refraction)
-                                    .map_err(SolveFailed::Eop)?,
-                            );
-                            *full = Some(Arc::clone(&r));
-                            r
-                        }
-                    };
-                    job.with_reducer(r)
+                    job.with_reducer(self.full(w)?)
                 }
                 _ => job,
             };
             Ok(job.solve())
         }))
         .unwrap_or(Err(SolveFailed::Panicked))
+    }
+
+    /// The whole file's reducer, read under the lock (another thread needing it waits).
+    fn full(&self, w: &Whole) -> Result<Arc<Reducer>, SolveFailed> {
+        let mut full = self.full.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(r) = &*full {
+            return Ok(Arc::clone(r));
+        }
+        let r = Arc::new(
+            pipeline::eop::load_with(w.leaps.clone(), &w.eop, &w.refraction)
+                .map_err(SolveFailed::Eop)?,
+        );
+        *full = Some(Arc::clone(&r));
+        Ok(r)
     }
 }
