@@ -15,6 +15,7 @@ use pipeline::ConfigError;
 use pipeline::{Pipeline, Settings};
 
 mod jobs;
+mod wait;
 use jobs::{CloseOnDrop, Jobs, NoJob, SolveFailed, Solved, Whole};
 
 /// Arguments of `starfix solve`.
@@ -490,7 +491,7 @@ fn pipeline_loop<W: std::io::Write>(
         while let Some(job) = p.take_job() {
             // At the limit the reader waits for the solver (it is the slower one).
             while *in_flight >= JOBS_IN_FLIGHT {
-                complete(p, done_rx.recv().map_err(|_| stopped())?)?;
+                complete(p, wait::recv(done_rx).map_err(|_| stopped())?)?;
                 *in_flight -= 1;
             }
             jobs.push(job);
@@ -505,7 +506,10 @@ fn pipeline_loop<W: std::io::Write>(
         }
         Ok(())
     };
-    for batch in &batches.full {
+    loop {
+        let Ok(batch) = wait::recv(&batches.full) else {
+            break;
+        };
         jobs.batch_taken();
         let mut batch = batch.map_err(read_error)?;
         // Outputs come only from windows handed back (`complete`, in `send` and
@@ -529,7 +533,7 @@ fn pipeline_loop<W: std::io::Write>(
     while in_flight > 0 {
         let d = match jobs.take() {
             Some(job) => jobs.solve(job),
-            None => done_rx.recv().map_err(|_| stopped())?,
+            None => wait::recv(done_rx).map_err(|_| stopped())?,
         };
         complete(p, d)?;
         in_flight -= 1;

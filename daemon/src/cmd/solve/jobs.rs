@@ -124,6 +124,16 @@ impl Jobs {
     /// For the solver: the oldest waiting window once [`BACKLOG`] are waiting, waiting for
     /// them; `None` once closed.
     pub(super) fn wait(&self) -> Option<WindowJob> {
+        let polled = super::wait::poll(|| {
+            let mut q = self.lock();
+            if q.queue.len() >= BACKLOG {
+                return Some(q.queue.pop_front());
+            }
+            q.closed.then_some(None)
+        });
+        if let Some(job) = polled {
+            return job;
+        }
         let mut q = self.lock();
         loop {
             if q.queue.len() >= BACKLOG {
@@ -141,6 +151,20 @@ impl Jobs {
     /// For the reader, whose batch found no room: the oldest waiting window, else a wait
     /// for one or (`seen` given) for the pipeline to take a batch after the `seen`th.
     pub(super) fn take_or_room(&self, seen: Option<u64>) -> Result<WindowJob, NoJob> {
+        let polled = super::wait::poll(|| {
+            let mut q = self.lock();
+            if let Some(job) = q.queue.pop_front() {
+                return Some(Ok(job));
+            }
+            if q.closed {
+                return Some(Err(NoJob::Closed));
+            }
+            seen.is_some_and(|n| n != q.taken)
+                .then_some(Err(NoJob::Room))
+        });
+        if let Some(r) = polled {
+            return r;
+        }
         let mut q = self.lock();
         loop {
             if let Some(job) = q.queue.pop_front() {

@@ -1,0 +1,123 @@
+//! How the threads of `starfix solve` wait for each other: they poll first, yielding the
+//! core between polls, for up to [`SPIN`], and only then block.
+//!
+//! On an otherwise idle machine a blocked wait costs more than its length: the waiting
+//! thread's core goes idle (a virtual CPU halts), and the thread that ends the wait pays for
+//! waking it, a system call and an interrupt to the other core. The pipeline waits so for
+//! most batches of the reader, the run's longest chain. A yield is a system call and keeps the
+//! core: polling took 5–6 % off the hour's wall time on the 2-core VM of
+//! docs/performance.md, and did not move the output (`daemon/tests/solve/scale.rs`).
+//!
+//! On a busy machine a yield hands the core to the other task for its time slice, longer than
+//! a wakeup. A yield that comes back late, after more than [`LATE_YIELD`], tells so: from then
+//! on (for the rest of the process) every wait blocks at once, as the plain channels and
+//! condition variables do. That first late yield is the whole price, about a millisecond a
+//! run.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// The longest a thread polls before it blocks: about two of the reader's batches (1024
+/// events take it ~90 µs).
+pub(super) const SPIN: Duration = Duration::from_micros(200);
+
+/// A yield that takes longer came back after another process's task ran: a window's solve,
+/// the longest our own threads run, is 0.1–0.6 ms; another task holds the core for its
+/// time slice (≥ 1 ms on 2 cores).
+const LATE_YIELD: Duration = Duration::from_millis(1);
+
+/// Set once a yield came back late: waits block at once from then on.
+static BUSY: AtomicBool = AtomicBool::new(false);
+
+/// The first value `poll` gives within [`SPIN`], yielding the core between tries (it is
+/// tried once, at least); `None`: the caller blocks.
+pub(super) fn poll<T>(poll: impl FnMut() -> Option<T>) -> Option<T> {
+    poll_marking(poll, &BUSY)
+}
+
+/// [`poll`], a late yield marking `busy`.
+fn poll_marking<T>(mut poll: impl FnMut() -> Option<T>, busy: &AtomicBool) -> Option<T> {
+    if let Some(v) = poll() {
+        return Some(v);
+    }
+    let start = Instant::now();
+    let mut before = start;
+    while !busy.load(Ordering::Relaxed) {
+        std::thread::yield_now();
+        let now = Instant::now();
+        if now - before > LATE_YIELD {
+            busy.store(true, Ordering::Relaxed);
+        }
+        if let Some(v) = poll() {
+            return Some(v);
+        }
+        if now - start >= SPIN {
+            break;
+        }
+        before = now;
+    }
+    None
+}
+
+/// [`mpsc::Receiver::recv`], polled first ([`poll`]).
+pub(super) fn recv<T>(rx: &mpsc::Receiver<T>) -> Result<T, mpsc::RecvError> {
+    let polled = poll(|| match rx.try_recv() {
+        Ok(v) => Some(Ok(v)),
+        Err(mpsc::TryRecvError::Disconnected) => Some(Err(mpsc::RecvError)),
+        Err(mpsc::TryRecvError::Empty) => None,
+    });
+    polled.unwrap_or_else(|| rx.recv())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_value_sent_while_polling_or_after_is_received_and_a_hang_up_is_reported() {
+        let (tx, rx) = mpsc::channel();
+        tx.send(1).unwrap();
+        assert_eq!(recv(&rx), Ok(1));
+        // Sent after the polling has given up: the blocking receive gets it.
+        let sender = std::thread::spawn(move || {
+            std::thread::sleep(SPIN * 5);
+            tx.send(2).unwrap();
+            tx
+        });
+        assert_eq!(recv(&rx), Ok(2));
+        drop(sender.join().unwrap());
+        assert_eq!(recv(&rx), Err(mpsc::RecvError));
+    }
+
+    #[test]
+    fn polling_gives_the_first_value_gives_up_after_the_budget_and_stops_once_busy() {
+        let idle = AtomicBool::new(false);
+        let mut tries = 0;
+        let third = poll_marking(
+            || {
+                tries += 1;
+                (tries == 3).then_some(tries)
+            },
+            &idle,
+        );
+        // Unless this machine made a yield late (then the second try never came).
+        if !idle.load(Ordering::Relaxed) {
+            assert_eq!(third, Some(3));
+        }
+        let start = Instant::now();
+        assert_eq!(poll_marking(|| None::<()>, &idle), None);
+        assert!(start.elapsed() >= SPIN || idle.load(Ordering::Relaxed));
+        // Busy: one try, no polling.
+        let busy = AtomicBool::new(true);
+        let mut tries = 0;
+        let none = poll_marking(
+            || {
+                tries += 1;
+                None::<()>
+            },
+            &busy,
+        );
+        assert_eq!((none, tries), (None, 1));
+    }
+}
