@@ -506,10 +506,7 @@ fn pipeline_loop<W: std::io::Write>(
         }
         Ok(())
     };
-    loop {
-        let Ok(batch) = wait::recv(&batches.full) else {
-            break;
-        };
+    while let Ok(batch) = wait::recv(&batches.full) {
         jobs.batch_taken();
         let mut batch = batch.map_err(read_error)?;
         // Outputs come only from windows handed back (`complete`, in `send` and
