@@ -17,6 +17,7 @@ use pipeline::{Pipeline, Settings};
 mod jobs;
 mod wait;
 use jobs::{CloseOnDrop, Jobs, NoJob, SolveFailed, Solved, Whole};
+use wait::Thread;
 
 /// Arguments of `starfix solve`.
 #[derive(Debug, clap::Args)]
@@ -397,6 +398,7 @@ fn hand_on(
     jobs: &Jobs,
     done: &mpsc::SyncSender<Solved>,
 ) -> bool {
+    wait::runs(Thread::Reader);
     let mut batch = Ok(batch);
     loop {
         let seen = jobs.taken();
@@ -451,6 +453,7 @@ fn solve_on_worker<W: std::io::Write>(
             .name("solve".into())
             .spawn_scoped(s, move || {
                 while let Some(job) = jobs.wait() {
+                    wait::runs(Thread::Solver);
                     if done_tx.send(jobs.solve(job)).is_err() {
                         break;
                     }
@@ -491,7 +494,10 @@ fn pipeline_loop<W: std::io::Write>(
         while let Some(job) = p.take_job() {
             // At the limit the reader waits for the solver (it is the slower one).
             while *in_flight >= JOBS_IN_FLIGHT {
-                complete(p, wait::recv(done_rx).map_err(|_| stopped())?)?;
+                complete(
+                    p,
+                    wait::recv(Thread::Solver, done_rx).map_err(|_| stopped())?,
+                )?;
                 *in_flight -= 1;
             }
             jobs.push(job);
@@ -506,7 +512,8 @@ fn pipeline_loop<W: std::io::Write>(
         }
         Ok(())
     };
-    while let Ok(batch) = wait::recv(&batches.full) {
+    while let Ok(batch) = wait::recv(Thread::Reader, &batches.full) {
+        wait::runs(Thread::Pipeline);
         jobs.batch_taken();
         let mut batch = batch.map_err(read_error)?;
         // Outputs come only from windows handed back (`complete`, in `send` and
@@ -530,7 +537,7 @@ fn pipeline_loop<W: std::io::Write>(
     while in_flight > 0 {
         let d = match jobs.take() {
             Some(job) => jobs.solve(job),
-            None => wait::recv(done_rx).map_err(|_| stopped())?,
+            None => wait::recv(Thread::Solver, done_rx).map_err(|_| stopped())?,
         };
         complete(p, d)?;
         in_flight -= 1;

@@ -8,6 +8,8 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock};
 use fusion::correct::Reducer;
 use pipeline::{WindowDone, WindowJob};
 
+use super::wait::Thread;
+
 /// What a solve needs to read the whole EOP file when a window precedes the rows read
 /// (`pipeline::eop::covers`).
 pub(super) struct Whole {
@@ -124,7 +126,7 @@ impl Jobs {
     /// For the solver: the oldest waiting window once [`BACKLOG`] are waiting, waiting for
     /// them; `None` once closed.
     pub(super) fn wait(&self) -> Option<WindowJob> {
-        let polled = super::wait::poll(|| {
+        let polled = super::wait::poll(Thread::Pipeline, || {
             let mut q = self.lock();
             if q.queue.len() >= BACKLOG {
                 return Some(q.queue.pop_front());
@@ -151,7 +153,7 @@ impl Jobs {
     /// For the reader, whose batch found no room: the oldest waiting window, else a wait
     /// for one or (`seen` given) for the pipeline to take a batch after the `seen`th.
     pub(super) fn take_or_room(&self, seen: Option<u64>) -> Result<WindowJob, NoJob> {
-        let polled = super::wait::poll(|| {
+        let polled = super::wait::poll(Thread::Pipeline, || {
             let mut q = self.lock();
             if let Some(job) = q.queue.pop_front() {
                 return Some(Ok(job));

@@ -8,13 +8,16 @@
 //! core: polling took 5–6 % off the hour's wall time on the 2-core VM of
 //! docs/performance.md, and did not move the output (`daemon/tests/solve/scale.rs`).
 //!
-//! On a busy machine a yield hands the core to the other task for its time slice, longer than
-//! a wakeup. A yield that comes back late, after more than [`LATE_YIELD`], tells so: from then
+//! A yield hands the core to another task on it for that task's time slice (up to ~3 ms
+//! here). So a thread never polls while the thread it waits for runs on its own core (each
+//! thread notes its core, [`runs`]; the scheduler packs threads onto one virtual CPU at
+//! times): it blocks, and the wakeup lets the scheduler place it elsewhere. On a busy machine
+//! a yield hands the core to the other process's task. A yield that comes back late, after more than [`LATE_YIELD`], tells so: from then
 //! on (for the rest of the process) every wait blocks at once, as the plain channels and
 //! condition variables do. That first late yield is the whole price, about a millisecond a
 //! run.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -30,20 +33,45 @@ const LATE_YIELD: Duration = Duration::from_millis(1);
 /// Set once a yield came back late: waits block at once from then on.
 static BUSY: AtomicBool = AtomicBool::new(false);
 
-/// The first value `poll` gives within [`SPIN`], yielding the core between tries (it is
-/// tried once, at least); `None`: the caller blocks.
-pub(super) fn poll<T>(poll: impl FnMut() -> Option<T>) -> Option<T> {
-    poll_marking(poll, &BUSY)
+/// The threads that end each other's waits.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Thread {
+    Reader,
+    Pipeline,
+    Solver,
 }
 
-/// [`poll`], a late yield marking `busy`.
-fn poll_marking<T>(mut poll: impl FnMut() -> Option<T>, busy: &AtomicBool) -> Option<T> {
+/// The core each [`Thread`] last noted ([`runs`]); `usize::MAX`: none yet.
+static ON_CPU: [AtomicUsize; 3] = [const { AtomicUsize::new(usize::MAX) }; 3];
+
+/// Notes the core `thread` (the caller) runs on now.
+pub(super) fn runs(thread: Thread) {
+    ON_CPU[thread as usize].store(rustix::thread::sched_getcpu(), Ordering::Relaxed);
+}
+
+/// Whether `thread` last ran on the caller's core.
+fn shares_core(thread: Thread) -> bool {
+    ON_CPU[thread as usize].load(Ordering::Relaxed) == rustix::thread::sched_getcpu()
+}
+
+/// The first value `poll` gives within [`SPIN`], yielding the core between tries (it is
+/// tried once, at least) while `waits_for` runs on another core; `None`: the caller blocks.
+pub(super) fn poll<T>(waits_for: Thread, poll: impl FnMut() -> Option<T>) -> Option<T> {
+    poll_marking(poll, &BUSY, || shares_core(waits_for))
+}
+
+/// [`poll`], a late yield marking `busy`; no yield while `shared()`.
+fn poll_marking<T>(
+    mut poll: impl FnMut() -> Option<T>,
+    busy: &AtomicBool,
+    shared: impl Fn() -> bool,
+) -> Option<T> {
     if let Some(v) = poll() {
         return Some(v);
     }
     let start = Instant::now();
     let mut before = start;
-    while !busy.load(Ordering::Relaxed) {
+    while !busy.load(Ordering::Relaxed) && !shared() {
         std::thread::yield_now();
         let now = Instant::now();
         if now - before > LATE_YIELD {
@@ -60,9 +88,9 @@ fn poll_marking<T>(mut poll: impl FnMut() -> Option<T>, busy: &AtomicBool) -> Op
     None
 }
 
-/// [`mpsc::Receiver::recv`], polled first ([`poll`]).
-pub(super) fn recv<T>(rx: &mpsc::Receiver<T>) -> Result<T, mpsc::RecvError> {
-    let polled = poll(|| match rx.try_recv() {
+/// [`mpsc::Receiver::recv`] of what `sender` sends, polled first ([`poll`]).
+pub(super) fn recv<T>(sender: Thread, rx: &mpsc::Receiver<T>) -> Result<T, mpsc::RecvError> {
+    let polled = poll(sender, || match rx.try_recv() {
         Ok(v) => Some(Ok(v)),
         Err(mpsc::TryRecvError::Disconnected) => Some(Err(mpsc::RecvError)),
         Err(mpsc::TryRecvError::Empty) => None,
@@ -78,16 +106,16 @@ mod tests {
     fn a_value_sent_while_polling_or_after_is_received_and_a_hang_up_is_reported() {
         let (tx, rx) = mpsc::channel();
         tx.send(1).unwrap();
-        assert_eq!(recv(&rx), Ok(1));
+        assert_eq!(recv(Thread::Reader, &rx), Ok(1));
         // Sent after the polling has given up: the blocking receive gets it.
         let sender = std::thread::spawn(move || {
             std::thread::sleep(SPIN * 5);
             tx.send(2).unwrap();
             tx
         });
-        assert_eq!(recv(&rx), Ok(2));
+        assert_eq!(recv(Thread::Reader, &rx), Ok(2));
         drop(sender.join().unwrap());
-        assert_eq!(recv(&rx), Err(mpsc::RecvError));
+        assert_eq!(recv(Thread::Reader, &rx), Err(mpsc::RecvError));
     }
 
     #[test]
@@ -100,13 +128,14 @@ mod tests {
                 (tries == 3).then_some(tries)
             },
             &idle,
+            || false,
         );
         // Unless this machine made a yield late (then the second try never came).
         if !idle.load(Ordering::Relaxed) {
             assert_eq!(third, Some(3));
         }
         let start = Instant::now();
-        assert_eq!(poll_marking(|| None::<()>, &idle), None);
+        assert_eq!(poll_marking(|| None::<()>, &idle, || false), None);
         assert!(start.elapsed() >= SPIN || idle.load(Ordering::Relaxed));
         // Busy: one try, no polling.
         let busy = AtomicBool::new(true);
@@ -117,7 +146,30 @@ mod tests {
                 None::<()>
             },
             &busy,
+            || false,
         );
         assert_eq!((none, tries), (None, 1));
+        // The awaited thread on this core: one try, no polling, and nothing marked.
+        let mut tries = 0;
+        let none = poll_marking(
+            || {
+                tries += 1;
+                None::<()>
+            },
+            &idle,
+            || true,
+        );
+        assert_eq!((none, tries), (None, 1));
+    }
+
+    #[test]
+    fn a_thread_noted_on_this_core_shares_it() {
+        runs(Thread::Solver);
+        // The test thread may move between the two reads; it rarely does, and never twice.
+        let shared = (0..3).any(|_| {
+            runs(Thread::Solver);
+            shares_core(Thread::Solver)
+        });
+        assert!(shared);
     }
 }
