@@ -46,12 +46,24 @@ static ON_CPU: [AtomicUsize; 3] = [const { AtomicUsize::new(usize::MAX) }; 3];
 
 /// Notes the core `thread` (the caller) runs on now.
 pub(super) fn runs(thread: Thread) {
-    ON_CPU[thread as usize].store(rustix::thread::sched_getcpu(), Ordering::Relaxed);
+    ON_CPU[thread as usize].store(current_cpu(), Ordering::Relaxed);
 }
 
 /// Whether `thread` last ran on the caller's core.
 fn shares_core(thread: Thread) -> bool {
-    ON_CPU[thread as usize].load(Ordering::Relaxed) == rustix::thread::sched_getcpu()
+    ON_CPU[thread as usize].load(Ordering::Relaxed) == current_cpu()
+}
+
+/// The caller's core (glibc's `sched_getcpu`: the kernel's restartable-sequence area, no
+/// system call); `usize::MAX - 1` where the kernel cannot tell, which matches no noted core.
+/// `#[allow(unsafe_code)]` here only (the workspace denies it): a foreign call without
+/// arguments, memory or preconditions. (rustix's own `sched_getcpu` reads the vDSO itself
+/// and crashes under valgrind.)
+#[allow(unsafe_code)]
+fn current_cpu() -> usize {
+    // SAFETY: `sched_getcpu` takes nothing and returns a number or -1.
+    let cpu = unsafe { libc::sched_getcpu() };
+    usize::try_from(cpu).unwrap_or(usize::MAX - 1)
 }
 
 /// The first value `poll` gives within [`SPIN`], yielding the core between tries (it is
