@@ -218,13 +218,15 @@ impl Slopes {
 #[derive(Debug, Clone)]
 pub struct SineMemo {
     /// (argument bits, sine); every slot starts as (0.0, sin 0.0 = 0.0).
-    /// An array, not a slice: the index (12 bits of the hash) needs no bounds check.
+    /// An array, not a slice: the index (the hash's top bits) needs no bounds check.
     slots: Box<[(u64, f64); SineMemo::SLOTS]>,
 }
 
 impl SineMemo {
-    /// Slots: 64 kB, a few times the distinct angles an hour of a tilt axis has.
-    const SLOTS: usize = 4096;
+    /// Slots: 32 kB, eight pages (first touches of fresh memory at the start); an hour of a
+    /// tilt axis has ~1 200 distinct angles (twice the slots saved 0.1 M instructions of the
+    /// campaign hour's 193 M).
+    const SLOTS: usize = 2048;
 
     /// An empty memo.
     pub fn new() -> Self {
@@ -238,7 +240,8 @@ impl SineMemo {
     pub fn sin(&mut self, x: f64) -> f64 {
         let bits = x.to_bits();
         // Fibonacci hashing: the top bits of the product mix every bit of the argument.
-        let i = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 52) as usize;
+        let i = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - Self::SLOTS.trailing_zeros()))
+            as usize;
         let slot = &mut self.slots[i];
         if slot.0 != bits {
             *slot = (bits, x.sin());
