@@ -149,35 +149,30 @@ mod tests {
         let start = Instant::now();
         assert_eq!(poll_marking(|| None::<()>, &idle, || false), None);
         assert!(start.elapsed() >= SPIN || idle.load(Ordering::Relaxed));
-        // Busy: one try, no polling.
-        let busy = AtomicBool::new(true);
-        let mut tries = 0;
-        let none = poll_marking(
-            || {
-                tries += 1;
-                None::<()>
-            },
-            &busy,
-            || false,
-        );
-        assert_eq!((none, tries), (None, 1));
-        // The awaited thread on this core: one try, no polling, and nothing marked.
-        let mut tries = 0;
-        let none = poll_marking(
-            || {
-                tries += 1;
-                None::<()>
-            },
-            &idle,
-            || true,
-        );
-        assert_eq!((none, tries), (None, 1));
+        // Busy, or the awaited thread on this core: one try, no polling, nothing marked.
+        let never = |busy: &AtomicBool, shared: bool| {
+            let mut tries = 0;
+            let got = poll_marking(
+                || {
+                    tries += 1;
+                    None::<()>
+                },
+                busy,
+                || shared,
+            );
+            (got, tries)
+        };
+        assert_eq!(never(&AtomicBool::new(true), false), (None, 1));
+        let fresh = AtomicBool::new(false);
+        assert_eq!(never(&fresh, true), (None, 1));
+        assert!(!fresh.load(Ordering::Relaxed));
     }
 
     #[test]
     fn a_thread_noted_on_this_core_shares_it() {
         runs(Thread::Solver);
-        // The test thread may move between the two reads; it rarely does, and never twice.
+        // The thread may move to another core between noting and asking (nanoseconds apart):
+        // three tries make that a vanishing cause of failure.
         let shared = (0..3).any(|_| {
             runs(Thread::Solver);
             shares_core(Thread::Solver)
