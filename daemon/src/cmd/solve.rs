@@ -316,6 +316,7 @@ fn read_on_worker<'scope>(
     let reader = std::thread::Builder::new()
         .name("read".into())
         .spawn_scoped(s, move || {
+            wait::runs(Thread::Reader);
             let mut inputs = settings.inputs();
             let mut item = |e: recording::Event| Item {
                 source: e.source,
@@ -453,7 +454,6 @@ fn solve_on_worker<W: std::io::Write>(
             .name("solve".into())
             .spawn_scoped(s, move || {
                 while let Some(job) = jobs.wait() {
-                    wait::runs(Thread::Solver);
                     if done_tx.send(jobs.solve(job)).is_err() {
                         break;
                     }
@@ -496,7 +496,7 @@ fn pipeline_loop<W: std::io::Write>(
             while *in_flight >= JOBS_IN_FLIGHT {
                 complete(
                     p,
-                    wait::recv(Thread::Solver, done_rx).map_err(|_| stopped())?,
+                    wait::recv(Thread::Pipeline, done_rx).map_err(|_| stopped())?,
                 )?;
                 *in_flight -= 1;
             }
@@ -512,8 +512,8 @@ fn pipeline_loop<W: std::io::Write>(
         }
         Ok(())
     };
-    while let Ok(batch) = wait::recv(Thread::Reader, &batches.full) {
-        wait::runs(Thread::Pipeline);
+    wait::runs(Thread::Pipeline);
+    while let Ok(batch) = wait::recv(Thread::Pipeline, &batches.full) {
         jobs.batch_taken();
         let mut batch = batch.map_err(read_error)?;
         // Outputs come only from windows handed back (`complete`, in `send` and
@@ -537,7 +537,7 @@ fn pipeline_loop<W: std::io::Write>(
     while in_flight > 0 {
         let d = match jobs.take() {
             Some(job) => jobs.solve(job),
-            None => wait::recv(Thread::Solver, done_rx).map_err(|_| stopped())?,
+            None => wait::recv(Thread::Pipeline, done_rx).map_err(|_| stopped())?,
         };
         complete(p, d)?;
         in_flight -= 1;

@@ -8,7 +8,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock};
 use fusion::correct::Reducer;
 use pipeline::{WindowDone, WindowJob};
 
-use super::wait::Thread;
+use super::wait::{self, Thread};
 
 /// What a solve needs to read the whole EOP file when a window precedes the rows read
 /// (`pipeline::eop::covers`).
@@ -124,37 +124,39 @@ impl Jobs {
     }
 
     /// For the solver: the oldest waiting window once [`BACKLOG`] are waiting, waiting for
-    /// them; `None` once closed.
+    /// them ([`wait::wait`]); `None` once closed.
     pub(super) fn wait(&self) -> Option<WindowJob> {
-        let polled = super::wait::poll(Thread::Pipeline, || {
-            let mut q = self.lock();
-            if q.queue.len() >= BACKLOG {
-                return Some(q.queue.pop_front());
-            }
-            q.closed.then_some(None)
-        });
-        if let Some(job) = polled {
-            return job;
-        }
-        let mut q = self.lock();
-        loop {
-            if q.queue.len() >= BACKLOG {
-                return q.queue.pop_front();
-            }
-            if q.closed {
-                return None;
-            }
-            q.solver_waits = true;
-            q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
-            q.solver_waits = false;
-        }
+        wait::wait(
+            Thread::Solver,
+            || {
+                let mut q = self.lock();
+                if q.queue.len() >= BACKLOG {
+                    return Some(q.queue.pop_front());
+                }
+                q.closed.then_some(None)
+            },
+            || {
+                let mut q = self.lock();
+                loop {
+                    if q.queue.len() >= BACKLOG {
+                        return q.queue.pop_front();
+                    }
+                    if q.closed {
+                        return None;
+                    }
+                    q.solver_waits = true;
+                    q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
+                    q.solver_waits = false;
+                }
+            },
+        )
     }
 
     /// For the reader, whose batch found no room: the oldest waiting window, else a wait
-    /// for one or (`seen` given) for the pipeline to take a batch after the `seen`th.
+    /// ([`wait::wait`]) for one or (`seen` given) for the pipeline to take a batch after the
+    /// `seen`th.
     pub(super) fn take_or_room(&self, seen: Option<u64>) -> Result<WindowJob, NoJob> {
-        let polled = super::wait::poll(Thread::Pipeline, || {
-            let mut q = self.lock();
+        let ready = |q: &mut JobState| {
             if let Some(job) = q.queue.pop_front() {
                 return Some(Ok(job));
             }
@@ -163,25 +165,22 @@ impl Jobs {
             }
             seen.is_some_and(|n| n != q.taken)
                 .then_some(Err(NoJob::Room))
-        });
-        if let Some(r) = polled {
-            return r;
-        }
-        let mut q = self.lock();
-        loop {
-            if let Some(job) = q.queue.pop_front() {
-                return Ok(job);
-            }
-            if q.closed {
-                return Err(NoJob::Closed);
-            }
-            if seen.is_some_and(|n| n != q.taken) {
-                return Err(NoJob::Room);
-            }
-            q.reader_waits = true;
-            q = self.room.wait(q).unwrap_or_else(|e| e.into_inner());
-            q.reader_waits = false;
-        }
+        };
+        wait::wait(
+            Thread::Reader,
+            || ready(&mut self.lock()),
+            || {
+                let mut q = self.lock();
+                loop {
+                    if let Some(r) = ready(&mut q) {
+                        return r;
+                    }
+                    q.reader_waits = true;
+                    q = self.room.wait(q).unwrap_or_else(|e| e.into_inner());
+                    q.reader_waits = false;
+                }
+            },
+        )
     }
 
     /// No more windows will come; those waiting are dropped (after an error: at the end

@@ -5,17 +5,17 @@
 //! thread's core goes idle (a virtual CPU halts), and the thread that ends the wait pays for
 //! waking it, a system call and an interrupt to the other core. The pipeline waits so for
 //! most batches of the reader, the run's longest chain. A yield is a system call and keeps the
-//! core: polling took 5–6 % off the hour's wall time on the 2-core VM of
+//! core: polling took 3–6 % off the hour's wall time on the 2-core VM of
 //! docs/performance.md, and did not move the output (`daemon/tests/solve/scale.rs`).
 //!
 //! A yield hands the core to another task on it for that task's time slice (up to ~3 ms
-//! here). So a thread never polls while the thread it waits for runs on its own core (each
-//! thread notes its core, [`runs`]; the scheduler packs threads onto one virtual CPU at
-//! times): it blocks, and the wakeup lets the scheduler place it elsewhere. On a busy machine
-//! a yield hands the core to the other process's task. A yield that comes back late, after more than [`LATE_YIELD`], tells so: from then
-//! on (for the rest of the process) every wait blocks at once, as the plain channels and
-//! condition variables do. That first late yield is the whole price, about a millisecond a
-//! run.
+//! here), and the scheduler packs threads onto one virtual CPU at times. So a thread does not
+//! poll while another of these threads works on its core (each notes its core while it works,
+//! [`runs`]): it blocks, and the wakeup lets the scheduler place it. On a busy machine a yield
+//! hands the core to another process's task; a yield that comes back after more than
+//! [`LATE_YIELD`] tells so, and from then on (for the rest of the process) every wait blocks
+//! at once, as the plain channels and condition variables do. That first late yield is the
+//! whole price, about a millisecond a run.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
@@ -33,7 +33,7 @@ const LATE_YIELD: Duration = Duration::from_millis(1);
 /// Set once a yield came back late: waits block at once from then on.
 static BUSY: AtomicBool = AtomicBool::new(false);
 
-/// The threads that end each other's waits.
+/// The threads that wait for each other.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum Thread {
     Reader,
@@ -41,21 +41,28 @@ pub(super) enum Thread {
     Solver,
 }
 
-/// The core each [`Thread`] last noted ([`runs`]); `usize::MAX`: none yet.
-static ON_CPU: [AtomicUsize; 3] = [const { AtomicUsize::new(usize::MAX) }; 3];
+/// No core: the thread waits (or has not started).
+const NO_CORE: usize = usize::MAX;
 
-/// Notes the core `thread` (the caller) runs on now.
+/// The core each [`Thread`] works on, as it last noted ([`runs`]); [`NO_CORE`] while it waits.
+static ON_CPU: [AtomicUsize; 3] = [const { AtomicUsize::new(NO_CORE) }; 3];
+
+/// Notes the core `thread` (the caller) works on now.
 pub(super) fn runs(thread: Thread) {
     ON_CPU[thread as usize].store(current_cpu(), Ordering::Relaxed);
 }
 
-/// Whether `thread` last ran on the caller's core.
-fn shares_core(thread: Thread) -> bool {
-    ON_CPU[thread as usize].load(Ordering::Relaxed) == current_cpu()
+/// Whether another of the threads than `me` works on the caller's core.
+fn shared_with_another(me: Thread) -> bool {
+    let here = current_cpu();
+    ON_CPU
+        .iter()
+        .enumerate()
+        .any(|(i, c)| i != me as usize && c.load(Ordering::Relaxed) == here)
 }
 
 /// The caller's core (glibc's `sched_getcpu`: the kernel's restartable-sequence area, no
-/// system call); `usize::MAX - 1` where the kernel cannot tell, which matches no noted core.
+/// system call); `NO_CORE - 1` where the kernel cannot tell, which matches no noted core.
 /// `#[allow(unsafe_code)]` here only (the workspace denies it): a foreign call without
 /// arguments, memory or preconditions. (rustix's own `sched_getcpu` reads the vDSO itself
 /// and crashes under valgrind.)
@@ -63,13 +70,17 @@ fn shares_core(thread: Thread) -> bool {
 fn current_cpu() -> usize {
     // SAFETY: `sched_getcpu` takes nothing and returns a number or -1.
     let cpu = unsafe { libc::sched_getcpu() };
-    usize::try_from(cpu).unwrap_or(usize::MAX - 1)
+    usize::try_from(cpu).unwrap_or(NO_CORE - 1)
 }
 
-/// The first value `poll` gives within [`SPIN`], yielding the core between tries (it is
-/// tried once, at least) while `waits_for` runs on another core; `None`: the caller blocks.
-pub(super) fn poll<T>(waits_for: Thread, poll: impl FnMut() -> Option<T>) -> Option<T> {
-    poll_marking(poll, &BUSY, || shares_core(waits_for))
+/// `me` waits: the first value `poll` gives within [`SPIN`] (it is tried once, at least),
+/// yielding the core between tries while no other of the threads works on this core; else
+/// `block()`'s. `me` is noted as working again after.
+pub(super) fn wait<T>(me: Thread, poll: impl FnMut() -> Option<T>, block: impl FnOnce() -> T) -> T {
+    ON_CPU[me as usize].store(NO_CORE, Ordering::Relaxed);
+    let got = poll_marking(poll, &BUSY, || shared_with_another(me)).unwrap_or_else(block);
+    runs(me);
+    got
 }
 
 /// [`poll`], a late yield marking `busy`; no yield while `shared()`.
@@ -100,14 +111,17 @@ fn poll_marking<T>(
     None
 }
 
-/// [`mpsc::Receiver::recv`] of what `sender` sends, polled first ([`poll`]).
-pub(super) fn recv<T>(sender: Thread, rx: &mpsc::Receiver<T>) -> Result<T, mpsc::RecvError> {
-    let polled = poll(sender, || match rx.try_recv() {
-        Ok(v) => Some(Ok(v)),
-        Err(mpsc::TryRecvError::Disconnected) => Some(Err(mpsc::RecvError)),
-        Err(mpsc::TryRecvError::Empty) => None,
-    });
-    polled.unwrap_or_else(|| rx.recv())
+/// [`mpsc::Receiver::recv`] by `me`, polled first ([`wait`]).
+pub(super) fn recv<T>(me: Thread, rx: &mpsc::Receiver<T>) -> Result<T, mpsc::RecvError> {
+    wait(
+        me,
+        || match rx.try_recv() {
+            Ok(v) => Some(Ok(v)),
+            Err(mpsc::TryRecvError::Disconnected) => Some(Err(mpsc::RecvError)),
+            Err(mpsc::TryRecvError::Empty) => None,
+        },
+        || rx.recv(),
+    )
 }
 
 #[cfg(test)]
@@ -118,16 +132,16 @@ mod tests {
     fn a_value_sent_while_polling_or_after_is_received_and_a_hang_up_is_reported() {
         let (tx, rx) = mpsc::channel();
         tx.send(1).unwrap();
-        assert_eq!(recv(Thread::Reader, &rx), Ok(1));
+        assert_eq!(recv(Thread::Pipeline, &rx), Ok(1));
         // Sent after the polling has given up: the blocking receive gets it.
         let sender = std::thread::spawn(move || {
             std::thread::sleep(SPIN * 5);
             tx.send(2).unwrap();
             tx
         });
-        assert_eq!(recv(Thread::Reader, &rx), Ok(2));
+        assert_eq!(recv(Thread::Pipeline, &rx), Ok(2));
         drop(sender.join().unwrap());
-        assert_eq!(recv(Thread::Reader, &rx), Err(mpsc::RecvError));
+        assert_eq!(recv(Thread::Pipeline, &rx), Err(mpsc::RecvError));
     }
 
     #[test]
@@ -169,14 +183,20 @@ mod tests {
     }
 
     #[test]
-    fn a_thread_noted_on_this_core_shares_it() {
-        runs(Thread::Solver);
+    fn a_thread_working_on_this_core_shares_it_and_a_waiting_one_does_not() {
         // The thread may move to another core between noting and asking (nanoseconds apart):
         // three tries make that a vanishing cause of failure.
         let shared = (0..3).any(|_| {
             runs(Thread::Solver);
-            shares_core(Thread::Solver)
+            shared_with_another(Thread::Reader)
         });
         assert!(shared);
+        // Its own note is not another's.
+        ON_CPU[Thread::Reader as usize].store(NO_CORE, Ordering::Relaxed);
+        assert!(!shared_with_another(Thread::Solver) || shared_with_another(Thread::Reader));
+        // Waiting, it shares no core.
+        assert_eq!(wait(Thread::Solver, || Some(7), || 0), 7);
+        ON_CPU[Thread::Solver as usize].store(NO_CORE, Ordering::Relaxed);
+        assert!(!shared_with_another(Thread::Reader));
     }
 }
