@@ -124,50 +124,53 @@ impl Jobs {
     }
 
     /// For the solver: the oldest waiting window once [`BACKLOG`] are waiting, waiting for
-    /// them ([`wait::wait`]); `None` once closed.
+    /// them; `None` once closed.
     pub(super) fn wait(&self) -> Option<WindowJob> {
-        wait::wait(
+        self.wait_for(
             Thread::Solver,
-            || {
-                let mut q = self.lock();
+            &self.ready,
+            |q| &mut q.solver_waits,
+            |q| {
                 if q.queue.len() >= BACKLOG {
                     return Some(q.queue.pop_front());
                 }
                 q.closed.then_some(None)
             },
-            || {
-                let mut q = self.lock();
-                loop {
-                    if q.queue.len() >= BACKLOG {
-                        return q.queue.pop_front();
-                    }
-                    if q.closed {
-                        return None;
-                    }
-                    q.solver_waits = true;
-                    q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
-                    q.solver_waits = false;
-                }
-            },
         )
     }
 
     /// For the reader, whose batch found no room: the oldest waiting window, else a wait
-    /// ([`wait::wait`]) for one or (`seen` given) for the pipeline to take a batch after the
-    /// `seen`th.
+    /// for one or (`seen` given) for the pipeline to take a batch after the `seen`th.
     pub(super) fn take_or_room(&self, seen: Option<u64>) -> Result<WindowJob, NoJob> {
-        let ready = |q: &mut JobState| {
-            if let Some(job) = q.queue.pop_front() {
-                return Some(Ok(job));
-            }
-            if q.closed {
-                return Some(Err(NoJob::Closed));
-            }
-            seen.is_some_and(|n| n != q.taken)
-                .then_some(Err(NoJob::Room))
-        };
-        wait::wait(
+        self.wait_for(
             Thread::Reader,
+            &self.room,
+            |q| &mut q.reader_waits,
+            |q| {
+                if let Some(job) = q.queue.pop_front() {
+                    return Some(Ok(job));
+                }
+                if q.closed {
+                    return Some(Err(NoJob::Closed));
+                }
+                seen.is_some_and(|n| n != q.taken)
+                    .then_some(Err(NoJob::Room))
+            },
+        )
+    }
+
+    /// `me` waits ([`wait::wait`]) for the first value `ready` gives of the state: polled,
+    /// then blocked on `cv` with its `waits` flag set (a notification is made only for a
+    /// waiter).
+    fn wait_for<T>(
+        &self,
+        me: Thread,
+        cv: &Condvar,
+        waits: fn(&mut JobState) -> &mut bool,
+        ready: impl Fn(&mut JobState) -> Option<T>,
+    ) -> T {
+        wait::wait(
+            me,
             || ready(&mut self.lock()),
             || {
                 let mut q = self.lock();
@@ -175,9 +178,9 @@ impl Jobs {
                     if let Some(r) = ready(&mut q) {
                         return r;
                     }
-                    q.reader_waits = true;
-                    q = self.room.wait(q).unwrap_or_else(|e| e.into_inner());
-                    q.reader_waits = false;
+                    *waits(&mut q) = true;
+                    q = cv.wait(q).unwrap_or_else(|e| e.into_inner());
+                    *waits(&mut q) = false;
                 }
             },
         )
