@@ -113,10 +113,11 @@ impl Reducer {
     /// Where the fit of a knot at `tai_s` starts: the correction a cached knot of the same
     /// effects at that instant (the previous pass) or one knot spacing from it (the previous
     /// knot) predicts for `q_ref` (as `Knot::q_e`), if any, the nearest in time; at a site,
-    /// only a knot of the same grid and site (the same window's). The fit stops when an iteration moves it by less than
-    /// [`FIT_CONVERGED_RAD`], and each iteration shrinks the error by ≲ 1e-3: what it
-    /// converges to depends on the start by < 1e-3 of that (1e-10″), and through the point
-    /// the stars' refraction is linearised about by its R″Δ²/2 < 1e-15 rad.
+    /// only a knot of the same grid and site (the same window's). The fit stops when an
+    /// iteration moves it by less than [`FIT_CONVERGED_RAD`], and each iteration shrinks the
+    /// error by ≲ 1e-3: what it converges to depends on the start by < 1e-3 of that
+    /// (1e-10″), and through the point the stars' refraction is linearised about by its
+    /// R″Δ²/2 < 1e-15 rad.
     pub(super) fn seed(
         &self,
         tai_s: f64,

@@ -5,7 +5,7 @@
 //! thread's core goes idle (a virtual CPU halts), and the thread that ends the wait pays for
 //! waking it, a system call and an interrupt to the other core. The pipeline waits so for
 //! most batches of the reader, the run's longest chain. A yield is a system call and keeps the
-//! core: polling took 3–6 % off the hour's wall time on the 2-core VM of
+//! core: polling took 2–6 % off the hour's wall time on the 2-core VM of
 //! docs/performance.md, and did not move the output (`daemon/tests/solve/scale.rs`).
 //!
 //! A yield hands the core to another task on it for that task's time slice (up to ~3 ms
@@ -54,8 +54,12 @@ pub(super) fn runs(thread: Thread) {
 
 /// Whether another of the threads than `me` works on the caller's core.
 fn shared_with_another(me: Thread) -> bool {
-    let here = current_cpu();
-    ON_CPU
+    another_on(&ON_CPU, me, current_cpu())
+}
+
+/// Whether a thread other than `me` is noted in `slots` as working on core `here`.
+fn another_on(slots: &[AtomicUsize; 3], me: Thread, here: usize) -> bool {
+    slots
         .iter()
         .enumerate()
         .any(|(i, c)| i != me as usize && c.load(Ordering::Relaxed) == here)
@@ -83,7 +87,7 @@ pub(super) fn wait<T>(me: Thread, poll: impl FnMut() -> Option<T>, block: impl F
     got
 }
 
-/// [`poll`], a late yield marking `busy`; no yield while `shared()`.
+/// [`wait`]'s polling: a late yield marks `busy`; no yield while `shared()`.
 fn poll_marking<T>(
     mut poll: impl FnMut() -> Option<T>,
     busy: &AtomicBool,
@@ -183,20 +187,29 @@ mod tests {
     }
 
     #[test]
-    fn a_thread_working_on_this_core_shares_it_and_a_waiting_one_does_not() {
-        // The thread may move to another core between noting and asking (nanoseconds apart):
-        // three tries make that a vanishing cause of failure.
-        let shared = (0..3).any(|_| {
-            runs(Thread::Solver);
-            shared_with_another(Thread::Reader)
+    fn a_thread_working_on_a_core_shares_it_with_the_others_and_a_waiting_one_with_none() {
+        let slots = [const { AtomicUsize::new(NO_CORE) }; 3];
+        slots[Thread::Solver as usize].store(5, Ordering::Relaxed);
+        assert!(another_on(&slots, Thread::Reader, 5));
+        assert!(another_on(&slots, Thread::Pipeline, 5));
+        // Its own note is not another's; another core is not this one.
+        assert!(!another_on(&slots, Thread::Solver, 5));
+        assert!(!another_on(&slots, Thread::Reader, 6));
+        // A core the kernel cannot tell matches no waiting thread.
+        slots[Thread::Solver as usize].store(NO_CORE, Ordering::Relaxed);
+        assert!(!another_on(&slots, Thread::Reader, 5));
+        assert!(!another_on(&slots, Thread::Reader, NO_CORE - 1));
+    }
+
+    #[test]
+    fn a_thread_is_noted_on_its_core_after_a_wait() {
+        // Only this test uses the solver's slot. The thread may move to another core between
+        // noting and reading (nanoseconds apart): three tries make that a vanishing cause of
+        // failure.
+        let noted = (0..3).any(|_| {
+            assert_eq!(wait(Thread::Solver, || Some(7), || 0), 7);
+            ON_CPU[Thread::Solver as usize].load(Ordering::Relaxed) == current_cpu()
         });
-        assert!(shared);
-        // Its own note is not another's.
-        ON_CPU[Thread::Reader as usize].store(NO_CORE, Ordering::Relaxed);
-        assert!(!shared_with_another(Thread::Solver) || shared_with_another(Thread::Reader));
-        // Waiting, it shares no core.
-        assert_eq!(wait(Thread::Solver, || Some(7), || 0), 7);
-        ON_CPU[Thread::Solver as usize].store(NO_CORE, Ordering::Relaxed);
-        assert!(!shared_with_another(Thread::Reader));
+        assert!(noted);
     }
 }
