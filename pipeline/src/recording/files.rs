@@ -54,23 +54,29 @@ pub struct Files {
     paths: Vec<PathBuf>,
     next: usize,
     open: Option<Open>,
+    /// The first file, opened by the check in [`Files::open`] and read from that handle
+    /// (the others are opened in turn: one at a time).
+    first: Option<File>,
     done_bytes: u64,
 }
 
 impl Files {
     /// The files `paths`, each checked to open now, so a missing or unreadable one is
-    /// reported before anything is read (they are opened again in turn).
+    /// reported before anything is read (all but the first are opened again in turn).
     pub fn open(paths: &[PathBuf]) -> Result<Files, FileError> {
+        let mut first = None;
         for p in paths {
-            File::open(p).map_err(|error| FileError {
+            let f = File::open(p).map_err(|error| FileError {
                 path: p.clone(),
                 error,
             })?;
+            first.get_or_insert(f);
         }
         Ok(Files {
             paths: paths.to_vec(),
             next: 0,
             open: None,
+            first,
             done_bytes: 0,
         })
     }
@@ -98,10 +104,13 @@ impl Files {
                 let Some(path) = self.paths.get(self.next) else {
                     break;
                 };
-                let file = File::open(path).map_err(|error| FileError {
-                    path: path.clone(),
-                    error,
-                })?;
+                let file = match self.first.take().filter(|_| self.next == 0) {
+                    Some(f) => f,
+                    None => File::open(path).map_err(|error| FileError {
+                        path: path.clone(),
+                        error,
+                    })?,
+                };
                 let c = Counted { file, bytes: 0 };
                 let gz = path.extension().is_some_and(|e| e == "gz");
                 self.open = Some(if gz {

@@ -292,6 +292,23 @@ fn files_read_as_one_stream_across_plain_and_gzip() {
 }
 
 #[test]
+fn the_first_file_is_read_from_the_handle_its_check_opened() {
+    // A recording rotated away between the check and the read (a logger's rename) is still
+    // the one read: the check's handle is kept, not the path opened again.
+    let dir = std::env::temp_dir().join(format!("starfix-first-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    let a = dir.join("a.log");
+    std::fs::write(&a, b"checked").expect("write");
+    let mut f = Files::open(std::slice::from_ref(&a)).expect("open");
+    std::fs::rename(&a, dir.join("a.log.1")).expect("rename");
+    std::fs::write(&a, b"replaced").expect("write");
+    let mut buf = [0u8; 16];
+    let n = f.read_chunk(&mut buf).expect("read");
+    assert_eq!(&buf[..n], b"checked");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn keys_are_tai_through_a_leap_second_on_every_scale() {
     // Leap_Second.dat: TAI − UTC = 36 s through 2016-12-31 23:59:60, 37 s from
     // 2017-01-01 (POSIX 1483228800); GPS = TAI − 19 s. Keys in µs since 1970 TAI.
