@@ -245,7 +245,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// threshold), and the next allocation there faults the pages in again, each a fresh page
 /// (~1.6 µs on the VM of docs/performance.md): a window's tilt buffer, freed on the thread that
 /// solved it, a batch. What `starfix solve` holds does not grow with the recording, so it keeps
-/// what it frees until it exits: ~170 page faults fewer an hour, 3–4 % of its wall time.
+/// what it frees until it exits: ~150 page faults fewer an hour, up to 3 % of its wall time
+/// (more in the VM's slow minutes, where a fault costs more).
 /// `#[allow(unsafe_code)]` here only (the workspace denies it): a foreign call that sets one
 /// parameter of the allocator.
 #[allow(unsafe_code)]
