@@ -104,7 +104,8 @@ impl Files {
                 let Some(path) = self.paths.get(self.next) else {
                     break;
                 };
-                let file = match self.first.take().filter(|_| self.next == 0) {
+                // Files are opened in order, so the first open is the first file's.
+                let file = match self.first.take() {
                     Some(f) => f,
                     None => File::open(path).map_err(|error| FileError {
                         path: path.clone(),
